@@ -1,0 +1,1 @@
+"""Rig configurations, bringup, MCAP recorder, replay, analysis and the ehas command line."""

@@ -1,0 +1,1 @@
+"""Valve controllers of the thesis (PI, CFFPI, OSFFPI), parameter identification and stability analysis."""

@@ -1,0 +1,1 @@
+"""Demand generation, inverse/forward kinematics and motion-plan publisher."""

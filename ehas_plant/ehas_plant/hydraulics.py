@@ -1,0 +1,109 @@
+"""Hydraulic component laws shared by the plant and the controllers' models.
+
+Scalar functions compiled with numba (``njit``): callable from Python and from
+the compiled plant and feedforward kernels alike, so the emulator and the
+controllers evaluate a law with the very same machine code.
+"""
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+__all__ = ['pump_pressure', 'pump_flow', 'pump_cutoff_pressure', 'stribeck_friction', 'coulomb_friction',
+           'bell_leakage', 'sqrt_pos', 'signed_sqrt', 'orifice']
+
+_JIT = {'cache': True, 'nogil': True}
+
+
+@njit(**_JIT)
+def pump_pressure(flow: float, cutin_pressure: float, nominal_flow: float, characteristic_flow: float) -> float:
+    """Static pump curve P_p = P_ci [2 + coth((Q_p - Q_p0)/Q_c)] (2.5a, 3.2r, 3.7f).
+
+    Valid for Q_p < Q_p0; the result falls below zero past Q_p0 - 0.549 Q_c.
+    """
+    x = (flow - nominal_flow) / characteristic_flow
+    if x >= 0.0:
+        x = -1e-12  # the curve's pole at Q_p0; callers stay below it
+    return cutin_pressure * (2.0 + 1.0 / math.tanh(x))
+
+
+@njit(**_JIT)
+def pump_cutoff_pressure(cutin_pressure: float, nominal_flow: float, characteristic_flow: float) -> float:
+    """Zero-flow pressure P_p0 = P_ci (2 - coth(Q_p0/Q_c)) of (2.5a)."""
+    return cutin_pressure * (2.0 - 1.0 / math.tanh(nominal_flow / characteristic_flow))
+
+
+@njit(**_JIT)
+def pump_flow(pressure: float, cutin_pressure: float, nominal_flow: float, characteristic_flow: float) -> float:
+    """Inverse of (2.5a): the compensated pump's delivery at pressure P_p [I, spec 1.7].
+
+    Q = Q_p0 - Q_c artanh(1 / (2 - P_p/P_ci)) for P_p below the cut-off, 0 above it,
+    and Q_p0 at or below the curve's zero-pressure point.
+    """
+    if pressure <= 0.0:
+        return nominal_flow - characteristic_flow * math.atanh(0.5)
+    u = 1.0 / (2.0 - pressure / cutin_pressure)
+    if u >= 1.0:
+        return 0.0
+    q = nominal_flow - characteristic_flow * math.atanh(u)
+    return q if q > 0.0 else 0.0
+
+
+@njit(**_JIT)
+def stribeck_friction(v: float, coulomb: float, static: float, stribeck_velocity: float, viscous: float) -> float:
+    """F_f = {F_c + (F_s - F_c) exp(-(v/v_s)^2)} sgn(v) + sigma_v v (2.2a); sgn(0) = 0."""
+    s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+    r = v / stribeck_velocity
+    return (coulomb + (static - coulomb) * math.exp(-r * r)) * s + viscous * v
+
+
+@njit(**_JIT)
+def coulomb_friction(v: float, coulomb: float, viscous: float) -> float:
+    """F_f = F_c sgn(v) + sigma_v v (2.2b); sgn(0) = 0."""
+    s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+    return coulomb * s + viscous * v
+
+
+@njit(**_JIT)
+def bell_leakage(p_cap: float, p_rod: float, amplitude: float, floor: float, width: float) -> tuple[float, float]:
+    """Bell-shaped valve leakage (2.3a) split between the ports by (2.3b).
+
+    Returns (Q_lA, Q_lB) [m^3/s]; both zero-pressure chambers give an even split.
+    """
+    pc = p_cap if p_cap > 1.0 else 1.0
+    pr = p_rod if p_rod > 1.0 else 1.0
+    ratio = pc / pr
+    z = (1.0 - ratio) / (1.0 + ratio)
+    total = 2.0 * amplitude * math.exp(-width * z * z) + floor
+    sc = math.sqrt(pc)
+    sr = math.sqrt(pr)
+    return sc * total / (sc + sr), sr * total / (sc + sr)
+
+
+@njit(**_JIT)
+def sqrt_pos(x: float) -> float:
+    """sqrt(max(x, 0))."""
+    return math.sqrt(x) if x > 0.0 else 0.0
+
+
+@njit(**_JIT)
+def signed_sqrt(x: float) -> float:
+    """sgn(x) sqrt(|x|)."""
+    return math.sqrt(x) if x >= 0.0 else -math.sqrt(-x)
+
+
+@njit(**_JIT)
+def orifice(dp: float, transition: float) -> float:
+    """Turbulent orifice root sgn(dp) sqrt(|dp|), laminar (linear) below ``transition`` [A].
+
+    The blend  dp / sqrt(dp_t)  for |dp| < dp_t  keeps the flow's pressure
+    sensitivity finite at zero drop (the square root's is infinite), which is what
+    makes the chamber equations integrable with a fixed step; it equals the root
+    and is continuous at |dp| = dp_t.
+    """
+    if dp >= transition:
+        return math.sqrt(dp)
+    if dp <= -transition:
+        return -math.sqrt(-dp)
+    return dp / math.sqrt(transition)

@@ -1,0 +1,179 @@
+"""Physical parameter blocks of one valve-cylinder-pump actuator (SI units).
+
+The thesis' model of an actuator is :class:`HydraulicModel` (Table 3.1 plus an
+identified set, Tables 3.2/3.3). The emulated rig is a :class:`HydraulicModel`
+(its *true* values) plus :class:`RigEffects`, the physics the feedforward ignores.
+Sensor, I/O and timing blocks describe the cRIO chain. Field metadata carries the
+unit, doc, thesis reference and bounds (``schema.param``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import ConfigError
+from .schema import choice, param
+
+__all__ = ['CylinderParams', 'FrictionParams', 'ValveParams', 'PumpParams', 'HydraulicModel',
+           'RigEffects', 'SensorParams', 'IOParams', 'TimingParams']
+
+
+@dataclass(frozen=True, kw_only=True)
+class CylinderParams:
+    """Double-acting single-rod cylinder with its load (thesis 2.1a-c, Table 3.1)."""
+
+    bore: float = param(unit='m', doc='piston (bore) diameter d_c', ref='Table 3.1', minimum=0, exclusive_minimum=True)
+    rod_diameter: float = param(unit='m', doc='rod diameter d_r', ref='Table 3.1', minimum=0, exclusive_minimum=True)
+    stroke: float = param(unit='m', doc='usable stroke (end stops at 0 and stroke)', ref='sec. 2.2', minimum=0, exclusive_minimum=True)
+    mass: float = param(unit='kg', doc='moving mass m', ref='Table 3.1', minimum=0, exclusive_minimum=True)
+    spring_rate: float = param(unit='N/m', doc='load spring stiffness k', ref='Table 3.1', minimum=0)
+    spring_preload: float = param(0.0, unit='N', doc='spring force at y = 0 [A13: not quantified, 0]', minimum=0)
+    dead_volume_cap: float = param(unit='m^3', doc='cap-side oil volume at y = 0, V0c', ref='Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
+    dead_volume_rod: float = param(unit='m^3', doc='rod-side oil volume at y = 0, V0r', ref='Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
+
+    @property
+    def cap_area(self) -> float:
+        """A_c = pi d_c^2 / 4 (2.1c)."""
+        return math.pi * self.bore ** 2 / 4.0
+
+    @property
+    def rod_area(self) -> float:
+        """Annulus area A_r = pi (d_c^2 - d_r^2) / 4 (2.1c)."""
+        return math.pi * (self.bore ** 2 - self.rod_diameter ** 2) / 4.0
+
+    @property
+    def area_ratio(self) -> float:
+        """lambda = A_r / A_c (2.1c)."""
+        return self.rod_area / self.cap_area
+
+    def validate(self, path: str = '') -> None:
+        p = f'{path}.' if path else ''
+        if self.rod_diameter >= self.bore:
+            raise ConfigError(f'parameter {p + "rod_diameter"!r} = {self.rod_diameter} m must be smaller than '
+                              f'{p + "bore"!r} = {self.bore} m')
+        if self.dead_volume_rod <= self.rod_area * self.stroke:
+            raise ConfigError(f'parameter {p + "dead_volume_rod"!r} = {self.dead_volume_rod} m^3 must exceed '
+                              f'rod_area*stroke = {self.rod_area * self.stroke:.4g} m^3 (V0r is the rod-side '
+                              f'volume at full retraction)')
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrictionParams:
+    """Cylinder friction, Stribeck + Coulomb + viscous (2.2a) or Coulomb + viscous (2.2b)."""
+
+    coulomb: float = param(unit='N', doc='Coulomb friction F_c', ref='(2.2a,b), Tables 3.2/3.3', minimum=0)
+    viscous: float = param(unit='N s/m', doc='viscous friction coefficient sigma_v', ref='(2.2a,b)', minimum=0)
+    static: float = param(0.0, unit='N', doc='breakaway friction F_s (Stribeck model only)', ref='(2.2a), Table 3.2', minimum=0)
+    stribeck_velocity: float = param(1e-3, unit='m/s', doc='Stribeck velocity v_s (Stribeck model only)', ref='(2.2a), Table 3.2', minimum=0, exclusive_minimum=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ValveParams:
+    """Proportional valve metering and leakage (2.3a-d, 2.4c-f, Table 3.1)."""
+
+    valve_coefficient_a: float = param(unit='m^3/(s V Pa^0.5)', doc='metering coefficient of port A, c_vA', ref='Table 3.1', minimum=0, exclusive_minimum=True)
+    valve_coefficient_b: float = param(unit='m^3/(s V Pa^0.5)', doc='metering coefficient of port B, c_vB', ref='Table 3.1', minimum=0, exclusive_minimum=True)
+    leakage_coefficient_a: float = param(unit='m^3/(s Pa^0.5)', doc='orifice leakage coefficient of port A, c_lA', ref='(2.3c,d), Table 3.1', minimum=0)
+    leakage_coefficient_b: float = param(unit='m^3/(s Pa^0.5)', doc='orifice leakage coefficient of port B, c_lB', ref='(2.3c,d), Table 3.1', minimum=0)
+    bell_leak_amplitude: float = param(0.0, unit='m^3/s', doc='bell leakage amplitude Q_l0', ref='(2.3a), Table 3.2', minimum=0)
+    bell_leak_floor: float = param(0.0, unit='m^3/s', doc='bell leakage floor Q_l1', ref='(2.3a), Table 3.2', minimum=0)
+    bell_leak_width: float = param(0.0, unit='1', doc='bell leakage width a_l', ref='(2.3a), Table 3.2', minimum=0)
+    max_voltage: float = param(10.0, unit='V', doc='valve command limit V_max', ref='sec. 2.2, (3.17b)', minimum=0, exclusive_minimum=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PumpParams:
+    """Pump static characteristic (2.5a) and relief valve (sec. 2.2)."""
+
+    nominal_flow: float = param(unit='m^3/s', doc='nominal (maximum) pump discharge Q_p0', ref='Table 3.1', minimum=0, exclusive_minimum=True)
+    cutin_pressure: float = param(unit='Pa', doc='pump-curve pressure parameter P_ci (acts as dead-head pressure)', ref='(2.5a), Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
+    characteristic_flow: float = param(unit='m^3/s', doc='pump-curve characteristic flow Q_c', ref='(2.5a), Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
+    relief_pressure: float = param(unit='Pa', doc='relief valve setting in fixed-displacement (FD) mode P_rv', ref='(3.17e), sec. 3.10', minimum=0, exclusive_minimum=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class HydraulicModel:
+    """The thesis' model of one actuator: Table 3.1 plus one identified set."""
+
+    cylinder: CylinderParams
+    friction: FrictionParams
+    valve: ValveParams
+    pump: PumpParams
+    bulk_modulus: float = param(unit='Pa', doc='effective bulk modulus beta', ref='Table 3.1', minimum=0, exclusive_minimum=True)
+    friction_model: str = choice('coulomb', choices=('coulomb', 'stribeck'), doc='friction law: (2.2b) coulomb or (2.2a) stribeck')
+    leakage_model: str = choice('orifice', choices=('orifice', 'bell'), doc='leakage law: (2.3c,d) orifice or (2.3a,b) bell')
+
+    @property
+    def mismatch_factor(self) -> float:
+        """Omega = c_vB / (lambda c_vA) (2.4o)."""
+        return self.valve.valve_coefficient_b / (self.cylinder.area_ratio * self.valve.valve_coefficient_a)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigEffects:
+    """Physics of the real rig that the thesis' feedforward model leaves out [A].
+
+    These are what the feedback has to absorb. Each is a named assumption,
+    documented with its source in ``docs/assumptions.md``.
+    """
+
+    spool_bandwidth: float = param(unit='Hz', doc='natural frequency of the 2nd-order spool lag (valve electronics + spool)', minimum=0, exclusive_minimum=True)
+    spool_damping: float = param(unit='1', doc='damping ratio of the spool lag', minimum=0, exclusive_minimum=True)
+    overlap_voltage: float = param(unit='V', doc='spool overlap expressed as command voltage: |x| below it opens no metering edge', minimum=0)
+    orifice_transition_pressure: float = param(unit='Pa', doc='pressure drop below which orifice flow turns laminar (linear in dp)', minimum=0, exclusive_minimum=True)
+    stick_velocity: float = param(unit='m/s', doc='Karnopp stick band: |v| below it with net force below breakaway holds the piston', minimum=0, exclusive_minimum=True)
+    end_stop_stiffness: float = param(unit='N/m', doc='contact stiffness of the end stops at 0 and stroke', minimum=0, exclusive_minimum=True)
+    end_stop_damping: float = param(unit='N s/m', doc='contact damping of the end stops', minimum=0)
+    relief_pressure_vd: float = param(unit='Pa', doc='relief setting in variable-displacement mode [A: 20.5 MPa, the RV rating]', ref='spec 1.7', minimum=0, exclusive_minimum=True)
+    relief_gradient: float = param(unit='m^3/(s Pa)', doc='relief valve flow gain above its setting', minimum=0, exclusive_minimum=True)
+    min_pressure: float = param(0.0, unit='Pa', doc='floor of the chamber pressures (no cavitation model)', minimum=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorParams:
+    """Analog sensors: LVDT on the piston, pump pressure transducer and flowmeter (sec. 2.2)."""
+
+    lvdt_range: float = param(unit='m', doc='LVDT measuring range', ref='sec. 2.2 (0-200 mm)', minimum=0, exclusive_minimum=True)
+    lvdt_voltage_min: float = param(unit='V', doc='LVDT output at 0 m', ref='sec. 2.2 (0.5 V)')
+    lvdt_voltage_max: float = param(unit='V', doc='LVDT output at full range', ref='sec. 2.2 (10 V)')
+    lvdt_noise: float = param(unit='m', doc='LVDT noise, rms, white [A]', minimum=0)
+    pressure_range: float = param(unit='Pa', doc='pressure transducer range for 0-10 V', ref='sec. 2.2 (0-20 MPa)', minimum=0, exclusive_minimum=True)
+    pressure_noise: float = param(unit='Pa', doc='pressure transducer noise, rms [A]', minimum=0)
+    flow_range: float = param(unit='m^3/s', doc='flowmeter range for 0-10 V', ref='sec. 2.2 (OCR garbled, ~1.7e-3)', minimum=0, exclusive_minimum=True)
+    flow_noise: float = param(unit='m^3/s', doc='flowmeter noise, rms [A]', minimum=0)
+    noise_seed: int = param(unit='1', doc='seed of the sensor noise generator (same seed = same run)', minimum=0)
+
+    def validate(self, path: str = '') -> None:
+        if self.lvdt_voltage_max <= self.lvdt_voltage_min:
+            raise ConfigError(f'parameter {path + ".lvdt_voltage_max"!r} must exceed lvdt_voltage_min')
+
+
+@dataclass(frozen=True, kw_only=True)
+class IOParams:
+    """cRIO-like I/O module: NI 9215 A/D and NI 9263 D/A (sec. 2.2)."""
+
+    adc_bits: int = param(16, unit='bit', doc='A/D resolution', ref='sec. 2.2 (NI 9215)', minimum=1, maximum=24)
+    adc_range: float = param(10.0, unit='V', doc='A/D input range +-', ref='sec. 2.2', minimum=0, exclusive_minimum=True)
+    dac_bits: int = param(16, unit='bit', doc='D/A resolution', ref='sec. 2.2 (NI 9263)', minimum=1, maximum=24)
+    dac_range: float = param(10.0, unit='V', doc='D/A output range +-', ref='sec. 2.2', minimum=0, exclusive_minimum=True)
+    watchdog_ticks: int = param(20, unit='tick', doc='ticks without a command before the coil goes to 0 V', minimum=1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TimingParams:
+    """Loop period and plant integration step."""
+
+    tick: float = param(1e-3, unit='s', doc='control / cRIO loop period [A14: 1 ms]', minimum=0, exclusive_minimum=True)
+    plant_substep: float = param(1e-5, unit='s', doc='fixed integration step of the plant', ref='sec. 3.5 (ODE1, 1e-5 s)', minimum=0, exclusive_minimum=True)
+
+    @property
+    def substeps(self) -> int:
+        """Plant steps per tick (tick must be an integer multiple of plant_substep)."""
+        return int(round(self.tick / self.plant_substep))
+
+    def validate(self, path: str = '') -> None:
+        n = self.tick / self.plant_substep
+        if abs(n - round(n)) > 1e-9 * n:
+            raise ConfigError(f'parameter {path + ".tick"!r} = {self.tick} s must be an integer multiple of '
+                              f'plant_substep = {self.plant_substep} s')
+

@@ -1,0 +1,262 @@
+"""One description of a rig: load and validate a rig YAML.
+
+A rig file (``ehas_bringup/config/<rig>.yaml``) has these sections::
+
+    name, description
+    timing      -> TimingParams          io -> IOParams
+    pump_mode   -> 'vd' | 'fd'
+    known       Table 3.1: common to the rig and to every controller model
+    identified  {set_name: partial HydraulicModel}, the identified sets (Tables 3.2/3.3)
+    rig         model: the emulated rig's true values (over ``known``),
+                effects: RigEffects, sensors: SensorParams
+    actuators   [{name: ..., (optional) rig/identified overrides}]
+    controller  type, gains, model set, sign conventions (ControllerSettings)
+    demand      amplitude, frequency, cycles (DemandSettings)
+
+The same :class:`Rig` object drives the plant, the controllers, the offline
+simulator and the bringup; no value is typed twice.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import re
+
+import yaml
+
+from .errors import ConfigError
+from .params import HydraulicModel, IOParams, RigEffects, SensorParams, TimingParams
+from .schema import choice, from_dict, merge, param
+
+__all__ = ['Gains', 'ControllerSettings', 'DemandSettings', 'Actuator', 'Rig', 'load_rig', 'rig_from_dict',
+           'config_dir', 'rig_path', 'available_rigs', 'load_yaml']
+
+CONTROLLER_TYPES = ('pi', 'pid', 'cffpi', 'osffpi', 'osffpid')
+
+
+@dataclass(frozen=True, kw_only=True)
+class Gains:
+    """Feedback gains (3.1c): v_b = K_P e + K_I int(e) + K_D de/dt."""
+
+    kp: float = param(unit='V/m', doc='proportional gain K_P', ref='sec. 3.6 (180)', minimum=0)
+    ki: float = param(0.0, unit='V/(m s)', doc='integral gain K_I', ref='sec. 3.6 (100)', minimum=0)
+    kd: float = param(0.0, unit='V s/m', doc='derivative gain K_D (PID rigs only)', ref='sec. 4.4', minimum=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerSettings:
+    """Which control law runs on every valve, and its conventions."""
+
+    type: str = choice(choices=CONTROLLER_TYPES, doc='control law')
+    gains: Gains = None  # type: ignore[assignment]
+    retraction_signs: str = choice('physical', choices=('physical', 'thesis'),
+                                   doc='signs of the retraction leakage/compressibility voltages: '
+                                       'physical (derived, default) or thesis (as printed, 3.10b/3.11b/3.4a)')
+    min_pump_pressure: float = param(2e6, unit='Pa', doc='guard: floor of the feedforward pump pressure estimate [A, spec 2.1]', minimum=0)
+    pressure_margin: float = param(1e4, unit='Pa', doc='guard: radicand / chamber-pressure margin of the feedforward [A, spec 2.1]', minimum=0, exclusive_minimum=True)
+
+    def validate(self, path: str = '') -> None:
+        if self.gains is None:
+            raise ConfigError(f'missing parameter {(path + "." if path else "") + "gains"!r}')
+
+
+@dataclass(frozen=True, kw_only=True)
+class DemandSettings:
+    """Sinusoidal demand y_d = a (1 - cos(2 pi f t)) (3.12a)."""
+
+    amplitude: float = param(0.02, unit='m', doc='amplitude a (the demand spans 0..2a)', ref='(3.12a), 20 mm', minimum=0)
+    frequency: float = param(1.0, unit='Hz', doc='demand frequency f', ref='Table 3.4', minimum=0, exclusive_minimum=True)
+    cycles: float = param(3.0, unit='1', doc='number of cycles run and scored', ref='(3.17a-d), n = 3', minimum=0, exclusive_minimum=True)
+
+    @property
+    def duration(self) -> float:
+        """Run length n T [s]."""
+        return self.cycles / self.frequency
+
+
+@dataclass(frozen=True, kw_only=True)
+class Actuator:
+    """One valve-cylinder pair: the true plant and the models its controller may use."""
+
+    name: str
+    plant: HydraulicModel
+    effects: RigEffects
+    sensors: SensorParams
+    models: dict[str, HydraulicModel]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Rig:
+    """A whole rig, validated."""
+
+    name: str
+    description: str
+    source: str
+    timing: TimingParams
+    io: IOParams
+    pump_mode: str
+    actuators: tuple[Actuator, ...]
+    controller: ControllerSettings
+    demand: DemandSettings
+    raw: dict[str, Any]
+
+    def with_options(self, *, controller: str | None = None, frequency: float | None = None,
+                     cycles: float | None = None, amplitude: float | None = None,
+                     pump_mode: str | None = None, kp: float | None = None,
+                     ki: float | None = None) -> Rig:
+        """Copy with command-line overrides applied (validated like the file)."""
+        ctl = self.controller
+        if controller is not None:
+            if controller not in CONTROLLER_TYPES:
+                raise ConfigError(f'controller {controller!r}; valid choices are {list(CONTROLLER_TYPES)}')
+            ctl = replace(ctl, type=controller)
+        if kp is not None or ki is not None:
+            g = ctl.gains
+            ctl = replace(ctl, gains=from_dict(Gains, {'kp': g.kp if kp is None else kp,
+                                                       'ki': g.ki if ki is None else ki, 'kd': g.kd},
+                                               'controller.gains'))
+        dem = from_dict(DemandSettings, {
+            'amplitude': self.demand.amplitude if amplitude is None else amplitude,
+            'frequency': self.demand.frequency if frequency is None else frequency,
+            'cycles': self.demand.cycles if cycles is None else cycles}, 'demand')
+        mode = self.pump_mode if pump_mode is None else pump_mode
+        if mode not in ('vd', 'fd'):
+            raise ConfigError(f'pump_mode {mode!r}; valid choices are [\'vd\', \'fd\']')
+        return replace(self, controller=ctl, demand=dem, pump_mode=mode)
+
+    def controller_model(self, actuator: Actuator, controller_type: str | None = None) -> HydraulicModel:
+        """The identified model a controller type uses: 'cff' for CFFPI, 'osff' otherwise."""
+        kind = controller_type or self.controller.type
+        key = 'cff' if kind == 'cffpi' else 'osff'
+        if key not in actuator.models:
+            raise ConfigError(f'rig {self.name!r} has no identified set {key!r} needed by controller {kind!r}')
+        return actuator.models[key]
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that reads ``2.0e4`` and ``1e-5`` as floats (YAML 1.2 style, like rcl's parser)."""
+
+
+_Loader.add_implicit_resolver(
+    'tag:yaml.org,2002:float',
+    re.compile(r'''^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+][0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$''', re.X),
+    list('-+0123456789.'))
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Parse a YAML file with the float-friendly loader; ConfigError on bad syntax."""
+    try:
+        return yaml.load(Path(path).read_text(), Loader=_Loader)  # noqa: S506 (SafeLoader subclass)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{str(path)!r} is not valid YAML: {exc}') from exc
+    except OSError as exc:
+        raise ConfigError(f'cannot read {str(path)!r}: {exc}') from exc
+
+
+def config_dir() -> Path:
+    """Directory of the shipped rig files (share/ehas_bringup/config, or the source tree)."""
+    env = os.environ.get('EHAS_CONFIG_DIR')
+    if env:
+        return Path(env)
+    here = Path(__file__).resolve()
+    src = here.parents[2] / 'ehas_bringup' / 'config'
+    if src.is_dir():
+        return src
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        cand = Path(prefix) / 'share' / 'ehas_bringup' / 'config'
+        if cand.is_dir():
+            return cand
+    raise ConfigError('cannot find the rig configuration directory (set EHAS_CONFIG_DIR)')
+
+
+def available_rigs() -> list[str]:
+    """Names of the shipped rigs."""
+    return sorted(p.stem for p in config_dir().glob('*.yaml'))
+
+
+def rig_path(name_or_path: str) -> Path:
+    """Resolve a rig name ('single_cylinder') or a path to its YAML file."""
+    p = Path(name_or_path)
+    if p.suffix in ('.yaml', '.yml') and p.exists():
+        return p.resolve()
+    cand = config_dir() / f'{name_or_path}.yaml'
+    if cand.exists():
+        return cand
+    raise ConfigError(f'unknown rig {name_or_path!r}; available rigs are {available_rigs()}')
+
+
+def load_rig(name_or_path: str) -> Rig:
+    """Load and validate a rig by name or path."""
+    path = rig_path(name_or_path)
+    data = load_yaml(path)
+    return rig_from_dict(data, source=str(path))
+
+
+def _section(data: dict[str, Any], key: str, source: str) -> Any:
+    if key not in data:
+        raise ConfigError(f'{source}: missing section {key!r}')
+    return data[key]
+
+
+def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
+    """Validate a parsed rig description."""
+    if not isinstance(data, dict):
+        raise ConfigError(f'{source}: a rig file must be a mapping, got {type(data).__name__}')
+    allowed = {'name', 'description', 'timing', 'io', 'pump_mode', 'known', 'identified', 'rig',
+               'actuators', 'controller', 'demand'}
+    unknown = sorted(set(data) - allowed)
+    if unknown:
+        raise ConfigError(f'{source}: unknown section(s) {unknown}; valid sections are {sorted(allowed)}')
+    known = _section(data, 'known', source)
+    identified = _section(data, 'identified', source)
+    rig_sec = _section(data, 'rig', source)
+    if not isinstance(identified, dict) or not identified:
+        raise ConfigError(f'{source}: section \'identified\' must map set names to parameter blocks')
+    if not isinstance(rig_sec, dict):
+        raise ConfigError(f'{source}: section \'rig\' must be a mapping')
+    acts_raw = _section(data, 'actuators', source)
+    if not isinstance(acts_raw, list) or not acts_raw:
+        raise ConfigError(f'{source}: \'actuators\' must be a non-empty list')
+    actuators = []
+    names = set()
+    for i, a in enumerate(acts_raw):
+        if not isinstance(a, dict) or 'name' not in a:
+            raise ConfigError(f'{source}: actuators[{i}] needs a name')
+        name = str(a['name'])
+        if name in names:
+            raise ConfigError(f'{source}: duplicate actuator name {name!r}')
+        names.add(name)
+        extra = sorted(set(a) - {'name', 'known', 'rig'})
+        if extra:
+            raise ConfigError(f'{source}: actuators[{i}] ({name!r}) unknown key(s) {extra}')
+        act_known = merge(known, a.get('known'))
+        act_rig = merge(rig_sec, a.get('rig'))
+        where = f'actuators.{name}'
+        plant = from_dict(HydraulicModel, merge(act_known, act_rig.get('model')), f'{where}.rig.model')
+        effects = from_dict(RigEffects, act_rig.get('effects', {}), f'{where}.rig.effects')
+        sensors = from_dict(SensorParams, act_rig.get('sensors', {}), f'{where}.rig.sensors')
+        models = {k: from_dict(HydraulicModel, merge(act_known, v), f'{where}.identified.{k}')
+                  for k, v in identified.items()}
+        actuators.append(Actuator(name=name, plant=plant, effects=effects, sensors=sensors, models=models))
+    pump_mode = data.get('pump_mode', 'vd')
+    if pump_mode not in ('vd', 'fd'):
+        raise ConfigError(f'{source}: pump_mode {pump_mode!r}; valid choices are [\'vd\', \'fd\']')
+    return Rig(
+        name=str(data.get('name', Path(source).stem)),
+        description=str(data.get('description', '')),
+        source=source,
+        timing=from_dict(TimingParams, data.get('timing', {}), 'timing'),
+        io=from_dict(IOParams, data.get('io', {}), 'io'),
+        pump_mode=pump_mode,
+        actuators=tuple(actuators),
+        controller=from_dict(ControllerSettings, _section(data, 'controller', source), 'controller'),
+        demand=from_dict(DemandSettings, data.get('demand', {}), 'demand'),
+        raw=data,
+    )
