@@ -1,0 +1,253 @@
+"""Valve controllers of the thesis: PI, CFFPI, OSFFPI (ch. 3) and PID, OSFFPID (later rigs).
+
+Every controller maps the demand (y_d, y_d', y_d'', y_d''') and the measured
+position y to a saturated valve voltage (3.1a-d, 3.6a)::
+
+    PI      : V = sat( v_b )
+    CFFPI   : V = sat( V_f + v_b )                          (3.1b), V_f from the CFF (3.4a)
+    OSFFPI  : V = sat( V_f0 + v_fl + v_fbeta + v_b )        (3.1d, 3.6a)
+    PID, OSFFPID: as PI, OSFFPI with the derivative term in v_b
+    v_b = K_P e + K_I int(e dt) [+ K_D de/dt],  e = y_d - y   (3.1a, 3.1c)
+    sat(x) = min(max(x, -V_max), V_max)
+
+The discretisation of v_b is that of :mod:`ehas_control.feedback`. The PI-family
+types ('pi', 'cffpi', 'osffpi') use K_D = 0 whatever ``gains.kd`` says (the thesis
+law 3.1c has no D term); 'pid' and 'osffpid' use it.
+
+Build with :func:`make_controller`. ``update()`` is called once per tick (period
+``dt``); it raises :class:`~ehas_plant.errors.SimulationError` on a NaN/inf input
+(before touching any state) or output, never returning a non-finite voltage.
+SI units: m, s, V, Pa. No rclpy.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from ehas_plant.errors import ConfigError, SimulationError
+
+from .cff import ConventionalFeedforward
+from .feedback import PIDFeedback, validate_gains, validate_period
+from .osff import OrderSeparatedFeedforward
+
+__all__ = ['VoltageCommand', 'ValveController', 'PI', 'PID', 'CFFPI', 'OSFFPI', 'OSFFPID',
+           'CONTROLLER_CLASSES', 'make_controller']
+
+_INPUT_NAMES = ('demand[0] (y_d)', 'demand[1] (y_d\')', 'demand[2] (y_d\'\')', 'demand[3] (y_d\'\'\')')
+
+
+class VoltageCommand(NamedTuple):
+    """One controller tick.
+
+    Attributes
+    ----------
+    voltage : float
+        Valve command V = sat(unsaturated) [V], |V| <= V_max (3.1b,d).
+    unsaturated : float
+        V_f0 + v_fl + v_fbeta + v_b before saturation [V].
+    v_f0, v_fl, v_fbeta : float
+        Feedforward parts [V]: OSFF motive (3.9a,b), leakage (3.10a,b) and
+        compressibility (3.11a,b) voltages; CFF puts its whole V_f (3.4a) in
+        v_f0 and zeros in the others; PI/PID give zeros.
+    v_b : float
+        Feedback voltage (3.1c) [V].
+    error : float
+        e = y_d - y (3.1a) [m].
+    p_pump_est, p_cap_est, p_rod_est : float
+        Feedforward estimates P_pf, P_cf, P_rf [Pa] (0 for PI/PID).
+    """
+
+    voltage: float
+    unsaturated: float
+    v_f0: float
+    v_fl: float
+    v_fbeta: float
+    v_b: float
+    error: float
+    p_pump_est: float
+    p_cap_est: float
+    p_rod_est: float
+
+
+_new = tuple.__new__
+
+
+def _raise_nonfinite(demand, y_measured) -> None:
+    for name, x in zip(_INPUT_NAMES, demand):
+        if x - x != 0.0:
+            raise SimulationError(f'controller input {name} = {x!r} is not finite')
+    if y_measured - y_measured != 0.0:
+        raise SimulationError(f'controller input y_measured = {y_measured!r} is not finite')
+    raise SimulationError(f'controller inputs overflow: demand = {tuple(demand)!r}, y_measured = {y_measured!r}')
+
+
+def _raise_output(kind: str, u: float, parts) -> None:
+    raise SimulationError(f'{kind} controller produced a non-finite voltage {u!r} from {parts!r}; '
+                          f'call reset() before continuing')
+
+
+class ValveController:
+    """Base class: the feedback (3.1c), saturation and the common bookkeeping.
+
+    Parameters
+    ----------
+    settings : ControllerSettings
+        Gains and, for the feedforward types, sign conventions and guards.
+    model : HydraulicModel
+        The controller's model (``rig.controller_model(actuator, type)``);
+        ``model.valve.max_voltage`` is the saturation limit V_max.
+    dt : float
+        Tick period [s].
+    """
+
+    #: controller type name as in ``ControllerSettings.type``
+    type: str = ''
+    #: whether the law has a derivative term
+    derivative: bool = False
+
+    def __init__(self, settings, model, dt: float) -> None:
+        if settings.gains is None:
+            raise ConfigError("missing parameter 'controller.gains'")
+        self._dt = validate_period(dt)
+        g = settings.gains
+        kp, ki, kd = validate_gains(g.kp, g.ki, g.kd)
+        self.feedback = PIDFeedback(kp, ki, kd if self.derivative else 0.0, dt=self._dt)
+        self._fb_step = self.feedback.step
+        self.max_voltage = float(model.valve.max_voltage)
+        self.settings = settings
+        self.model = model
+
+    @property
+    def dt(self) -> float:
+        """Tick period [s]."""
+        return self._dt
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        """(K_P, K_I, K_D) in use."""
+        return self.feedback.gains
+
+    def set_gains(self, kp: float, ki: float, kd: float = 0.0) -> None:
+        """Replace the gains atomically (ConfigError leaves them unchanged); K_D ignored by PI types."""
+        kp, ki, kd = validate_gains(kp, ki, kd)
+        self.feedback.set_gains(kp, ki, kd if self.derivative else 0.0)
+
+    def reset(self) -> None:
+        """Zero the integrator and the difference memories; feedforward back to its initial state."""
+        self.feedback.reset()
+
+    def update(self, demand: tuple[float, float, float, float], y_measured: float) -> VoltageCommand:
+        """One tick: demand (y_d, y_d', y_d'', y_d''') [m, m/s, m/s^2, m/s^3] and measured y [m]."""
+        raise NotImplementedError
+
+    def _finish(self, u, vf0, vfl, vfb, vb, pp, pc, pr) -> VoltageCommand:
+        if u - u != 0.0:
+            _raise_output(self.type, u, (vf0, vfl, vfb, vb))
+        vmax = self.max_voltage
+        v = vmax if u > vmax else (-vmax if u < -vmax else u)
+        return _new(VoltageCommand, (v, u, vf0, vfl, vfb, vb, self.feedback.error, pp, pc, pr))
+
+
+class PI(ValveController):
+    """PI alone: V = sat(K_P e + K_I int e) (3.1a, 3.1c)."""
+
+    type = 'pi'
+
+    def update(self, demand, y_measured):
+        """One tick; see :class:`VoltageCommand` for the fields (feedforward parts are 0)."""
+        yd, yd1, yd2, yd3 = demand
+        s = yd + yd1 + yd2 + yd3 + y_measured
+        if s - s != 0.0:
+            _raise_nonfinite(demand, y_measured)
+        vb = self._fb_step(yd, y_measured)
+        return self._finish(vb, 0.0, 0.0, 0.0, vb, 0.0, 0.0, 0.0)
+
+
+class PID(PI):
+    """PID alone: V = sat(K_P e + K_I int e + K_D de/dt) (3.1c with K_D)."""
+
+    type = 'pid'
+    derivative = True
+
+
+class CFFPI(ValveController):
+    """CFF + PI: V = sat(V_f + v_b) (3.1b), V_f by :class:`~ehas_control.cff.ConventionalFeedforward`."""
+
+    type = 'cffpi'
+
+    def __init__(self, settings, model, dt):
+        super().__init__(settings, model, dt)
+        self.feedforward = ConventionalFeedforward(model, settings, self._dt)
+        self._ff_step = self.feedforward.step_raw
+
+    def reset(self):
+        """Reset the PI and the CFF ("no load" state, 3.5a)."""
+        self.feedback.reset()
+        self.feedforward.reset()
+
+    def update(self, demand, y_measured):
+        """One tick; V_f in ``v_f0``, P_pf/P_cf/P_rf estimates of (3.2r, 3.4b,c)."""
+        yd, yd1, yd2, yd3 = demand
+        s = yd + yd1 + yd2 + yd3 + y_measured
+        if s - s != 0.0:
+            _raise_nonfinite(demand, y_measured)
+        vf, pp, pc, pr = self._ff_step(yd, yd1, yd2, yd3)
+        vb = self._fb_step(yd, y_measured)
+        return self._finish(vf + vb, vf, 0.0, 0.0, vb, pp, pc, pr)
+
+
+class OSFFPI(ValveController):
+    """OSFF + PI: V = sat(V_f0 + v_fl + v_fbeta + v_b) (3.1d, 3.6a), by :class:`~ehas_control.osff.OrderSeparatedFeedforward`."""
+
+    type = 'osffpi'
+
+    def __init__(self, settings, model, dt):
+        super().__init__(settings, model, dt)
+        self.feedforward = OrderSeparatedFeedforward(model, settings)
+        self._ff_step = self.feedforward.step_raw
+
+    def update(self, demand, y_measured):
+        """One tick; OSFF parts and P_pf/P_cf/P_rf estimates of (3.7f, 3.9c-f)."""
+        yd, yd1, yd2, yd3 = demand
+        s = yd + yd1 + yd2 + yd3 + y_measured
+        if s - s != 0.0:
+            _raise_nonfinite(demand, y_measured)
+        vf0, vfl, vfb, pp, pc, pr = self._ff_step(yd, yd1, yd2, yd3)
+        vb = self._fb_step(yd, y_measured)
+        return self._finish(vf0 + vfl + vfb + vb, vf0, vfl, vfb, vb, pp, pc, pr)
+
+
+class OSFFPID(OSFFPI):
+    """OSFF + PID: as :class:`OSFFPI` with the K_D term in v_b."""
+
+    type = 'osffpid'
+    derivative = True
+
+
+#: controller type name -> class
+CONTROLLER_CLASSES: dict[str, type[ValveController]] = {
+    c.type: c for c in (PI, PID, CFFPI, OSFFPI, OSFFPID)}
+
+
+def make_controller(settings, model, dt: float) -> ValveController:
+    """Build the controller named by ``settings.type``.
+
+    Parameters
+    ----------
+    settings : ControllerSettings
+    model : HydraulicModel
+        Use ``rig.controller_model(actuator, settings.type)`` (the 'cff' set for
+        CFFPI, 'osff' otherwise).
+    dt : float
+        Tick period [s] (``rig.timing.tick``).
+
+    Raises
+    ------
+    ConfigError
+        Unknown type, bad gains or period, or a model unfit for the type.
+    """
+    try:
+        cls = CONTROLLER_CLASSES[settings.type]
+    except KeyError:
+        raise ConfigError(f'controller.type = {settings.type!r}; valid choices are '
+                          f'{sorted(CONTROLLER_CLASSES)}') from None
+    return cls(settings, model, dt)

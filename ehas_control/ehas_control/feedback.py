@@ -1,0 +1,111 @@
+"""Discrete PI/PID feedback of the FFPI controllers (3.1a, 3.1c).
+
+    e   = y_d - y                                   (3.1a)
+    v_b = K_P e + K_I int(e dt) [+ K_D de/dt]       (3.1c; K_D only on the PID rigs)
+
+Discretisation (the thesis gives the continuous law only), at tick k of period dt::
+
+    e_k        = y_d,k - y_k
+    integral_k = integral_{k-1} + e_k dt            (forward rectangle, includes e_k; integral_{-1} = 0)
+    de_k       = (e_k - e_{k-1}) / dt               (backward difference; de_0 = 0 on the first tick)
+    v_b,k      = K_P e_k + K_I integral_k + K_D de_k
+
+No anti-windup (the thesis mentions none, spec 2.1 [A]). SI units: m, s, V.
+"""
+from __future__ import annotations
+
+import math
+
+from ehas_plant.errors import ConfigError
+
+__all__ = ['PIDFeedback', 'validate_gains', 'validate_period']
+
+
+def validate_gains(kp: float, ki: float = 0.0, kd: float = 0.0) -> tuple[float, float, float]:
+    """Check K_P [V/m], K_I [V/(m s)], K_D [V s/m] are finite and >= 0; return them as floats.
+
+    Raises
+    ------
+    ConfigError
+        Naming the first offending gain.
+    """
+    out = []
+    for name, unit, value in (('kp', 'V/m', kp), ('ki', 'V/(m s)', ki), ('kd', 'V s/m', kd)):
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise ConfigError(f'gain {name!r} = {value!r} is not a number') from None
+        if not math.isfinite(x) or x < 0.0:
+            raise ConfigError(f'gain {name!r} = {value!r} {unit} must be finite and >= 0')
+        out.append(x)
+    return out[0], out[1], out[2]
+
+
+def validate_period(dt: float) -> float:
+    """Check a tick period dt [s] is finite and > 0; return it as a float (ConfigError otherwise)."""
+    try:
+        x = float(dt)
+    except (TypeError, ValueError):
+        raise ConfigError(f'controller period dt = {dt!r} is not a number') from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise ConfigError(f'controller period dt = {dt!r} s must be finite and > 0')
+    return x
+
+
+class PIDFeedback:
+    """PI/PID feedback v_b (3.1c) with the discretisation of the module docstring.
+
+    Parameters
+    ----------
+    kp, ki, kd : float
+        Gains K_P [V/m], K_I [V/(m s)], K_D [V s/m]; finite and >= 0.
+    dt : float
+        Tick period [s] (> 0).
+
+    Attributes
+    ----------
+    error, integral, derivative : float
+        e_k, integral_k and de_k of the last :meth:`step` (0 after :meth:`reset`).
+    """
+
+    __slots__ = ('_kp', '_ki', '_kd', '_dt', 'error', 'integral', 'derivative', '_first')
+
+    def __init__(self, kp: float, ki: float = 0.0, kd: float = 0.0, *, dt: float) -> None:
+        self._kp, self._ki, self._kd = validate_gains(kp, ki, kd)
+        self._dt = validate_period(dt)
+        self.reset()
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        """(K_P, K_I, K_D)."""
+        return self._kp, self._ki, self._kd
+
+    @property
+    def dt(self) -> float:
+        """Tick period [s]."""
+        return self._dt
+
+    def set_gains(self, kp: float, ki: float = 0.0, kd: float = 0.0) -> None:
+        """Replace all three gains atomically: on a ConfigError none is changed. State is kept."""
+        self._kp, self._ki, self._kd = validate_gains(kp, ki, kd)
+
+    def reset(self) -> None:
+        """Zero the integral and forget the previous error (next de is 0)."""
+        self.error = 0.0
+        self.integral = 0.0
+        self.derivative = 0.0
+        self._first = True
+
+    def step(self, y_demand: float, y_measured: float) -> float:
+        """Advance one tick; return v_b,k [V] (3.1a, 3.1c). Inputs must be finite (caller checks)."""
+        e = y_demand - y_measured
+        dt = self._dt
+        self.integral += e * dt
+        if self._first:
+            self._first = False
+            de = 0.0
+        else:
+            de = (e - self.error) / dt
+        self.error = e
+        self.derivative = de
+        return self._kp * e + self._ki * self.integral + self._kd * de
