@@ -182,7 +182,8 @@ class ConventionalFeedforward:
                         pu.cutin_pressure, pu.nominal_flow, pu.characteristic_flow, s_l_ret, p_floor, margin)
         # (3.5a) "no load": P_cf0/P_rf0 = A_r/A_c = lambda, so the at-rest leakage is known before P_pf0 [A]
         lam = ar / ac
-        qla, qlb = bell_leakage(lam, 1.0, va.bell_leak_amplitude, va.bell_leak_floor, va.bell_leak_width)
+        # (bell_leakage floors pressures at 1 Pa, so pass the ratio scaled to MPa)
+        qla, qlb = bell_leakage(lam * 1e6, 1e6, va.bell_leak_amplitude, va.bell_leak_floor, va.bell_leak_width)
         pp0 = max(pump_pressure(qla + qlb, pu.cutin_pressure, pu.nominal_flow, pu.characteristic_flow), p_floor)
         self._p0 = (pp0 * ar / (ac + ar), pp0 * ac / (ac + ar), 0.0, 0.0)
         self._state = self._p0

@@ -1,0 +1,147 @@
+"""The ``ehas`` command line: argparse front end, one typed ``cmd_*`` function per verb.
+
+Results go to stdout (``--json`` for machines), progress to stderr. Domain errors
+(:class:`ehas_plant.errors.RigError`) become a one-line message and exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from ehas_plant.errors import RigError
+
+CONTROLLERS = ('pi', 'cffpi', 'osffpi')
+
+
+def repo_root() -> Path:
+    """The checkout's root (EHAS_ROOT from the ./ehas launcher, else derived from this file)."""
+    env = os.environ.get('EHAS_ROOT')
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2]
+
+
+def _emit(obj: Any, as_json: bool, text: str) -> None:
+    if as_json:
+        json.dump(obj, sys.stdout, indent=2, sort_keys=False)
+        sys.stdout.write('\n')
+    else:
+        sys.stdout.write(text.rstrip('\n') + '\n')
+
+
+def _add_run_options(p: argparse.ArgumentParser, *, cycles_default: float | None = None) -> None:
+    p.add_argument('--rig', default='single_cylinder', help='rig name or YAML path (default single_cylinder)')
+    p.add_argument('--controller', choices=CONTROLLERS, help='control law (default: the rig file\'s)')
+    p.add_argument('--freq', type=float, help='demand frequency [Hz] (default: the rig file\'s)')
+    p.add_argument('--cycles', type=float, default=cycles_default, help='cycles to run and score')
+    p.add_argument('--amplitude', type=float, help='demand amplitude a [m] (default 0.02)')
+    p.add_argument('--pump', choices=('vd', 'fd'), help='pump mode (default: the rig file\'s)')
+    p.add_argument('--kp', type=float, help='proportional gain [V/m]')
+    p.add_argument('--ki', type=float, help='integral gain [V/(m s)]')
+    p.add_argument('--json', action='store_true', help='machine-readable result on stdout')
+
+
+def _rig_from_args(args: argparse.Namespace):
+    from ehas_plant.rig import load_rig
+    rig = load_rig(args.rig)
+    return rig.with_options(controller=args.controller, frequency=args.freq, cycles=args.cycles,
+                            amplitude=args.amplitude, pump_mode=args.pump, kp=args.kp, ki=args.ki)
+
+
+def format_result(res: dict[str, Any]) -> str:
+    """Human-readable lines of one run's indices (mm, kW only here)."""
+    i = res['indices']
+    return (f"{res['rig']} {res['controller']} {res['frequency_hz']:g} Hz x {res['cycles']:g} cycles, "
+            f"pump {res['pump_mode']}\n"
+            f"  IAE {i['IAE']:.4f}  ISCE {i['ISCE']:.4f}  IADE {i['IADE']:.3f}  IADCE {i['IADCE']:.3f}\n"
+            f"  mean |e| {i['IAE'] * 1000 * res.get('amplitude_m', 0.02):.3f} mm, max |e| "
+            f"{res['max_abs_error_m'] * 1000:.3f} mm\n"
+            f"  pump power {res['pump_power_w'] / 1000:.2f} kW (FD reference {res['fd_power_w'] / 1000:.2f} kW), "
+            f"power saved {res['power_saved_w'] / 1000:.2f} kW")
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """Offline simulation of one run; prints the thesis indices (3.17a-e)."""
+    from .simulator import evaluate, simulate
+    rig = _rig_from_args(args)
+    run = simulate(rig, progress=not args.json)
+    res = evaluate(run)
+    res['amplitude_m'] = rig.demand.amplitude
+    res['realtime_factor'] = run.meta['realtime_factor']
+    _emit(res, args.json, format_result(res) + f"\n  simulated {len(run) * rig.timing.tick:.2f} s at "
+                                               f"{run.meta['realtime_factor']:.0f}x real time")
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Thesis Table 3.4 reproduced on the emulated rig, with Fig. 3.10 and 3.17 style plots."""
+    from .report import table_3_4
+    out = Path(args.out)
+    res = table_3_4(args.rig, out, freqs=args.freqs, progress=True, plots=not args.no_plots)
+    _emit(res, args.json, res['text'])
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Speed figures of this machine (offline simulation; later the ROS graph)."""
+    from .bench import run_bench
+    res = run_bench(args)
+    _emit(res, args.json, res['text'])
+    return 0
+
+
+def cmd_test(args: argparse.Namespace) -> int:
+    """Run the test suite (pytest) with the bootstrapped environment."""
+    cmd = [sys.executable, '-m', 'pytest', str(repo_root() / 'tests'), *args.pytest_args]
+    if not any(a.startswith('-q') or a.startswith('-v') for a in args.pytest_args):
+        cmd.insert(4, '-q')
+    return subprocess.call(cmd, cwd=repo_root())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='ehas', description='Emulated electrohydraulic rigs of the OSFF thesis.')
+    sub = ap.add_subparsers(dest='verb', required=True, metavar='VERB')
+
+    p = sub.add_parser('sim', help='offline simulation on the same tick sequence as the graph')
+    _add_run_options(p)
+    p.set_defaults(func=cmd_sim)
+
+    p = sub.add_parser('report', help='thesis Table 3.4 on the emulated rig, with plots')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--out', default=str(repo_root() / 'reports' / 'table_3_4'), help='output directory')
+    p.add_argument('--freqs', type=float, nargs='+', default=[0.1, 0.5, 1, 2, 3, 4, 5, 7])
+    p.add_argument('--no-plots', action='store_true')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser('bench', help='speed benchmarks with same-run baselines')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--seconds', type=float, default=3.0, help='simulated seconds per measurement')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser('test', help='run the test suite')
+    p.add_argument('pytest_args', nargs=argparse.REMAINDER, help='extra pytest arguments')
+    p.set_defaults(func=cmd_test)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except RigError as exc:
+        sys.stderr.write(f'ehas {args.verb}: error: {exc}\n')
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f'ehas {args.verb}: interrupted\n')
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,240 @@
+"""``recorder``: record ROS 2 topics, raw (no deserialisation), into one rosbag2-compatible MCAP file.
+
+Parameters
+----------
+``output`` (string, required)
+    The ``.mcap`` file (``.mcap`` appended if missing). An existing file is an
+    error unless ``overwrite`` is true.
+``topics`` (string array, optional)
+    Topics to record. Omitted or empty: every topic under ``/ehas`` plus
+    ``/clock`` and ``/diagnostics``, discovered by polling the graph every
+    ``discovery_period`` seconds until the node stops. Listed topics are
+    subscribed as soon as they appear in the graph (their type comes from it).
+``qos_depth`` (int, default 1000)
+    Keep-last depth of every subscription.
+``compression`` ('none' | 'zstd' | 'lz4', default 'none'), ``chunk_size``
+(bytes, default 65536), ``flush_interval`` (s, default 0.5),
+``discovery_period`` (s, default 0.5), ``overwrite`` (bool, default false).
+
+Times. The log time of a message (MCAP ``log_time``, rosbag2's
+``recv_timestamp``) is ``self.get_clock().now()`` taken in the subscription
+callback, in integer ns: ROS time, i.e. the simulation time from ``/clock``
+when ``use_sim_time`` is true (0 until the first ``/clock`` arrives), the
+system clock otherwise. This is the time the callback ran, not the DDS
+arrival time. The publish time (MCAP ``publish_time``, rosbag2's
+``send_timestamp``) is the DDS source timestamp of the sample (publisher's
+system clock), as rosbag2 Jazzy records it.
+
+QoS. Each subscription is keep-last(``qos_depth``), volatile, and reliable
+unless some publisher of the topic offers only best effort (then best effort,
+as rosbag2 adapts, else it would receive nothing). A reliable keep-last
+reader loses a sample only if more than ``qos_depth`` samples of one topic
+queue up while the recorder is busy. The channel's ``offered_qos_profiles``
+are the publishers' profiles seen at subscription time.
+
+Diagnostics: a ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics`` once a
+second, status name ``recorder``, with the messages written in total and per
+topic (level ERROR after a write error).
+
+Stopping: SIGINT or SIGTERM (rclpy's handlers shut the context down, spin
+raises ExternalShutdownException) or KeyboardInterrupt: the writer is closed,
+so the file is complete and indexed. If the process is killed outright, the
+file still holds every complete chunk (see :mod:`ehas_bringup.mcap_writer`).
+"""
+from __future__ import annotations
+
+import sys
+import threading
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from ehas_plant.errors import ConfigError
+
+from .mcap_reader import get_message_class
+from .mcap_writer import RecorderError, Rosbag2McapWriter, dump_qos_profiles
+
+__all__ = ['RecorderNode', 'main', 'DEFAULT_NAMESPACE', 'ALWAYS_RECORDED']
+
+DEFAULT_NAMESPACE = '/ehas'
+ALWAYS_RECORDED = ('/clock', '/diagnostics')
+
+
+class RecorderNode(Node):
+    """The ``recorder`` node; see the module docstring for parameters and behaviour."""
+
+    def __init__(self, **kwargs):
+        super().__init__('recorder', **kwargs)
+        output = self.declare_parameter('output', '', ParameterDescriptor(
+            description='MCAP file to write (required)')).value
+        self.declare_parameter('topics', Parameter.Type.STRING_ARRAY, ParameterDescriptor(
+            description='topics to record; empty: /ehas/**, /clock, /diagnostics'))
+        depth = self.declare_parameter('qos_depth', 1000).value
+        compression = self.declare_parameter('compression', 'none').value
+        chunk_size = self.declare_parameter('chunk_size', 64 * 1024).value
+        flush_interval = self.declare_parameter('flush_interval', 0.5).value
+        discovery_period = self.declare_parameter('discovery_period', 0.5).value
+        overwrite = self.declare_parameter('overwrite', False).value
+
+        if not output:
+            raise ConfigError('recorder.output: required parameter is missing (e.g. -p output:=/tmp/run.mcap)')
+        if not isinstance(depth, int) or depth < 1:
+            raise ConfigError(f'recorder.qos_depth: must be an integer >= 1, got {depth!r}')
+        if compression not in ('none', 'zstd', 'lz4'):
+            raise ConfigError(f"recorder.compression: must be 'none', 'zstd' or 'lz4', got {compression!r}")
+        if not float(discovery_period) > 0:
+            raise ConfigError(f'recorder.discovery_period: must be > 0, got {discovery_period!r}')
+        topics = self.get_parameter('topics').value or []
+        self._explicit = {t if t.startswith('/') else '/' + t for t in topics if t}
+        self._depth = depth
+        try:
+            self._writer = Rosbag2McapWriter(output, compression=None if compression == 'none' else compression,
+                                             chunk_size=int(chunk_size), flush_interval_s=float(flush_interval),
+                                             overwrite=bool(overwrite))
+        except RecorderError as exc:
+            raise ConfigError(f'recorder.output: {exc}') from exc
+        self._lock = threading.Lock()
+        self._closed = False
+        self._subscriptions_by_topic: dict[str, object] = {}
+        self._skipped: set[str] = set()
+        self._write_errors = 0
+        self._last_error = ''
+
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._discovery_timer = self.create_timer(float(discovery_period), self._discover)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._flush_timer = self.create_timer(max(0.05, float(flush_interval) / 2), self._writer.flush_if_due)
+        mode = f'topics {sorted(self._explicit)}' if self._explicit else \
+            f'every topic under {DEFAULT_NAMESPACE} plus {", ".join(ALWAYS_RECORDED)}'
+        self.get_logger().info(f'recording {mode} to {self._writer.path}')
+        self._discover()
+
+    # -- discovery and subscriptions
+    def _wanted(self, topic: str) -> bool:
+        if self._explicit:
+            return topic in self._explicit
+        return topic in ALWAYS_RECORDED or topic == DEFAULT_NAMESPACE or topic.startswith(DEFAULT_NAMESPACE + '/')
+
+    def _discover(self) -> None:
+        if self._closed:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subscriptions_by_topic or topic in self._skipped or not self._wanted(topic):
+                continue
+            if len(types) != 1:
+                self.get_logger().warning(f'{topic} has several types {types}; recording it as {types[0]}')
+            self._subscribe(topic, types[0])
+        if self._explicit and self._explicit <= set(self._subscriptions_by_topic) | self._skipped:
+            self._discovery_timer.cancel()
+
+    def _subscribe(self, topic: str, type_name: str) -> None:
+        try:
+            msg_class = get_message_class(type_name)
+        except RecorderError as exc:
+            self.get_logger().error(f'not recording {topic}: {exc}')
+            self._skipped.add(topic)
+            return
+        publishers = self.get_publishers_info_by_topic(topic)
+        offered = [info.qos_profile for info in publishers]
+        best_effort = any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
+                         reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+        if best_effort:
+            self.get_logger().warning(f'{topic}: a publisher offers best effort only; subscribing best effort')
+        try:
+            self._writer.add_topic(topic, type_name, qos_profiles_yaml=dump_qos_profiles(offered))
+        except RecorderError as exc:
+            self.get_logger().error(f'not recording {topic}: {exc}')
+            self._skipped.add(topic)
+            return
+
+        def callback(data: bytes, info: dict) -> None:
+            self._on_message(topic, data, info)
+
+        self._subscriptions_by_topic[topic] = self.create_subscription(msg_class, topic, callback, qos, raw=True)
+        self.get_logger().info(f'recording {topic} [{type_name}]')
+
+    def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        if self._closed:
+            return
+        now_ns = self.get_clock().now().nanoseconds
+        source = info.get('source_timestamp') if info else None
+        try:
+            self._writer.write(topic, data, now_ns, source if source and source > 0 else now_ns)
+        except RecorderError as exc:
+            if self._closed:
+                return
+            self._write_errors += 1
+            if self._write_errors == 1 or self._write_errors % 1000 == 0:
+                self.get_logger().error(f'write error #{self._write_errors}: {exc}')
+            self._last_error = str(exc)
+
+    # -- diagnostics
+    def _publish_diagnostics(self) -> None:
+        if self._closed:
+            return
+        counts = self._writer.topic_counts()
+        status = DiagnosticStatus(name='recorder', hardware_id=str(self._writer.path))
+        if self._write_errors:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'{self._write_errors} write errors; last: {self._last_error}'
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = f'{sum(counts.values())} messages on {len(counts)} topics'
+        status.values = [KeyValue(key='messages', value=str(sum(counts.values()))),
+                         KeyValue(key='bytes_written', value=str(self._writer.bytes_written)),
+                         KeyValue(key='write_errors', value=str(self._write_errors))]
+        status.values += [KeyValue(key=topic, value=str(n)) for topic, n in sorted(counts.items())]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(msg)
+
+    # -- shutdown
+    @property
+    def writer(self) -> Rosbag2McapWriter:
+        return self._writer
+
+    def close(self) -> None:
+        """Stop recording and finish the file (idempotent). Messages arriving later are dropped."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        for timer in (self._discovery_timer, self._diag_timer, self._flush_timer):
+            timer.cancel()
+        self._writer.close()
+        counts = self._writer.topic_counts()
+        text = f'wrote {sum(counts.values())} messages on {len(counts)} topics to {self._writer.path}'
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:  # after SIGINT the context is shut down: the logger could not reach /rosout
+            print(f'[recorder] {text}', file=sys.stderr, flush=True)
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> None:
+    """Entry point ``recorder``. Jazzy: explicit init (``with rclpy.init()`` is not a context manager there)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
