@@ -390,6 +390,24 @@ def test_osff_compressibility_voltage_matches_load_force_rate(rig, osff_model, t
     assert mid.v_fbeta * osff_model.bulk_modulus * gain == pytest.approx(rate, rel=1e-5)
 
 
+@pytest.mark.parametrize('t_frac', [0.1, 0.3, 0.6, 0.8])
+def test_osff_leakage_voltage_averages_port_voltages(rig, osff_model, t_frac):
+    """Physical v_fl is the mean of the voltages whose metered flow carries each port's orifice leak (2.3c,d)."""
+    ff = OrderSeparatedFeedforward(osff_model, settings(rig, signs='physical'))
+    yd = SinusoidDemand(0.02, 1.0).sample(t_frac)
+    o = ff.step(*yd)
+    va = osff_model.valve
+    pp, pc, pr = o.p_pump, o.p_cap, o.p_rod
+    if yd[1] >= 0:  # A->T leak out of the cap, P->B leak into the rod chamber: more opening
+        dv_a = va.leakage_coefficient_a * math.sqrt(pc) / (va.valve_coefficient_a * math.sqrt(pp - pc))
+        dv_b = va.leakage_coefficient_b * math.sqrt(pp - pr) / (va.valve_coefficient_b * math.sqrt(pr))
+    else:  # P->A leak into the cap, B->T leak out of the rod chamber: more negative V
+        dv_a = -va.leakage_coefficient_a * math.sqrt(pp - pc) / (va.valve_coefficient_a * math.sqrt(pc))
+        dv_b = -va.leakage_coefficient_b * math.sqrt(pr) / (va.valve_coefficient_b * math.sqrt(pp - pr))
+    assert o.v_fl == pytest.approx(0.5 * (dv_a + dv_b), rel=1e-12)
+    assert abs(dv_a - dv_b) > 0.01  # the two ports disagree (Omega != 1), so the average matters
+
+
 def test_osff_retraction_sign_conventions(rig, osff_model):
     """Retraction: physical gives v_fl < 0 and v_fbeta with sgn(k yd') < 0; thesis flips both; extension agrees."""
     phys = OrderSeparatedFeedforward(osff_model, settings(rig, signs='physical'))

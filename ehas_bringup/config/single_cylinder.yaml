@@ -60,7 +60,7 @@ rig:                    # the emulated real rig: its true values and what the mo
     end_stop_stiffness: 1.0e8         # N/m [A]
     end_stop_damping: 3.0e4           # N s/m [A]
     relief_pressure_vd: 20.5e6        # Pa [A, spec 1.7]
-    relief_gradient: 2.8e-9           # m^3/(s Pa) [A]
+    relief_gradient: 1.66e-8          # m^3/(s Pa) [A]: 0.05 MPa override at Q_p0
     min_pressure: 0.0
   sensors:
     lvdt_range: 0.200                 # m [T]

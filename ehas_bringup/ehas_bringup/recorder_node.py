@@ -49,6 +49,7 @@ import threading
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -89,7 +90,10 @@ class RecorderNode(Node):
             raise ConfigError(f"recorder.compression: must be 'none', 'zstd' or 'lz4', got {compression!r}")
         if not float(discovery_period) > 0:
             raise ConfigError(f'recorder.discovery_period: must be > 0, got {discovery_period!r}')
-        topics = self.get_parameter('topics').value or []
+        try:
+            topics = self.get_parameter('topics').value or []
+        except ParameterUninitializedException:  # declared with a type only and not given
+            topics = []
         self._explicit = {t if t.startswith('/') else '/' + t for t in topics if t}
         self._depth = depth
         try:

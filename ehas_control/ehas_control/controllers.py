@@ -196,7 +196,10 @@ class CFFPI(ValveController):
 
 
 class OSFFPI(ValveController):
-    """OSFF + PI: V = sat(V_f0 + v_fl + v_fbeta + v_b) (3.1d, 3.6a), by :class:`~ehas_control.osff.OrderSeparatedFeedforward`."""
+    """OSFF + PI: V = sat(V_f0 + v_fl + v_fbeta + v_b) (3.1d, 3.6a).
+
+    The feedforward is :class:`~ehas_control.osff.OrderSeparatedFeedforward`.
+    """
 
     type = 'osffpi'
 

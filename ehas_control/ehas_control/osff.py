@@ -175,7 +175,8 @@ class OrderSeparatedFeedforward:
     def reset(self) -> None:
         """No state; present for symmetry with :class:`ConventionalFeedforward`."""
 
-    def step_raw(self, yd: float, yd1: float, yd2: float, yd3: float) -> tuple[float, float, float, float, float, float]:
+    def step_raw(self, yd: float, yd1: float, yd2: float,
+                 yd3: float) -> tuple[float, float, float, float, float, float]:
         """As :meth:`step` but returns a plain tuple (fast path)."""
         return osff_kernel(yd, yd1, yd2, yd3, *self._params)
 

@@ -201,7 +201,10 @@ def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, h
 @njit(cache=True, nogil=True)
 def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: float,
                         guess_q: float) -> tuple[float, float]:
-    """Pump pressure and delivery (P_p, Q) with delivery = valve draw (spec 1.7 option A).
+    """Pump pressure and the pump's delivery (P_p, Q) (spec 1.7 option A).
+
+    Q is what leaves the pump (what its outlet flowmeter reads): in VD mode the
+    valve's draw, in FD mode always Q_p0 (the relief valve returns the excess).
 
     FD: delivery Q_p0, the relief valve at P_rv takes the excess; Newton in P_p.
     VD: on the compensator curve the unknown is the flow Q, P_p = f1(Q) (2.5a):
@@ -213,11 +216,12 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
     if p[_FD] > 0.0:
         hi = p[_PRV] + 2.0 * p[_QP0] / p[_GRV]
         pp = _newton_pressure(w, pc, pr, p, 0.0, hi, guess_p, p[_QP0], p[_PRV])
-        return pp, p[_QP0] - (p[_GRV] * (pp - p[_PRV]) if pp > p[_PRV] else 0.0)
+        return pp, p[_QP0]   # the pump delivers Q_p0; what the valve does not take the relief returns
     qp0, qc, pci, qmax = p[_QP0], p[_QC], p[_PCI], p[_QMAX]
     lo, hi = 0.0, qmax
     q = guess_q if 0.0 < guess_q < qmax else 0.5 * qmax
-    tol = 1e-9 * qp0   # Newton's next correction is then ~1e-18 relative
+    # Newton's error after a step of size d is ~ c d^2: a step below 1e-7 Q_p0 leaves ~1e-14 relative
+    tol = 1e-7 * qp0
     checked_low = False
     checked_high = False
     for _ in range(200):
@@ -232,7 +236,8 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
         sh = math.sinh(z)
         qn = q + hq / (ddraw * pci / (qc * sh * sh) + 1.0)
         if abs(qn - q) <= tol:
-            return pp, q
+            z = (qn - qp0) / qc
+            return pci * (2.0 + 1.0 / math.tanh(z)), qn
         if qn <= lo or qn >= hi:
             if qn <= 0.0 and not checked_low:
                 checked_low = True
@@ -241,7 +246,7 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
                     top = p[_PRV_VD] + 2.0 * qp0 / p[_GRV]
                     pp = _newton_pressure(w, pc, pr, p, p[_PP0], top,
                                           guess_p if guess_p > p[_PP0] else p[_PP0] * 1.0001, 0.0, p[_PRV_VD])
-                    return pp, -(p[_GRV] * (pp - p[_PRV_VD]) if pp > p[_PRV_VD] else 0.0)
+                    return pp, 0.0
             if qn >= qmax and not checked_high:
                 checked_high = True
                 if _pump_draw(w, 0.0, pc, pr, p)[0] >= qmax:

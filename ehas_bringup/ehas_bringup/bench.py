@@ -1,0 +1,121 @@
+"""``ehas bench``: speed figures, each beside a baseline measured in the same run.
+
+Offline simulation: simulated seconds per wall second of the single-cylinder rig
+with every rig effect on, (a) the plant alone (numba RK4 at the rig's substep),
+(b) the whole closed loop (``simulator.simulate``), against the baseline (c): the
+very same plant code run interpreted (numba's ``njit`` replaced by the identity)
+and integrated by a plain explicit-Euler Python loop at 10 us steps.
+"""
+from __future__ import annotations
+
+import importlib
+import math
+import sys
+import time
+import types
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from ehas_plant.rig import load_rig
+
+__all__ = ['interpreted_plant_module', 'run_bench']
+
+
+def interpreted_plant_module() -> types.ModuleType:
+    """Load ``ehas_plant.cylinder_plant`` afresh with numba's ``njit`` as the identity (pure Python)."""
+    import ehas_plant
+    import numba as real_numba
+    pkg_name = '_ehas_plant_interpreted'
+    if pkg_name + '.cylinder_plant' in sys.modules:
+        return sys.modules[pkg_name + '.cylinder_plant']
+    pkg = types.ModuleType(pkg_name)
+    pkg.__path__ = [str(Path(ehas_plant.__file__).parent)]
+    sys.modules[pkg_name] = pkg
+    fake = types.ModuleType('numba')
+
+    def njit(*args: Any, **kwargs: Any) -> Any:
+        if len(args) == 1 and callable(args[0]) and not kwargs:
+            return args[0]
+        return lambda f: f
+
+    fake.njit = njit  # type: ignore[attr-defined]
+    sys.modules['numba'] = fake
+    try:
+        return importlib.import_module(pkg_name + '.cylinder_plant')
+    finally:
+        sys.modules['numba'] = real_numba
+
+
+def _voltage(t: float) -> float:
+    return 4.0 * math.sin(2 * math.pi * 4.0 * t)
+
+
+def _euler_baseline(rig, seconds: float, h: float = 1e-5) -> float:
+    """Simulated s per wall s of the interpreted plant under explicit Euler at ``h``."""
+    cp = interpreted_plant_module()
+    act = rig.actuators[0]
+    p = cp.pack_params(act.plant, act.effects, rig.pump_mode)
+    x = cp.initial_state(act.plant, rig.pump_mode)
+    dx = np.empty(6)
+    gp, gq = x[2] + x[3], 0.0
+    n = int(round(seconds / h))
+    per_tick = int(round(1e-3 / h))
+    t0 = time.perf_counter()
+    u = 0.0
+    for i in range(n):
+        if i % per_tick == 0:
+            u = _voltage(i * h)
+        gp, _qp, gq = cp.derivatives(x, u, p, gp, gq, dx)
+        x += h * dx
+    wall = time.perf_counter() - t0
+    return n * h / wall
+
+
+def _plant_speed(rig, seconds: float) -> float:
+    from ehas_plant.cylinder_plant import CylinderPlant
+    act = rig.actuators[0]
+    plant = CylinderPlant(act.plant, act.effects, pump_mode=rig.pump_mode, substep=rig.timing.plant_substep)
+    plant.advance(0.0, rig.timing.tick)  # compile / load the cache outside the timing
+    plant.reset()
+    dt = rig.timing.tick
+    n = int(round(seconds / dt))
+    t0 = time.perf_counter()
+    for k in range(n):
+        plant.advance(_voltage(k * dt), dt)
+    return n * dt / (time.perf_counter() - t0)
+
+
+def _closed_loop_speed(rig, seconds: float) -> float:
+    from .simulator import simulate
+    simulate(rig.with_options(cycles=0.01 * rig.demand.frequency))  # warm the compiled kernels
+    run = simulate(rig.with_options(cycles=seconds * rig.demand.frequency))
+    return run.meta['realtime_factor']
+
+
+def run_bench(args: Any) -> dict[str, Any]:
+    """Measure and format the offline-simulation speed figures."""
+    rig = load_rig(args.rig)
+    sec = float(args.seconds)
+    sys.stderr.write('bench: baseline (interpreted plant, explicit Euler, 10 us) ...\n')
+    base = _euler_baseline(rig, min(sec, 0.2))
+    sys.stderr.write('bench: plant (numba RK4) ...\n')
+    plant = _plant_speed(rig, sec)
+    out: dict[str, Any] = {'offline': {
+        'baseline_euler_python_x_realtime': base,
+        'plant_x_realtime': plant,
+        'plant_vs_baseline': plant / base,
+        'substep_s': rig.timing.plant_substep,
+    }}
+    lines = ['offline simulation, single_cylinder, every rig effect on (simulated s per wall s):',
+             f'  baseline: interpreted plant, explicit Euler 10 us  {base:8.3f}x real time',
+             f'  plant:    numba RK4 {rig.timing.plant_substep * 1e6:.0f} us, 1 ms ticks        {plant:8.1f}x real time'
+             f'  ({plant / base:.0f}x the baseline; {1e3 / plant:.1f} us per 1 ms tick)']
+    for c in ('pi', 'cffpi', 'osffpi'):
+        sys.stderr.write(f'bench: closed loop {c} ...\n')
+        f = _closed_loop_speed(rig.with_options(controller=c), sec)
+        out['offline'][f'closed_loop_{c}_x_realtime'] = f
+        lines.append(f'  closed loop {c:7s} (sensors, I/O, controller, plant) {f:8.1f}x real time '
+                     f'({f / base:.0f}x the baseline)')
+    out['text'] = '\n'.join(lines)
+    return out
