@@ -39,7 +39,7 @@ step-size control.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -91,6 +91,10 @@ class RefParams:
     kstop: float
     cstop: float
     pmin: float
+    #: derived in ``__post_init__``: P_p0 = P_ci (2 - coth(Q_p0/Q_c)), (2.5a) at zero flow
+    cutoff_pressure: float = field(init=False)
+    #: derived: (2.5a) inverted at P_p = 0, Q_p0 - Q_c artanh(1/2)
+    starved_flow: float = field(init=False)
 
     @classmethod
     def from_rig(cls, model, effects, pump_mode: str) -> RefParams:
@@ -113,19 +117,21 @@ class RefParams:
             zeta=effects.spool_damping, ov=effects.overlap_voltage, dpt=effects.orifice_transition_pressure,
             kstop=effects.end_stop_stiffness, cstop=effects.end_stop_damping, pmin=effects.min_pressure)
 
-    @property
-    def cutoff_pressure(self) -> float:
-        """P_p0 = P_ci (2 - coth(Q_p0/Q_c)): (2.5a) at zero flow."""
-        return self.pci * (2.0 - math.cosh(self.qp0 / self.qc) / math.sinh(self.qp0 / self.qc))
+    def __post_init__(self) -> None:
+        z = self.qp0 / self.qc
+        object.__setattr__(self, 'cutoff_pressure', self.pci * (2.0 - math.cosh(z) / math.sinh(z)))
+        object.__setattr__(self, 'starved_flow', self.qp0 - self.qc * math.atanh(0.5))
 
 
 # ----------------------------------------------------------------------------- component laws
 
 def root(dp: float, dpt: float) -> float:
     """Orifice root with a laminar core: sgn(dp) sqrt|dp|, dp/sqrt(dp_t) inside |dp| < dp_t."""
-    if abs(dp) < dpt:
-        return dp / math.sqrt(dpt)
-    return math.copysign(math.sqrt(abs(dp)), dp)
+    if dp >= dpt:
+        return math.sqrt(dp)
+    if dp <= -dpt:
+        return -math.sqrt(-dp)
+    return dp / math.sqrt(dpt)
 
 
 def opening(xs: float, p: RefParams) -> float:
@@ -165,7 +171,7 @@ def pump_supply(pp: float, p: RefParams) -> float:
     if p.fd:
         q = p.qp0
     elif pp <= 0.0:
-        q = p.qp0 - p.qc * math.atanh(0.5)
+        q = p.starved_flow
     elif pp >= p.cutoff_pressure:
         q = 0.0
     else:
@@ -179,15 +185,35 @@ def _mismatch(pp: float, w: float, pc: float, pr: float, p: RefParams) -> float:
     return flows(w, pp, pc, pr, p)[2] - pump_supply(pp, p)
 
 
-def pump_pressure(w: float, pc: float, pr: float, p: RefParams) -> float:
-    """P_p >= 0 with valve draw = supply (draw increases, supply decreases in P_p: one root)."""
+def pump_pressure(w: float, pc: float, pr: float, p: RefParams, hint: list | None = None) -> float:
+    """P_p >= 0 with valve draw = supply (draw increases, supply decreases in P_p: one root).
+
+    ``hint`` = [P] (optional, updated): a previous root, used only to narrow brentq's
+    bracket (the root found does not depend on it beyond brentq's tolerance).
+    """
     if _mismatch(0.0, w, pc, pr, p) >= 0.0:
         return 0.0      # starved
-    hi = p.prv + 2.0 * p.qp0 / p.grv
+    lo, hi = 0.0, p.prv + 2.0 * p.qp0 / p.grv
     while _mismatch(hi, w, pc, pr, p) <= 0.0:
         hi *= 2.0
-    return brentq(_mismatch, 0.0, hi, args=(w, pc, pr, p), xtol=1e-12, rtol=4.0 * np.finfo(float).eps,
-                  maxiter=500)
+    if hint is not None and lo < hint[0] < hi:
+        d = 1e-4 * hint[0] + 10.0
+        a, b = max(hint[0] - d, lo), min(hint[0] + d, hi)
+        while True:
+            ga, gb = _mismatch(a, w, pc, pr, p), _mismatch(b, w, pc, pr, p)
+            if ga <= 0.0 <= gb:
+                lo, hi = a, b
+                break
+            d *= 16.0
+            if ga > 0.0:
+                a = max(hint[0] - d, lo)
+            if gb < 0.0:
+                b = min(hint[0] + d, hi)
+    pp = brentq(_mismatch, lo, hi, args=(w, pc, pr, p), xtol=1e-12, rtol=4.0 * np.finfo(float).eps,
+                maxiter=500)
+    if hint is not None:
+        hint[0] = pp
+    return pp
 
 
 def slip_friction(v: float, s: float, p: RefParams) -> float:
@@ -212,10 +238,10 @@ def net_force(x, p: RefParams, v: float | None = None) -> float:
     return x[2] * p.ac - x[3] * p.ar - (p.k * x[0] + p.f0) + stop_force(x[0], vv, p)
 
 
-def algebraic(x, p: RefParams) -> tuple[float, float, float, float]:
+def algebraic(x, p: RefParams, hint: list | None = None) -> tuple[float, float, float, float]:
     """(P_p, Q_A, Q_B, Q_p) at state x."""
     w = opening(x[4], p)
-    pp = pump_pressure(w, x[2], x[3], p)
+    pp = pump_pressure(w, x[2], x[3], p, hint)
     qa, qb, qp = flows(w, pp, x[2], x[3], p)
     return pp, qa, qb, qp
 
@@ -231,9 +257,9 @@ def chamber_rates(x, v: float, qa: float, qb: float, p: RefParams) -> tuple[floa
     return dpc, dpr
 
 
-def rhs(t: float, x, u: float, phase: int, p: RefParams) -> np.ndarray:
+def rhs(t: float, x, u: float, phase: int, p: RefParams, hint: list | None = None) -> np.ndarray:
     """dx/dt. ``phase`` = +1 / -1: sliding in that direction; 0: stuck (v = 0, y held)."""
-    _pp, qa, qb, _qp = algebraic(x, p)
+    _pp, qa, qb, _qp = algebraic(x, p, hint)
     if phase == 0:
         v = 0.0
         acc = 0.0
@@ -281,6 +307,7 @@ class ReferencePlant:
         self.log: list[tuple[float, str]] = []
         self.nfev = 0
         self.floor_hits = 0
+        self._hint = [self.x[2] + self.x[3]]
         self.phase = self._phase_at_rest() if self.x[1] == 0.0 else (1 if self.x[1] > 0 else -1)
 
     # -- phases
@@ -327,7 +354,7 @@ class ReferencePlant:
 
     def _solve(self, t0, t1, x0, u, events=None):
         sol = solve_ivp(rhs, (t0, t1), x0, method=self.method, rtol=self.rtol, atol=self.atol,
-                        args=(u, self.phase, self.p), events=events, max_step=t1 - t0)
+                        args=(u, self.phase, self.p, self._hint), events=events, max_step=t1 - t0)
         if sol.status < 0:
             raise RuntimeError(f'reference integration failed at t = {t0}: {sol.message}')
         self.nfev += sol.nfev

@@ -52,9 +52,9 @@ rig:                    # the emulated real rig: its true values and what the mo
     cylinder: {dead_volume_cap: 3.35e-4, dead_volume_rod: 3.08e-4}
     pump: {characteristic_flow: 2.0e-4, cutin_pressure: 12.78e6}
   effects:
-    spool_bandwidth: 30.0             # Hz [A]
+    spool_bandwidth: 15.0             # Hz [A] calibrated: `ehas calibrate` (docs/assumptions.md)
     spool_damping: 0.7                # [A]
-    overlap_voltage: 0.8              # V [A]
+    overlap_voltage: 0.8              # V [A] calibrated: `ehas calibrate`
     orifice_transition_pressure: 1.0e5  # Pa [A]
     stick_velocity: 1.0e-4            # m/s [A]
     end_stop_stiffness: 1.0e8         # N/m [A]

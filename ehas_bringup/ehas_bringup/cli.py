@@ -95,11 +95,20 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Sweep the rig's uncalibrated effects (spool bandwidth, overlap) against thesis Table 3.4 IAE."""
+    from .calibration import sweep
+    res = sweep(args.rig, args.bandwidths, args.overlaps)
+    _emit(res, args.json, res['text'])
+    return 0
+
+
 def cmd_test(args: argparse.Namespace) -> int:
     """Run the test suite (pytest) with the bootstrapped environment."""
-    cmd = [sys.executable, '-m', 'pytest', str(repo_root() / 'tests'), *args.pytest_args]
-    if not any(a.startswith('-q') or a.startswith('-v') for a in args.pytest_args):
-        cmd.insert(4, '-q')
+    extra = list(args.pytest_args)
+    targets = [] if any(not a.startswith('-') for a in extra) else [str(repo_root() / 'tests')]
+    quiet = [] if any(a.startswith(('-q', '-v')) for a in extra) else ['-q']
+    cmd = [sys.executable, '-m', 'pytest', *quiet, *targets, *extra]
     return subprocess.call(cmd, cwd=repo_root())
 
 
@@ -124,6 +133,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--seconds', type=float, default=3.0, help='simulated seconds per measurement')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser('calibrate', help='sweep spool bandwidth and overlap against thesis Table 3.4 IAE')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--bandwidths', type=float, nargs='+', default=[15, 20, 25, 30, 40])
+    p.add_argument('--overlaps', type=float, nargs='+', default=[0.0, 0.4, 0.8, 1.2])
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser('test', help='run the test suite')
     p.add_argument('pytest_args', nargs=argparse.REMAINDER, help='extra pytest arguments')

@@ -8,8 +8,10 @@ Parameters
 ``topics`` (string array, optional)
     Topics to record. Omitted or empty: every topic under ``/ehas`` plus
     ``/clock`` and ``/diagnostics``, discovered by polling the graph every
-    ``discovery_period`` seconds until the node stops. Listed topics are
-    subscribed as soon as they appear in the graph (their type comes from it).
+    ``discovery_period`` seconds (steady clock) until the node stops. A topic
+    is subscribed at the first poll that sees it with at least one publisher
+    (its type comes from the graph), so messages published before that poll
+    (at most ``discovery_period`` plus DDS discovery) are not recorded.
 ``qos_depth`` (int, default 1000)
     Keep-last depth of every subscription.
 ``compression`` ('none' | 'zstd' | 'lz4', default 'none'), ``chunk_size``
@@ -49,8 +51,9 @@ import threading
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -81,6 +84,7 @@ class RecorderNode(Node):
         flush_interval = self.declare_parameter('flush_interval', 0.5).value
         discovery_period = self.declare_parameter('discovery_period', 0.5).value
         overwrite = self.declare_parameter('overwrite', False).value
+        self.executor_kind = self.declare_parameter('executor', 'events').value
 
         if not output:
             raise ConfigError('recorder.output: required parameter is missing (e.g. -p output:=/tmp/run.mcap)')
@@ -88,6 +92,8 @@ class RecorderNode(Node):
             raise ConfigError(f'recorder.qos_depth: must be an integer >= 1, got {depth!r}')
         if compression not in ('none', 'zstd', 'lz4'):
             raise ConfigError(f"recorder.compression: must be 'none', 'zstd' or 'lz4', got {compression!r}")
+        if self.executor_kind not in ('events', 'single'):
+            raise ConfigError(f"recorder.executor: must be 'events' or 'single', got {self.executor_kind!r}")
         if not float(discovery_period) > 0:
             raise ConfigError(f'recorder.discovery_period: must be > 0, got {discovery_period!r}')
         try:
@@ -110,9 +116,12 @@ class RecorderNode(Node):
         self._last_error = ''
 
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self._discovery_timer = self.create_timer(float(discovery_period), self._discover)
-        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
-        self._flush_timer = self.create_timer(max(0.05, float(flush_interval) / 2), self._writer.flush_if_due)
+        # Timers on the steady clock: with use_sim_time a ROS-time timer would not fire before /clock moves.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery_timer = self.create_timer(float(discovery_period), self._discover, clock=steady)
+        self._diag_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self._flush_timer = self.create_timer(max(0.05, float(flush_interval) / 2), self._writer.flush_if_due,
+                                              clock=steady)
         mode = f'topics {sorted(self._explicit)}' if self._explicit else \
             f'every topic under {DEFAULT_NAMESPACE} plus {", ".join(ALWAYS_RECORDED)}'
         self.get_logger().info(f'recording {mode} to {self._writer.path}')
@@ -137,13 +146,15 @@ class RecorderNode(Node):
             self._discovery_timer.cancel()
 
     def _subscribe(self, topic: str, type_name: str) -> None:
+        publishers = self.get_publishers_info_by_topic(topic)
+        if not publishers:  # wait for a publisher: its offered QoS decides reliability (next poll)
+            return
         try:
             msg_class = get_message_class(type_name)
         except RecorderError as exc:
             self.get_logger().error(f'not recording {topic}: {exc}')
             self._skipped.add(topic)
             return
-        publishers = self.get_publishers_info_by_topic(topic)
         offered = [info.qos_profile for info in publishers]
         best_effort = any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
@@ -225,13 +236,21 @@ class RecorderNode(Node):
         return super().destroy_node()
 
 
+def _make_executor(node: RecorderNode):
+    kind = node.executor_kind
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=node.context)
+    return SingleThreadedExecutor(context=node.context)
+
+
 def main(args=None) -> None:
     """Entry point ``recorder``. Jazzy: explicit init (``with rclpy.init()`` is not a context manager there)."""
     rclpy.init(args=args)
     node = None
     try:
         node = RecorderNode()
-        rclpy.spin(node)
+        rclpy.spin(node, _make_executor(node))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
