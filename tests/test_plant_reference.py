@@ -104,24 +104,28 @@ def test_kernel_matches_reference_open_loop_4hz(mode):
     assert max(e['cap'], e['rod'], e['pump']) <= PRESSURE_BOUND, e
 
 
-def _random_sliding_states(rng, p: RefParams, n: int):
+def _random_sliding_states(rng, p: RefParams, n: int, p_high: float):
     for _ in range(n):
         v = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(math.log10(2.0 * 1e-4), math.log10(0.4))
-        yield (np.array([rng.uniform(-2e-4, p.stroke + 2e-4), v, rng.uniform(0.05e6, 16e6),
-                         rng.uniform(0.05e6, 16e6), rng.uniform(-10.6, 10.6), rng.uniform(-800.0, 800.0)]),
+        yield (np.array([rng.uniform(-2e-4, p.stroke + 2e-4), v, rng.uniform(0.05e6, p_high),
+                         rng.uniform(0.05e6, p_high), rng.uniform(-10.6, 10.6), rng.uniform(-800.0, 800.0)]),
                rng.uniform(-10.0, 10.0))
 
 
 @pytest.mark.parametrize('mode', ['vd', 'fd'])
 def test_kernel_rhs_matches_reference_rhs(mode):
-    """At random sliding states (|v| outside the stick band) the kernel's dx/dt and P_p equal the reference's."""
+    """At random sliding states (|v| beyond the stick band, chambers below P_p0) kernel dx/dt and P_p equal the reference's.
+
+    Chamber pressures above the VD cut-off (back-flow into the pump line) are
+    covered by test_plant_physics.test_pump_pressure_balances_supply_and_draw.
+    """
     _, act = _rig()
     p = RefParams.from_rig(act.plant, act.effects, mode)
     params = cp.pack_params(act.plant, act.effects, mode)
     assert act.effects.stick_velocity < 2e-4
     rng = np.random.default_rng(7)
     dx = np.empty(6)
-    for x, u in _random_sliding_states(rng, p, 2000):
+    for x, u in _random_sliding_states(rng, p, 2000, 0.999 * RefParams.from_rig(act.plant, act.effects, 'vd').cutoff_pressure):
         pp_k, _, _ = cp.derivatives(x, u, params, 0.5 * (x[2] + x[3]), 0.0, dx)
         pp_r = algebraic(x, p)[0]
         ref = rhs(0.0, x, u, 1 if x[1] > 0 else -1, p)

@@ -4,11 +4,13 @@
 # (Coulomb + viscous friction (2.2b), orifice leakage (2.3c,d), no spool overlap, no
 # sensor noise) and true values inside the Table 3.3 bounds that differ from the
 # Table 3.3 means, so an identification run on a recording of it has a known answer.
-# The spool lag is a required RigEffects field: a 2000 Hz, critically damped spool
-# delays the flow by 2*zeta/omega_n = 0.16 ms, i.e. a position shift of v*0.16 ms
-# (<= ~30 um at the 1.5 Hz identification demand); it is the only structural
-# difference left besides the ADC quantisation of y (6.4 um LSB) (see
-# tests/test_identification.py for its measured contribution to Is).
+# The spool lag is a required RigEffects field (there is no switch to turn it off): a
+# 20 kHz critically damped spool delays the flow by 2*zeta/omega_n = 16 us, a position
+# shift of <= 2.5 um at the 1.5 Hz identification demand, below the 6.4 um LSB of the
+# LVDT reading. The plant step is 1e-5 s (the thesis' step) so that RK4 integrates
+# this spool stably (omega_n h = 1.26). With the 2000 Hz spool of the first draft the
+# lag (0.16 ms, ~26 um) made Is of the true parameters 9x the quantisation floor; here
+# it is ~1.5x (tests/test_identification.py::test_true_parameters_cost_is_quantisation_only).
 # Original header:
 # Single-cylinder bench (thesis ch. 2.2, 2.5, 3): one proportional valve (Rexroth 4WREE 10 E50),
 # a 40/20 mm single-rod cylinder loaded by a 20 kN/m spring, a pressure-compensated
@@ -19,7 +21,7 @@ description: single-cylinder bench whose rig has the OSFF identification-model s
 
 timing:
   tick: 1.0e-3          # s, cRIO / control loop period [A14]
-  plant_substep: 5.0e-5 # s, fixed RK4 step of the plant (20 per tick; see docs/plant.md)
+  plant_substep: 1.0e-5 # s, fixed RK4 step of the plant (100 per tick): integrates the 20 kHz spool
 
 io:                     # NI 9215 in / NI 9263 out [T]
   adc_bits: 16
@@ -64,7 +66,7 @@ rig:                    # the emulated rig: OSFF identification-model structure,
     cylinder: {dead_volume_cap: 3.20e-4, dead_volume_rod: 2.95e-4}  # m^3 (means 3.30e-4, 3.05e-4)
     pump: {characteristic_flow: 2.6e-4, cutin_pressure: 12.5e6}     # m^3/s, Pa (means 1.7e-4, 12.8e6)
   effects:
-    spool_bandwidth: 2000.0           # Hz: fast spool, lag 0.16 ms (the model has none) [A]
+    spool_bandwidth: 20000.0          # Hz: fast spool, lag 16 us (the model has none) [A]
     spool_damping: 1.0                # critically damped, no overshoot
     overlap_voltage: 0.0              # no overlap (the model has none)
     orifice_transition_pressure: 1.0e5  # Pa, the same laminar core as the identification model [A]

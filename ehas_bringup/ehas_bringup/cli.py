@@ -78,6 +78,58 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    """Bring up the rig's node graph (ros2 run), record it to MCAP, then analyse the recording."""
+    from .analysis import analyze
+    from .bringup import run_graph
+    rig = _rig_from_args(args)
+    record = Path(args.record).resolve() if args.record else None
+    res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
+                    duration=args.duration, progress=not args.json)
+    if record is not None:
+        import shutil
+        shutil.copy(res.run_dir / 'params.yaml', res.mcap.with_suffix('.params.yaml'))
+    out: dict[str, Any] = {'run_dir': str(res.run_dir), 'mcap': str(res.mcap), 'mode': args.mode,
+                           'ros_domain_id': res.domain_id, 'exit_codes': res.exit_codes, 'problems': res.problems,
+                           'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks}
+    text = [f'run {res.run_dir.name}: {res.ticks} ticks in {res.wall_time_s:.1f} s wall; recording {res.mcap}']
+    if res.mcap.exists():
+        try:
+            ana = analyze(res.mcap)
+            out['analysis'] = ana
+            text.append(format_result(ana))
+            tm = ana['timing']
+            text.append(f"  recorded {ana['ticks']} ticks; " + ', '.join(
+                f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in tm.items()))
+            if args.mode == 'lockstep':
+                rt = ana['ticks'] * rig.timing.tick / res.wall_time_s
+                out['lockstep_realtime_factor_incl_startup'] = rt
+            if not args.no_plots:
+                from .analysis import load_run, plot_run
+                out['plots'] = plot_run(load_run(res.mcap)[0], res.run_dir)
+                text.append('  plots: ' + ', '.join(out['plots']))
+        except RigError as exc:
+            res.problems.append(f'analysis failed: {exc}')
+    for p in res.problems:
+        text.append(f'PROBLEM: {p}')
+    _emit(out, args.json, '\n'.join(text))
+    return 1 if res.problems else 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """Indices, timing figures and plots from a recorded run."""
+    from .analysis import analyze, load_run, plot_run
+    res = analyze(args.mcap)
+    text = format_result(res) + '\n  timing: ' + ', '.join(
+        f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in res['timing'].items())
+    if not args.no_plots:
+        out = Path(args.out) if args.out else Path(args.mcap).resolve().parent
+        res['plots'] = plot_run(load_run(args.mcap)[0], out)
+        text += '\n  plots: ' + ', '.join(res['plots'])
+    _emit(res, args.json, text)
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     """Thesis Table 3.4 reproduced on the emulated rig, with Fig. 3.10 and 3.17 style plots."""
     from .report import table_3_4
@@ -115,6 +167,22 @@ def cmd_test(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='ehas', description='Emulated electrohydraulic rigs of the OSFF thesis.')
     sub = ap.add_subparsers(dest='verb', required=True, metavar='VERB')
+
+    p = sub.add_parser('run', help='bring up the ROS 2 graph of a rig (ros2 run), record MCAP, analyse')
+    _add_run_options(p)
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    p.add_argument('--record', help='MCAP path (default RUNS_DIR/<run>/run.mcap)')
+    p.add_argument('--duration', type=float, help='run length [s] (default: cycles / freq)')
+    p.add_argument('--runs-dir', default=str(repo_root() / 'runs'), help='where run directories go')
+    p.add_argument('--no-plots', action='store_true')
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser('analyze', help='indices, timing and plots from a recorded MCAP')
+    p.add_argument('mcap')
+    p.add_argument('--out', help='plot directory (default: beside the MCAP)')
+    p.add_argument('--no-plots', action='store_true')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser('sim', help='offline simulation on the same tick sequence as the graph')
     _add_run_options(p)

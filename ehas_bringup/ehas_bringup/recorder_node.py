@@ -53,7 +53,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -84,7 +84,7 @@ class RecorderNode(Node):
         flush_interval = self.declare_parameter('flush_interval', 0.5).value
         discovery_period = self.declare_parameter('discovery_period', 0.5).value
         overwrite = self.declare_parameter('overwrite', False).value
-        self.executor_kind = self.declare_parameter('executor', 'events').value
+        self._drain = self.declare_parameter('drain', 64).value
 
         if not output:
             raise ConfigError('recorder.output: required parameter is missing (e.g. -p output:=/tmp/run.mcap)')
@@ -92,8 +92,6 @@ class RecorderNode(Node):
             raise ConfigError(f'recorder.qos_depth: must be an integer >= 1, got {depth!r}')
         if compression not in ('none', 'zstd', 'lz4'):
             raise ConfigError(f"recorder.compression: must be 'none', 'zstd' or 'lz4', got {compression!r}")
-        if self.executor_kind not in ('events', 'single'):
-            raise ConfigError(f"recorder.executor: must be 'events' or 'single', got {self.executor_kind!r}")
         if not float(discovery_period) > 0:
             raise ConfigError(f'recorder.discovery_period: must be > 0, got {discovery_period!r}')
         try:
@@ -169,10 +167,23 @@ class RecorderNode(Node):
             self._skipped.add(topic)
             return
 
+        subscription = None
+
         def callback(data: bytes, info: dict) -> None:
             self._on_message(topic, data, info)
+            # Drain what else is queued on this subscription now: one executor wake-up (the expensive
+            # part in rclpy) then records a backlog instead of one message. Bounded, so other topics,
+            # timers and the shutdown guard condition are not starved.
+            handle = subscription.handle
+            with handle:
+                for _ in range(self._drain):
+                    taken = handle.take_message(msg_class, True)
+                    if taken is None:
+                        break
+                    self._on_message(topic, taken[0], taken[1])
 
-        self._subscriptions_by_topic[topic] = self.create_subscription(msg_class, topic, callback, qos, raw=True)
+        subscription = self.create_subscription(msg_class, topic, callback, qos, raw=True)
+        self._subscriptions_by_topic[topic] = subscription
         self.get_logger().info(f'recording {topic} [{type_name}]')
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
@@ -236,21 +247,13 @@ class RecorderNode(Node):
         return super().destroy_node()
 
 
-def _make_executor(node: RecorderNode):
-    kind = node.executor_kind
-    if kind == 'events':
-        from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=node.context)
-    return SingleThreadedExecutor(context=node.context)
-
-
 def main(args=None) -> None:
     """Entry point ``recorder``. Jazzy: explicit init (``with rclpy.init()`` is not a context manager there)."""
     rclpy.init(args=args)
     node = None
     try:
         node = RecorderNode()
-        rclpy.spin(node, _make_executor(node))
+        rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -59,7 +59,15 @@ Conventions chosen here (see the report / spec 6):
   not appear in the partials (its effect is the change of operating point across branches);
 * Q_pf, the pump-flow operating point, is the feedforward's own flow estimate, so that
   P_pf = f1(Q_pf): (3.7e) for the OSFF, Q_Am + Q_beta + Q_l (3.2r-u) for the CFF;
-  f1_Q is set to 0 where the feedforward's pump-pressure floor is active (flat guard).
+  f1_Q is set to 0 where the feedforward's pump-pressure floor is active (flat guard);
+* ``friction_dynamics='full'`` (default) keeps the Stribeck rate in f5 (spec 1.6, 4.1);
+  ``'viscous'`` uses -sigma_v a only, as (2.5l,m) are printed. With 'full' the Stribeck
+  slope F_f'(v) < 0 (about 0.04 v_s < |v| < 1.9 v_s) makes a2 < 0 near every velocity
+  reversal, so CFFPI fails (3.15f) there; with 'viscous' it passes. Irrelevant for OSFFPI.
+
+``StabilityResult.notes`` flags operating points where the feedforward itself is not smooth
+(pump-pressure guard hit, P_pf jumping > 1 MPa between samples): with the rig's CFF set
+this happens from about 2.7 Hz at a 1 ms step (the CFF's Q_beta backward-difference loop).
 
 Partial derivatives are analytic (``method='analytic'``, default) or central differences
 (``method='numeric'``) with the steps of spec 4.2 (1 kPa, 1e-4 V, 1e-5 m/s, 1e-6 m,
@@ -68,7 +76,7 @@ Partial derivatives are analytic (``method='analytic'``, default) or central dif
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
@@ -96,6 +104,7 @@ CONDITIONS = {
     'r31 > 0': 'r31 <= 0', 'r31 < a1': 'r31 >= a1', 'r41 > 0': 'r41 <= 0', 'r41 < a0': 'r41 >= a0',
 }
 
+_MAX_TEXT_INTERVALS = 8  # intervals spelled out in Failure.text (all are kept in Failure.intervals)
 _RAD_FLOOR = 1.0  # Pa, floor of every square-root radicand (never reached at a feedforward point)
 
 
@@ -198,6 +207,7 @@ class ModelFunctions:
     pci: float
     qp0: float
     qc: float
+    friction_dynamics: str = 'full'   # 'full': dF_f/dt = F_f'(v) a (spec 1.6); 'viscous': sigma_v a (2.5l,m as printed)
 
     # ----------------------------------------------------------------- building blocks
     @property
@@ -313,17 +323,25 @@ class ModelFunctions:
         """Chamber oil volumes V0c + A_c y and V0r - A_r y [m^3] (2.4a,b)."""
         return self.v0c + self.ac * y, self.v0r - self.ar * y
 
+    def friction_rate_gain(self, v: float, ext: bool) -> tuple[float, float]:
+        """(g, dg/dv) with dF_f/dt = g(v) a in f5: F_f'(v) ('full') or sigma_v ('viscous')."""
+        if self.friction_dynamics == 'viscous':
+            return self.sigma, 0.0
+        _, d1, d2 = self.friction_force(v, ext)
+        return d1, d2
+
     def f5(self, a: float, v: float, y: float, volt: float, pp: float, pc: float, pr: float, ext: bool) -> float:
         """Jerk (2.5l,m): {A_c dP_c/dt - A_r dP_r/dt - k v - dF_f/dt}/m, dF_f/dt = F_f'(v) a.
 
         dP_c/dt = beta (Q_A - A_c v)/V_c, dP_r/dt = beta (A_r v - Q_B)/V_r (2.4a,b / 2.5h-k).
-        With the Stribeck law, -dF_f/dt carries +2 v a (F_s - F_c)/v_s^2 exp(-(v/v_s)^2) sgn v (spec 1.6).
+        With the Stribeck law, -dF_f/dt carries +2 v a (F_s - F_c)/v_s^2 exp(-(v/v_s)^2) sgn v
+        (spec 1.6); ``friction_dynamics = 'viscous'`` keeps only -sigma_v a, as (2.5l,m) print it.
         """
         qa, qb, _, _, _, _ = self.chamber_flows(volt, pp, pc, pr, ext)
         vc, vr = self.volumes(y)
         dpc = self.beta * (qa - self.ac * v) / vc
         dpr = self.beta * (self.ar * v - qb) / vr
-        dff = self.friction_force(v, ext)[1] * a
+        dff = self.friction_rate_gain(v, ext)[0] * a
         return (self.ac * dpc - self.ar * dpr - self.k * v - dff) / self.mass
 
     # ----------------------------------------------------------------- partials
@@ -342,7 +360,8 @@ class ModelFunctions:
         bm = self.beta / self.mass
         g5 = [bm * (self.ac * da / vc + self.ar * db / vr) for da, db in zip(gqa, gqb)]
         # f3, f4
-        _, dff, d2ff = self.friction_force(op.v, ext)
+        _, dff, _ = self.friction_force(op.v, ext)
+        g5f, dg5f = self.friction_rate_gain(op.v, ext)
         d3, om2 = self.d3, self.omega ** 2
         f3pp = (self.lam / om2 if ext else self.lam) * self.ac / d3
         f4pp = (1.0 / om2 if ext else 1.0) * self.ac / d3
@@ -350,8 +369,8 @@ class ModelFunctions:
         # f5 motion partials
         dpc = self.beta * (qa - self.ac * op.v) / vc
         dpr = self.beta * (self.ar * op.v - qb) / vr
-        f5a = -dff / self.mass
-        f5v = (-self.beta * self.ac ** 2 / vc - self.beta * self.ar ** 2 / vr - self.k - d2ff * op.a) / self.mass
+        f5a = -g5f / self.mass
+        f5v = (-self.beta * self.ac ** 2 / vc - self.beta * self.ar ** 2 / vr - self.k - dg5f * op.a) / self.mass
         f5y = (-self.ac ** 2 * dpc / vc - self.ar ** 2 * dpr / vr) / self.mass
         return Partials(f1_Q=f1q, f2_V=gqp[0], f2_Pp=gqp[1], f2_Pc=gqp[2], f2_Pr=gqp[3],
                         f3_Pp=f3pp, f3_a=f3a, f3_v=f3v, f3_y=f3y,
@@ -387,7 +406,7 @@ class ModelFunctions:
         return Partials(f1q, *d2, *d3, *d4, *d5)
 
 
-def model_functions(model, controller_type: str) -> ModelFunctions:
+def model_functions(model, controller_type: str, friction_dynamics: str = 'full') -> ModelFunctions:
     """The f1..f5 of ``controller_type`` with the parameters of ``model`` (spec 4.1).
 
     Parameters
@@ -398,6 +417,10 @@ def model_functions(model, controller_type: str) -> ModelFunctions:
         'osffpi': orifice leakage (2.3c,d), simple friction (2.2b) with F_c (F_s, v_s and the
         bell parameters unused, as in the OSFF). 'cffpi': bell leakage (2.3a,b) and Stribeck
         friction (2.2a) (F_s = F_c if ``model.friction_model`` is 'coulomb', as in the CFF).
+    friction_dynamics : {'full', 'viscous'}
+        The friction rate in f5: 'full' dF_f/dt = F_f'(v) a, i.e. with the Stribeck term of
+        spec 1.6/4.1 (default); 'viscous' sigma_v a only, as (2.5l,m) are printed. F_f(v) in
+        f3, f4 is unchanged. The two coincide for the simple friction (OSFFPI).
 
     Raises
     ------
@@ -405,6 +428,8 @@ def model_functions(model, controller_type: str) -> ModelFunctions:
         On an unknown ``controller_type``.
     """
     ct = _check_type(controller_type)
+    if friction_dynamics not in ('full', 'viscous'):
+        raise ConfigError(f"friction_dynamics = {friction_dynamics!r}; valid choices are ['full', 'viscous']")
     cyl, fr, va, pu = model.cylinder, model.friction, model.valve, model.pump
     if ct == 'osffpi':
         leak, fric, fs = 'orifice', 'coulomb', fr.coulomb
@@ -419,7 +444,7 @@ def model_functions(model, controller_type: str) -> ModelFunctions:
         cva=va.valve_coefficient_a, cvb=va.valve_coefficient_b, cla=va.leakage_coefficient_a,
         clb=va.leakage_coefficient_b, fc=fr.coulomb, fs=fs, vs=fr.stribeck_velocity, sigma=fr.viscous,
         ql0=va.bell_leak_amplitude, ql1=va.bell_leak_floor, al=va.bell_leak_width,
-        pci=pu.cutin_pressure, qp0=pu.nominal_flow, qc=pu.characteristic_flow)
+        pci=pu.cutin_pressure, qp0=pu.nominal_flow, qc=pu.characteristic_flow, friction_dynamics=friction_dynamics)
 
 
 def _check_type(controller_type: str) -> str:
@@ -596,8 +621,10 @@ class Failure(NamedTuple):
         neg = CONDITIONS.get(self.condition, f'not ({self.condition})')
         if self.intervals == [(0.0, 1.0)]:
             return f'{neg} over the whole cycle'
-        parts = [f'{s:.3f}' if s == e else f'{s:.3f}-{e:.3f}' for s, e in self.intervals]
-        return f'{neg} over {", ".join(parts)} of the cycle'
+        parts = [f'{s:.3f}' if s == e else f'{s:.3f}-{e:.3f}' for s, e in self.intervals[:_MAX_TEXT_INTERVALS]]
+        more = len(self.intervals) - _MAX_TEXT_INTERVALS
+        tail = f' (+{more} more intervals)' if more > 0 else ''
+        return f'{neg} over {", ".join(parts)}{tail} of the cycle'
 
     def __str__(self) -> str:
         return self.text
@@ -658,6 +685,13 @@ class StabilityResult:
         Operating point along the cycle (fields of :class:`OperatingPoint`).
     partials : dict of str -> ndarray
         The partial derivatives along the cycle (fields of :class:`Partials`).
+    friction_dynamics : str
+        'full' or 'viscous' (see :func:`model_functions`).
+    notes : list of str
+        Diagnostics of the operating point: samples where the feedforward's pump-pressure
+        guard is active, and tick-to-tick jumps of P_pf above 1 MPa (a non-smooth
+        feedforward, e.g. the CFF's discrete Q_beta loop, makes the coefficients there
+        describe the feedforward's artefact rather than the actuator).
     """
 
     controller_type: str
@@ -679,6 +713,8 @@ class StabilityResult:
     failures: list
     op: dict = field(default_factory=dict, repr=False)
     partials: dict = field(default_factory=dict, repr=False)
+    friction_dynamics: str = 'full'
+    notes: list = field(default_factory=list)
 
     @property
     def points(self) -> int:
@@ -692,7 +728,8 @@ class StabilityResult:
 
 def analyze_cycle(model, settings, controller_type: str, kp: float, ki: float, amplitude: float,
                   frequency: float, points: int = 400, *, method: str = 'analytic',
-                  warmup_cycles: float = 1.0, dt: float | None = None) -> StabilityResult:
+                  friction_dynamics: str = 'full', warmup_cycles: float = 1.0,
+                  dt: float | None = None) -> StabilityResult:
     """Stability coefficients (3.14a), Routh entries (3.14j) and verdict (3.15f) along one demand cycle.
 
     Parameters
@@ -714,6 +751,8 @@ def analyze_cycle(model, settings, controller_type: str, kp: float, ki: float, a
         Samples per cycle, at phases i/points (default 400).
     method : {'analytic', 'numeric'}
         How the partial derivatives are taken.
+    friction_dynamics : {'full', 'viscous'}
+        Friction rate in f5, see :func:`model_functions` (matters for CFFPI only).
     warmup_cycles, dt : see :func:`operating_points` (CFF only).
 
     Returns
@@ -725,7 +764,7 @@ def analyze_cycle(model, settings, controller_type: str, kp: float, ki: float, a
             raise ConfigError(f'{name} = {val!r} must be finite and >= 0')
     if not (math.isfinite(frequency) and frequency > 0.0):
         raise ConfigError(f'frequency = {frequency!r} Hz must be finite and > 0')
-    fns = model_functions(model, controller_type)
+    fns = model_functions(model, controller_type, friction_dynamics)
     ops = operating_points(model, settings, controller_type, amplitude, frequency, points,
                            warmup_cycles=warmup_cycles, dt=dt)
     parts = [partials(fns, op, method) for op in ops]
@@ -737,10 +776,19 @@ def analyze_cycle(model, settings, controller_type: str, kp: float, ki: float, a
     t = np.array([op.t for op in ops])
     opd = {f: np.array([getattr(op, f) for op in ops]) for f in OperatingPoint._fields}
     pd = {f: np.array([getattr(p, f) for p in parts]) for f in Partials._fields}
+    notes = []
+    guard = opd['pump_guard']
+    if guard.any():
+        notes.append(f'feedforward pump-pressure guard active at {int(guard.sum())} of {guard.size} samples')
+    jumps = np.abs(np.diff(opd['p_pump'], append=opd['p_pump'][:1]))
+    if (jumps > 1e6).any():
+        notes.append(f'feedforward P_pf jumps by up to {jumps.max() / 1e6:.3g} MPa between consecutive samples '
+                     f'at {int((jumps > 1e6).sum())} of {jumps.size} samples (non-smooth operating point)')
     return StabilityResult(controller_type=controller_type, kp=float(kp), ki=float(ki),
                            amplitude=float(amplitude), frequency=float(frequency), method=method,
                            t=t, phase=t * frequency, a2=a2, a1=a1, a0=a0, a_1=a_1, r31=r31, r41=r41,
-                           conditions=cond, stable=not failures, failures=failures, op=opd, partials=pd)
+                           conditions=cond, stable=not failures, failures=failures, op=opd, partials=pd,
+                           friction_dynamics=friction_dynamics, notes=notes)
 
 
 def sweep(model, settings, controller_type: str, kp: float, ki: float, amplitude: float,
@@ -767,10 +815,11 @@ def to_json(result: StabilityResult) -> dict[str, Any]:
     return {
         'controller': result.controller_type, 'kp': result.kp, 'ki': result.ki,
         'amplitude': result.amplitude, 'frequency': result.frequency, 'points': result.points,
-        'method': result.method, 'stable': bool(result.stable),
+        'method': result.method, 'friction_dynamics': result.friction_dynamics, 'stable': bool(result.stable),
         'failures': [{'condition': f.condition, 'intervals': [[float(s), float(e)] for s, e in f.intervals],
                       'text': f.text} for f in result.failures],
         'summary': summary,
+        'notes': list(result.notes),
     }
 
 

@@ -1,0 +1,152 @@
+"""Analysis of a recorded run: MCAP -> per-tick arrays -> the thesis indices, timing figures, plots.
+
+The arrays have the simulator's columns (``simulator.COLUMNS``), so a lockstep
+recording and ``ehas sim`` are compared column by column and scored by the same
+:func:`ehas_bringup.simulator.evaluate`.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from ehas_plant.errors import RigError
+from ehas_plant.rig import rig_from_dict
+from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_HYDRAULICS, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE,
+                               command_topic, parameters_to_raw)
+
+from .mcap_reader import read_messages
+from .simulator import COLUMNS, RunData, evaluate
+
+__all__ = ['AnalysisError', 'load_run', 'timing_figures', 'analyze', 'plot_run']
+
+
+class AnalysisError(RigError):
+    """A recording cannot be analysed (missing topic, no rig description, inconsistent ticks)."""
+
+
+def _rig_of_run(mcap: Path):
+    """The rig as the run's nodes had it: the params file beside the recording (run dir)."""
+    import yaml
+    for cand in (mcap.parent / 'params.yaml', mcap.with_suffix('.params.yaml')):
+        if cand.exists():
+            doc = yaml.safe_load(cand.read_text())
+            from ehas_plant.schema import flatten
+            flat = flatten(doc['/**']['ros__parameters'])
+            return rig_from_dict(parameters_to_raw(flat), source=str(cand))
+    raise AnalysisError(f'no params.yaml beside {str(mcap)!r}: cannot tell which rig and controller ran')
+
+
+def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
+    """Read a recording into per-tick columns (keyed by header stamp) plus raw timing data."""
+    mcap = Path(mcap)
+    rig = _rig_of_run(mcap)
+    act = rig.actuators[0].name
+    topics = {TOPIC_DEMAND: 'demand', TOPIC_MEASUREMENTS: 'meas', command_topic(act): 'cmd', TOPIC_COIL: 'coil',
+              TOPIC_PLANT_STATE: 'state', TOPIC_HYDRAULICS: 'hyd'}
+    rows: dict[str, dict[int, list[float]]] = {v: {} for v in topics.values()}
+    log_times: dict[str, dict[int, int]] = {v: {} for v in topics.values()}
+    counts = {v: 0 for v in topics.values()}
+    for topic, _type, log_ns, msg in read_messages(mcap, topics=list(topics)):
+        key = topics[topic]
+        st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if key == 'state':
+            vals = [msg.position[0], msg.velocity[0]]
+        else:
+            vals = list(msg.position)
+        rows[key][st] = vals
+        log_times[key][st] = log_ns
+        counts[key] += 1
+    missing = [t for t, k in topics.items() if not rows[k]]
+    if missing:
+        raise AnalysisError(f'{str(mcap)!r}: no messages on {missing}')
+    common = sorted(set.intersection(*(set(r) for r in rows.values())))
+    if not common:
+        raise AnalysisError(f'{str(mcap)!r}: no tick has a message on every topic')
+    n = len(common)
+    cols = {c: np.empty(n) for c in COLUMNS}
+    t0 = common[0]
+    for i, st in enumerate(common):
+        d, m, c, o = rows['demand'][st], rows['meas'][st], rows['cmd'][st], rows['coil'][st]
+        s, h = rows['state'][st], rows['hyd'][st]
+        vals = {'t': (st - t0) * 1e-9, 'yd': d[0], 'yd1': d[1], 'yd2': d[2], 'yd3': d[3], 'y': m[0],
+                'p_pump': m[-2], 'q_pump': m[-1], 'voltage': c[0], 'coil': o[0], 'v_f0': c[2], 'v_fl': c[3],
+                'v_fbeta': c[4], 'v_b': c[5], 'error': c[6], 'true_y': s[0], 'true_v': s[1], 'true_pc': h[0],
+                'true_pr': h[1], 'spool': h[2], 'true_pp': h[3], 'true_qp': h[4]}
+        for k, v in vals.items():
+            cols[k][i] = v
+    raw = {'stamps': np.array(common, dtype=np.int64), 'counts': counts, 'log_times': log_times,
+           'all_stamps': {k: np.array(sorted(r), dtype=np.int64) for k, r in rows.items()}}
+    return RunData(cols, rig, {'source': str(mcap)}), raw
+
+
+def timing_figures(raw: dict[str, Any], tick: float) -> dict[str, Any]:
+    """Achieved rate, missed ticks and sample-to-command latency, from the recording.
+
+    Rate and missed ticks from the measurement stamps (the I/O loop's samples);
+    latency = the recorder's receive time of each command minus the stamp of the
+    sample it answers (so it includes the recorder's own delivery delay: an upper bound).
+    """
+    st = raw['all_stamps']['meas'].astype(float) * 1e-9
+    out: dict[str, Any] = {'samples': int(st.size)}
+    if st.size > 1:
+        dur = st[-1] - st[0]
+        gaps = np.diff(st)
+        out['achieved_rate_hz'] = (st.size - 1) / dur if dur > 0 else float('nan')
+        expected = int(round(dur / tick)) + 1
+        out['missed_ticks'] = max(0, expected - int(st.size))
+        out['missed_ticks_pct'] = 100.0 * out['missed_ticks'] / expected if expected else 0.0
+        out['max_gap_ms'] = float(gaps.max() * 1e3)
+    lt = raw['log_times']['cmd']
+    lat = np.array([lt[s] - s for s in lt], dtype=float) * 1e-6
+    if lat.size:
+        out.update(latency_p50_ms=float(np.percentile(lat, 50)), latency_p99_ms=float(np.percentile(lat, 99)),
+                   latency_max_ms=float(lat.max()))
+    return out
+
+
+def analyze(mcap: str | Path) -> dict[str, Any]:
+    """Indices (the ``ehas sim`` JSON shape) and timing figures of a recording."""
+    run, raw = load_run(mcap)
+    res = evaluate(run)
+    res['amplitude_m'] = run.rig.demand.amplitude
+    res['timing'] = timing_figures(raw, run.rig.timing.tick)
+    res['message_counts'] = raw['counts']
+    res['source'] = str(mcap)
+    return res
+
+
+def plot_run(run: RunData, out: Path) -> list[str]:
+    """PNG plots: demand vs response, error, voltage and its components, pump pressure and flow."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    out.mkdir(parents=True, exist_ok=True)
+    t = run['t']
+    fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    ax[0].plot(t, run['yd'] * 1e3, label='demand $y_d$')
+    ax[0].plot(t, run['y'] * 1e3, label='measured $y$')
+    ax[0].set_ylabel('position [mm]')
+    ax[0].legend()
+    ax[1].plot(t, run['error'] * 1e3, color='C3')
+    ax[1].set_ylabel('error [mm]')
+    ax[2].plot(t, run['coil'], label='coil $V$', lw=1.2)
+    for c, lab in (('v_f0', '$V_{f0}$'), ('v_fl', '$v_{fl}$'), ('v_fbeta', r'$v_{f\beta}$'), ('v_b', '$v_b$')):
+        ax[2].plot(t, run[c], label=lab, lw=0.8)
+    ax[2].set_ylabel('voltage [V]')
+    ax[2].legend(ncol=5, fontsize=8)
+    ax[3].plot(t, run['p_pump'] / 1e6, label='pump pressure [MPa]')
+    ax3 = ax[3].twinx()
+    ax3.plot(t, run['q_pump'] * 6e4, color='C1', label='pump flow [L/min]')
+    ax[3].set_ylabel('pressure [MPa]')
+    ax3.set_ylabel('flow [L/min]')
+    ax[3].set_xlabel('t [s]')
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    r = run.rig
+    fig.suptitle(f'{r.name} {r.controller.type.upper()} {r.demand.frequency:g} Hz ({r.pump_mode.upper()} pump)')
+    fig.tight_layout()
+    p = out / 'run.png'
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return [str(p)]

@@ -1,0 +1,238 @@
+"""Bringup: start the rig's node graph with ``ros2 run``, record it to MCAP, stop it cleanly.
+
+No rclpy here: the bringup is a process supervisor. Each node runs in its own
+process group, started by ``ros2 run PKG EXE --ros-args ...`` where a ``ros2``
+command exists, otherwise by the very executable ``ros2 run`` would start,
+found through the ament index (``<prefix>/lib/PKG/EXE``).
+
+Order: recorder, io_module, valve controllers, motion_planner, plant. The plant
+waits until every topic has its readers (``wait_topics``) before it starts the
+clock. A lockstep run ends when the plant has run its ticks; a realtime run after
+its duration. Then every node gets SIGINT (to its process group; ``ros2 run``
+does not forward SIGTERM), then SIGTERM and SIGKILL after bounded waits; the
+recorder is stopped last so that it writes out everything.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from ehas_plant.errors import RigError
+from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_HYDRAULICS, TOPIC_MEASUREMENTS,
+                                          TOPIC_PLANT_STATE, TOPIC_SENSORS, command_topic)
+from ehas_plant.rig import Rig, rig_from_dict
+from ehas_plant.schema import unflatten
+
+__all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executable', 'rig_topics']
+
+
+class BringupError(RigError):
+    """A node could not be started, died, or the run did not complete."""
+
+
+def effective_raw(rig: Rig) -> dict[str, Any]:
+    """The rig's description with the command-line overrides (controller, gains, demand, pump) applied."""
+    raw = yaml.safe_load(yaml.safe_dump(rig.raw))
+    ctl = raw.setdefault('controller', {})
+    ctl['type'] = rig.controller.type
+    ctl['gains'] = {'kp': rig.controller.gains.kp, 'ki': rig.controller.gains.ki, 'kd': rig.controller.gains.kd}
+    raw['demand'] = {'amplitude': rig.demand.amplitude, 'frequency': rig.demand.frequency,
+                     'cycles': rig.demand.cycles}
+    raw['pump_mode'] = rig.pump_mode
+    rig_from_dict(raw, source=rig.source)  # the overrides must validate like the file
+    return raw
+
+
+def rig_topics(rig: Rig) -> list[str]:
+    """Every topic of the rig's graph (the recorder's list)."""
+    names = [a.name for a in rig.actuators]
+    return ['/clock', TOPIC_SENSORS, TOPIC_MEASUREMENTS, TOPIC_DEMAND, *[command_topic(n) for n in names],
+            TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_HYDRAULICS, '/diagnostics']
+
+
+def find_executable(package: str, executable: str) -> list[str]:
+    """The command that starts PKG's EXE: ``ros2 run`` if present, else the ament-index path it would use."""
+    if shutil.which('ros2'):
+        return ['ros2', 'run', package, executable]
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if not prefix:
+            continue
+        marker = Path(prefix) / 'share' / 'ament_index' / 'resource_index' / 'packages' / package
+        exe = Path(prefix) / 'lib' / package / executable
+        if marker.exists() and exe.exists() and os.access(exe, os.X_OK):
+            return [str(exe)]
+    raise BringupError(f'executable {executable!r} of package {package!r} not found in the ament index '
+                       f'(AMENT_PREFIX_PATH); was ros_ws built?')
+
+
+@dataclass
+class NodeSpec:
+    """One node process of the graph."""
+
+    name: str
+    package: str
+    executable: str
+    params: dict[str, Any] = field(default_factory=dict)
+    remaps: list[str] = field(default_factory=list)
+
+
+@dataclass
+class RunResult:
+    """What a run left: its directory, the MCAP, per-node exit codes and problems."""
+
+    run_dir: Path
+    mcap: Path
+    exit_codes: dict[str, int | None]
+    problems: list[str]
+    wall_time_s: float
+    ticks: int
+    domain_id: int
+
+    @property
+    def ok(self) -> bool:
+        return not self.problems
+
+
+def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> None:
+    from ehas_plant.topics import rig_to_parameters
+    doc: dict[str, Any] = {'/**': {'ros__parameters': unflatten(rig_to_parameters(raw))}}
+    for s in specs:
+        if s.params:
+            doc[f'/{s.name}'] = {'ros__parameters': s.params}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+
+
+def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path) -> list[NodeSpec]:
+    names = [a.name for a in rig.actuators]
+    common = {'mode': mode, 'ticks': ticks}
+    specs = [NodeSpec('recorder', 'ehas_bringup', 'recorder',
+                      {'output': str(mcap), 'topics': rig_topics(rig), 'discovery_period': 0.1})]
+    specs.append(NodeSpec('io_module', 'ehas_plant', 'io_module', dict(common)))
+    for n in names:
+        nm = 'valve_controller' if len(names) == 1 else f'valve_controller_{n}'
+        specs.append(NodeSpec(nm, 'ehas_control', 'valve_controller', {'mode': mode, 'actuator': n},
+                              [f'__node:={nm}']))
+    specs.append(NodeSpec('motion_planner', 'ehas_kinematics', 'motion_planner', dict(common)))
+    # readers each topic must have before the clock starts (recorder included)
+    n_ctl = len(names)
+    wait = {TOPIC_SENSORS: 2, TOPIC_MEASUREMENTS: n_ctl + 1, TOPIC_DEMAND: n_ctl + 1, TOPIC_COIL: 2,
+            TOPIC_PLANT_STATE: 1, TOPIC_HYDRAULICS: 1}
+    wait.update({command_topic(n): 2 for n in names})
+    if mode == 'lockstep':
+        wait['/clock'] = 1 + 2 + n_ctl  # recorder, planner, io, controllers (each node's time source too)
+    specs.append(NodeSpec('plant', 'ehas_plant', 'plant',
+                          dict(common, wait_topics=[f'{t}={n}' for t, n in wait.items()])))
+    return specs
+
+
+def _env(domain_id: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    return env
+
+
+def private_domain_id() -> int:
+    """ROS_DOMAIN_ID from the environment if set, else one derived from the process id (1..100)."""
+    if os.environ.get('ROS_DOMAIN_ID'):
+        return int(os.environ['ROS_DOMAIN_ID'])
+    return 1 + os.getpid() % 100
+
+
+def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float = 5.0) -> None:
+    """SIGINT each node's process group, then SIGTERM, then SIGKILL, each wait bounded."""
+    for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+        alive = [n for n in order if procs[n].poll() is None]
+        if not alive:
+            return
+        for n in alive:
+            try:
+                os.killpg(procs[n].pid, sig)
+            except ProcessLookupError:
+                pass
+        end = time.monotonic() + wait
+        for n in alive:
+            try:
+                procs[n].wait(timeout=max(0.0, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+
+
+def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
+              duration: float | None = None, progress: bool = True) -> RunResult:
+    """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return."""
+    if mode not in ('lockstep', 'realtime'):
+        raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
+    ticks = int(round((duration if duration is not None else rig.demand.duration) / rig.timing.tick))
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{rig.demand.frequency:g}Hz_{mode}'
+    k = 1
+    while run_dir.exists():
+        run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{rig.demand.frequency:g}Hz_{mode}_{k}'
+        k += 1
+    (run_dir / 'logs').mkdir(parents=True)
+    mcap = Path(record) if record is not None else run_dir / 'run.mcap'
+    mcap = mcap if mcap.suffix == '.mcap' else mcap.with_suffix('.mcap')
+    specs = _node_specs(rig, mode, ticks, mcap.resolve())
+    params = run_dir / 'params.yaml'
+    _write_params(params, effective_raw(rig), specs)
+    domain = private_domain_id()
+    env = _env(domain)
+    procs: dict[str, subprocess.Popen] = {}
+    logs = {}
+    problems: list[str] = []
+    started = time.monotonic()
+    order = [s.name for s in specs]
+    try:
+        for s in specs:
+            cmd = find_executable(s.package, s.executable) + ['--ros-args', '--params-file', str(params)]
+            if mode == 'lockstep':
+                cmd += ['-p', 'use_sim_time:=true']
+            for r in s.remaps:
+                cmd += ['-r', r]
+            logs[s.name] = open(run_dir / 'logs' / f'{s.name}.log', 'wb')
+            procs[s.name] = subprocess.Popen(cmd, stdout=logs[s.name], stderr=subprocess.STDOUT, env=env,
+                                             start_new_session=True, cwd=run_dir)
+        if progress:
+            sys.stderr.write(f'run: {len(specs)} nodes started ({mode}, ROS_DOMAIN_ID={domain}), '
+                             f'{ticks} ticks; logs in {run_dir / "logs"}\n')
+        limit = ticks * rig.timing.tick * (1.0 if mode == 'realtime' else 60.0) + 120.0
+        while True:
+            time.sleep(0.1)
+            plant = procs['plant'].poll()
+            dead = [n for n in order if n != 'plant' and procs[n].poll() is not None]
+            if dead:
+                problems += [f'node {n!r} exited early with code {procs[n].returncode} '
+                             f'(see {run_dir / "logs" / (n + ".log")})' for n in dead]
+                break
+            if plant is not None:
+                if plant != 0:
+                    problems.append(f"node 'plant' exited with code {plant} (see {run_dir / 'logs' / 'plant.log'})")
+                break
+            if time.monotonic() - started > limit:
+                problems.append(f'run did not finish within {limit:.0f} s')
+                break
+        # let the recorder take in the last tick's messages, then stop everyone (recorder last)
+        time.sleep(0.5)
+    except KeyboardInterrupt:
+        problems.append('interrupted')
+    finally:
+        _stop(procs, [n for n in order if n != 'recorder'])
+        _stop(procs, ['recorder'])
+        for f in logs.values():
+            f.close()
+    codes = {n: p.returncode for n, p in procs.items()}
+    for n, c in codes.items():
+        if c not in (0, None) and c != -signal.SIGINT and not any(n in p for p in problems):
+            problems.append(f'node {n!r} exited with code {c} (see {run_dir / "logs" / (n + ".log")})')
+    return RunResult(run_dir, mcap, codes, problems, time.monotonic() - started, ticks, domain)

@@ -1,0 +1,124 @@
+"""``valve_controller``: one node per valve running PI / PID / CFFPI / OSFFPI / OSFFPID.
+
+In: ``/ehas/measurements`` (its actuator's position) and ``/ehas/demand``
+(y_d, y_d', y_d'', y_d''' of its actuator). Out: ``/ehas/<valve>/command``, a
+named-channel JointState with the voltage and every component (V_f0, v_fl,
+v_fbeta, v_b), the error and the feedforward's pressure estimates, stamped with
+the sample it answers.
+
+* ``lockstep``: answers tick k once both the measurement and the demand stamped
+  t_k have arrived.
+* ``realtime``: answers every measurement with the newest demand.
+
+Parameters: ``actuator`` (which valve; default the rig's first), ``mode``, and
+the rig's ``rig.*`` parameters (the controller type, gains and model set come
+from ``rig.controller``).
+"""
+from __future__ import annotations
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from ehas_plant.errors import ConfigError, RigError
+from ehas_plant.node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, channel_values,
+                                    channels_msg, command_channels, command_topic, demand_channels,
+                                    measurement_channels, ns_of, rig_from_node, run_node, safe_publish)
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from .controllers import VoltageCommand, make_controller
+
+__all__ = ['ValveControllerNode', 'main']
+
+if VoltageCommand._fields != COMMAND_FIELDS:  # the command topic's channel layout is VoltageCommand's
+    raise ImportError(f'VoltageCommand fields {VoltageCommand._fields} != command channels {COMMAND_FIELDS}')
+
+
+class ValveControllerNode(Node):
+    """Thin shell over one :class:`ehas_control.controllers.ValveController`."""
+
+    def __init__(self) -> None:
+        super().__init__('valve_controller', automatically_declare_parameters_from_overrides=True,
+                         allow_undeclared_parameters=True)
+        self.rig = rig_from_node(self)
+        names = [a.name for a in self.rig.actuators]
+        self.actuator = self.get_parameter('actuator').value if self.has_parameter('actuator') else names[0]
+        if self.actuator not in names:
+            raise ConfigError(f"parameter 'actuator' = {self.actuator!r}; the rig's actuators are {names}")
+        self.index = names.index(self.actuator)
+        self.mode = self.get_parameter('mode').value if self.has_parameter('mode') else 'lockstep'
+        if self.mode not in ('lockstep', 'realtime'):
+            raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
+        act = self.rig.actuators[self.index]
+        self.controller = make_controller(self.rig.controller, self.rig.controller_model(act), self.rig.timing.tick)
+        self.tick_ns = int(round(self.rig.timing.tick * 1e9))
+        qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
+        self.pub = self.create_publisher(JointState, command_topic(self.actuator), qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.ch_meas = measurement_channels(names)
+        self.ch_dem = demand_channels(names)
+        self.ch_cmd = command_channels(self.actuator)
+        self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_measurement, qos)
+        self.create_subscription(JointState, TOPIC_DEMAND, self._on_demand, qos)
+        self.meas: dict[int, float] = {}
+        self.dem: dict[int, tuple[float, float, float, float]] = {}
+        self.latest_demand: tuple[float, float, float, float] | None = None
+        self.get_logger().info(f'{self.rig.controller.type} on {self.actuator!r}, mode {self.mode}')
+
+    def _on_measurement(self, msg: JointState) -> None:
+        try:
+            y = channel_values(msg, self.ch_meas, TOPIC_MEASUREMENTS)[self.index]
+        except RigError as exc:
+            self._diag(2, str(exc))
+            return
+        stamp = ns_of(msg.header.stamp)
+        if self.mode == 'realtime':
+            if self.latest_demand is not None:
+                self._answer(stamp, self.latest_demand, y)
+            return
+        k = stamp // self.tick_ns
+        self.meas[k] = y
+        self._try(k)
+
+    def _on_demand(self, msg: JointState) -> None:
+        try:
+            v = channel_values(msg, self.ch_dem, TOPIC_DEMAND)[4 * self.index:4 * self.index + 4]
+        except RigError as exc:
+            self._diag(2, str(exc))
+            return
+        d = (v[0], v[1], v[2], v[3])
+        if self.mode == 'realtime':
+            self.latest_demand = d
+            return
+        k = ns_of(msg.header.stamp) // self.tick_ns
+        self.dem[k] = d
+        self._try(k)
+
+    def _try(self, k: int) -> None:
+        if k in self.meas and k in self.dem:
+            self._answer(k * self.tick_ns, self.dem.pop(k), self.meas.pop(k))
+
+    def _answer(self, stamp_ns: int, demand: tuple[float, float, float, float], y: float) -> None:
+        try:
+            cmd = self.controller.update(demand, y)
+        except RigError as exc:
+            # a NaN input: command 0 V (the io_module forwards it) and say why
+            self._diag(2, f'{self.actuator}: {exc}; commanding 0 V')
+            safe_publish(self.pub, channels_msg(self.ch_cmd, [0.0] * len(self.ch_cmd), stamp_ns))
+            return
+        safe_publish(self.pub, channels_msg(self.ch_cmd, cmd, stamp_ns))
+
+    def _diag(self, level: int, message: str) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        st = DiagnosticStatus(level=bytes([level]), name=f'valve_controller/{self.actuator}', message=message)
+        st.values = [KeyValue(key='controller', value=self.rig.controller.type)]
+        arr.status = [st]
+        safe_publish(self.pub_diag, arr)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(ValveControllerNode, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

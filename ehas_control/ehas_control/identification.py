@@ -1,0 +1,1067 @@
+"""Offline parameter identification of the feedforward models (thesis sec. 3.5, spec section 3).
+
+The thesis identifies the unknown parameters of each feedforward model by a
+real-coded genetic algorithm (RCGA) that fits an open-loop simulation of the
+plant model to a recorded PI-only run:
+
+* experiment: PI control only (K_P = 180 V/m, K_I = 100 V/(m s)), demand (3.12a)
+  with a = 20 mm, f = 1.5 Hz; logged: the measured piston position y(t) and the
+  valve voltage V(t) actually applied;
+* simulation: the ch. 2 plant model with a candidate parameter vector p, driven
+  open-loop by the recorded V(t);
+* cost (3.12d): ``Is = integral_0^{nT} |y_p(t) - y(t)| dt`` over n = 3 cycles [m s];
+* decision vectors (3.12b,c): CFF ``(F_s, F_c, v_s, sigma_v, V_0c, V_0r, Q_l0, Q_l1,
+  a_l, P_ci, Q_c)``, OSFF ``(F_c, sigma_v, V_0c, V_0r, Q_c, P_ci)``, bounds of
+  Tables 3.2/3.3 (:data:`CFF_PARAMETERS`, :data:`OSFF_PARAMETERS`, SI units);
+* 50 independent RCGA runs; per-parameter mean and SD% (3.12e-g).
+
+Identification model (what :class:`IdentificationProblem` simulates)
+---------------------------------------------------------------------
+States ``y, v, P_c, P_r``; input the recorded voltage, clamped to +-V_max and held
+over each tick. Everything else as the emulated rig (``ehas_plant.cylinder_plant``)
+minus the rig effects the thesis model does not have:
+
+* piston   m v' = P_c A_c - P_r A_r - (k y + F_s0) - F_f                         (2.1b)
+* friction OSFF: F_c sgn(v) + sigma_v v (2.2b); CFF: Stribeck (2.2a). Stick [A]: a
+  step that reverses v while |net force| <= breakaway (F_c, resp. F_s) ends at
+  v = 0, and at v = 0 friction balances the net force up to breakaway (the
+  fixed-step form of the rig's Karnopp stick)
+* valve    no spool lag, no overlap: opening = V (2.4c-f); leakage OSFF orifice
+  (2.3c,d), CFF bell (2.3a,b); physical leakage topology of spec 1.5; the orifice
+  root is ``ehas_plant.hydraulics.orifice`` (turbulent, laminar core below
+  ``transition_pressure`` [A], a numerical regularisation of sqrt at zero drop)
+* chambers (2.4a,b), pressures floored at 0, volumes at 2 % of V_0 (guard)
+* pump     algebraic VD pump (2.5a) coupled with the valve draw (2.5b,c): solved at
+  every evaluation (Newton in the flow, warm-started; spec 1.7 option A)
+* end stops at 0 and the stroke: inelastic (position clamped, velocity into the
+  stop zeroed) [A] -- the rig's stiff spring-damper stop in the rigid limit
+* start from rest at y = 0 with force-balanced chambers at the zero-flow pump
+  pressure P_p0 of the candidate (spec 1.10, A23)
+
+Integration (a choice, documented): classical RK4 with ``substeps`` steps per
+tick (default 1, h = tick = 1 ms). The thesis used explicit Euler at 1e-5 s; on
+the identification recording the cost Is of RK4 at h = 1 ms differs from Euler at
+1e-5 s by < 0.4 % over random candidates in the Table 3.3 bounds (test
+``test_integrator_matches_thesis_euler``), and the position trajectories by
+< 0.1 um at the true parameters. RK4 is stable here because the hydraulic mode
+(~2200 rad/s) gives |h lambda| ~ 2.2 < 2.8 on its imaginary-axis limit.
+
+Time alignment: ``voltage[k]`` is held over [t_k, t_k+1) and ``y[k]`` is measured at
+t_k before it is applied (the order of the simulator's tick and of the graph), so
+``Is = dt * sum_k |y_model(t_k) - y[k]|`` (rectangle rule over n T / dt ticks).
+A candidate whose simulation goes non-finite, or that holds a non-finite or
+non-physical value (non-positive volume, pump parameter, mass...), costs ``inf``.
+
+RCGA (``GASettings``; thesis sec. 3.5, spec RCGA table; [A] where not stated)
+------------------------------------------------------------------------------
+* population 10, generation 1 drawn uniformly in [p_l, p_u];
+* roulette-wheel selection with replacement on the fitness ``1/Is`` (inf -> 0; the
+  fitness rises as Is falls) [fitness map A; ``fitness='rank'`` is an option];
+* the 10 selected are shuffled into 5 pairs; a pair is crossed when a uniform
+  random number exceeds 0.6 (probability 0.4) by BLX-alpha, alpha = 0.5: each
+  parameter's interval [min, max] of the parents is widened on both sides by
+  alpha (max - min), clipped to the bounds, and each of the two offspring draws
+  every parameter uniformly in it; uncrossed pairs pass as copies;
+* non-uniform (Michalewicz) mutation of every gene with probability
+  p_m(g) = p_m0 (1 - g/G) + p_m1 g/G [A: p_m0 = 0.2, p_m1 = 0.02]; the mutated gene
+  moves towards an (equally likely) bound by Delta(g, d) = d (1 - r^((1 - g/G)^b)),
+  d the distance to that bound, r ~ U(0,1), b = 2 [A]: probability and step both
+  decay over the generations g = 1..G (G = max_generations);
+* elitism [A]: if no offspring beats the best candidate so far, it replaces the
+  worst offspring (so the minimum Is per generation never rises);
+* stop when the minimum Is improved by at most ``tolerance + rel_tolerance * Is``
+  over the last ``window`` generations [A: 1e-6 m s absolute / 2e-3 relative, 15],
+  or after ``max_generations`` [A: 100, Fig. 3.5's axis];
+* copies (uncrossed, unmutated offspring and the elite) keep their known cost and
+  are not simulated again (deterministic model: same vector, same Is).
+
+:func:`identify` runs the independent GAs in lockstep and simulates the
+populations of all active runs in ONE batched, numba-parallel call per generation
+(50 runs x 10 candidates); each run has its own random stream
+(``SeedSequence(seed).spawn(runs)``) and its result is identical to
+``run_ga(problem, seed=that_child)`` alone. Statistics (3.12f,g): mean
+``p_e = sum p_ei / R`` and ``SD% = 100 sqrt(sum (p_ei - p_e)^2 / R) / p_e``
+(population SD, divisor R, as printed).
+
+No rclpy. SI units throughout; Tables 3.2/3.3 print V_0 in 1e-4 m^3, Q_c in
+1e-4 m^3/s, Q_l in 1e-6 m^3/s, v_s in mm/s and P_ci in MPa (``table_scale``).
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+
+from ehas_plant.hydraulics import bell_leakage, orifice, stribeck_friction
+from ehas_plant.params import HydraulicModel
+
+__all__ = ['DecisionParameter', 'OSFF_PARAMETERS', 'CFF_PARAMETERS', 'DECISION_VECTORS', 'IdentificationProblem',
+           'make_problem', 'problem_from_run', 'GASettings', 'GAResult', 'IdentificationResult', 'DEResult',
+           'run_ga', 'identify', 'identify_de', 'plot_convergence', 'roulette_select', 'blx_interval',
+           'blx_alpha', 'mutation_probability', 'nonuniform_mutation', 'fitness_from_cost']
+
+
+# ----------------------------------------------------------------------------- decision vectors
+
+@dataclass(frozen=True)
+class DecisionParameter:
+    """One unknown parameter of a decision vector (3.12b,c) with its Table 3.2/3.3 row (SI units).
+
+    ``path`` is the dotted field of :class:`~ehas_plant.params.HydraulicModel`
+    (``'friction.coulomb'``). ``table_scale`` converts to the table's printed unit:
+    printed = SI / table_scale.
+    """
+
+    name: str
+    path: str
+    lower: float
+    upper: float
+    unit: str
+    table_unit: str
+    table_scale: float
+    thesis_mean: float
+    thesis_sd: float
+    thesis_sd_percent: float
+
+
+def _dp(name, path, lo, hi, unit, tunit, scale, mean, sd, sdp) -> DecisionParameter:
+    return DecisionParameter(name, path, lo * scale, hi * scale, unit, tunit, scale, mean * scale, sd * scale, sdp)
+
+
+#: OSFF decision vector (3.12c) with the bounds, converged means and SDs of Table 3.3.
+OSFF_PARAMETERS: tuple[DecisionParameter, ...] = (
+    _dp('Fc', 'friction.coulomb', 45.0, 60.0, 'N', 'N', 1.0, 53.1, 2.75, 5.14),
+    _dp('sigma_v', 'friction.viscous', 400.0, 550.0, 'N s/m', 'N s/m', 1.0, 461.6, 14.77, 3.2),
+    _dp('V0c', 'cylinder.dead_volume_cap', 3.0, 3.5, 'm^3', '1e-4 m^3', 1e-4, 3.30, 0.115, 3.68),
+    _dp('V0r', 'cylinder.dead_volume_rod', 2.8, 3.2, 'm^3', '1e-4 m^3', 1e-4, 3.05, 0.163, 5.25),
+    _dp('Qc', 'pump.characteristic_flow', 1.25, 3.45, 'm^3/s', '1e-4 m^3/s', 1e-4, 1.7, 0.172, 8.6),
+    _dp('Pci', 'pump.cutin_pressure', 12.0, 13.0, 'Pa', 'MPa', 1e6, 12.8, 0.132, 1.03),
+)
+
+#: CFF decision vector (3.12b) with the bounds, converged means and SDs of Table 3.2.
+CFF_PARAMETERS: tuple[DecisionParameter, ...] = (
+    _dp('Fs', 'friction.static', 70.0, 90.0, 'N', 'N', 1.0, 85.0, 2.85, 3.35),
+    _dp('Fc', 'friction.coulomb', 45.0, 60.0, 'N', 'N', 1.0, 55.0, 2.92, 4.69),
+    _dp('vs', 'friction.stribeck_velocity', 1.0, 7.0, 'm/s', 'mm/s', 1e-3, 5.17, 0.453, 8.31),
+    _dp('sigma_v', 'friction.viscous', 400.0, 550.0, 'N s/m', 'N s/m', 1.0, 482.0, 13.17, 2.73),
+    _dp('V0c', 'cylinder.dead_volume_cap', 3.0, 3.5, 'm^3', '1e-4 m^3', 1e-4, 3.40, 0.2437, 7.17),
+    _dp('V0r', 'cylinder.dead_volume_rod', 2.8, 3.2, 'm^3', '1e-4 m^3', 1e-4, 3.10, 0.1382, 4.45),
+    _dp('Ql0', 'valve.bell_leak_amplitude', 2.5, 4.17, 'm^3/s', '1e-6 m^3/s', 1e-6, 3.72, 0.16, 4.30),
+    _dp('Ql1', 'valve.bell_leak_floor', 0.415, 1.25, 'm^3/s', '1e-6 m^3/s', 1e-6, 1.15, 0.00296, 0.257),
+    _dp('a_l', 'valve.bell_leak_width', 0.0008, 0.0020, '1', '1', 1.0, 0.0015, 0.00023, 15.33),
+    _dp('Pci', 'pump.cutin_pressure', 12.0, 13.0, 'Pa', 'MPa', 1e6, 12.77, 0.153, 1.19),
+    _dp('Qc', 'pump.characteristic_flow', 1.25, 3.45, 'm^3/s', '1e-4 m^3/s', 1e-4, 2.50, 0.167, 6.68),
+)
+
+DECISION_VECTORS: dict[str, tuple[DecisionParameter, ...]] = {'osff': OSFF_PARAMETERS, 'cff': CFF_PARAMETERS}
+
+
+# ----------------------------------------------------------------------------- model kernel
+
+# columns of the packed model vector (numba reads module globals as compile-time constants)
+(_AC, _AR, _M, _K, _F0, _STROKE, _V0C, _V0R, _BETA, _FC, _FS, _VS, _SIG, _STRIB, _CVA, _CVB, _CLA, _CLB,
+ _BELL, _QL0, _QL1, _AL, _VMAX, _QP0, _PCI, _QC, _DPT, _PP0, _QMAX) = range(29)
+_NCOL = 29
+
+#: HydraulicModel field path -> column of the packed vector (the decision parameters' columns).
+_PATH_COLUMN = {
+    'cylinder.mass': _M, 'cylinder.spring_rate': _K, 'cylinder.spring_preload': _F0, 'cylinder.stroke': _STROKE,
+    'cylinder.dead_volume_cap': _V0C, 'cylinder.dead_volume_rod': _V0R, 'bulk_modulus': _BETA,
+    'friction.coulomb': _FC, 'friction.static': _FS, 'friction.stribeck_velocity': _VS, 'friction.viscous': _SIG,
+    'valve.valve_coefficient_a': _CVA, 'valve.valve_coefficient_b': _CVB, 'valve.leakage_coefficient_a': _CLA,
+    'valve.leakage_coefficient_b': _CLB, 'valve.bell_leak_amplitude': _QL0, 'valve.bell_leak_floor': _QL1,
+    'valve.bell_leak_width': _AL, 'valve.max_voltage': _VMAX, 'pump.nominal_flow': _QP0,
+    'pump.cutin_pressure': _PCI, 'pump.characteristic_flow': _QC,
+}
+# columns that must be > 0 for a physical candidate (else cost = inf)
+_POSITIVE = np.array([_AC, _AR, _M, _STROKE, _V0C, _V0R, _BETA, _VS, _CVA, _CVB, _VMAX, _QP0, _PCI, _QC, _DPT])
+_NONNEGATIVE = np.array([_K, _FC, _FS, _SIG, _CLA, _CLB, _QL0, _QL1, _AL])
+
+_JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
+
+
+def _pack_model(model: HydraulicModel, transition_pressure: float) -> np.ndarray:
+    """Packed model vector of one HydraulicModel (derived columns filled by :func:`_finish`)."""
+    c, f, v, p = model.cylinder, model.friction, model.valve, model.pump
+    x = np.zeros(_NCOL)
+    x[_AC], x[_AR] = c.cap_area, c.rod_area
+    for path, col in _PATH_COLUMN.items():
+        obj: Any = model
+        for part in path.split('.'):
+            obj = getattr(obj, part)
+        x[col] = float(obj)
+    x[_STRIB] = 1.0 if model.friction_model == 'stribeck' else 0.0
+    x[_BELL] = 1.0 if model.leakage_model == 'bell' else 0.0
+    x[_DPT] = transition_pressure
+    return x
+
+
+def _finish(P: np.ndarray) -> np.ndarray:
+    """Fill the derived columns in place: breakaway (F_c for Coulomb), P_p0 and the starved flow of (2.5a)."""
+    coul = P[:, _STRIB] == 0.0
+    P[coul, _FS] = P[coul, _FC]
+    with np.errstate(all='ignore'):
+        P[:, _PP0] = P[:, _PCI] * (2.0 - 1.0 / np.tanh(P[:, _QP0] / P[:, _QC]))
+        P[:, _QMAX] = P[:, _QP0] - P[:, _QC] * math.atanh(0.5)
+    return P
+
+
+@njit(**_JIT)
+def _root(dp: float, dpt: float) -> tuple[float, float]:
+    """Orifice root r(dp) of ``hydraulics.orifice`` and its slope."""
+    if dp >= dpt:
+        r = math.sqrt(dp)
+        return r, 0.5 / r
+    if dp <= -dpt:
+        r = math.sqrt(-dp)
+        return -r, 0.5 / r
+    s = 1.0 / math.sqrt(dpt)
+    return dp * s, s
+
+
+@njit(**_JIT)
+def _draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray, qla: float,
+          qlb: float) -> tuple[float, float, float, float]:
+    """Valve draw from the pump Q_p (2.5b,c), dQ_p/dP_p, r(P_p - P_c), r(P_p - P_r).
+
+    ``qla, qlb``: the bell leakage (independent of P_p); unused by the orifice law.
+    """
+    dpt = p[_DPT]
+    if p[_BELL] > 0.0:
+        if w >= 0.0:
+            ra, dra = _root(pp - pc, dpt)
+            return p[_CVA] * w * ra + qlb, p[_CVA] * w * dra, ra, 0.0
+        rb, drb = _root(pp - pr, dpt)
+        return -p[_CVB] * w * rb + qla, -p[_CVB] * w * drb, 0.0, rb
+    ra, dra = _root(pp - pc, dpt)
+    rb, drb = _root(pp - pr, dpt)
+    if w >= 0.0:
+        return p[_CVA] * w * ra + p[_CLB] * rb, p[_CVA] * w * dra + p[_CLB] * drb, ra, rb
+    return -p[_CVB] * w * rb + p[_CLA] * ra, -p[_CVB] * w * drb + p[_CLA] * dra, ra, rb
+
+
+@njit(**_JIT)
+def _pump(w: float, pc: float, pr: float, p: np.ndarray, q_guess: float, qla: float,
+          qlb: float) -> tuple[float, float, float, float]:
+    """Pump pressure and flow on the VD curve (2.5a) meeting the valve draw (2.5b,c).
+
+    Newton in the flow Q: h(Q) = draw(f1(Q)) - Q, h' <= -1 (as the rig's solver).
+    Returns (P_p, Q, r(P_p - P_c), r(P_p - P_r)) at the accepted iterate. If the valve
+    draws nothing at the cut-off pressure the pump destrokes (Q = 0) and P_p rises
+    until the draw vanishes; if it draws more than the curve's zero-pressure flow
+    the pump is starved (P_p = 0).
+    """
+    qp0, qc, pci, qmax = p[_QP0], p[_QC], p[_PCI], p[_QMAX]
+    lo, hi = 0.0, qmax
+    q = q_guess if 0.0 < q_guess < qmax else 0.5 * qmax
+    tol = 1e-7 * qp0
+    low_checked = False
+    high_checked = False
+    pp, ra, rb = 0.0, 0.0, 0.0
+    for _ in range(100):
+        e = math.exp(2.0 * (q - qp0) / qc)
+        pp = pci * (2.0 + (e + 1.0) / (e - 1.0))
+        draw, ddraw, ra, rb = _draw(w, pp, pc, pr, p, qla, qlb)
+        hq = draw - q
+        if hq > 0.0:
+            lo = q
+        else:
+            hi = q
+        qn = q + hq / (ddraw * 4.0 * e / ((e - 1.0) * (e - 1.0)) * pci / qc + 1.0)
+        if abs(qn - q) <= tol:
+            return pp, q, ra, rb
+        if not (lo < qn < hi):
+            if qn <= 0.0 and not low_checked:
+                low_checked = True
+                if _draw(w, p[_PP0], pc, pr, p, qla, qlb)[0] <= 0.0:
+                    a = p[_PP0]
+                    b = max(max(pc, pr), a) + 1.0
+                    for _i in range(80):
+                        mid = 0.5 * (a + b)
+                        if _draw(w, mid, pc, pr, p, qla, qlb)[0] > 0.0:
+                            b = mid
+                        else:
+                            a = mid
+                    pp = 0.5 * (a + b)
+                    _d, _dd, ra, rb = _draw(w, pp, pc, pr, p, qla, qlb)
+                    return pp, 0.0, ra, rb
+            if qn >= qmax and not high_checked:
+                high_checked = True
+                d0, _dd, ra0, rb0 = _draw(w, 0.0, pc, pr, p, qla, qlb)
+                if d0 >= qmax:
+                    return 0.0, qmax, ra0, rb0
+            qn = 0.5 * (lo + hi)
+            if hi - lo <= tol:
+                return pp, q, ra, rb
+        q = qn
+    return pp, q, ra, rb
+
+
+@njit(**_JIT)
+def _rhs(y: float, v: float, pc: float, pr: float, w: float, p: np.ndarray, q_guess: float,
+         out: np.ndarray) -> tuple[float, float]:
+    """Write (y', v', P_c', P_r') into ``out``; return (P_p, Q_p)."""
+    dpt = p[_DPT]
+    bell = p[_BELL] > 0.0
+    qla, qlb = 0.0, 0.0
+    if bell:
+        qla, qlb = bell_leakage(pc, pr, p[_QL0], p[_QL1], p[_AL])
+    pp, q, ra, rb = _pump(w, pc, pr, p, q_guess, qla, qlb)
+    if w >= 0.0:                                   # extension: P->A, B->T metered; leak A->T, P->B
+        rpr = orifice(pr, dpt)
+        if not bell:
+            qla = p[_CLA] * orifice(pc, dpt)
+            qlb = p[_CLB] * rb
+        qa = p[_CVA] * w * ra - qla                 # (2.4c)
+        qb = p[_CVB] * w * rpr - qlb                # (2.4e)
+    else:                                          # retraction: A->T, P->B metered; leak P->A, B->T
+        rpc = orifice(pc, dpt)
+        if not bell:
+            qla = p[_CLA] * ra
+            qlb = p[_CLB] * orifice(pr, dpt)
+        qa = p[_CVA] * w * rpc + qla                # (2.4d), physical sign (A1)
+        qb = p[_CVB] * w * rb + qlb                 # (2.4f)
+    ac, ar = p[_AC], p[_AR]
+    fnet = pc * ac - pr * ar - (p[_K] * y + p[_F0])
+    if v == 0.0:                                   # stuck: friction balances up to breakaway
+        fb = p[_FS]
+        ff = fnet if -fb <= fnet <= fb else (fb if fnet > 0.0 else -fb)
+    elif p[_STRIB] > 0.0:
+        ff = stribeck_friction(v, p[_FC], p[_FS], p[_VS], p[_SIG])     # (2.2a)
+    else:
+        ff = (p[_FC] if v > 0.0 else -p[_FC]) + p[_SIG] * v             # (2.2b)
+    acc = (fnet - ff) / p[_M]
+    if v == 0.0 and ((y <= 0.0 and acc < 0.0) or (y >= p[_STROKE] and acc > 0.0)):
+        acc = 0.0                                  # resting on an end stop
+    vc = p[_V0C] + ac * y
+    vr = p[_V0R] - ar * y
+    if vc < 0.02 * p[_V0C]:
+        vc = 0.02 * p[_V0C]
+    if vr < 0.02 * p[_V0R]:
+        vr = 0.02 * p[_V0R]
+    dpc = p[_BETA] * (qa - ac * v) / vc            # (2.4a)
+    dpr = p[_BETA] * (ar * v - qb) / vr            # (2.4b)
+    if pc <= 0.0 and dpc < 0.0:
+        dpc = 0.0
+    if pr <= 0.0 and dpr < 0.0:
+        dpr = 0.0
+    out[0] = v
+    out[1] = acc
+    out[2] = dpc
+    out[3] = dpr
+    return pp, q
+
+
+@njit(**_JIT)
+def _simulate(p: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, nsub: int,
+              traj: np.ndarray) -> float:
+    """Run one candidate over the recording; return Is (3.12d) or inf. Writes (y, v, P_c, P_r, P_p, Q_p)
+    per tick into ``traj`` when it has one row per tick (pass a (0, 6) array otherwise)."""
+    n = volts.shape[0]
+    write = traj.shape[0] == n
+    ac, ar = p[_AC], p[_AR]
+    y = 0.0
+    v = 0.0
+    pc = p[_PP0] * ar / (ac + ar)
+    pr = p[_PP0] * ac / (ac + ar)
+    k1 = np.empty(4)
+    k2 = np.empty(4)
+    k3 = np.empty(4)
+    k4 = np.empty(4)
+    q = 0.0
+    pp = p[_PP0]
+    h = dt / nsub
+    vmax = p[_VMAX]
+    fb = p[_FS]
+    stroke = p[_STROKE]
+    cost = 0.0
+    for i in range(n):
+        if write:
+            pp, q = _rhs(y, v, pc, pr, min(max(volts[i], -vmax), vmax), p, q, k1)
+            traj[i, 0] = y
+            traj[i, 1] = v
+            traj[i, 2] = pc
+            traj[i, 3] = pr
+            traj[i, 4] = pp
+            traj[i, 5] = q
+        cost += abs(y - ymeas[i])
+        w = volts[i]
+        if w > vmax:
+            w = vmax
+        elif w < -vmax:
+            w = -vmax
+        for _s in range(nsub):
+            _pp, q = _rhs(y, v, pc, pr, w, p, q, k1)
+            _rhs(y + 0.5 * h * k1[0], v + 0.5 * h * k1[1], pc + 0.5 * h * k1[2], pr + 0.5 * h * k1[3], w, p, q, k2)
+            _rhs(y + 0.5 * h * k2[0], v + 0.5 * h * k2[1], pc + 0.5 * h * k2[2], pr + 0.5 * h * k2[3], w, p, q, k3)
+            _rhs(y + h * k3[0], v + h * k3[1], pc + h * k3[2], pr + h * k3[3], w, p, q, k4)
+            h6 = h / 6.0
+            yn = y + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+            vn = v + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+            pcn = pc + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+            prn = pr + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+            if pcn < 0.0:
+                pcn = 0.0
+            if prn < 0.0:
+                prn = 0.0
+            if (v > 0.0 and vn < 0.0) or (v < 0.0 and vn > 0.0):
+                fn = pcn * ac - prn * ar - (p[_K] * yn + p[_F0])
+                if -fb <= fn <= fb:
+                    vn = 0.0                       # stick at the reversal
+            if yn < 0.0:
+                yn = 0.0
+                if vn < 0.0:
+                    vn = 0.0
+            elif yn > stroke:
+                yn = stroke
+                if vn > 0.0:
+                    vn = 0.0
+            y, v, pc, pr = yn, vn, pcn, prn
+        if not (math.isfinite(y) and math.isfinite(v) and math.isfinite(pc) and math.isfinite(pr)
+                and math.isfinite(q)):
+            return np.inf
+    return cost * dt
+
+
+@njit(cache=True, parallel=True, error_model='numpy')
+def _batch_cost(P: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, nsub: int) -> np.ndarray:
+    """Is of every row of ``P`` (numba-parallel over the candidates)."""
+    m = P.shape[0]
+    out = np.empty(m)
+    for j in prange(m):
+        out[j] = _simulate(P[j], volts, ymeas, dt, nsub, np.empty((0, 6)))
+    return out
+
+
+# ----------------------------------------------------------------------------- problem
+
+@dataclass(frozen=True, eq=False)
+class IdentificationProblem:
+    """The identification problem: a recording, a model structure and a decision vector.
+
+    Build with :func:`problem_from_run` (from a simulator RunData) or
+    :func:`make_problem` (from plain arrays, e.g. an MCAP recording).
+
+    Attributes
+    ----------
+    kind : 'osff' | 'cff' (or a custom label)
+    base_model : HydraulicModel giving the known values (Table 3.1) and the model
+        structure (friction_model, leakage_model); decision values are overwritten.
+    parameters : the decision vector (DecisionParameter rows, with bounds).
+    voltage, y_measured : per-tick applied voltage [V] and measured position [m].
+    dt : tick [s]. substeps : RK4 steps per tick. transition_pressure : laminar core [Pa].
+    """
+
+    kind: str
+    base_model: HydraulicModel
+    parameters: tuple[DecisionParameter, ...]
+    voltage: np.ndarray
+    y_measured: np.ndarray
+    dt: float
+    substeps: int = 1
+    transition_pressure: float = 1.0e5
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        v = np.ascontiguousarray(self.voltage, dtype=np.float64)
+        y = np.ascontiguousarray(self.y_measured, dtype=np.float64)
+        if v.ndim != 1 or v.shape != y.shape or v.size < 2:
+            raise ValueError(f'voltage and y_measured must be 1-D of the same length >= 2, got {v.shape}, {y.shape}')
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(y))):
+            raise ValueError('the recording (voltage, y_measured) holds non-finite samples')
+        if not (self.dt > 0.0 and math.isfinite(self.dt)):
+            raise ValueError(f'dt = {self.dt!r} s must be positive')
+        if int(self.substeps) < 1:
+            raise ValueError(f'substeps = {self.substeps!r} must be >= 1')
+        if not self.transition_pressure > 0.0:
+            raise ValueError('transition_pressure must be positive')
+        if not self.parameters:
+            raise ValueError('empty decision vector')
+        for prm in self.parameters:
+            if prm.path not in _PATH_COLUMN:
+                raise ValueError(f'decision parameter {prm.name!r}: {prm.path!r} is not an identifiable field; '
+                                 f'valid are {sorted(_PATH_COLUMN)}')
+            if not prm.lower < prm.upper:
+                raise ValueError(f'decision parameter {prm.name!r}: lower {prm.lower} must be below upper {prm.upper}')
+        v.setflags(write=False)
+        y.setflags(write=False)
+        object.__setattr__(self, 'voltage', v)
+        object.__setattr__(self, 'y_measured', y)
+        object.__setattr__(self, 'substeps', int(self.substeps))
+        object.__setattr__(self, '_base', _pack_model(self.base_model, self.transition_pressure))
+        object.__setattr__(self, '_cols', np.array([_PATH_COLUMN[prm.path] for prm in self.parameters]))
+
+    # -- shape
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(prm.name for prm in self.parameters)
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array([prm.lower for prm in self.parameters])
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array([prm.upper for prm in self.parameters])
+
+    @property
+    def dimension(self) -> int:
+        return len(self.parameters)
+
+    @property
+    def duration(self) -> float:
+        """Scored duration n T [s]."""
+        return self.dt * len(self.voltage)
+
+    @property
+    def quantisation_floor(self) -> float:
+        """Is of a perfect model when y is the LVDT reading after a 16-bit +-10 V A/D [m s] (estimate):
+        dt * n * LSB/4 with LSB = 20 V / 2^16 over 47.5 V/m (the mean |error| of uniform rounding)."""
+        lsb = (20.0 / 65536.0) * 0.200 / 9.5
+        return self.duration * lsb / 4.0
+
+    # -- candidates
+    def packed(self, X: np.ndarray) -> np.ndarray:
+        """Packed model vectors (one row per candidate row of X)."""
+        X = np.atleast_2d(np.asarray(X, dtype=np.float64))
+        if X.shape[1] != self.dimension:
+            raise ValueError(f'candidates must have {self.dimension} columns ({self.names}), got {X.shape}')
+        P = np.repeat(self._base[None, :], X.shape[0], axis=0)   # type: ignore[attr-defined]
+        P[:, self._cols] = X                                      # type: ignore[attr-defined]
+        return _finish(P)
+
+    def model_for(self, x: Sequence[float]) -> HydraulicModel:
+        """The candidate as a HydraulicModel (dataclasses.replace of the base model)."""
+        x = np.asarray(x, dtype=np.float64).ravel()
+        if x.size != self.dimension:
+            raise ValueError(f'expected {self.dimension} values ({self.names}), got {x.size}')
+        groups: dict[str, dict[str, float]] = {}
+        top: dict[str, float] = {}
+        for prm, val in zip(self.parameters, x):
+            if '.' in prm.path:
+                g, f = prm.path.split('.')
+                groups.setdefault(g, {})[f] = float(val)
+            else:
+                top[prm.path] = float(val)
+        m = self.base_model
+        kw: dict[str, Any] = {g: replace(getattr(m, g), **fs) for g, fs in groups.items()}
+        kw.update(top)
+        return replace(m, **kw)
+
+    def _valid_rows(self, P: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid='ignore'):
+            ok = np.all(np.isfinite(P), axis=1)
+            ok &= np.all(P[:, _POSITIVE] > 0.0, axis=1)
+            ok &= np.all(P[:, _NONNEGATIVE] >= 0.0, axis=1)
+            ok &= P[:, _QMAX] > 0.0
+            ok &= P[:, _PP0] > 0.0
+        return ok
+
+    def cost(self, X: np.ndarray) -> np.ndarray:
+        """Is (3.12d) [m s] of every candidate row of X (n_candidates, dimension); inf, never NaN, for a
+        non-finite/non-physical candidate or a simulation that went non-finite."""
+        P = self.packed(X)
+        out = np.full(P.shape[0], np.inf)
+        ok = self._valid_rows(P)
+        if np.any(ok):
+            c = _batch_cost(np.ascontiguousarray(P[ok]), self.voltage, self.y_measured, self.dt, self.substeps)
+            c[~np.isfinite(c)] = np.inf
+            out[ok] = c
+        return out
+
+    def cost_of_model(self, model: HydraulicModel) -> float:
+        """Is of a whole HydraulicModel (e.g. the rig's true plant) on this recording."""
+        P = _finish(_pack_model(model, self.transition_pressure)[None, :])
+        if not self._valid_rows(P)[0]:
+            return math.inf
+        c = float(_batch_cost(P, self.voltage, self.y_measured, self.dt, self.substeps)[0])
+        return c if math.isfinite(c) else math.inf
+
+    def simulate(self, x: Sequence[float] | HydraulicModel) -> dict[str, np.ndarray]:
+        """Open-loop response of one candidate (or model) per tick: t, y, v, p_cap, p_rod, p_pump, q_pump, Is."""
+        if isinstance(x, HydraulicModel):
+            P = _finish(_pack_model(x, self.transition_pressure)[None, :])
+        else:
+            P = self.packed(np.asarray(x, dtype=np.float64)[None, :])
+        traj = np.full((len(self.voltage), 6), np.nan)
+        c = _simulate(P[0], self.voltage, self.y_measured, self.dt, self.substeps, traj)
+        cols = ('y', 'v', 'p_cap', 'p_rod', 'p_pump', 'q_pump')
+        out = {'t': np.arange(len(self.voltage)) * self.dt}
+        out.update({k: traj[:, i].copy() for i, k in enumerate(cols)})
+        out['Is'] = np.array(c if math.isfinite(c) else math.inf)
+        return out
+
+
+def make_problem(base_model: HydraulicModel, t: np.ndarray, voltage: np.ndarray, y: np.ndarray, *,
+                 kind: str = 'osff', parameters: Sequence[DecisionParameter] | None = None,
+                 duration: float | None = None, substeps: int = 1, transition_pressure: float = 1.0e5,
+                 meta: dict[str, Any] | None = None) -> IdentificationProblem:
+    """Identification problem from plain per-tick arrays (e.g. read from an MCAP recording).
+
+    ``t`` uniform tick times starting at the run's start from rest at y = 0;
+    ``voltage[k]`` the coil voltage applied over [t_k, t_k+1) and ``y[k]`` the position
+    measured at t_k. ``duration`` (s) keeps the first round(duration/dt) ticks
+    (default: all). ``parameters`` defaults to the decision vector of ``kind``.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    if t.ndim != 1 or t.size < 2:
+        raise ValueError('t must be 1-D with at least 2 samples')
+    steps = np.diff(t)
+    dt = float(np.median(steps))
+    if not dt > 0.0 or np.max(np.abs(steps - dt)) > 1e-6 * dt + 1e-12:
+        raise ValueError('t must be uniformly spaced (one sample per tick)')
+    n = t.size
+    if duration is not None:
+        n = int(round(duration / dt))
+        if n > t.size or n < 2:
+            raise ValueError(f'the recording has {t.size} ticks ({t.size * dt:g} s); {duration:g} s requested')
+    if parameters is None:
+        if kind not in DECISION_VECTORS:
+            raise ValueError(f'kind {kind!r}: valid are {sorted(DECISION_VECTORS)} (or pass parameters=)')
+        parameters = DECISION_VECTORS[kind]
+    return IdentificationProblem(kind=kind, base_model=base_model, parameters=tuple(parameters),
+                                 voltage=np.asarray(voltage, dtype=np.float64)[:n],
+                                 y_measured=np.asarray(y, dtype=np.float64)[:n], dt=dt, substeps=substeps,
+                                 transition_pressure=transition_pressure, meta=dict(meta or {}))
+
+
+def problem_from_run(rig, run, model: str = 'osff', cycles: float = 3, *, actuator: int = 0,
+                     substeps: int = 1, transition_pressure: float = 1.0e5,
+                     parameters: Sequence[DecisionParameter] | None = None) -> IdentificationProblem:
+    """Identification problem from a simulator :class:`~ehas_bringup.simulator.RunData` (columns t, coil, y).
+
+    ``model`` selects the identified set of the rig (``actuator.models[model]``) that
+    gives the known parameters and the structure, and the decision vector
+    (3.12b,c); ``cycles`` of the rig's demand frequency are scored (n = 3).
+    """
+    if model not in DECISION_VECTORS and parameters is None:
+        raise ValueError(f'model {model!r}: valid are {sorted(DECISION_VECTORS)}')
+    if rig.pump_mode != 'vd':
+        raise ValueError(f'rig {rig.name!r} runs its pump in {rig.pump_mode!r} mode; the identification model '
+                         f'is the VD pump (2.5a) (P_ci and Q_c are identified)')
+    act = rig.actuators[actuator]
+    if model not in act.models:
+        raise ValueError(f'rig {rig.name!r} has no identified set {model!r} (has {sorted(act.models)})')
+    duration = cycles / rig.demand.frequency
+    meta = {'rig': rig.name, 'frequency_hz': rig.demand.frequency, 'cycles': cycles,
+            'controller': rig.controller.type}
+    return make_problem(act.models[model], run['t'], run['coil'], run['y'], kind=model, parameters=parameters,
+                        duration=duration, substeps=substeps, transition_pressure=transition_pressure, meta=meta)
+
+
+# ----------------------------------------------------------------------------- GA operators
+
+def fitness_from_cost(cost: np.ndarray, kind: str = 'inverse') -> np.ndarray:
+    """Roulette fitness, rising as Is falls: ``'inverse'`` 1/Is (inf -> 0), or ``'rank'`` (N..1 by Is)."""
+    cost = np.asarray(cost, dtype=np.float64)
+    if kind == 'inverse':
+        with np.errstate(divide='ignore'):
+            f = np.where(np.isfinite(cost), 1.0 / np.maximum(cost, 1e-300), 0.0)
+        return f
+    if kind == 'rank':
+        order = np.argsort(np.where(np.isfinite(cost), cost, np.inf), kind='stable')
+        f = np.empty(cost.size)
+        f[order] = np.arange(cost.size, 0, -1, dtype=np.float64)
+        f[~np.isfinite(cost)] = 0.0
+        return f
+    raise ValueError(f'fitness {kind!r}: valid are inverse, rank')
+
+
+def roulette_select(fitness: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` indices drawn with replacement with probability proportional to ``fitness`` (all zero: uniform)."""
+    f = np.asarray(fitness, dtype=np.float64)
+    total = f.sum()
+    if not (total > 0.0 and math.isfinite(total)):
+        return rng.integers(0, f.size, size=n)
+    cum = np.cumsum(f / total)
+    cum[-1] = 1.0
+    return np.minimum(np.searchsorted(cum, rng.random(n), side='right'), f.size - 1)
+
+
+def blx_interval(a: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+                 alpha: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """BLX-alpha sampling interval: [min - alpha I, max + alpha I], I = |a - b|, clipped to the bounds."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    lo = np.minimum(a, b)
+    hi = np.maximum(a, b)
+    span = hi - lo
+    return np.maximum(lo - alpha * span, lower), np.minimum(hi + alpha * span, upper)
+
+
+def blx_alpha(a: np.ndarray, b: np.ndarray, lower: np.ndarray, upper: np.ndarray, alpha: float,
+              rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Two BLX-alpha offspring of parents a, b: every parameter drawn uniformly in :func:`blx_interval`."""
+    lo, hi = blx_interval(a, b, lower, upper, alpha)
+    u = rng.random((2, lo.size))
+    c = lo + u * (hi - lo)
+    return c[0], c[1]
+
+
+def mutation_probability(generation: int, max_generations: int, initial: float = 0.2,
+                         final: float = 0.02) -> float:
+    """Per-gene mutation probability, linear from ``initial`` (g = 0) to ``final`` (g = G) [A]."""
+    frac = min(max(generation / max_generations, 0.0), 1.0)
+    return initial * (1.0 - frac) + final * frac
+
+
+def nonuniform_mutation(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, generation: int,
+                        max_generations: int, probability: float, shape: float,
+                        rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Michalewicz non-uniform mutation of the rows of ``x``; returns (mutated copy, mask of mutated genes).
+
+    A gene mutates with ``probability``; it moves towards the upper or the lower
+    bound (equally likely) by Delta = d (1 - r^((1 - g/G)^b)), d the distance to that
+    bound, r ~ U(0, 1): large steps early, steps shrinking to 0 as g -> G.
+    """
+    x = np.array(x, dtype=np.float64, copy=True)
+    mask = rng.random(x.shape) < probability
+    up = rng.random(x.shape) < 0.5
+    r = rng.random(x.shape)
+    frac = min(max(generation / max_generations, 0.0), 1.0)
+    factor = 1.0 - r ** ((1.0 - frac) ** shape)
+    lower = np.broadcast_to(lower, x.shape)
+    upper = np.broadcast_to(upper, x.shape)
+    moved = np.where(up, x + (upper - x) * factor, x - (x - lower) * factor)
+    x = np.where(mask, np.clip(moved, lower, upper), x)
+    return x, mask
+
+
+# ----------------------------------------------------------------------------- GA
+
+@dataclass(frozen=True)
+class GASettings:
+    """RCGA settings (thesis sec. 3.5; [A] marks values the thesis does not give)."""
+
+    population: int = 10                 # [T]
+    alpha: float = 0.5                   # BLX-alpha [T]
+    crossover_threshold: float = 0.6     # pair crossed if U(0,1) > 0.6 [T-R]
+    mutation_initial: float = 0.2        # per-gene mutation probability at g = 0 [A]
+    mutation_final: float = 0.02         # ... at g = max_generations [A]
+    mutation_shape: float = 2.0          # Michalewicz b [A]
+    max_generations: int = 100           # [A] (Fig. 3.5 axis ~100)
+    window: int = 15                     # termination window, generations [A]
+    tolerance: float = 1e-6              # eps, absolute [m s] [A]
+    rel_tolerance: float = 2e-3          # eps, relative to the current minimum Is [A]
+    elitism: bool = True                 # [A]
+    fitness: str = 'inverse'             # roulette fitness map: 1/Is [A]
+
+    def __post_init__(self) -> None:
+        if self.population < 2 or self.population % 2:
+            raise ValueError('population must be an even number >= 2 (pairs)')
+        if self.max_generations < 1 or self.window < 1:
+            raise ValueError('max_generations and window must be >= 1')
+        if self.fitness not in ('inverse', 'rank'):
+            raise ValueError(f'fitness {self.fitness!r}: valid are inverse, rank')
+
+
+@dataclass(frozen=True)
+class GAResult:
+    """One RCGA run: best vector (SI), its Is [m s], and the minimum Is of every generation (0..g)."""
+
+    best: np.ndarray
+    best_cost: float
+    history: np.ndarray
+    generations: int
+    evaluations: int
+    converged: bool
+
+
+class _Run:
+    """State of one RCGA run (its own random stream)."""
+
+    def __init__(self, problem: IdentificationProblem, settings: GASettings, seed: Any) -> None:
+        self.s = settings
+        self.lo = problem.lower
+        self.hi = problem.upper
+        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        n, d = settings.population, problem.dimension
+        self.pop = self.lo + self.rng.random((n, d)) * (self.hi - self.lo)
+        self.cost = np.full(n, np.nan)
+        self.pending = np.ones(n, dtype=bool)
+        self.generation = 0
+        self.history: list[float] = []
+        self.best = self.pop[0].copy()
+        self.best_cost = math.inf
+        self.evaluations = 0
+        self.done = False
+        self.converged = False
+
+    def breed(self) -> None:
+        s, rng = self.s, self.rng
+        self.generation += 1
+        n = s.population
+        fit = fitness_from_cost(self.cost, s.fitness)
+        idx = roulette_select(fit, n, rng)
+        idx = idx[rng.permutation(n)]                   # 5 random pairs of the selected
+        kids = self.pop[idx].copy()
+        kid_cost = self.cost[idx].copy()
+        for k in range(0, n, 2):
+            if rng.random() > s.crossover_threshold:
+                kids[k], kids[k + 1] = blx_alpha(kids[k], kids[k + 1], self.lo, self.hi, s.alpha, rng)
+                kid_cost[k] = kid_cost[k + 1] = np.nan
+        pm = mutation_probability(self.generation, s.max_generations, s.mutation_initial, s.mutation_final)
+        kids, mask = nonuniform_mutation(kids, self.lo, self.hi, self.generation, s.max_generations, pm,
+                                         s.mutation_shape, rng)
+        kid_cost[np.any(mask, axis=1)] = np.nan
+        self.pop = kids
+        self.cost = kid_cost
+        self.pending = np.isnan(kid_cost)
+
+    def accept(self) -> None:
+        """After evaluation: elitism, history, termination."""
+        s = self.s
+        i = int(np.argmin(self.cost))
+        if self.cost[i] < self.best_cost:
+            self.best_cost = float(self.cost[i])
+            self.best = self.pop[i].copy()
+        elif s.elitism and self.cost[i] > self.best_cost:
+            worst = int(np.argmax(np.where(np.isfinite(self.cost), self.cost, np.inf)))
+            self.pop[worst] = self.best
+            self.cost[worst] = self.best_cost
+        self.history.append(float(np.min(self.cost)))
+        g = self.generation
+        if g >= s.window:
+            old = self.history[g - s.window]
+            now = self.history[g]
+            if math.isfinite(now) and old - now <= s.tolerance + s.rel_tolerance * now:
+                self.done = self.converged = True
+        if g >= s.max_generations:
+            self.done = True
+
+    def result(self) -> GAResult:
+        return GAResult(best=self.best.copy(), best_cost=self.best_cost, history=np.array(self.history),
+                        generations=self.generation, evaluations=self.evaluations, converged=self.converged)
+
+
+def _evaluate(problem: IdentificationProblem, runs: Sequence[_Run]) -> int:
+    """Simulate the pending candidates of all ``runs`` in one batched call; return their number."""
+    blocks = [r.pop[r.pending] for r in runs]
+    sizes = [b.shape[0] for b in blocks]
+    total = sum(sizes)
+    if total:
+        costs = problem.cost(np.concatenate(blocks, axis=0))
+        start = 0
+        for r, m in zip(runs, sizes):
+            r.cost[r.pending] = costs[start:start + m]
+            r.evaluations += m
+            start += m
+    for r in runs:
+        r.pending[:] = False
+    return total
+
+
+def _run_lockstep(problem: IdentificationProblem, runs: list[_Run],
+                  progress: Callable[[int, int, np.ndarray], Any] | None) -> int:
+    evaluations = _evaluate(problem, runs)
+    for r in runs:
+        r.accept()
+    gen = 0
+    while True:
+        active = [r for r in runs if not r.done]
+        if progress is not None:
+            progress(gen, len(active), np.array([r.best_cost for r in runs]))
+        if not active:
+            return evaluations
+        for r in active:
+            r.breed()
+        evaluations += _evaluate(problem, active)
+        for r in active:
+            r.accept()
+        gen += 1
+
+
+def run_ga(problem: IdentificationProblem, seed: Any = 0, settings: GASettings | None = None) -> GAResult:
+    """One RCGA run. ``seed``: int, SeedSequence or Generator (its stream is the run's only randomness)."""
+    run = _Run(problem, settings or GASettings(), seed)
+    _run_lockstep(problem, [run], None)
+    return run.result()
+
+
+@dataclass(frozen=True)
+class IdentificationResult:
+    """R independent RCGA runs and their statistics (3.12e-g), SI units.
+
+    ``history[i, g]``: minimum Is of run i at generation g (a run that stopped
+    early is padded with its final value); ``convergence``: the minimum over the
+    runs per generation. ``sd`` is the population SD (divisor R) and
+    ``sd_percent = 100 sd / |mean|`` as printed in Tables 3.2/3.3.
+    """
+
+    kind: str
+    parameters: tuple[DecisionParameter, ...]
+    estimates: np.ndarray
+    costs: np.ndarray
+    history: np.ndarray
+    generations: np.ndarray
+    evaluations: int
+    wall_time: float
+    runs: tuple[GAResult, ...]
+    seed: Any
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.array([p.lower for p in self.parameters])
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.array([p.upper for p in self.parameters])
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.estimates.mean(axis=0)
+
+    @property
+    def sd(self) -> np.ndarray:
+        return self.estimates.std(axis=0, ddof=0)
+
+    @property
+    def sd_percent(self) -> np.ndarray:
+        return 100.0 * self.sd / np.abs(self.mean)
+
+    @property
+    def convergence(self) -> np.ndarray:
+        return self.history.min(axis=0)
+
+    @property
+    def candidates_per_second(self) -> float:
+        return self.evaluations / self.wall_time if self.wall_time > 0 else math.inf
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """Per parameter: mean, sd, sd_percent, lower, upper (SI) and the thesis mean/sd."""
+        return {p.name: {'mean': float(m), 'sd': float(s), 'sd_percent': float(sp), 'lower': p.lower,
+                         'upper': p.upper, 'thesis_mean': p.thesis_mean, 'thesis_sd': p.thesis_sd}
+                for p, m, s, sp in zip(self.parameters, self.mean, self.sd, self.sd_percent)}
+
+    def table(self) -> str:
+        """The result as Table 3.2/3.3 (rows lower, upper, mean, SD, SD%) in the thesis' printed units."""
+        heads = [f'{p.name} [{p.table_unit}]' for p in self.parameters]
+        sc = np.array([p.table_scale for p in self.parameters])
+        rows = [('lower bound', self.lower / sc), ('upper bound', self.upper / sc), ('mean', self.mean / sc),
+                ('SD', self.sd / sc), ('SD % of mean', self.sd_percent)]
+        w = max(12, *(len(h) + 1 for h in heads))
+        lines = [' ' * 14 + ''.join(h.rjust(w) for h in heads)]
+        for label, vals in rows:
+            lines.append(label.ljust(14) + ''.join(f'{v:.4g}'.rjust(w) for v in vals))
+        lines.append(f'{len(self.runs)} runs, {self.evaluations} simulations in {self.wall_time:.1f} s '
+                     f'({self.candidates_per_second:.0f} candidates/s); best Is {np.min(self.costs):.4g} m s')
+        return '\n'.join(lines)
+
+
+def identify(problem: IdentificationProblem, runs: int = 50, seed: Any = 0, settings: GASettings | None = None,
+             progress: Callable[[int, int, np.ndarray], Any] | None = None) -> IdentificationResult:
+    """``runs`` independent RCGA runs, evaluated together (one batched simulation call per generation).
+
+    Run i uses the stream ``SeedSequence(seed).spawn(runs)[i]`` and gives the same
+    result as ``run_ga(problem, that_child, settings)``. ``progress(generation,
+    active_runs, best_cost_per_run)`` is called once per generation.
+    """
+    if runs < 1:
+        raise ValueError('runs must be >= 1')
+    settings = settings or GASettings()
+    ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    children = ss.spawn(runs)
+    started = time.perf_counter()
+    states = [_Run(problem, settings, np.random.default_rng(c)) for c in children]
+    evaluations = _run_lockstep(problem, states, progress)
+    wall = time.perf_counter() - started
+    results = tuple(s.result() for s in states)
+    glen = max(len(r.history) for r in results)
+    hist = np.array([np.concatenate([r.history, np.full(glen - len(r.history), r.history[-1])]) for r in results])
+    return IdentificationResult(kind=problem.kind, parameters=problem.parameters,
+                                estimates=np.array([r.best for r in results]),
+                                costs=np.array([r.best_cost for r in results]), history=hist,
+                                generations=np.array([r.generations for r in results]), evaluations=evaluations,
+                                wall_time=wall, runs=results, seed=seed)
+
+
+# ----------------------------------------------------------------------------- comparison: differential evolution
+
+@dataclass(frozen=True)
+class DEResult:
+    """scipy differential evolution on the same Is: best vector (SI), Is, best Is per generation."""
+
+    best: np.ndarray
+    best_cost: float
+    history: np.ndarray
+    evaluations: int
+    iterations: int
+    message: str
+    wall_time: float
+
+
+def identify_de(problem: IdentificationProblem, seed: Any = 0, *, maxiter: int = 100, popsize: int = 15,
+                tol: float = 1e-3, **kwargs: Any) -> DEResult:
+    """Minimise Is with ``scipy.optimize.differential_evolution`` (vectorised: one batched call per generation).
+
+    Non-finite costs are replaced by a large finite penalty (DE's statistics need
+    finite energies). No polishing (Is is not smooth). Extra keyword arguments go
+    to ``differential_evolution``.
+    """
+    from scipy.optimize import differential_evolution
+
+    penalty = 10.0 * problem.duration * float(problem.base_model.cylinder.stroke)
+    count = [0]
+
+    def func(xt: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(xt.T) if xt.ndim == 2 else xt[None, :]
+        count[0] += X.shape[0]
+        c = problem.cost(X)
+        return np.where(np.isfinite(c), c, penalty)
+
+    hist: list[float] = []
+
+    def callback(intermediate_result) -> None:
+        hist.append(float(intermediate_result.fun))
+
+    started = time.perf_counter()
+    res = differential_evolution(func, list(zip(problem.lower, problem.upper)), maxiter=maxiter, popsize=popsize,
+                                 tol=tol, rng=np.random.default_rng(seed), polish=False, vectorized=True,
+                                 updating='deferred', callback=callback, **kwargs)
+    wall = time.perf_counter() - started
+    return DEResult(best=np.asarray(res.x, dtype=np.float64), best_cost=float(res.fun), history=np.array(hist),
+                    evaluations=count[0], iterations=int(res.nit), message=str(res.message), wall_time=wall)
+
+
+# ----------------------------------------------------------------------------- plot
+
+def plot_convergence(result: IdentificationResult | Mapping[str, IdentificationResult], path: str, *,
+                     title: str | None = None, log: bool = True) -> str:
+    """Fig. 3.5-like plot: minimum Is per generation (every run faint, the median and the best over runs bold).
+
+    ``result`` may be a mapping label -> result to overlay several models (e.g. CFF and OSFF).
+    Saved with the Agg backend; returns ``path``.
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    items = result.items() if isinstance(result, Mapping) else [(result.kind.upper(), result)]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for k, (label, res) in enumerate(items):
+        color = f'C{k}'
+        g = np.arange(res.history.shape[1])
+        for h in res.history:
+            ax.plot(g, h, color=color, alpha=0.12, lw=0.7)
+        ax.plot(g, np.median(res.history, axis=0), color=color, lw=2.0, label=f'{label}: median of {len(res.runs)} runs')
+        ax.plot(g, res.convergence, color=color, lw=1.2, ls='--', label=f'{label}: minimum over runs')
+    ax.set_xlabel('Generation')
+    ax.set_ylabel('minimum $I_s$ in the generation [m s]')
+    if log:
+        ax.set_yscale('log')
+    ax.grid(True, which='both', alpha=0.3)
+    ax.legend()
+    ax.set_title(title or 'RCGA parameter estimation (cf. thesis Fig. 3.5)')
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,86 @@
+"""``motion_planner``: publishes the demand (y_d, y_d', y_d'', y_d''') of every actuator (3.12a).
+
+* ``lockstep``: on each ``/clock`` tick t_k it publishes the demand at t_k.
+* ``realtime``: a 1 kHz loop on absolute wall-clock deadlines publishes the
+  demand at the time elapsed since its start.
+
+The single-cylinder rig's plan is the thesis sinusoid; the manipulator rigs add
+task-space plans and inverse kinematics here.
+"""
+from __future__ import annotations
+
+import time
+
+import rclpy
+from ehas_plant.errors import ConfigError
+from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, channels_msg, demand_channels,
+                                    ns_of, rig_from_node, run_node, safe_publish)
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from .demand import SinusoidDemand
+
+__all__ = ['PlannerNode', 'main']
+
+
+class PlannerNode(Node):
+    """Thin shell over :class:`SinusoidDemand` (one per actuator)."""
+
+    def __init__(self) -> None:
+        super().__init__('motion_planner', automatically_declare_parameters_from_overrides=True,
+                         allow_undeclared_parameters=True)
+        self.rig = rig_from_node(self)
+        self.mode = self.get_parameter('mode').value if self.has_parameter('mode') else 'lockstep'
+        if self.mode not in ('lockstep', 'realtime'):
+            raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
+        self.ticks = int(self.get_parameter('ticks').value) if self.has_parameter('ticks') else 0
+        self.names = [a.name for a in self.rig.actuators]
+        self.demands = [SinusoidDemand.from_settings(self.rig.demand) for _ in self.names]
+        self.tick = self.rig.timing.tick
+        self.tick_ns = int(round(self.tick * 1e9))
+        self.channels = demand_channels(self.names)
+        qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
+        self.pub = self.create_publisher(JointState, TOPIC_DEMAND, qos)
+        if self.mode == 'lockstep':
+            self.create_subscription(Clock, '/clock', self._on_clock, LOCKSTEP_QOS)
+
+    def sample(self, k: int) -> list[float]:
+        """Demand of every actuator at t_k = k * tick (the simulator's t)."""
+        t = k * self.tick
+        out: list[float] = []
+        for d in self.demands:
+            out.extend(d.sample(t))
+        return out
+
+    def _on_clock(self, msg: Clock) -> None:
+        k = ns_of(msg.clock) // self.tick_ns
+        safe_publish(self.pub, channels_msg(self.channels, self.sample(k), k * self.tick_ns))
+
+    def run_realtime(self) -> None:
+        start = time.perf_counter()
+        k = 0
+        while rclpy.ok():
+            rclpy.spin_once(self, timeout_sec=0.0)
+            safe_publish(self.pub, channels_msg(self.channels, self.sample(k), time.time_ns()))
+            k += 1
+            if self.ticks and k >= self.ticks:
+                break
+            delay = start + k * self.tick - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+
+
+def _spin(node: PlannerNode) -> None:
+    if node.mode == 'realtime':
+        node.run_realtime()
+    else:
+        rclpy.spin(node)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlannerNode, args, spin=_spin)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

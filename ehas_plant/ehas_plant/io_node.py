@@ -1,0 +1,193 @@
+"""``io_module``: the cRIO-like I/O module (NI 9215 A/D, NI 9263 D/A, +-10 V, 16 bit).
+
+In: ``/ehas/sensors`` (analog voltages) -> A/D, scaling -> ``/ehas/measurements`` (SI).
+Out: ``/ehas/<valve>/command`` -> clamp, D/A -> ``/ehas/coil``; with a watchdog that
+puts the coil at 0 V and raises a ``/diagnostics`` error when no command arrives
+within ``io.watchdog_ticks`` ticks (realtime mode).
+
+* ``lockstep``: measurements follow each sensor sample; the coil message for t_k
+  goes out once every valve has answered t_k.
+* ``realtime``: a 1 kHz loop on absolute wall-clock deadlines (the cRIO loop)
+  converts the newest sample and forwards the newest commands; it measures the
+  sample-to-command latency and the missed deadlines and reports them.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from .errors import ConfigError, RigError
+from .io_module import IOModule
+from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS,
+                          TOPIC_SENSORS, channel_values, channels_msg, coil_channels, command_channels,
+                          command_topic, measurement_channels, ns_of, rig_from_node, run_node, safe_publish,
+                          sensor_channels)
+from .sensors import SensorVoltages
+
+__all__ = ['IONode', 'main']
+
+_VOLTAGE = COMMAND_FIELDS.index('voltage')
+
+
+class IONode(Node):
+    """Thin shell over :class:`IOModule`, one per actuator."""
+
+    def __init__(self) -> None:
+        super().__init__('io_module', automatically_declare_parameters_from_overrides=True,
+                         allow_undeclared_parameters=True)
+        self.rig = rig_from_node(self)
+        self.mode = self.get_parameter('mode').value if self.has_parameter('mode') else 'lockstep'
+        if self.mode not in ('lockstep', 'realtime'):
+            raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
+        self.ticks = int(self.get_parameter('ticks').value) if self.has_parameter('ticks') else 0
+        self.names = [a.name for a in self.rig.actuators]
+        self.tick = self.rig.timing.tick
+        self.tick_ns = int(round(self.tick * 1e9))
+        self.io = [IOModule(self.rig.io, a.sensors, a.plant.valve.max_voltage) for a in self.rig.actuators]
+        qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
+        self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENTS, qos)
+        self.pub_coil = self.create_publisher(JointState, TOPIC_COIL, qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(JointState, TOPIC_SENSORS, self._on_sensors, qos)
+        self.ch_sensors = sensor_channels(self.names)
+        self.ch_meas = measurement_channels(self.names)
+        self.ch_coil = coil_channels(self.names)
+        self.ch_cmd = {n: command_channels(n) for n in self.names}
+        for i, n in enumerate(self.names):
+            self.create_subscription(JointState, command_topic(n), lambda m, i=i, n=n: self._on_command(i, n, m), qos)
+        self.commands: dict[int, dict[int, float]] = {}     # lockstep: tick -> valve index -> voltage
+        self.latest_sensors: JointState | None = None       # realtime: newest sample
+        self.latest_cmd: list[tuple[float, int] | None] = [None] * len(self.names)
+        self.last_sample_ns = 0
+        self.latencies: list[int] = []
+        self.missed_deadlines = 0
+        self.loops = 0
+        self.saturations = 0
+        self.last_diag = time.monotonic()
+
+    # --- conversion -----------------------------------------------------------------------
+    def _measure(self, msg: JointState) -> list[float] | None:
+        try:
+            v = channel_values(msg, self.ch_sensors, TOPIC_SENSORS)
+            pump = (v[-2], v[-1])
+            out: list[float] = []
+            pump_vals = None
+            for i, io in enumerate(self.io):
+                m = io.measure(SensorVoltages(v[i], *pump))
+                out.append(m.position)
+                pump_vals = (m.pump_pressure, m.pump_flow)
+            return out + list(pump_vals)
+        except RigError as exc:
+            self.diagnostics(2, f'bad sensor sample: {exc}')
+            return None
+
+    def _on_sensors(self, msg: JointState) -> None:
+        if self.mode == 'realtime':
+            self.latest_sensors = msg
+            return
+        vals = self._measure(msg)
+        if vals is not None:
+            safe_publish(self.pub_meas, channels_msg(self.ch_meas, vals, ns_of(msg.header.stamp)))
+
+    def _on_command(self, i: int, name: str, msg: JointState) -> None:
+        try:
+            v = channel_values(msg, self.ch_cmd[name], command_topic(name))[_VOLTAGE]
+        except RigError as exc:
+            self.diagnostics(2, f'bad command: {exc}')
+            v = math.nan
+        stamp = ns_of(msg.header.stamp)
+        if self.mode == 'realtime':
+            self.latest_cmd[i] = (v, stamp)
+            self.latencies.append(time.time_ns() - stamp)
+            return
+        k = stamp // self.tick_ns
+        slot = self.commands.setdefault(k, {})
+        slot[i] = v
+        if len(slot) == len(self.names):
+            del self.commands[k]
+            coil = []
+            for j, io in enumerate(self.io):
+                if not math.isfinite(slot[j]):
+                    self.diagnostics(2, f'{self.names[j]}: non-finite command {slot[j]!r}; coil held at 0 V')
+                coil.append(io.output(slot[j]))
+                self.saturations += int(io.saturated)
+            safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil, k * self.tick_ns))
+
+    def diagnostics(self, level: int, message: str, **values: object) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        st = DiagnosticStatus(level=bytes([level]), name='io_module', message=message, hardware_id=self.rig.name)
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        arr.status = [st]
+        safe_publish(self.pub_diag, arr)
+
+    # --- realtime loop (the cRIO loop) ----------------------------------------------------
+    def run_realtime(self) -> None:
+        period = self.tick
+        nxt = time.perf_counter()
+        while rclpy.ok():
+            rclpy.spin_once(self, timeout_sec=0.0)
+            now_ns = time.time_ns()
+            if self.latest_sensors is not None:
+                vals = self._measure(self.latest_sensors)
+                if vals is not None:
+                    safe_publish(self.pub_meas, channels_msg(self.ch_meas, vals, now_ns))
+            coil = []
+            for i, io in enumerate(self.io):
+                cmd = self.latest_cmd[i]
+                if cmd is not None:
+                    self.latest_cmd[i] = None
+                    coil.append(io.output(cmd[0]))
+                    self.saturations += int(io.saturated)
+                else:
+                    held = io.missed_command()
+                    if held is not None and io.ticks_since_command == self.rig.io.watchdog_ticks:
+                        self.diagnostics(2, f'{self.names[i]}: watchdog: no command for '
+                                            f'{self.rig.io.watchdog_ticks} ticks; coil at 0 V')
+                    coil.append(0.0 if io.watchdog_tripped else None)
+            if all(c is not None for c in coil):
+                safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil, now_ns))
+            self.loops += 1
+            if time.monotonic() - self.last_diag > 1.0:
+                self._timing_diagnostics()
+            if self.ticks and self.loops >= self.ticks:
+                break
+            nxt += period
+            delay = nxt - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            else:
+                self.missed_deadlines += 1
+                if delay < -period:
+                    nxt = time.perf_counter()
+
+    def _timing_diagnostics(self) -> None:
+        self.last_diag = time.monotonic()
+        lat = np.array(self.latencies[-5000:], dtype=float) / 1e6
+        vals = {'loops': self.loops, 'missed_deadlines': self.missed_deadlines, 'saturations': self.saturations}
+        if lat.size:
+            vals.update(latency_p50_ms=f'{np.percentile(lat, 50):.3f}', latency_p99_ms=f'{np.percentile(lat, 99):.3f}',
+                        latency_max_ms=f'{lat.max():.3f}')
+        tripped = any(io.watchdog_tripped for io in self.io)
+        self.diagnostics(2 if tripped else 0, 'watchdog tripped' if tripped else 'ok', **vals)
+
+
+def _spin(node: IONode) -> None:
+    if node.mode == 'realtime':
+        node.run_realtime()
+    else:
+        rclpy.spin(node)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(IONode, args, spin=_spin)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

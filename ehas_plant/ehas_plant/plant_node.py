@@ -1,0 +1,203 @@
+"""``plant``: the emulated rig's physics, LVDTs, pump pressure transducer and flowmeter.
+
+Publishes the analog sensor voltages (``/ehas/sensors``) and, for analysis, the
+true state (``/ehas/plant/joint_states``, ``/ehas/plant/hydraulics``); takes the
+coil voltages (``/ehas/coil``) from the io_module.
+
+Modes (parameter ``mode``):
+
+* ``lockstep``: the plant is the clock. It publishes ``/clock`` = t_k and the
+  sensors sampled at t_k, waits for the coil voltages stamped t_k, holds them over
+  [t_k, t_k+1), advances, and repeats. Before t_0 it waits until every node of the
+  graph has matched its topics (``wait_subscribers``), so nothing is lost.
+* ``realtime``: a 1 kHz loop on absolute wall-clock deadlines advances one tick
+  with the newest coil voltage and publishes the sensors; no ``/clock``.
+
+Stops by itself after ``ticks`` ticks (0: run until interrupted).
+"""
+from __future__ import annotations
+
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from .cylinder_plant import CylinderPlant
+from .errors import ConfigError, RigError
+from .node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_HYDRAULICS, TOPIC_PLANT_STATE,
+                          TOPIC_SENSORS, channel_values, channels_msg, coil_channels, hydraulics_channels,
+                          ns_of, rig_from_node, run_node, safe_publish, sensor_channels, stamp_of)
+from .sensors import SensorBank
+
+__all__ = ['PlantNode', 'main']
+
+
+class PlantNode(Node):
+    """Thin shell over :class:`CylinderPlant` and :class:`SensorBank`, one per actuator."""
+
+    def __init__(self) -> None:
+        super().__init__('plant', automatically_declare_parameters_from_overrides=True,
+                         allow_undeclared_parameters=True)
+        self.rig = rig_from_node(self)
+        self.mode = self._param('mode', 'lockstep')
+        if self.mode not in ('lockstep', 'realtime'):
+            raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
+        self.ticks = int(self._param('ticks', 0))
+        self.names = [a.name for a in self.rig.actuators]
+        if len(self.names) != 1:
+            raise ConfigError(f'the plant node emulates one actuator per rig for now, got {self.names}')
+        act = self.rig.actuators[0]
+        self.tick = self.rig.timing.tick
+        self.tick_ns = int(round(self.tick * 1e9))
+        self.plant = CylinderPlant(act.plant, act.effects, pump_mode=self.rig.pump_mode,
+                                   substep=self.rig.timing.plant_substep)
+        self.sensors = SensorBank(act.sensors, seed_offset=0)
+        qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
+        self.pub_sensors = self.create_publisher(JointState, TOPIC_SENSORS, qos)
+        self.pub_state = self.create_publisher(JointState, TOPIC_PLANT_STATE, qos)
+        self.pub_hyd = self.create_publisher(JointState, TOPIC_HYDRAULICS, qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub_clock = self.create_publisher(Clock, '/clock', LOCKSTEP_QOS) if self.mode == 'lockstep' else None
+        self.sub_coil = self.create_subscription(JointState, TOPIC_COIL, self._on_coil, qos)
+        self.k = 0
+        self.coil = [0.0]
+        self.pending: dict[int, list[float]] = {}
+        self.done = False
+        self.overruns = 0
+        self.ch_sensors = sensor_channels(self.names)
+        self.ch_coil = coil_channels(self.names)
+        self.ch_hyd = hydraulics_channels(self.names)
+
+    def _param(self, name: str, default):
+        if self.has_parameter(name):
+            return self.get_parameter(name).value
+        return default
+
+    # --- messages -------------------------------------------------------------------------
+    def _on_coil(self, msg: JointState) -> None:
+        try:
+            values = channel_values(msg, self.ch_coil, TOPIC_COIL)
+        except RigError as exc:
+            self.get_logger().error(str(exc))
+            return
+        if self.mode == 'realtime':
+            self.coil = values
+            return
+        k = ns_of(msg.header.stamp) // self.tick_ns
+        if k >= self.k:
+            self.pending[k] = values
+
+    def _publish_tick(self, t_ns: int | None = None) -> None:
+        """Sample the sensors at t_k and publish them with the true state (and /clock in lockstep).
+
+        Stamps: lockstep t_k = k * tick; realtime the wall-clock time of the sample.
+        """
+        if t_ns is None:
+            t_ns = self.k * self.tick_ns
+        out = self.plant.outputs()
+        v = self.sensors.sample(out.position, out.pump_pressure, out.pump_flow)
+        if self.pub_clock is not None:
+            safe_publish(self.pub_clock, Clock(clock=stamp_of(t_ns)))
+        safe_publish(self.pub_sensors, channels_msg(self.ch_sensors, v, t_ns))
+        st = JointState()
+        st.header.stamp = stamp_of(t_ns)
+        st.name = self.names
+        act = self.rig.actuators[0].plant.cylinder
+        st.position = [out.position]
+        st.velocity = [out.velocity]
+        st.effort = [out.cap_pressure * act.cap_area - out.rod_pressure * act.rod_area]
+        safe_publish(self.pub_state, st)
+        safe_publish(self.pub_hyd, channels_msg(
+            self.ch_hyd, (out.cap_pressure, out.rod_pressure, out.spool, out.pump_pressure, out.pump_flow,
+                          out.valve_flow), t_ns))
+
+    def diagnostics(self, level: int, message: str, **values: object) -> None:
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        st = DiagnosticStatus(level=bytes([level]), name='plant', message=message, hardware_id=self.rig.name)
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        arr.status = [st]
+        safe_publish(self.pub_diag, arr)
+
+    # --- loops ----------------------------------------------------------------------------
+    def run_lockstep(self) -> None:
+        """Wait for the graph, then tick: publish t_k, wait for coil t_k, advance."""
+        self._wait_for_graph()
+        self._publish_tick()
+        while rclpy.ok() and not self.done:
+            rclpy.spin_once(self, timeout_sec=0.5)
+            while self.k in self.pending:
+                coil = self.pending.pop(self.k)
+                self.plant.advance(coil[0], self.tick)
+                self.k += 1
+                if self.ticks and self.k >= self.ticks:
+                    self.done = True
+                    self.diagnostics(0, 'run complete', ticks=self.k)
+                    break
+                self._publish_tick()
+
+    def _wait_for_graph(self) -> None:
+        """Block until every topic in ``wait_topics`` ('topic=N') has N subscribers, then settle.
+
+        The bringup lists each rig topic with the number of readers the graph will
+        have (controllers, io_module, recorder, ...), so the clock starts only when
+        every message of tick 0 has somewhere to go.
+        """
+        need: dict[str, int] = {}
+        for item in self._param('wait_topics', []) or []:
+            topic, _, n = str(item).partition('=')
+            try:
+                need[topic] = int(n)
+            except ValueError:
+                raise ConfigError(f"parameter 'wait_topics': {item!r} is not 'topic=count'") from None
+        start = time.monotonic()
+        timeout = float(self._param('graph_timeout', 60.0))
+        while rclpy.ok():
+            rclpy.spin_once(self, timeout_sec=0.05)
+            missing = {t: (self.count_subscribers(t), n) for t, n in need.items() if self.count_subscribers(t) < n}
+            if not missing and self.sub_coil.get_publisher_count() >= 1:
+                break
+            if time.monotonic() - start > timeout:
+                raise RigError(f'graph not up after {timeout:g} s: subscribers (have, need) {missing}')
+        settle = time.monotonic() + float(self._param('settle_time', 0.5))
+        while rclpy.ok() and time.monotonic() < settle:
+            rclpy.spin_once(self, timeout_sec=0.05)
+        self.get_logger().info(f'graph up after {time.monotonic() - start:.2f} s; starting the clock')
+
+    def run_realtime(self) -> None:
+        """1 kHz on absolute deadlines: advance one tick with the newest coil voltage, publish."""
+        period = self.tick
+        nxt = time.perf_counter()
+        while rclpy.ok() and not self.done:
+            rclpy.spin_once(self, timeout_sec=0.0)
+            self.plant.advance(self.coil[0], period)
+            self.k += 1
+            self._publish_tick(time.time_ns())
+            if self.ticks and self.k >= self.ticks:
+                self.done = True
+                break
+            nxt += period
+            delay = nxt - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -period:
+                self.overruns += 1
+                nxt = time.perf_counter()
+
+
+def _spin(node: PlantNode) -> None:
+    if node.mode == 'lockstep':
+        node.run_lockstep()
+    else:
+        node.run_realtime()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantNode, args, spin=_spin)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,92 @@
+"""Topic names, channel layouts and the rig <-> ROS-parameter mapping (no rclpy).
+
+Every rig topic is a ``sensor_msgs/JointState`` in the *named-channel* convention:
+``name[i]`` labels a channel ``<actuator>/<quantity>`` (or ``pump/<quantity>``) and
+``position[i]`` carries its value in SI units; ``header.stamp`` is the tick's time.
+The exception is ``/ehas/plant/joint_states``, a plain JointState (position [m],
+velocity [m/s], effort = net hydraulic force [N] per actuator).
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from .errors import ConfigError
+from .schema import flatten, unflatten
+
+__all__ = ['TOPIC_SENSORS', 'TOPIC_MEASUREMENTS', 'TOPIC_DEMAND', 'TOPIC_COIL', 'TOPIC_PLANT_STATE',
+           'TOPIC_HYDRAULICS', 'command_topic', 'COMMAND_FIELDS', 'sensor_channels', 'measurement_channels',
+           'demand_channels', 'command_channels', 'coil_channels', 'hydraulics_channels', 'rig_to_parameters',
+           'parameters_to_raw']
+
+TOPIC_SENSORS = '/ehas/sensors'             # plant -> io_module, analog voltages [V]
+TOPIC_MEASUREMENTS = '/ehas/measurements'   # io_module -> controllers, SI after A/D
+TOPIC_DEMAND = '/ehas/demand'               # motion_planner -> controllers
+TOPIC_COIL = '/ehas/coil'                   # io_module -> plant, coil voltages after D/A [V]
+TOPIC_PLANT_STATE = '/ehas/plant/joint_states'  # plant: true y [m], v [m/s], hydraulic force [N]
+TOPIC_HYDRAULICS = '/ehas/plant/hydraulics'     # plant: true pressures [Pa], flows [m^3/s], spool [V]
+
+
+def command_topic(actuator: str) -> str:
+    """Per-valve controller output topic ``/ehas/<actuator>/command``."""
+    return f'/ehas/{actuator}/command'
+
+
+def sensor_channels(actuators: Sequence[str]) -> list[str]:
+    return [f'{a}/lvdt' for a in actuators] + ['pump/pressure_transducer', 'pump/flowmeter']
+
+
+def measurement_channels(actuators: Sequence[str]) -> list[str]:
+    return [f'{a}/position' for a in actuators] + ['pump/pressure', 'pump/flow']
+
+
+def demand_channels(actuators: Sequence[str]) -> list[str]:
+    return [f'{a}/{q}' for a in actuators for q in ('y', 'dy', 'ddy', 'dddy')]
+
+
+COMMAND_FIELDS = ('voltage', 'unsaturated', 'v_f0', 'v_fl', 'v_fbeta', 'v_b', 'error', 'p_pump_est',
+                  'p_cap_est', 'p_rod_est')
+
+
+def command_channels(actuator: str) -> list[str]:
+    return [f'{actuator}/{f}' for f in COMMAND_FIELDS]
+
+
+def coil_channels(actuators: Sequence[str]) -> list[str]:
+    return [f'{a}/coil' for a in actuators]
+
+
+
+def hydraulics_channels(actuators: Sequence[str]) -> list[str]:
+    return [f'{a}/{q}' for a in actuators for q in ('cap_pressure', 'rod_pressure', 'spool')] + [
+        'pump/pressure', 'pump/flow', 'pump/valve_flow']
+
+
+# --- rig description <-> ROS parameters -------------------------------------------------------
+
+def rig_to_parameters(raw: dict[str, Any]) -> dict[str, Any]:
+    """Flatten a rig description for a params file: the actuator list becomes a mapping by name."""
+    data = dict(raw)
+    acts = data.pop('actuators', [])
+    data['actuator_names'] = [str(a['name']) for a in acts]
+    data['actuators'] = {str(a['name']): {k: v for k, v in a.items() if k != 'name'} or {'present': True}
+                         for a in acts}
+    flat = flatten({'rig': data})
+    return {k: v for k, v in flat.items()}
+
+
+def parameters_to_raw(flat: dict[str, Any]) -> dict[str, Any]:
+    nested = unflatten(flat).get('rig', {})
+    names = nested.pop('actuator_names', None)
+    acts = nested.pop('actuators', {})
+    if names is None:
+        raise ConfigError("missing parameter 'rig.actuator_names'")
+    lst = []
+    for n in names:
+        entry = dict(acts.get(n, {}))
+        entry.pop('present', None)
+        lst.append({'name': n, **entry})
+    nested['actuators'] = lst
+    return nested
+
+

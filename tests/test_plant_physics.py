@@ -1,0 +1,281 @@
+"""Physical invariants of the plant kernel (ehas_plant.cylinder_plant) on the single-cylinder rig.
+
+Independent numbers (flows, pump supply, forces) come from tests/reference_plant.py,
+which re-implements the laws without calling the kernel.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import numpy as np
+import pytest
+
+from ehas_plant import cylinder_plant as cp
+from ehas_plant.cylinder_plant import CylinderPlant
+from ehas_plant.errors import SimulationError
+from ehas_plant.rig import load_rig
+
+from reference_plant import RefParams, flows, net_force, opening, pump_supply
+
+MODES = ['vd', 'fd']
+
+
+@functools.lru_cache(maxsize=None)
+def _rig():
+    rig = load_rig('single_cylinder')
+    return rig, rig.actuators[0]
+
+
+def _plant(mode: str, model=None) -> CylinderPlant:
+    rig, act = _rig()
+    return CylinderPlant(act.plant if model is None else model, act.effects, pump_mode=mode,
+                         substep=rig.timing.plant_substep)
+
+
+def _ref(mode: str, model=None) -> RefParams:
+    _, act = _rig()
+    return RefParams.from_rig(act.plant if model is None else model, act.effects, mode)
+
+
+def _no_leak_model():
+    _, act = _rig()
+    valve = dataclasses.replace(act.plant.valve, leakage_coefficient_a=0.0, leakage_coefficient_b=0.0)
+    return dataclasses.replace(act.plant, valve=valve)
+
+
+def _zero_draw_pressure(p: RefParams) -> float:
+    """Pump pressure when the valve draws nothing: P_p0 (VD), P_rv + Q_p0/G_rv (FD: all of Q_p0 over the relief)."""
+    return p.prv + p.qp0 / p.grv if p.fd else p.cutoff_pressure
+
+
+# ----------------------------------------------------------------------------- rest, creep, stops
+
+@pytest.mark.parametrize('mode', MODES)
+def test_balanced_rest_holds_while_net_force_below_breakaway(mode):
+    """The force-balanced rest state at zero command does not move while |net force| stays within breakaway."""
+    p = _ref(mode)
+    plant = _plant(mode)
+    assert net_force(plant.x, p, v=0.0) == pytest.approx(0.0, abs=1e-6)
+    step = plant.substep * max(1, round(1e-4 / plant.substep))   # ~0.1 ms
+    held = 0
+    for _ in range(50):
+        x_before = plant.x.copy()
+        plant.advance(0.0, step)
+        if abs(net_force(plant.x, p, v=0.0)) >= p.fs:
+            break
+        assert plant.x[0] == x_before[0] == 0.0 and plant.x[1] == 0.0
+        held += 1
+    assert held * step >= 0.5e-3, 'the stick holds for at least 0.5 ms (the leakage takes ~1 ms to build the breakaway force)'
+
+
+@pytest.mark.parametrize('mode', MODES)
+def test_zero_command_creep_at_stop_is_bounded(mode):
+    """At zero command the leakage presses the piston into the y = 0 stop no deeper than A_r P_zero-draw / K_stop."""
+    p = _ref(mode)
+    plant = _plant(mode)
+    depth = p.ar * _zero_draw_pressure(p) / p.kstop
+    ys = []
+    for _ in range(2000):                                   # 2 s
+        plant.advance(0.0, 1e-3)
+        ys.append(plant.x[0])
+    ys = np.array(ys)
+    assert ys.max() <= 0.0 and ys.min() >= -depth * (1 + 1e-6)
+    assert abs(plant.x[1]) < 1e-6, 'it has come to rest'
+    assert plant.outputs().pump_pressure == pytest.approx(_zero_draw_pressure(p), rel=1e-6)
+
+
+@pytest.mark.parametrize('mode', MODES)
+def test_zero_command_creep_mid_stroke_is_bounded_by_leakage(mode):
+    """From a balanced mid-stroke rest, zero command moves the piston at most leak volume + compression volume over A_c."""
+    p = _ref(mode)
+    y0 = 0.1
+    pz = _zero_draw_pressure(p)
+    # P_c A_c - P_r A_r = k y0, with P_r chosen as in the spec's balanced rest
+    pr = pz * p.ac / (p.ac + p.ar)
+    pc = (p.k * y0 + p.f0 + pr * p.ar) / p.ac
+    plant = _plant(mode)
+    plant.reset(np.array([y0, 0.0, pc, pr, 0.0, 0.0]))
+    seconds = 0.5
+    for _ in range(int(round(seconds / 1e-3))):
+        plant.advance(0.0, 1e-3)
+        assert 0.0 < plant.x[2] <= pz * (1 + 1e-9) and 0.0 < plant.x[3] <= pz * (1 + 1e-9)
+    leak_volume = p.cla * math.sqrt(pz) * seconds               # A->T through the closed land, at most
+    compression_volume = (p.v0c + p.ac * p.stroke) * pz / p.beta
+    assert abs(plant.x[0] - y0) <= (leak_volume + compression_volume) / p.ac
+    assert plant.x[0] < y0, 'the cap drains (A->T) and the rod fills (P->B): it creeps towards retraction'
+
+
+@functools.lru_cache(maxsize=None)
+def _full_stroke_run(mode: str):
+    """2 s at +10 V then 2 s at -10 V from rest at y = 0: states and pump pressures at every tick."""
+    plant = _plant(mode)
+    xs, pps = [plant.x.copy()], [plant.outputs().pump_pressure]
+    for k in range(4000):
+        plant.advance(10.0 if k < 2000 else -10.0, 1e-3)
+        xs.append(plant.x.copy())
+        pps.append(plant.outputs().pump_pressure)
+    return np.array(xs), np.array(pps)
+
+
+@pytest.mark.parametrize('mode', MODES)
+def test_full_command_drives_to_stops_and_holds(mode):
+    """+10 V drives the piston to the 0.2 m stop and -10 V back to 0; it stays there, pressures finite and >= 0."""
+    p = _ref(mode)
+    x, pp = _full_stroke_run(mode)
+    assert np.all(np.isfinite(x)) and np.all(np.isfinite(pp))
+    assert np.all(x[:, 2:4] >= p.pmin) and np.all(pp >= 0.0)
+    pz = _zero_draw_pressure(p)
+    out = x[:2001, 0]
+    hit = int(np.argmax(out >= p.stroke))
+    assert out[hit] >= p.stroke and hit < 1000, 'reaches the extension stop within 1 s'
+    assert out[hit:].min() >= p.stroke - 1e-6, 'no rebound off the stop'
+    assert out[hit:].max() <= p.stroke + (p.ac * pz - p.k * p.stroke) / p.kstop * (1 + 1e-6)
+    assert abs(x[2000, 1]) < 1e-6 and x[2000, 2] == pytest.approx(pp[2000], rel=1e-3), 'at rest, cap at P_p'
+    back = x[2000:, 0]
+    hit = int(np.argmax(back <= 0.0))
+    assert back[hit] <= 0.0 and hit < 1000, 'returns to the retraction stop within 1 s'
+    assert back[hit:].max() <= 1e-6
+    assert back[hit:].min() >= -p.ar * pz / p.kstop * (1 + 1e-6)
+    assert abs(x[-1, 1]) < 1e-6 and x[-1, 3] == pytest.approx(pp[-1], rel=1e-3), 'at rest, rod at P_p'
+
+
+@pytest.mark.parametrize('mode', MODES)
+def test_chamber_volumes_stay_positive(mode):
+    """Both chamber volumes stay positive (and above the kernel's 2 % guard) over a full stroke out and back."""
+    p = _ref(mode)
+    x, _ = _full_stroke_run(mode)
+    vol_c = p.v0c + p.ac * x[:, 0]
+    vol_r = p.v0r - p.ar * x[:, 0]
+    assert vol_c.min() > 0.02 * p.v0c and vol_r.min() > 0.02 * p.v0r
+
+
+# ----------------------------------------------------------------------------- pointwise laws
+
+def _random_states(rng, n: int, p_high: float):
+    for _ in range(n):
+        yield np.array([rng.uniform(-1e-4, 0.2001), rng.uniform(-0.4, 0.4), rng.uniform(1e3, p_high),
+                        rng.uniform(1e3, p_high), rng.uniform(-10.6, 10.6), rng.uniform(-500.0, 500.0)])
+
+
+@pytest.mark.parametrize('mode', MODES)
+def test_chamber_mass_balance(mode):
+    """dP/dt (V/beta) equals net inflow minus the swept-volume rate in each chamber, (2.4a,b), at random states."""
+    p = _ref(mode)
+    params = cp.pack_params(_rig()[1].plant, _rig()[1].effects, mode)
+    rng = np.random.default_rng(11)
+    dx = np.empty(6)
+    for x in _random_states(rng, 3000, 14e6):
+        pp, _, _ = cp.derivatives(x, rng.uniform(-10, 10), params, 0.5 * (x[2] + x[3]), 0.0, dx)
+        w = cp._opening(x[4], params)
+        assert w == opening(x[4], p)
+        qa, qb, qp = cp._valve_flows(w, pp, x[2], x[3], params)
+        qa_r, qb_r, qp_r = flows(w, pp, x[2], x[3], p)
+        assert (qa, qb, qp) == pytest.approx((qa_r, qb_r, qp_r), rel=1e-12, abs=1e-18)
+        cap_balance = dx[2] * (p.v0c + p.ac * x[0]) / p.beta - (qa - p.ac * x[1])
+        rod_balance = dx[3] * (p.v0r - p.ar * x[0]) / p.beta - (p.ar * x[1] - qb)
+        assert abs(cap_balance) <= 1e-12 * (abs(qa) + p.ac * abs(x[1])) + 1e-20
+        assert abs(rod_balance) <= 1e-12 * (abs(qb) + p.ar * abs(x[1])) + 1e-20
+
+
+def _pump_cases(rng, n: int, region: str, p: RefParams):
+    top = p.cutoff_pressure if region == 'below_cutoff' else 20e6
+    for _ in range(n):
+        w = opening(rng.uniform(-10.6, 10.6), p) if rng.uniform() < 0.8 else 0.0
+        yield w, rng.uniform(0.0, top * (0.999 if region == 'below_cutoff' else 1.0)), rng.uniform(0.0, top)
+
+
+@pytest.mark.parametrize('region', ['below_cutoff', 'above_cutoff'])
+@pytest.mark.parametrize('mode', MODES)
+def test_pump_pressure_balances_supply_and_draw(mode, region):
+    """The kernel's P_p makes pump supply equal valve draw to 1e-9 of Q_p0 (chambers below / up to above P_p0)."""
+    p = _ref(mode)
+    params = cp.pack_params(_rig()[1].plant, _rig()[1].effects, mode)
+    rng = np.random.default_rng(3 if region == 'below_cutoff' else 5)
+    failures = []
+    for w, pc, pr in _pump_cases(rng, 4000, region, p):
+        pp, _ = cp.solve_pump_pressure(w, pc, pr, params, 0.5 * (pc + pr), 0.0)
+        assert math.isfinite(pp) and pp >= 0.0
+        draw, supply = flows(w, pp, pc, pr, p)[2], pump_supply(pp, p)
+        if pp == 0.0:
+            ok = draw >= supply        # starved: the valve would take more than the pump gives at 0 Pa
+        else:
+            ok = abs(draw - supply) <= 1e-9 * p.qp0
+        if not ok:
+            failures.append((w, pc, pr, pp, draw - supply))
+    assert not failures, (f'{len(failures)} of 4000 states off balance, e.g. (w, P_c, P_r, P_p, draw - supply) = '
+                          f'{failures[:3]}')
+
+
+def test_fd_zero_flow_sits_at_relief():
+    """FD with no valve flow: all of Q_p0 goes over the relief, P_p = P_rv + Q_p0/G_rv, within the override of P_rv."""
+    p = _ref('fd')
+    expected = p.prv + p.qp0 / p.grv
+    assert 0.0 < expected - p.prv <= 0.01 * p.prv
+    leaky = cp.pack_params(_rig()[1].plant, _rig()[1].effects, 'fd')
+    tight = cp.pack_params(_no_leak_model(), _rig()[1].effects, 'fd')
+    for pc, pr in [(0.0, 0.0), (5e6, 7e6), (12e6, 3e6)]:
+        assert cp.solve_pump_pressure(0.0, pc, pr, tight, 1e7, 0.0)[0] == pytest.approx(expected, rel=1e-9)
+    # with the rig's leakage the closed valve draws nothing once the rod side is at the pump pressure
+    assert cp.solve_pump_pressure(0.0, 5e6, expected, leaky, 1e7, 0.0)[0] == pytest.approx(expected, rel=1e-9)
+
+
+def test_vd_zero_draw_sits_at_cutoff():
+    """VD with no valve draw: P_p = P_p0 = P_ci (2 - coth(Q_p0/Q_c)), the (2.5a) zero-flow pressure."""
+    _, act = _rig()
+    pump = act.plant.pump
+    p0 = pump.cutin_pressure * (2.0 - 1.0 / math.tanh(pump.nominal_flow / pump.characteristic_flow))
+    params = cp.pack_params(act.plant, act.effects, 'vd')
+    for pc, guess in [(0.0, 1e7), (5e6, 13e6), (12e6, 2e6)]:
+        # closed spool, extension topology: the draw is the P->B leak c_lB r(P_p - P_r), zero at P_p = P_r
+        assert cp.solve_pump_pressure(0.0, pc, p0, params, guess, 0.0)[0] == pytest.approx(p0, rel=1e-9)
+
+
+# ----------------------------------------------------------------------------- stick
+
+@pytest.mark.parametrize('fraction', [0.5, -0.5, 0.99, -0.99])
+@pytest.mark.parametrize('mode', MODES)
+def test_stick_holds_below_breakaway(mode, fraction):
+    """A constant net force below breakaway on a piston at rest leaves v exactly 0 and y unchanged."""
+    model = _no_leak_model()
+    p = _ref(mode, model)
+    y0, pr = 0.1, 6e6
+    pc = (fraction * p.fs + p.k * y0 + p.f0 + pr * p.ar) / p.ac
+    plant = _plant(mode, model)
+    plant.reset(np.array([y0, 0.0, pc, pr, 0.0, 0.0]))
+    for _ in range(500):
+        plant.advance(0.0, 1e-3)
+        assert plant.x[1] == 0.0 and plant.x[0] == y0
+    assert net_force(plant.x, p) == pytest.approx(fraction * p.fs, rel=1e-9)
+
+
+@pytest.mark.parametrize('fraction', [1.05, -1.05])
+def test_above_breakaway_the_piston_moves(fraction):
+    """Just above breakaway the piston leaves rest in the direction of the net force."""
+    model = _no_leak_model()
+    p = _ref('vd', model)
+    y0, pr = 0.1, 6e6
+    pc = (fraction * p.fs + p.k * y0 + p.f0 + pr * p.ar) / p.ac
+    plant = _plant('vd', model)
+    plant.reset(np.array([y0, 0.0, pc, pr, 0.0, 0.0]))
+    plant.advance(0.0, 1e-3)
+    assert math.copysign(1.0, plant.x[0] - y0) == math.copysign(1.0, fraction) and plant.x[1] != 0.0
+
+
+# ----------------------------------------------------------------------------- API guards
+
+@pytest.mark.parametrize('voltage', [float('nan'), float('inf'), -float('inf')])
+def test_non_finite_coil_voltage_raises(voltage):
+    """A NaN (or infinite) coil voltage raises SimulationError."""
+    plant = _plant('vd')
+    with pytest.raises(SimulationError):
+        plant.advance(voltage, 1e-3)
+
+
+@pytest.mark.parametrize('factor', [0.5, 1.5, 20.5, 19.999, -20.0])
+def test_dt_not_whole_substeps_raises(factor):
+    """advance() with a dt that is not a whole (non-negative) number of substeps raises ValueError."""
+    plant = _plant('vd')
+    with pytest.raises(ValueError):
+        plant.advance(1.0, factor * plant.substep)
