@@ -127,6 +127,7 @@ class PlantNode(Node):
         """Wait for the graph, then tick: publish t_k, wait for coil t_k, advance."""
         self._wait_for_graph()
         self._publish_tick()
+        started = time.monotonic()
         while rclpy.ok() and not self.done:
             rclpy.spin_once(self, timeout_sec=0.5)
             while self.k in self.pending:
@@ -135,7 +136,11 @@ class PlantNode(Node):
                 self.k += 1
                 if self.ticks and self.k >= self.ticks:
                     self.done = True
-                    self.diagnostics(0, 'run complete', ticks=self.k)
+                    wall = time.monotonic() - started
+                    self.get_logger().info(f'run complete: {self.k} ticks in {wall:.3f} s wall '
+                                           f'({self.k / wall:.1f} ticks/s, {self.k * self.tick / wall:.3f}x real time)')
+                    self.diagnostics(0, 'run complete', ticks=self.k, wall_time_s=f'{wall:.3f}',
+                                     ticks_per_s=f'{self.k / wall:.1f}')
                     break
                 self._publish_tick()
 
