@@ -155,6 +155,48 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _freq_range(text: str) -> list[float]:
+    """'0.1..3' -> the thesis' frequencies in that range (0.1, 0.5, 1, 2, 3); '1,2' -> [1, 2]; '2' -> [2]."""
+    if '..' in text:
+        lo, hi = (float(x) for x in text.split('..'))
+        grid = [0.1, 0.2, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 7.0, 9.0]
+        return [f for f in grid if lo - 1e-9 <= f <= hi + 1e-9] or [lo, hi]
+    return [float(x) for x in text.split(',')]
+
+
+def cmd_stability(args: argparse.Namespace) -> int:
+    """Extended Routh criterion (3.15f) of the linearised error dynamics (3.14a) along demand cycles."""
+    from ehas_control.stability import plot_coefficients, plot_routh, sweep, to_json
+    from ehas_plant.rig import load_rig
+    rig = load_rig(args.rig)
+    act = rig.actuators[0]
+    model = rig.controller_model(act, args.controller)
+    freqs = _freq_range(args.freq)
+    results = sweep(model, rig.controller, args.controller, args.kp, args.ki, rig.demand.amplitude, freqs,
+                    points=args.points)
+    rows = [to_json(r) for r in results]
+    stable = all(r['stable'] for r in rows)
+    out = {'controller': args.controller, 'kp': args.kp, 'ki': args.ki, 'frequencies_hz': freqs,
+           'stable': stable, 'per_frequency': rows}
+    lines = [f'{args.controller.upper()} K_P {args.kp:g} V/m, K_I {args.ki:g} V/(m s), a = '
+             f'{rig.demand.amplitude * 1e3:g} mm: criterion (3.15f) {"HOLDS" if stable else "FAILS"}']
+    for r in rows:
+        s = r['summary']
+        lines.append(f"  {r['frequency']:4g} Hz {'stable  ' if r['stable'] else 'UNSTABLE'} "
+                     f"a2 {s['a2']['min']:.3g}..{s['a2']['max']:.3g}  a0 {s['a0']['min']:.3g}..{s['a0']['max']:.3g}  "
+                     f"r31 min {s['r31']['min']:.3g}  r41 min {s['r41']['min']:.3g}"
+                     + ''.join(f"\n      {f['text']}" for f in r['failures']))
+    if not args.no_plots:
+        outdir = Path(args.out)
+        outdir.mkdir(parents=True, exist_ok=True)
+        tag = f'{args.controller}_kp{args.kp:g}_ki{args.ki:g}'
+        out['plots'] = [plot_coefficients(results, outdir / f'coefficients_{tag}.png'),
+                        plot_routh(results, outdir / f'routh_{tag}.png')]
+        lines.append('  plots: ' + ', '.join(out['plots']))
+    _emit(out, args.json, '\n'.join(lines))
+    return 0
+
+
 def cmd_test(args: argparse.Namespace) -> int:
     """Run the test suite (pytest) with the bootstrapped environment."""
     extra = list(args.pytest_args)
@@ -208,6 +250,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--overlaps', type=float, nargs='+', default=[0.0, 0.4, 0.8, 1.2])
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser('stability', help='extended Routh criterion along the demand cycle (thesis sec. 3.6)')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--controller', choices=('osffpi', 'cffpi'), default='osffpi')
+    p.add_argument('--kp', type=float, default=180.0)
+    p.add_argument('--ki', type=float, default=100.0)
+    p.add_argument('--freq', default='0.1..3', help="frequencies: '0.1..3', '1,2' or '2' [Hz]")
+    p.add_argument('--points', type=int, default=400)
+    p.add_argument('--out', default=str(repo_root() / 'reports' / 'stability'))
+    p.add_argument('--no-plots', action='store_true')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_stability)
 
     p = sub.add_parser('test', help='run the test suite')
     p.add_argument('pytest_args', nargs=argparse.REMAINDER, help='extra pytest arguments')

@@ -45,6 +45,7 @@ file still holds every complete chunk (see :mod:`ehas_bringup.mcap_writer`).
 """
 from __future__ import annotations
 
+import os
 import sys
 import threading
 
@@ -73,6 +74,7 @@ class RecorderNode(Node):
     """The ``recorder`` node; see the module docstring for parameters and behaviour."""
 
     def __init__(self, **kwargs):
+        kwargs.setdefault('start_parameter_services', os.environ.get('EHAS_BENCH_PS', '1') == '1')
         super().__init__('recorder', **kwargs)
         output = self.declare_parameter('output', '', ParameterDescriptor(
             description='MCAP file to write (required)')).value
