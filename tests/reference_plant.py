@@ -29,6 +29,12 @@ Physics (state x = [y, v, P_c, P_r, x_s, x_s']):
   (starved: 0)
 * end stops at y = 0 and y = stroke: push-only spring-damper K over + C v.
 
+Not modelled: the kernel's 2 % chamber-volume guard (never reached with the end
+stops; test_plant_physics checks that) and the floored phase of a chamber at
+P_min (a segment that reaches the floor raises NotImplementedError). Stick is
+ideal (at v = 0 exactly), so the kernel's Karnopp band |v| < v_stick differs from
+it by O(v_stick) effects.
+
 The right-hand side is smooth between switching surfaces; every surface where it
 jumps (v = 0, x_s = +-x_ov, y = 0, y = stroke) ends an integration segment by a
 terminal event and the next segment restarts there, so the implicit solver never

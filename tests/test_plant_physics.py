@@ -132,13 +132,13 @@ def test_full_command_drives_to_stops_and_holds(mode):
     assert out[hit] >= p.stroke and hit < 1000, 'reaches the extension stop within 1 s'
     assert out[hit:].min() >= p.stroke - 1e-6, 'no rebound off the stop'
     assert out[hit:].max() <= p.stroke + (p.ac * pz - p.k * p.stroke) / p.kstop * (1 + 1e-6)
-    assert abs(x[2000, 1]) < 1e-6 and x[2000, 2] == pytest.approx(pp[2000], rel=1e-3), 'at rest, cap at P_p'
+    assert abs(x[2000, 1]) < 1e-6 and abs(x[2000, 2] - pp[2000]) < 0.05e6, 'at rest, cap at P_p (less the leak drop)'
     back = x[2000:, 0]
     hit = int(np.argmax(back <= 0.0))
     assert back[hit] <= 0.0 and hit < 1000, 'returns to the retraction stop within 1 s'
     assert back[hit:].max() <= 1e-6
     assert back[hit:].min() >= -p.ar * pz / p.kstop * (1 + 1e-6)
-    assert abs(x[-1, 1]) < 1e-6 and x[-1, 3] == pytest.approx(pp[-1], rel=1e-3), 'at rest, rod at P_p'
+    assert abs(x[-1, 1]) < 1e-6 and abs(x[-1, 3] - pp[-1]) < 0.05e6, 'at rest, rod at P_p (less the leak drop)'
 
 
 @pytest.mark.parametrize('mode', MODES)

@@ -16,7 +16,12 @@ Parameters
     Keep-last depth of every subscription.
 ``compression`` ('none' | 'zstd' | 'lz4', default 'none'), ``chunk_size``
 (bytes, default 65536), ``flush_interval`` (s, default 0.5),
-``discovery_period`` (s, default 0.5), ``overwrite`` (bool, default false).
+``discovery_period`` (s, default 0.5), ``overwrite`` (bool, default false),
+``drain`` (int, default 64): after a message, take up to this many more
+already queued on the same subscription in the same callback (0: one
+message per executor wake-up). rclpy's executor costs far more per wake-up
+than a take; without draining the recorder falls behind (and keep-last
+drops) at about 10k messages/s on this machine, with it it kept up at 18k/s.
 
 Times. The log time of a message (MCAP ``log_time``, rosbag2's
 ``recv_timestamp``) is ``self.get_clock().now()`` taken in the subscription
@@ -45,7 +50,6 @@ file still holds every complete chunk (see :mod:`ehas_bringup.mcap_writer`).
 """
 from __future__ import annotations
 
-import os
 import sys
 import threading
 
@@ -74,7 +78,6 @@ class RecorderNode(Node):
     """The ``recorder`` node; see the module docstring for parameters and behaviour."""
 
     def __init__(self, **kwargs):
-        kwargs.setdefault('start_parameter_services', os.environ.get('EHAS_BENCH_PS', '1') == '1')
         super().__init__('recorder', **kwargs)
         output = self.declare_parameter('output', '', ParameterDescriptor(
             description='MCAP file to write (required)')).value
@@ -86,7 +89,7 @@ class RecorderNode(Node):
         flush_interval = self.declare_parameter('flush_interval', 0.5).value
         discovery_period = self.declare_parameter('discovery_period', 0.5).value
         overwrite = self.declare_parameter('overwrite', False).value
-        self._drain = self.declare_parameter('drain', 64).value
+        self._drain = int(self.declare_parameter('drain', 64).value)
 
         if not output:
             raise ConfigError('recorder.output: required parameter is missing (e.g. -p output:=/tmp/run.mcap)')
@@ -176,13 +179,19 @@ class RecorderNode(Node):
             # Drain what else is queued on this subscription now: one executor wake-up (the expensive
             # part in rclpy) then records a backlog instead of one message. Bounded, so other topics,
             # timers and the shutdown guard condition are not starved.
-            handle = subscription.handle
-            with handle:
-                for _ in range(self._drain):
-                    taken = handle.take_message(msg_class, True)
-                    if taken is None:
-                        break
-                    self._on_message(topic, taken[0], taken[1])
+            if not self._drain:
+                return
+            try:
+                handle = subscription.handle
+                with handle:
+                    for _ in range(self._drain):
+                        taken = handle.take_message(msg_class, True)
+                        if taken is None:
+                            break
+                        self._on_message(topic, taken[0], taken[1])
+            except (AttributeError, TypeError) as exc:  # rclpy internals changed: fall back to one per wake-up
+                self.get_logger().warning(f'draining disabled ({exc!r})')
+                self._drain = 0
 
         subscription = self.create_subscription(msg_class, topic, callback, qos, raw=True)
         self._subscriptions_by_topic[topic] = subscription

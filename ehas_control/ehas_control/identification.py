@@ -226,8 +226,8 @@ def _root(dp: float, dpt: float) -> tuple[float, float]:
 
 @njit(**_JIT)
 def _draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray, qla: float,
-          qlb: float) -> tuple[float, float, float, float]:
-    """Valve draw from the pump Q_p (2.5b,c), dQ_p/dP_p, r(P_p - P_c), r(P_p - P_r).
+          qlb: float) -> tuple[float, float, float, float, float, float]:
+    """Valve draw from the pump Q_p (2.5b,c), dQ_p/dP_p, r(P_p - P_c), r(P_p - P_r) and the roots' slopes.
 
     ``qla, qlb``: the bell leakage (independent of P_p); unused by the orifice law.
     """
@@ -235,14 +235,14 @@ def _draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray, qla: float,
     if p[_BELL] > 0.0:
         if w >= 0.0:
             ra, dra = _root(pp - pc, dpt)
-            return p[_CVA] * w * ra + qlb, p[_CVA] * w * dra, ra, 0.0
+            return p[_CVA] * w * ra + qlb, p[_CVA] * w * dra, ra, 0.0, dra, 0.0
         rb, drb = _root(pp - pr, dpt)
-        return -p[_CVB] * w * rb + qla, -p[_CVB] * w * drb, 0.0, rb
+        return -p[_CVB] * w * rb + qla, -p[_CVB] * w * drb, 0.0, rb, 0.0, drb
     ra, dra = _root(pp - pc, dpt)
     rb, drb = _root(pp - pr, dpt)
     if w >= 0.0:
-        return p[_CVA] * w * ra + p[_CLB] * rb, p[_CVA] * w * dra + p[_CLB] * drb, ra, rb
-    return -p[_CVB] * w * rb + p[_CLA] * ra, -p[_CVB] * w * drb + p[_CLA] * dra, ra, rb
+        return p[_CVA] * w * ra + p[_CLB] * rb, p[_CVA] * w * dra + p[_CLB] * drb, ra, rb, dra, drb
+    return -p[_CVB] * w * rb + p[_CLA] * ra, -p[_CVB] * w * drb + p[_CLA] * dra, ra, rb, dra, drb
 
 
 @njit(**_JIT)
@@ -250,8 +250,11 @@ def _pump(w: float, pc: float, pr: float, p: np.ndarray, q_guess: float, qla: fl
           qlb: float) -> tuple[float, float, float, float]:
     """Pump pressure and flow on the VD curve (2.5a) meeting the valve draw (2.5b,c).
 
-    Newton in the flow Q: h(Q) = draw(f1(Q)) - Q, h' <= -1 (as the rig's solver).
-    Returns (P_p, Q, r(P_p - P_c), r(P_p - P_r)) at the accepted iterate. If the valve
+    Newton in the flow Q: h(Q) = draw(f1(Q)) - Q, h' <= -1 (as the rig's solver),
+    warm-started. A Newton step below 1e-4 Q_p0 is accepted and its pressure and
+    roots are advanced to the new iterate to first order (their error, and the
+    residual, are O(step^2 / Q_c), i.e. below ~1e-10 m^3/s): one curve evaluation
+    per call when warm. Returns (P_p, Q, r(P_p - P_c), r(P_p - P_r)). If the valve
     draws nothing at the cut-off pressure the pump destrokes (Q = 0) and P_p rises
     until the draw vanishes; if it draws more than the curve's zero-pressure flow
     the pump is starved (P_p = 0).
@@ -259,22 +262,24 @@ def _pump(w: float, pc: float, pr: float, p: np.ndarray, q_guess: float, qla: fl
     qp0, qc, pci, qmax = p[_QP0], p[_QC], p[_PCI], p[_QMAX]
     lo, hi = 0.0, qmax
     q = q_guess if 0.0 < q_guess < qmax else 0.5 * qmax
-    tol = 1e-7 * qp0
+    tol = 1e-4 * qp0
     low_checked = False
     high_checked = False
     pp, ra, rb = 0.0, 0.0, 0.0
     for _ in range(100):
         e = math.exp(2.0 * (q - qp0) / qc)
         pp = pci * (2.0 + (e + 1.0) / (e - 1.0))
-        draw, ddraw, ra, rb = _draw(w, pp, pc, pr, p, qla, qlb)
+        draw, ddraw, ra, rb, dra, drb = _draw(w, pp, pc, pr, p, qla, qlb)
         hq = draw - q
         if hq > 0.0:
             lo = q
         else:
             hi = q
-        qn = q + hq / (ddraw * 4.0 * e / ((e - 1.0) * (e - 1.0)) * pci / qc + 1.0)
-        if abs(qn - q) <= tol:
-            return pp, q, ra, rb
+        slope = 4.0 * e / ((e - 1.0) * (e - 1.0)) * pci / qc       # -dP_p/dQ = P_ci / (Q_c sinh^2 z)
+        qn = q + hq / (ddraw * slope + 1.0)
+        if abs(qn - q) <= tol and lo <= qn <= hi:
+            dpp = -slope * (qn - q)
+            return pp + dpp, qn, ra + dra * dpp, rb + drb * dpp
         if not (lo < qn < hi):
             if qn <= 0.0 and not low_checked:
                 low_checked = True
@@ -288,15 +293,15 @@ def _pump(w: float, pc: float, pr: float, p: np.ndarray, q_guess: float, qla: fl
                         else:
                             a = mid
                     pp = 0.5 * (a + b)
-                    _d, _dd, ra, rb = _draw(w, pp, pc, pr, p, qla, qlb)
-                    return pp, 0.0, ra, rb
+                    res = _draw(w, pp, pc, pr, p, qla, qlb)
+                    return pp, 0.0, res[2], res[3]
             if qn >= qmax and not high_checked:
                 high_checked = True
-                d0, _dd, ra0, rb0 = _draw(w, 0.0, pc, pr, p, qla, qlb)
-                if d0 >= qmax:
-                    return 0.0, qmax, ra0, rb0
+                res = _draw(w, 0.0, pc, pr, p, qla, qlb)
+                if res[0] >= qmax:
+                    return 0.0, qmax, res[2], res[3]
             qn = 0.5 * (lo + hi)
-            if hi - lo <= tol:
+            if hi - lo <= 1e-7 * qp0:
                 return pp, q, ra, rb
         q = qn
     return pp, q, ra, rb
@@ -656,12 +661,17 @@ def problem_from_run(rig, run, model: str = 'osff', cycles: float = 3, *, actuat
 
 # ----------------------------------------------------------------------------- GA operators
 
-def fitness_from_cost(cost: np.ndarray, kind: str = 'inverse') -> np.ndarray:
-    """Roulette fitness, rising as Is falls: ``'inverse'`` 1/Is (inf -> 0), or ``'rank'`` (N..1 by Is)."""
+def fitness_from_cost(cost: np.ndarray, kind: str = 'inverse', exponent: float = 1.0) -> np.ndarray:
+    """Roulette fitness, rising as Is falls: ``'inverse'`` (Is_min/Is)^exponent (1/Is up to a factor
+    for exponent 1; inf -> 0), or ``'rank'`` (N..1 by Is, inf -> 0)."""
     cost = np.asarray(cost, dtype=np.float64)
     if kind == 'inverse':
-        with np.errstate(divide='ignore'):
-            f = np.where(np.isfinite(cost), 1.0 / np.maximum(cost, 1e-300), 0.0)
+        fin = np.isfinite(cost)
+        if not np.any(fin):
+            return np.zeros(cost.size)
+        ref = max(float(np.min(cost[fin])), 1e-300)
+        with np.errstate(divide='ignore', over='ignore'):
+            f = np.where(fin, (ref / np.maximum(cost, 1e-300)) ** exponent, 0.0)
         return f
     if kind == 'rank':
         order = np.argsort(np.where(np.isfinite(cost), cost, np.inf), kind='stable')
@@ -750,6 +760,7 @@ class GASettings:
     rel_tolerance: float = 2e-3          # eps, relative to the current minimum Is [A]
     elitism: bool = True                 # [A]
     fitness: str = 'inverse'             # roulette fitness map: 1/Is [A]
+    fitness_exponent: float = 1.0        # 'inverse': fitness = Is^-exponent [A]
 
     def __post_init__(self) -> None:
         if self.population < 2 or self.population % 2:
@@ -796,7 +807,7 @@ class _Run:
         s, rng = self.s, self.rng
         self.generation += 1
         n = s.population
-        fit = fitness_from_cost(self.cost, s.fitness)
+        fit = fitness_from_cost(self.cost, s.fitness, s.fitness_exponent)
         idx = roulette_select(fit, n, rng)
         idx = idx[rng.permutation(n)]                   # 5 random pairs of the selected
         kids = self.pop[idx].copy()

@@ -173,11 +173,17 @@ def _pump_draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tupl
 @njit(cache=True, nogil=True)
 def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, hi: float, x: float,
                      supply_fd: float, relief: float) -> float:
-    """Root of g(P) = draw(P) - supply_fd + G_rv max(P - P_rv, 0) on [lo, hi] (g increasing)."""
+    """Root of g(P) = draw(P) - supply_fd + G_rv max(P - P_rv, 0) on [lo, hi] (g increasing).
+
+    Safeguarded Newton (bisection whenever the Newton step leaves the bracket or
+    does not at least halve the previous correction, as in the classic rtsafe),
+    so the square-root shape of the draw near P = P_c cannot trap it in a cycle.
+    """
     if not (lo < x < hi):
         x = 0.5 * (lo + hi)
-    tol = 1e-9 * (hi if hi > 1.0 else 1.0)
-    for _ in range(200):
+    tol = 1e-12 * (hi if hi > 1.0 else 1.0)   # ~1e-5 Pa: the residual flow stays below 1e-12 m^3/s
+    dx_old = hi - lo
+    for _ in range(300):
         g, dg = _pump_draw(w, x, pc, pr, p)
         g -= supply_fd
         if x > relief:
@@ -185,17 +191,21 @@ def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, h
             dg += p[_GRV]
         if g > 0.0:
             hi = x
-        else:
+        elif g < 0.0:
             lo = x
-        xn = x - g / dg if dg > 0.0 else lo - 1.0
-        if abs(xn - x) <= tol:
-            return xn
-        if not (lo < xn < hi):
+        else:
+            return x
+        newton_ok = dg > 0.0 and abs(2.0 * g) < abs(dx_old * dg)
+        if newton_ok:
+            xn = x - g / dg
+            newton_ok = lo < xn < hi
+        if not newton_ok:
             xn = 0.5 * (lo + hi)
-            if hi - lo <= tol:
-                return xn
+        dx_old = xn - x
+        if abs(dx_old) <= tol or hi - lo <= tol:
+            return xn
         x = xn
-    return x
+    return 0.5 * (lo + hi)
 
 
 @njit(cache=True, nogil=True)
@@ -213,8 +223,10 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
     If the valve draws nothing at the cut-off pressure the pump destrokes (Q = 0)
     and P_p rises until the draw vanishes (or the VD relief opens).
     """
+    # above max(P_c, P_r) the draw is >= 0, so g > 0 once the relief passes 2 Q_p0: the bracket's top
+    top = max(pc, pr)
     if p[_FD] > 0.0:
-        hi = p[_PRV] + 2.0 * p[_QP0] / p[_GRV]
+        hi = max(top, p[_PRV]) + 2.0 * p[_QP0] / p[_GRV]
         pp = _newton_pressure(w, pc, pr, p, 0.0, hi, guess_p, p[_QP0], p[_PRV])
         return pp, p[_QP0]   # the pump delivers Q_p0; what the valve does not take the relief returns
     qp0, qc, pci, qmax = p[_QP0], p[_QC], p[_PCI], p[_QMAX]
@@ -243,8 +255,8 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
                 checked_low = True
                 if _pump_draw(w, p[_PP0], pc, pr, p)[0] <= 0.0:
                     # no draw at the cut-off pressure: the pump destrokes, P_p rises until the draw vanishes
-                    top = p[_PRV_VD] + 2.0 * qp0 / p[_GRV]
-                    pp = _newton_pressure(w, pc, pr, p, p[_PP0], top,
+                    hi_p = max(top, p[_PRV_VD]) + 2.0 * qp0 / p[_GRV]
+                    pp = _newton_pressure(w, pc, pr, p, p[_PP0], hi_p,
                                           guess_p if guess_p > p[_PP0] else p[_PP0] * 1.0001, 0.0, p[_PRV_VD])
                     return pp, 0.0
             if qn >= qmax and not checked_high:
@@ -331,18 +343,22 @@ def derivatives(x: np.ndarray, u: float, p: np.ndarray, guess_p: float, guess_q:
 
 @njit(cache=True, nogil=True)
 def _rk4_step(x: np.ndarray, u: float, p: np.ndarray, h: float, g: np.ndarray, k: np.ndarray,
-              xt: np.ndarray) -> None:
-    """One classical RK4 step in place; ``g`` = [P_p, Q] warm start, updated; ``k`` (4, 6) scratch."""
+              xt: np.ndarray, vst: np.ndarray) -> None:
+    """One classical RK4 step in place; ``g`` = [P_p, Q] warm start, updated; ``k`` (4, 6) scratch;
+    ``vst`` receives the velocities of the three inner stages."""
     gp, gq = g[0], g[1]
     gp, _qp, gq = derivatives(x, u, p, gp, gq, k[0])
     for i in range(6):
         xt[i] = x[i] + 0.5 * h * k[0, i]
+    vst[0] = xt[1]
     gp, _qp, gq = derivatives(xt, u, p, gp, gq, k[1])
     for i in range(6):
         xt[i] = x[i] + 0.5 * h * k[1, i]
+    vst[1] = xt[1]
     gp, _qp, gq = derivatives(xt, u, p, gp, gq, k[2])
     for i in range(6):
         xt[i] = x[i] + h * k[2, i]
+    vst[2] = xt[1]
     gp, _qp, gq = derivatives(xt, u, p, gp, gq, k[3])
     for i in range(6):
         x[i] += h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
@@ -405,19 +421,26 @@ def advance(x: np.ndarray, u: float, p: np.ndarray, h: float, n: int, aux: np.nd
     g[0] = aux[0]
     g[1] = aux[2]
     g0 = np.empty(2)
+    vst = np.empty(3)
     for _ in range(n):
         x0[:] = x
         g0[:] = g
-        _rk4_step(x, u, p, h, g, k, xt)
+        _rk4_step(x, u, p, h, g, k, xt, vst)
         theta = _switch_fraction(x0, x, p)
+        v0 = x0[1]
+        if theta >= 1.0 and v0 != 0.0 and k[0, 1] * v0 < 0.0:
+            # a reversal seen only by the inner stages (the friction flipped there and pushed the
+            # end velocity back): split where the decelerating velocity reaches zero
+            if vst[0] * v0 < 0.0 or vst[1] * v0 < 0.0 or vst[2] * v0 < 0.0:
+                theta = min(max(-v0 / (h * k[0, 1]), 0.0), 1.0)
         if theta < 1.0:
             x[:] = x0
             g[:] = g0
             h1 = theta * h
             if h1 > 0.0:
-                _rk4_step(x, u, p, h1, g, k, xt)
+                _rk4_step(x, u, p, h1, g, k, xt, vst)
             _after_step(x, p)
-            _rk4_step(x, u, p, h - h1, g, k, xt)
+            _rk4_step(x, u, p, h - h1, g, k, xt, vst)
         _after_step(x, p)
     pp, qp, qs = derivatives(x, u, p, g[0], g[1], k[0])
     aux[0] = pp
