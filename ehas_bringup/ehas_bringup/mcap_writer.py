@@ -518,7 +518,8 @@ class Rosbag2McapWriter:
             log_time_ns = operator.index(log_time_ns)
             publish_time_ns = log_time_ns if publish_time_ns is None else operator.index(publish_time_ns)
         except TypeError:
-            raise RecorderError(f'times must be integer nanoseconds, got {log_time_ns!r}, {publish_time_ns!r}') from None
+            raise RecorderError(
+                f'times must be integer nanoseconds, got {log_time_ns!r}, {publish_time_ns!r}') from None
         if log_time_ns < 0 or publish_time_ns < 0:
             raise RecorderError(f'times must be >= 0 ns, got log {log_time_ns}, publish {publish_time_ns}')
         with self._lock:
@@ -527,13 +528,12 @@ class Rosbag2McapWriter:
             entry = self._topics.get(topic)
             if entry is None:
                 raise RecorderError(f'topic {topic} was not registered with add_topic()')
-            pos = self._file._pos
+            pos = self._file.tell()
             try:
                 self._mcap.add_message(entry.channel_id, log_time_ns, serialized_cdr, publish_time_ns,
                                        entry.sequence)
-                now = None
-                if self._file._pos != pos:
-                    now = self._last_flush = time.monotonic()
+                if self._file.tell() != pos:  # the MCAP writer wrote a full chunk
+                    self._last_flush = time.monotonic()
                 elif self._flush_interval is not None:
                     now = time.monotonic()
                     if now - self._last_flush >= self._flush_interval:

@@ -20,8 +20,8 @@ Parameters
 ``drain`` (int, default 64): after a message, take up to this many more
 already queued on the same subscription in the same callback (0: one
 message per executor wake-up). rclpy's executor costs far more per wake-up
-than a take; without draining the recorder falls behind (and keep-last
-drops) at about 10k messages/s on this machine, with it it kept up at 18k/s.
+than a take: at 6 topics x 3 kHz (18k messages/s) on this 2-core machine the
+recorder lost about half the messages without draining and none with it.
 
 Times. The log time of a message (MCAP ``log_time``, rosbag2's
 ``recv_timestamp``) is ``self.get_clock().now()`` taken in the subscription
@@ -36,7 +36,8 @@ QoS. Each subscription is keep-last(``qos_depth``), volatile, and reliable
 unless some publisher of the topic offers only best effort (then best effort,
 as rosbag2 adapts, else it would receive nothing). A reliable keep-last
 reader loses a sample only if more than ``qos_depth`` samples of one topic
-queue up while the recorder is busy. The channel's ``offered_qos_profiles``
+queue up while the recorder is busy (the publisher's own history depth must
+cover such a backlog too). The channel's ``offered_qos_profiles``
 are the publishers' profiles seen at subscription time.
 
 Diagnostics: a ``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics`` once a
@@ -97,6 +98,12 @@ class RecorderNode(Node):
             raise ConfigError(f'recorder.qos_depth: must be an integer >= 1, got {depth!r}')
         if compression not in ('none', 'zstd', 'lz4'):
             raise ConfigError(f"recorder.compression: must be 'none', 'zstd' or 'lz4', got {compression!r}")
+        if not float(flush_interval) > 0:
+            raise ConfigError(f'recorder.flush_interval: must be > 0, got {flush_interval!r}')
+        if not int(chunk_size) > 0:
+            raise ConfigError(f'recorder.chunk_size: must be > 0, got {chunk_size!r}')
+        if self._drain < 0:
+            raise ConfigError(f'recorder.drain: must be >= 0, got {self._drain!r}')
         if not float(discovery_period) > 0:
             raise ConfigError(f'recorder.discovery_period: must be > 0, got {discovery_period!r}')
         try:

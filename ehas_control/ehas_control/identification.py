@@ -363,10 +363,11 @@ def _rhs(y: float, v: float, pc: float, pr: float, w: float, p: np.ndarray, q_gu
 
 
 @njit(**_JIT)
-def _simulate(p: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, nsub: int,
+def _simulate(p: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, nsub: int, euler: bool,
               traj: np.ndarray) -> float:
-    """Run one candidate over the recording; return Is (3.12d) or inf. Writes (y, v, P_c, P_r, P_p, Q_p)
-    per tick into ``traj`` when it has one row per tick (pass a (0, 6) array otherwise)."""
+    """Run one candidate over the recording; return Is (3.12d) or inf. ``nsub`` steps per tick, classical
+    RK4 (or explicit Euler, the thesis' ODE1, if ``euler``). Writes (y, v, P_c, P_r, P_p, Q_p) per tick
+    into ``traj`` when it has one row per tick (pass a (0, 6) array otherwise)."""
     n = volts.shape[0]
     write = traj.shape[0] == n
     ac, ar = p[_AC], p[_AR]
@@ -402,14 +403,22 @@ def _simulate(p: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, ns
             w = -vmax
         for _s in range(nsub):
             _pp, q = _rhs(y, v, pc, pr, w, p, q, k1)
-            _rhs(y + 0.5 * h * k1[0], v + 0.5 * h * k1[1], pc + 0.5 * h * k1[2], pr + 0.5 * h * k1[3], w, p, q, k2)
-            _rhs(y + 0.5 * h * k2[0], v + 0.5 * h * k2[1], pc + 0.5 * h * k2[2], pr + 0.5 * h * k2[3], w, p, q, k3)
-            _rhs(y + h * k3[0], v + h * k3[1], pc + h * k3[2], pr + h * k3[3], w, p, q, k4)
-            h6 = h / 6.0
-            yn = y + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-            vn = v + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-            pcn = pc + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-            prn = pr + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+            if euler:
+                yn = y + h * k1[0]
+                vn = v + h * k1[1]
+                pcn = pc + h * k1[2]
+                prn = pr + h * k1[3]
+            else:
+                _rhs(y + 0.5 * h * k1[0], v + 0.5 * h * k1[1], pc + 0.5 * h * k1[2], pr + 0.5 * h * k1[3], w, p,
+                     q, k2)
+                _rhs(y + 0.5 * h * k2[0], v + 0.5 * h * k2[1], pc + 0.5 * h * k2[2], pr + 0.5 * h * k2[3], w, p,
+                     q, k3)
+                _rhs(y + h * k3[0], v + h * k3[1], pc + h * k3[2], pr + h * k3[3], w, p, q, k4)
+                h6 = h / 6.0
+                yn = y + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
+                vn = v + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
+                pcn = pc + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
+                prn = pr + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
             if pcn < 0.0:
                 pcn = 0.0
             if prn < 0.0:
@@ -434,12 +443,13 @@ def _simulate(p: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, ns
 
 
 @njit(cache=True, parallel=True, error_model='numpy')
-def _batch_cost(P: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, nsub: int) -> np.ndarray:
+def _batch_cost(P: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, nsub: int,
+                euler: bool) -> np.ndarray:
     """Is of every row of ``P`` (numba-parallel over the candidates)."""
     m = P.shape[0]
     out = np.empty(m)
     for j in prange(m):
-        out[j] = _simulate(P[j], volts, ymeas, dt, nsub, np.empty((0, 6)))
+        out[j] = _simulate(P[j], volts, ymeas, dt, nsub, euler, np.empty((0, 6)))
     return out
 
 
@@ -459,7 +469,9 @@ class IdentificationProblem:
         structure (friction_model, leakage_model); decision values are overwritten.
     parameters : the decision vector (DecisionParameter rows, with bounds).
     voltage, y_measured : per-tick applied voltage [V] and measured position [m].
-    dt : tick [s]. substeps : RK4 steps per tick. transition_pressure : laminar core [Pa].
+    dt : tick [s]. substeps : integration steps per tick. method : 'rk4' (default) or 'euler'
+        (explicit Euler, the thesis' ODE1; use substeps=100 for its 1e-5 s step).
+    transition_pressure : laminar core of the orifice root [Pa].
     """
 
     kind: str
@@ -470,6 +482,7 @@ class IdentificationProblem:
     dt: float
     substeps: int = 1
     transition_pressure: float = 1.0e5
+    method: str = 'rk4'
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -485,6 +498,8 @@ class IdentificationProblem:
             raise ValueError(f'substeps = {self.substeps!r} must be >= 1')
         if not self.transition_pressure > 0.0:
             raise ValueError('transition_pressure must be positive')
+        if self.method not in ('rk4', 'euler'):
+            raise ValueError(f'method {self.method!r}: valid are rk4, euler')
         if not self.parameters:
             raise ValueError('empty decision vector')
         for prm in self.parameters:
@@ -574,7 +589,8 @@ class IdentificationProblem:
         out = np.full(P.shape[0], np.inf)
         ok = self._valid_rows(P)
         if np.any(ok):
-            c = _batch_cost(np.ascontiguousarray(P[ok]), self.voltage, self.y_measured, self.dt, self.substeps)
+            c = _batch_cost(np.ascontiguousarray(P[ok]), self.voltage, self.y_measured, self.dt, self.substeps,
+                            self.method == 'euler')
             c[~np.isfinite(c)] = np.inf
             out[ok] = c
         return out
@@ -584,7 +600,8 @@ class IdentificationProblem:
         P = _finish(_pack_model(model, self.transition_pressure)[None, :])
         if not self._valid_rows(P)[0]:
             return math.inf
-        c = float(_batch_cost(P, self.voltage, self.y_measured, self.dt, self.substeps)[0])
+        c = float(_batch_cost(P, self.voltage, self.y_measured, self.dt, self.substeps,
+                            self.method == 'euler')[0])
         return c if math.isfinite(c) else math.inf
 
     def simulate(self, x: Sequence[float] | HydraulicModel) -> dict[str, np.ndarray]:
@@ -594,7 +611,7 @@ class IdentificationProblem:
         else:
             P = self.packed(np.asarray(x, dtype=np.float64)[None, :])
         traj = np.full((len(self.voltage), 6), np.nan)
-        c = _simulate(P[0], self.voltage, self.y_measured, self.dt, self.substeps, traj)
+        c = _simulate(P[0], self.voltage, self.y_measured, self.dt, self.substeps, self.method == 'euler', traj)
         cols = ('y', 'v', 'p_cap', 'p_rod', 'p_pump', 'q_pump')
         out = {'t': np.arange(len(self.voltage)) * self.dt}
         out.update({k: traj[:, i].copy() for i, k in enumerate(cols)})
@@ -605,7 +622,7 @@ class IdentificationProblem:
 def make_problem(base_model: HydraulicModel, t: np.ndarray, voltage: np.ndarray, y: np.ndarray, *,
                  kind: str = 'osff', parameters: Sequence[DecisionParameter] | None = None,
                  duration: float | None = None, substeps: int = 1, transition_pressure: float = 1.0e5,
-                 meta: dict[str, Any] | None = None) -> IdentificationProblem:
+                 method: str = 'rk4', meta: dict[str, Any] | None = None) -> IdentificationProblem:
     """Identification problem from plain per-tick arrays (e.g. read from an MCAP recording).
 
     ``t`` uniform tick times starting at the run's start from rest at y = 0;
@@ -632,11 +649,11 @@ def make_problem(base_model: HydraulicModel, t: np.ndarray, voltage: np.ndarray,
     return IdentificationProblem(kind=kind, base_model=base_model, parameters=tuple(parameters),
                                  voltage=np.asarray(voltage, dtype=np.float64)[:n],
                                  y_measured=np.asarray(y, dtype=np.float64)[:n], dt=dt, substeps=substeps,
-                                 transition_pressure=transition_pressure, meta=dict(meta or {}))
+                                 transition_pressure=transition_pressure, method=method, meta=dict(meta or {}))
 
 
 def problem_from_run(rig, run, model: str = 'osff', cycles: float = 3, *, actuator: int = 0,
-                     substeps: int = 1, transition_pressure: float = 1.0e5,
+                     substeps: int = 1, transition_pressure: float = 1.0e5, method: str = 'rk4',
                      parameters: Sequence[DecisionParameter] | None = None) -> IdentificationProblem:
     """Identification problem from a simulator :class:`~ehas_bringup.simulator.RunData` (columns t, coil, y).
 
@@ -656,7 +673,8 @@ def problem_from_run(rig, run, model: str = 'osff', cycles: float = 3, *, actuat
     meta = {'rig': rig.name, 'frequency_hz': rig.demand.frequency, 'cycles': cycles,
             'controller': rig.controller.type}
     return make_problem(act.models[model], run['t'], run['coil'], run['y'], kind=model, parameters=parameters,
-                        duration=duration, substeps=substeps, transition_pressure=transition_pressure, meta=meta)
+                        duration=duration, substeps=substeps, transition_pressure=transition_pressure,
+                        method=method, meta=meta)
 
 
 # ----------------------------------------------------------------------------- GA operators
@@ -751,15 +769,15 @@ class GASettings:
     population: int = 10                 # [T]
     alpha: float = 0.5                   # BLX-alpha [T]
     crossover_threshold: float = 0.6     # pair crossed if U(0,1) > 0.6 [T-R]
-    mutation_initial: float = 0.2        # per-gene mutation probability at g = 0 [A]
-    mutation_final: float = 0.02         # ... at g = max_generations [A]
-    mutation_shape: float = 2.0          # Michalewicz b [A]
+    mutation_initial: float = 0.4        # per-gene mutation probability at g = 0 [A]
+    mutation_final: float = 0.05         # ... at g = max_generations [A]
+    mutation_shape: float = 4.0          # Michalewicz b [A]
     max_generations: int = 100           # [A] (Fig. 3.5 axis ~100)
-    window: int = 15                     # termination window, generations [A]
-    tolerance: float = 1e-6              # eps, absolute [m s] [A]
-    rel_tolerance: float = 2e-3          # eps, relative to the current minimum Is [A]
+    window: int = 20                     # termination window, generations [A]
+    tolerance: float = 1e-9              # eps, absolute [m s] [A]
+    rel_tolerance: float = 1e-3          # eps, relative to the current minimum Is [A]
     elitism: bool = True                 # [A]
-    fitness: str = 'inverse'             # roulette fitness map: 1/Is [A]
+    fitness: str = 'rank'                # roulette fitness map: 'rank' (N..1) or 'inverse' (Is^-k) [A]
     fitness_exponent: float = 1.0        # 'inverse': fitness = Is^-exponent [A]
 
     def __post_init__(self) -> None:
