@@ -67,7 +67,7 @@ rig:                    # the emulated rig: OSFF identification-model structure,
     # in the combination Fc + sigma_v*0.13 m/s (Is has a flat valley along it); the pair is
     # placed near the middle of that valley within the bounds, where the RCGA mean lands.
     friction: {coulomb: 52.0, viscous: 475.0}                       # N, N s/m  (means 53.1, 461.6)
-    cylinder: {dead_volume_cap: 3.15e-4, dead_volume_rod: 2.92e-4}  # m^3 (means 3.30e-4, 3.05e-4)
+    cylinder: {dead_volume_cap: 3.20e-4, dead_volume_rod: 2.92e-4}  # m^3 (means 3.30e-4, 3.05e-4)
     pump: {characteristic_flow: 2.6e-4, cutin_pressure: 12.3e6}     # m^3/s, Pa (means 1.7e-4, 12.8e6)
   effects:
     spool_bandwidth: 20000.0          # Hz: fast spool, lag 16 us (the model has none) [A]

@@ -769,8 +769,8 @@ class GASettings:
     population: int = 10                 # [T]
     alpha: float = 0.5                   # BLX-alpha [T]
     crossover_threshold: float = 0.6     # pair crossed if U(0,1) > 0.6 [T-R]
-    mutation_initial: float = 0.4        # per-gene mutation probability at g = 0 [A]
-    mutation_final: float = 0.05         # ... at g = max_generations [A]
+    mutation_initial: float = 0.5        # per-gene mutation probability at g = 0 [A]
+    mutation_final: float = 0.1          # ... at g = max_generations [A]
     mutation_shape: float = 4.0          # Michalewicz b [A]
     max_generations: int = 100           # [A] (Fig. 3.5 axis ~100)
     window: int = 20                     # termination window, generations [A]

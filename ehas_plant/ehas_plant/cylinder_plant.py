@@ -237,19 +237,21 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
     checked_low = False
     checked_high = False
     for _ in range(200):
-        z = (q - qp0) / qc
-        pp = pci * (2.0 + 1.0 / math.tanh(z))
+        # one exponential gives both coth(z) = (e + 1)/(e - 1) and 1/sinh^2(z) = 4 e/(e - 1)^2, e = exp(2 z)
+        e = math.exp(2.0 * (q - qp0) / qc)
+        em1 = e - 1.0
+        pp = pci * (2.0 + (e + 1.0) / em1)
         draw, ddraw = _pump_draw(w, pp, pc, pr, p)
         hq = draw - q
         if hq > 0.0:
             lo = q
         else:
             hi = q
-        sh = math.sinh(z)
-        qn = q + hq / (ddraw * pci / (qc * sh * sh) + 1.0)
+        qn = q + hq / (ddraw * pci * 4.0 * e / (qc * em1 * em1) + 1.0)
         if abs(qn - q) <= tol:
-            z = (qn - qp0) / qc
-            return pci * (2.0 + 1.0 / math.tanh(z)), qn
+            # Newton's error after this step is ~ c (1e-7 Q_p0)^2: (f1(qn), qn) is balanced
+            e = math.exp(2.0 * (qn - qp0) / qc)
+            return pci * (2.0 + (e + 1.0) / (e - 1.0)), qn
         if qn <= lo or qn >= hi:
             if qn <= 0.0 and not checked_low:
                 checked_low = True
@@ -405,14 +407,14 @@ def _switch_fraction(x0: np.ndarray, x1: np.ndarray, p: np.ndarray) -> float:
 
 
 @njit(cache=True, nogil=True)
-def advance(x: np.ndarray, u: float, p: np.ndarray, h: float, n: int, aux: np.ndarray) -> None:
+def advance(x: np.ndarray, u: float, p: np.ndarray, h: float, n: int, aux: np.ndarray) -> bool:
     """Integrate ``n`` RK4 steps of size ``h`` with the coil voltage ``u`` held; in place.
 
     A step that crosses a switching surface of the right-hand side (``_switch_fraction``)
     is redone as two steps split at the crossing, so the discontinuity falls on a
     step boundary and RK4 keeps its accuracy (deterministic: same input, same split).
     ``aux`` = [P_p, Q_p valve draw, Q pump delivery] at the final state (also the
-    solver's warm start).
+    solver's warm start). Returns False if the state or the outputs became non-finite.
     """
     k = np.empty((4, 6))
     xt = np.empty(6)
@@ -446,6 +448,10 @@ def advance(x: np.ndarray, u: float, p: np.ndarray, h: float, n: int, aux: np.nd
     aux[0] = pp
     aux[1] = qp
     aux[2] = qs
+    finite = math.isfinite(pp) and math.isfinite(qp) and math.isfinite(qs)
+    for i in range(6):
+        finite = finite and math.isfinite(x[i])
+    return finite
 
 
 class PlantOutputs(NamedTuple):
@@ -505,9 +511,9 @@ class CylinderPlant:
         u = float(coil_voltage)
         if not math.isfinite(u):
             raise SimulationError(f'coil voltage is {u!r}')
-        advance(self.x, u, self.params, self.substep, n, self.aux)
+        finite = advance(self.x, u, self.params, self.substep, n, self.aux)
         self.time += n * self.substep
-        if not np.all(np.isfinite(self.x)):
+        if not finite:
             raise SimulationError(f'plant state became non-finite at t = {self.time:.6f} s: {self.x}')
 
     def outputs(self) -> PlantOutputs:
