@@ -21,7 +21,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ehas_plant.errors import ConfigError, RigError
 from ehas_plant.node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, channel_values,
                                     channels_msg, command_channels, command_topic, demand_channels,
-                                    measurement_channels, ns_of, rig_from_node, run_node, safe_publish)
+                                    measurement_channels, ns_of, rig_from_node, run_node, safe_publish,
+                                    spin_forever)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -117,7 +118,7 @@ class ValveControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(ValveControllerNode, args)
+    return run_node(ValveControllerNode, args, spin=spin_forever)
 
 
 if __name__ == '__main__':

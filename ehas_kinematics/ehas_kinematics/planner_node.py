@@ -13,7 +13,7 @@ import time
 
 import rclpy
 from ehas_plant.errors import ConfigError
-from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, channels_msg, demand_channels,
+from ehas_plant.node_common import (LOCKSTEP_QOS, FastSpin, spin_forever, REALTIME_QOS, TOPIC_DEMAND, channels_msg, demand_channels,
                                     ns_of, rig_from_node, run_node, safe_publish)
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -60,8 +60,9 @@ class PlannerNode(Node):
     def run_realtime(self) -> None:
         start = time.perf_counter()
         k = 0
+        spinner = FastSpin(self)
         while rclpy.ok():
-            rclpy.spin_once(self, timeout_sec=0.0)
+            spinner.spin_once(0.0)
             safe_publish(self.pub, channels_msg(self.channels, self.sample(k), time.time_ns()))
             k += 1
             if self.ticks and k >= self.ticks:
@@ -75,7 +76,7 @@ def _spin(node: PlannerNode) -> None:
     if node.mode == 'realtime':
         node.run_realtime()
     else:
-        rclpy.spin(node)
+        spin_forever(node)
 
 
 def main(args: list[str] | None = None) -> int:

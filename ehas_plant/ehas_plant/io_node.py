@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 
 from .errors import ConfigError, RigError
 from .io_module import IOModule
-from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS,
+from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, FastSpin, spin_forever, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS,
                           TOPIC_SENSORS, channel_values, channels_msg, coil_channels, command_channels,
                           command_topic, measurement_channels, ns_of, rig_from_node, run_node, safe_publish,
                           sensor_channels)
@@ -131,8 +131,9 @@ class IONode(Node):
     def run_realtime(self) -> None:
         period = self.tick
         nxt = time.perf_counter()
+        spinner = FastSpin(self)
         while rclpy.ok():
-            rclpy.spin_once(self, timeout_sec=0.0)
+            spinner.spin_once(0.0)
             now_ns = time.time_ns()
             if self.latest_sensors is not None:
                 vals = self._measure(self.latest_sensors)
@@ -182,7 +183,7 @@ def _spin(node: IONode) -> None:
     if node.mode == 'realtime':
         node.run_realtime()
     else:
-        rclpy.spin(node)
+        spin_forever(node)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -29,7 +29,7 @@ from .topics import *  # noqa: F403 - re-exported for the nodes
 from .topics import parameters_to_raw
 
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
-           'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until']
+           'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever']
 
 # Lockstep: nothing may be lost, so reliable, keep-last deep enough for one tick's burst.
 LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -126,6 +126,78 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+class FastSpin:
+    """Serve a node's subscriptions from one reused rcl wait set; timers and services via the executor.
+
+    rclpy's executor rebuilds its wait set from every entity of every node on each
+    ``spin_once`` (about 0.3 ms per wake-up on this 2-core machine, measured with
+    the recorder benchmark), which alone would cap a lockstep chain of five
+    wake-ups per tick far below 1 kHz. This loop keeps one wait set over the
+    node's subscriptions, takes every queued message and calls its callback; the
+    node's services (parameters) and timers are still served by a
+    SingleThreadedExecutor every ``service_period`` seconds. It uses rclpy's
+    implementation module (``rclpy.impl.implementation_singleton``), private API
+    of the pinned rclpy 7.1; without it, it falls back to the executor.
+    """
+
+    def __init__(self, node: Node, service_period: float = 0.05) -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        self.node = node
+        self.executor = SingleThreadedExecutor(context=node.context)
+        self.executor.add_node(node)
+        self.service_period = service_period
+        self._next_service = 0.0
+        try:
+            from rclpy.impl.implementation_singleton import rclpy_implementation
+            self._impl = rclpy_implementation if hasattr(rclpy_implementation, 'WaitSet') else None
+        except ImportError:  # pragma: no cover - other rclpy versions
+            self._impl = None
+        self._subs: list[Any] = []
+        self._ws: Any = None
+
+    def _refresh(self) -> None:
+        self._subs = list(self.node.subscriptions)
+        self._ws = self._impl.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.node.context.handle)
+
+    def spin_once(self, timeout_sec: float) -> None:
+        """Wait up to ``timeout_sec`` for messages and dispatch every queued one."""
+        if self._impl is None:
+            self.executor.spin_once(timeout_sec=timeout_sec)
+            return
+        now = time.monotonic()
+        if now >= self._next_service:
+            self._next_service = now + self.service_period
+            self.executor.spin_once(timeout_sec=0.0)
+            if self._ws is None or len(list(self.node.subscriptions)) != len(self._subs):
+                self._refresh()
+        ws = self._ws
+        ws.clear_entities()
+        for sub in self._subs:
+            ws.add_subscription(sub.handle)
+        ws.wait(int(timeout_sec * 1e9))
+        for sub in self._subs:
+            with sub.handle:
+                while True:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                    if taken is None:
+                        break
+                    sub.callback(taken[0])
+
+    def close(self) -> None:
+        self.executor.remove_node(self.node)
+        self.executor.shutdown(timeout_sec=0.0)
+
+
+def spin_forever(node: Node, stop: Callable[[], bool] | None = None) -> None:
+    """Spin ``node`` with :class:`FastSpin` until shutdown (or ``stop()``)."""
+    spinner = FastSpin(node)
+    try:
+        while rclpy.ok() and not (stop is not None and stop()):
+            spinner.spin_once(0.1)
+    finally:
+        spinner.close()
 
 
 def wait_until(predicate: Callable[[], bool], node: Node, timeout: float, period: float = 0.02) -> bool:

@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 
 from .cylinder_plant import CylinderPlant
 from .errors import ConfigError, RigError
-from .node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_HYDRAULICS, TOPIC_PLANT_STATE,
+from .node_common import (LOCKSTEP_QOS, FastSpin, REALTIME_QOS, TOPIC_COIL, TOPIC_HYDRAULICS, TOPIC_PLANT_STATE,
                           TOPIC_SENSORS, channel_values, channels_msg, coil_channels, hydraulics_channels,
                           ns_of, rig_from_node, run_node, safe_publish, sensor_channels, stamp_of)
 from .sensors import SensorBank
@@ -70,6 +70,7 @@ class PlantNode(Node):
         self.ch_sensors = sensor_channels(self.names)
         self.ch_coil = coil_channels(self.names)
         self.ch_hyd = hydraulics_channels(self.names)
+        self.spinner = FastSpin(self)
 
     def _param(self, name: str, default):
         if self.has_parameter(name):
@@ -129,7 +130,7 @@ class PlantNode(Node):
         self._publish_tick()
         started = time.monotonic()
         while rclpy.ok() and not self.done:
-            rclpy.spin_once(self, timeout_sec=0.5)
+            self.spinner.spin_once(0.5)
             while self.k in self.pending:
                 coil = self.pending.pop(self.k)
                 self.plant.advance(coil[0], self.tick)
@@ -161,7 +162,7 @@ class PlantNode(Node):
         start = time.monotonic()
         timeout = float(self._param('graph_timeout', 60.0))
         while rclpy.ok():
-            rclpy.spin_once(self, timeout_sec=0.05)
+            self.spinner.spin_once(0.05)
             missing = {t: (self.count_subscribers(t), n) for t, n in need.items() if self.count_subscribers(t) < n}
             if not missing and self.sub_coil.get_publisher_count() >= 1:
                 break
@@ -169,7 +170,7 @@ class PlantNode(Node):
                 raise RigError(f'graph not up after {timeout:g} s: subscribers (have, need) {missing}')
         settle = time.monotonic() + float(self._param('settle_time', 0.5))
         while rclpy.ok() and time.monotonic() < settle:
-            rclpy.spin_once(self, timeout_sec=0.05)
+            self.spinner.spin_once(0.05)
         self.get_logger().info(f'graph up after {time.monotonic() - start:.2f} s; starting the clock')
 
     def run_realtime(self) -> None:
@@ -177,7 +178,7 @@ class PlantNode(Node):
         period = self.tick
         nxt = time.perf_counter()
         while rclpy.ok() and not self.done:
-            rclpy.spin_once(self, timeout_sec=0.0)
+            self.spinner.spin_once(0.0)
             self.plant.advance(self.coil[0], period)
             self.k += 1
             self._publish_tick(time.time_ns())
