@@ -61,23 +61,41 @@ def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
     if missing:
         raise AnalysisError(f'{str(mcap)!r}: no messages on {missing}')
     common = sorted(set.intersection(*(set(r) for r in rows.values())))
-    if not common:
-        raise AnalysisError(f'{str(mcap)!r}: no tick has a message on every topic')
+    if common and len(common) >= 0.99 * len(rows['meas']):
+        # lockstep: every topic carries every tick's stamp
+        series = {k: [r[st] for st in common] for k, r in rows.items()}
+        join = 'stamp'
+    else:
+        # realtime: each node stamps with its own clock; put every topic on the commands' samples
+        # (the measurement each command answers) by holding its newest value at or before that time
+        common = sorted(rows['cmd'])
+        series = {k: _hold(r, common) for k, r in rows.items()}
+        join = 'zero-order hold on the command samples'
     n = len(common)
+    if n == 0:
+        raise AnalysisError(f'{str(mcap)!r}: no controller command recorded')
     cols = {c: np.empty(n) for c in COLUMNS}
     t0 = common[0]
     for i, st in enumerate(common):
-        d, m, c, o = rows['demand'][st], rows['meas'][st], rows['cmd'][st], rows['coil'][st]
-        s, h = rows['state'][st], rows['hyd'][st]
+        d, m, c, o = series['demand'][i], series['meas'][i], series['cmd'][i], series['coil'][i]
+        s, h = series['state'][i], series['hyd'][i]
         vals = {'t': (st - t0) * 1e-9, 'yd': d[0], 'yd1': d[1], 'yd2': d[2], 'yd3': d[3], 'y': m[0],
                 'p_pump': m[-2], 'q_pump': m[-1], 'voltage': c[0], 'coil': o[0], 'v_f0': c[2], 'v_fl': c[3],
                 'v_fbeta': c[4], 'v_b': c[5], 'error': c[6], 'true_y': s[0], 'true_v': s[1], 'true_pc': h[0],
                 'true_pr': h[1], 'spool': h[2], 'true_pp': h[3], 'true_qp': h[4]}
         for k, v in vals.items():
             cols[k][i] = v
-    raw = {'stamps': np.array(common, dtype=np.int64), 'counts': counts, 'log_times': log_times,
+    raw = {'stamps': np.array(common, dtype=np.int64), 'counts': counts, 'log_times': log_times, 'join': join,
            'all_stamps': {k: np.array(sorted(r), dtype=np.int64) for k, r in rows.items()}}
     return RunData(cols, rig, {'source': str(mcap)}), raw
+
+
+def _hold(rows: dict[int, list[float]], at: list[int]) -> list[list[float]]:
+    """Values of ``rows`` (stamp -> values) held at each time in ``at`` (the first value before its stamp)."""
+    stamps = np.array(sorted(rows), dtype=np.int64)
+    idx = np.searchsorted(stamps, np.array(at, dtype=np.int64), side='right') - 1
+    idx = np.clip(idx, 0, len(stamps) - 1)
+    return [rows[int(stamps[i])] for i in idx]
 
 
 def timing_figures(raw: dict[str, Any], tick: float) -> dict[str, Any]:

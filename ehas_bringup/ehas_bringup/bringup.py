@@ -112,7 +112,8 @@ def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> Non
 
 def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path) -> list[NodeSpec]:
     names = [a.name for a in rig.actuators]
-    common = {'mode': mode, 'ticks': ticks}
+    # lockstep: every clocked node stops after the run's ticks; realtime: the plant does, the bringup stops the rest
+    common = {'mode': mode, 'ticks': ticks if mode == 'lockstep' else 0}
     specs = [NodeSpec('recorder', 'ehas_bringup', 'recorder',
                       {'output': str(mcap), 'topics': rig_topics(rig), 'discovery_period': 0.1})]
     specs.append(NodeSpec('io_module', 'ehas_plant', 'io_module', dict(common)))
@@ -129,7 +130,7 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path) -> list[NodeSpec]:
     if mode == 'lockstep':
         wait['/clock'] = 1 + 2 + n_ctl  # recorder, planner, io, controllers (each node's time source too)
     specs.append(NodeSpec('plant', 'ehas_plant', 'plant',
-                          dict(common, wait_topics=[f'{t}={n}' for t, n in wait.items()])))
+                          dict(common, ticks=ticks, wait_topics=[f'{t}={n}' for t, n in wait.items()])))
     return specs
 
 

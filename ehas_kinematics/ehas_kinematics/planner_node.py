@@ -13,8 +13,9 @@ import time
 
 import rclpy
 from ehas_plant.errors import ConfigError
-from ehas_plant.node_common import (LOCKSTEP_QOS, FastSpin, spin_forever, REALTIME_QOS, TOPIC_DEMAND, channels_msg, demand_channels,
-                                    ns_of, rig_from_node, run_node, safe_publish)
+from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, FastSpin,
+                                    channels_msg, demand_channels, ns_of, rig_from_node, run_node, safe_publish,
+                                    spin_forever)
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -42,8 +43,12 @@ class PlannerNode(Node):
         self.channels = demand_channels(self.names)
         qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
         self.pub = self.create_publisher(JointState, TOPIC_DEMAND, qos)
+        self.live = False
         if self.mode == 'lockstep':
             self.create_subscription(Clock, '/clock', self._on_clock, LOCKSTEP_QOS)
+        else:
+            # realtime: the demand's t = 0 is the rig's first measurement (the plant starts after the graph is up)
+            self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_first_measurement, REALTIME_QOS)
 
     def sample(self, k: int) -> list[float]:
         """Demand of every actuator at t_k = k * tick (the simulator's t)."""
@@ -57,10 +62,15 @@ class PlannerNode(Node):
         k = ns_of(msg.clock) // self.tick_ns
         safe_publish(self.pub, channels_msg(self.channels, self.sample(k), k * self.tick_ns))
 
+    def _on_first_measurement(self, _msg: JointState) -> None:
+        self.live = True
+
     def run_realtime(self) -> None:
+        spinner = FastSpin(self)
+        while rclpy.ok() and not self.live:
+            spinner.spin_once(0.05)
         start = time.perf_counter()
         k = 0
-        spinner = FastSpin(self)
         while rclpy.ok():
             spinner.spin_once(0.0)
             safe_publish(self.pub, channels_msg(self.channels, self.sample(k), time.time_ns()))

@@ -41,14 +41,14 @@ class IOModule:
         self.io = io
         self.sensors = sensors
         self.max_voltage = float(max_voltage)
-        self.ticks_since_command = 0
-        self.watchdog_tripped = False
-        self.saturated = False
+        self.reset()
 
     def reset(self) -> None:
+        """Back to power-up: watchdog disarmed until the first command."""
         self.ticks_since_command = 0
         self.watchdog_tripped = False
         self.saturated = False
+        self.armed = False
 
     def measure(self, v: SensorVoltages) -> Measurement:
         """A/D-convert the analog voltages and scale them to SI units."""
@@ -66,6 +66,7 @@ class IOModule:
         """Coil voltage for a controller command: clamp to +-V_max, then D/A; NaN -> 0 V (safe)."""
         self.ticks_since_command = 0
         self.watchdog_tripped = False
+        self.armed = True
         if not math.isfinite(command):
             self.saturated = False
             return 0.0
@@ -74,7 +75,12 @@ class IOModule:
         return quantize(c, self.io.dac_bits, self.io.dac_range)
 
     def missed_command(self) -> float | None:
-        """Called on a tick without a new command: None while holding, 0.0 V once the watchdog trips."""
+        """Called on a tick without a new command: None while holding, 0.0 V once the watchdog trips.
+
+        The watchdog arms with the first command; before it the coil stays at 0 V.
+        """
+        if not self.armed:
+            return 0.0
         self.ticks_since_command += 1
         if self.ticks_since_command >= self.io.watchdog_ticks:
             self.watchdog_tripped = True

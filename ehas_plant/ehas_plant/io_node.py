@@ -148,10 +148,10 @@ class IONode(Node):
                     self.saturations += int(io.saturated)
                 else:
                     held = io.missed_command()
-                    if held is not None and io.ticks_since_command == self.rig.io.watchdog_ticks:
+                    if io.watchdog_tripped and io.ticks_since_command == self.rig.io.watchdog_ticks:
                         self.diagnostics(2, f'{self.names[i]}: watchdog: no command for '
                                             f'{self.rig.io.watchdog_ticks} ticks; coil at 0 V')
-                    coil.append(0.0 if io.watchdog_tripped else None)
+                    coil.append(held)
             if all(c is not None for c in coil):
                 safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil, now_ns))
             self.loops += 1

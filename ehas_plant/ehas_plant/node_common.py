@@ -34,8 +34,9 @@ __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 
 # Lockstep: nothing may be lost, so reliable, keep-last deep enough for one tick's burst.
 LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
-# Realtime: the newest sample wins, like the cRIO's registers.
-REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+# Realtime: reliable too, so the recorder (reliable, deep queue) misses nothing; the nodes act on the
+# newest sample they have taken, like the cRIO's registers.
+REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 
 
@@ -172,6 +173,10 @@ class FastSpin:
             self.executor.spin_once(timeout_sec=0.0)
             if self._ws is None or len(list(self.node.subscriptions)) != len(self._subs):
                 self._refresh()
+        if not self._subs:
+            if timeout_sec > 0:
+                time.sleep(timeout_sec)
+            return
         ws = self._ws
         ws.clear_entities()
         for sub in self._subs:

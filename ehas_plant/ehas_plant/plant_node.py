@@ -175,6 +175,7 @@ class PlantNode(Node):
 
     def run_realtime(self) -> None:
         """1 kHz on absolute deadlines: advance one tick with the newest coil voltage, publish."""
+        self._wait_for_graph()
         period = self.tick
         nxt = time.perf_counter()
         while rclpy.ok() and not self.done:
