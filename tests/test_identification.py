@@ -104,6 +104,20 @@ def test_problem_from_run_and_model_for(problem, model_rig, recording, truth):
         idn.problem_from_run(model_rig, recording, 'nonsense')
 
 
+def test_cff_problem_uses_stribeck_and_bell(model_rig, recording):
+    p = idn.problem_from_run(model_rig, recording, 'cff')
+    means = np.array([q.thesis_mean for q in idn.CFF_PARAMETERS])
+    m = p.model_for(means)
+    assert (m.friction_model, m.leakage_model) == ('stribeck', 'bell')
+    assert (m.friction.static, m.friction.stribeck_velocity) == (85.0, pytest.approx(5.17e-3))
+    assert m.valve.bell_leak_amplitude == pytest.approx(3.72e-6) and m.pump.cutin_pressure == 12.77e6
+    c = p.cost(means[None])[0]
+    assert math.isfinite(c) and c == p.cost_of_model(m)
+    # a different structure is a different model: the OSFF model with the same common values differs
+    assert c != idn.problem_from_run(model_rig, recording, 'osff').cost_of_model(replace(
+        m, friction_model='coulomb', leakage_model='orifice'))
+
+
 def test_true_parameters_cost_is_quantisation_only(problem, recording, model_rig, truth):
     """On a model-structure recording the true vector leaves only the A/D rounding of y (and the 16 us spool)."""
     floor = problem.dt * np.sum(np.abs(recording['y'][:2000] - recording['true_y'][:2000]))

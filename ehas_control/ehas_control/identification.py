@@ -39,12 +39,18 @@ minus the rig effects the thesis model does not have:
   pressure P_p0 of the candidate (spec 1.10, A23)
 
 Integration (a choice, documented): classical RK4 with ``substeps`` steps per
-tick (default 1, h = tick = 1 ms). The thesis used explicit Euler at 1e-5 s; on
-the identification recording the cost Is of RK4 at h = 1 ms differs from Euler at
-1e-5 s by < 0.4 % over random candidates in the Table 3.3 bounds (test
-``test_integrator_matches_thesis_euler``), and the position trajectories by
-< 0.1 um at the true parameters. RK4 is stable here because the hydraulic mode
-(~2200 rad/s) gives |h lambda| ~ 2.2 < 2.8 on its imaginary-axis limit.
+tick (default 1, h = tick = 1 ms); ``method='euler'`` with ``substeps=100`` is the
+thesis' ODE1 at 1e-5 s. Measured on the 1.5 Hz identification recordings of the
+``single_cylinder_model`` and ``single_cylinder`` rigs, 40 random candidates in
+the Table 3.2/3.3 bounds each: RK4 at 1 ms gives the Is of Euler at 1e-5 s to
+< 0.3 % (test ``test_integrator_matches_thesis_euler`` asserts < 1 %). At the true
+parameters of the model rig, where Is sits at the quantisation floor, it is 4 %
+(1.9e-7 m s, a mean 0.1 um) above Euler's, because the stick at a velocity
+reversal starts on the 1 ms grid (<= 9 um for a few ms); ``substeps=2`` gives
+1.4 %. The local optimum of Is from the truth moves by < 1.2 % in every parameter
+between h = 1 ms and h = 0.1 ms. RK4 is stable at 1 ms because the hydraulic mode
+(~2200 rad/s) gives |h lambda| ~ 2.2 < 2.8, its imaginary-axis limit. Cost:
+~0.5-1 ms of one core per candidate and recording (2000 ticks).
 
 Time alignment: ``voltage[k]`` is held over [t_k, t_k+1) and ``y[k]`` is measured at
 t_k before it is applied (the order of the simulator's tick and of the graph), so
@@ -55,23 +61,29 @@ non-physical value (non-positive volume, pump parameter, mass...), costs ``inf``
 RCGA (``GASettings``; thesis sec. 3.5, spec RCGA table; [A] where not stated)
 ------------------------------------------------------------------------------
 * population 10, generation 1 drawn uniformly in [p_l, p_u];
-* roulette-wheel selection with replacement on the fitness ``1/Is`` (inf -> 0; the
-  fitness rises as Is falls) [fitness map A; ``fitness='rank'`` is an option];
+* roulette-wheel selection with replacement; the fitness rises as Is falls. Default
+  map [A]: linear rank, N for the lowest Is down to 1 for the highest (0 for inf).
+  The alternative ``fitness='inverse'`` uses 1/Is (scaled by the population
+  minimum; ``fitness_exponent`` k gives Is^-k). 1/Is is scale-dependent: late in a
+  run, and on real data whose Is floor is high (Fig. 3.5: 0.010-0.014 m s), the
+  costs of a population differ by < 2x and 1/Is selects almost uniformly; on the
+  model rig 50 runs with 1/Is ended with a median Is 1.6x that of the rank map;
 * the 10 selected are shuffled into 5 pairs; a pair is crossed when a uniform
   random number exceeds 0.6 (probability 0.4) by BLX-alpha, alpha = 0.5: each
   parameter's interval [min, max] of the parents is widened on both sides by
   alpha (max - min), clipped to the bounds, and each of the two offspring draws
   every parameter uniformly in it; uncrossed pairs pass as copies;
 * non-uniform (Michalewicz) mutation of every gene with probability
-  p_m(g) = p_m0 (1 - g/G) + p_m1 g/G [A: p_m0 = 0.2, p_m1 = 0.02]; the mutated gene
+  p_m(g) = p_m0 (1 - g/G) + p_m1 g/G [A: p_m0 = 0.5, p_m1 = 0.1]; the mutated gene
   moves towards an (equally likely) bound by Delta(g, d) = d (1 - r^((1 - g/G)^b)),
-  d the distance to that bound, r ~ U(0,1), b = 2 [A]: probability and step both
+  d the distance to that bound, r ~ U(0,1), b = 4 [A]: probability and step both
   decay over the generations g = 1..G (G = max_generations);
 * elitism [A]: if no offspring beats the best candidate so far, it replaces the
   worst offspring (so the minimum Is per generation never rises);
 * stop when the minimum Is improved by at most ``tolerance + rel_tolerance * Is``
-  over the last ``window`` generations [A: 1e-6 m s absolute / 2e-3 relative, 15],
-  or after ``max_generations`` [A: 100, Fig. 3.5's axis];
+  over the last ``window`` generations [A: 1e-9 m s absolute + 1e-3 relative, 20
+  generations; spec's 1e-6 m s absolute stops runs at Is ~ 1e-5 m s far too early
+  on a clean recording], or after ``max_generations`` [A: 100, Fig. 3.5's axis];
 * copies (uncrossed, unmutated offspring and the elite) keep their known cost and
   are not simulated again (deterministic model: same vector, same Is).
 
@@ -1081,7 +1093,8 @@ def plot_convergence(result: IdentificationResult | Mapping[str, IdentificationR
         g = np.arange(res.history.shape[1])
         for h in res.history:
             ax.plot(g, h, color=color, alpha=0.12, lw=0.7)
-        ax.plot(g, np.median(res.history, axis=0), color=color, lw=2.0, label=f'{label}: median of {len(res.runs)} runs')
+        ax.plot(g, np.median(res.history, axis=0), color=color, lw=2.0,
+                label=f'{label}: median of {len(res.runs)} runs')
         ax.plot(g, res.convergence, color=color, lw=1.2, ls='--', label=f'{label}: minimum over runs')
     ax.set_xlabel('Generation')
     ax.set_ylabel('minimum $I_s$ in the generation [m s]')

@@ -130,20 +130,22 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
 
 
 class FastSpin:
-    """Serve a node's subscriptions from one reused rcl wait set; timers and services via the executor.
+    """Serve a node's subscriptions by taking messages directly; timers and services via the executor.
 
-    rclpy's executor rebuilds its wait set from every entity of every node on each
-    ``spin_once`` (about 0.3 ms per wake-up on this 2-core machine, measured with
-    the recorder benchmark), which alone would cap a lockstep chain of five
-    wake-ups per tick far below 1 kHz. This loop keeps one wait set over the
-    node's subscriptions, takes every queued message and calls its callback; the
-    node's services (parameters) and timers are still served by a
-    SingleThreadedExecutor every ``service_period`` seconds. It uses rclpy's
-    implementation module (``rclpy.impl.implementation_singleton``), private API
-    of the pinned rclpy 7.1; without it, it falls back to the executor.
+    Measured on this machine (rmw_fastrtps, rclpy 7.1): rclpy's executor
+    ``spin_once`` costs ~0.14-0.3 ms per call, and even a bare ``rcl_wait`` on a
+    prepared wait set ~80 us of CPU, while taking from an empty subscription costs
+    ~1.6 us. So :meth:`spin_once` first takes every queued message of every
+    subscription and calls its callback; only if nothing was queued and a timeout
+    is given does it block in ``rcl_wait`` on one reused wait set. The realtime
+    loops call it with timeout 0 (pure polling); the lockstep nodes block.
+    The node's services (parameters) and timers are served by a
+    SingleThreadedExecutor every ``service_period`` seconds. The wait set comes
+    from rclpy's implementation module (private API of the pinned rclpy 7.1);
+    without it, everything falls back to the executor.
     """
 
-    def __init__(self, node: Node, service_period: float = 0.05) -> None:
+    def __init__(self, node: Node, service_period: float = 0.1) -> None:
         from rclpy.executors import SingleThreadedExecutor
         self.node = node
         self.executor = SingleThreadedExecutor(context=node.context)
@@ -160,35 +162,45 @@ class FastSpin:
 
     def _refresh(self) -> None:
         self._subs = list(self.node.subscriptions)
-        self._ws = self._impl.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.node.context.handle)
+        self._ws = self._impl.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.node.context.handle) \
+            if self._subs else None
 
-    def spin_once(self, timeout_sec: float) -> None:
-        """Wait up to ``timeout_sec`` for messages and dispatch every queued one."""
+    def _take_all(self) -> int:
+        n = 0
+        for sub in self._subs:
+            handle = sub.handle
+            with handle:
+                while True:
+                    taken = handle.take_message(sub.msg_type, sub.raw)
+                    if taken is None:
+                        break
+                    sub.callback(taken[0])
+                    n += 1
+        return n
+
+    def spin_once(self, timeout_sec: float) -> int:
+        """Dispatch every queued message; if none and ``timeout_sec`` > 0, block for the next. Returns the count."""
         if self._impl is None:
             self.executor.spin_once(timeout_sec=timeout_sec)
-            return
+            return 0
         now = time.monotonic()
         if now >= self._next_service:
             self._next_service = now + self.service_period
             self.executor.spin_once(timeout_sec=0.0)
             if self._ws is None or len(list(self.node.subscriptions)) != len(self._subs):
                 self._refresh()
-        if not self._subs:
-            if timeout_sec > 0:
-                time.sleep(timeout_sec)
-            return
+        n = self._take_all()
+        if n or timeout_sec <= 0.0:
+            return n
+        if self._ws is None:
+            time.sleep(timeout_sec)
+            return 0
         ws = self._ws
         ws.clear_entities()
         for sub in self._subs:
             ws.add_subscription(sub.handle)
         ws.wait(int(timeout_sec * 1e9))
-        for sub in self._subs:
-            with sub.handle:
-                while True:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                    if taken is None:
-                        break
-                    sub.callback(taken[0])
+        return self._take_all()
 
     def close(self) -> None:
         self.executor.remove_node(self.node)
