@@ -12,8 +12,7 @@ from ehas_bringup.analysis import analyze
 from ehas_bringup.bringup import run_graph
 from ehas_bringup.simulator import evaluate, simulate
 from ehas_plant.rig import load_rig
-from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_HYDRAULICS, TOPIC_MEASUREMENTS,
-                               TOPIC_PLANT_STATE, command_topic)
+from ehas_plant.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, command_topic
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
@@ -52,7 +51,7 @@ def test_every_recorded_sample_equals_the_offline_simulator(lockstep_run):
         TOPIC_MEASUREMENTS: ('y', 'p_pump', 'q_pump'),
         command_topic(act): ('voltage', None, 'v_f0', 'v_fl', 'v_fbeta', 'v_b', 'error'),
         TOPIC_COIL: ('coil',),
-        TOPIC_HYDRAULICS: ('true_pc', 'true_pr', 'spool', 'true_pp', 'true_qp'),
+        TOPIC_PLANT_STATE: ('true_y', 'true_v', 'true_pc', 'true_pr', 'spool', 'true_pp', 'true_qp'),
     }
     for topic, cols in checks.items():
         msgs = data[topic]
@@ -63,9 +62,6 @@ def test_every_recorded_sample_equals_the_offline_simulator(lockstep_run):
         for j, c in enumerate(cols):
             if c is not None:
                 np.testing.assert_allclose(values[:, j], sim[c], rtol=0, atol=1e-12, err_msg=f'{topic} {c}')
-    state = data[TOPIC_PLANT_STATE]
-    np.testing.assert_allclose([m.position[0] for _, m in state], sim['true_y'], rtol=0, atol=1e-12)
-    np.testing.assert_allclose([m.velocity[0] for _, m in state], sim['true_v'], rtol=0, atol=1e-12)
     assert len(data['/clock']) >= n
 
 

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 from ehas_plant.errors import RigError
 from ehas_plant.rig import rig_from_dict
-from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_HYDRAULICS, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE,
-                               command_topic, parameters_to_raw)
+from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, command_topic,
+                               parameters_to_raw)
 
 from .mcap_reader import read_messages
 from .simulator import COLUMNS, RunData, evaluate
@@ -43,18 +43,14 @@ def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
     rig = _rig_of_run(mcap)
     act = rig.actuators[0].name
     topics = {TOPIC_DEMAND: 'demand', TOPIC_MEASUREMENTS: 'meas', command_topic(act): 'cmd', TOPIC_COIL: 'coil',
-              TOPIC_PLANT_STATE: 'state', TOPIC_HYDRAULICS: 'hyd'}
+              TOPIC_PLANT_STATE: 'state'}
     rows: dict[str, dict[int, list[float]]] = {v: {} for v in topics.values()}
     log_times: dict[str, dict[int, int]] = {v: {} for v in topics.values()}
     counts = {v: 0 for v in topics.values()}
     for topic, _type, log_ns, msg in read_messages(mcap, topics=list(topics)):
         key = topics[topic]
         st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        if key == 'state':
-            vals = [msg.position[0], msg.velocity[0]]
-        else:
-            vals = list(msg.position)
-        rows[key][st] = vals
+        rows[key][st] = list(msg.position)
         log_times[key][st] = log_ns
         counts[key] += 1
     missing = [t for t, k in topics.items() if not rows[k]]
@@ -78,14 +74,16 @@ def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
     t0 = common[0]
     for i, st in enumerate(common):
         d, m, c, o = series['demand'][i], series['meas'][i], series['cmd'][i], series['coil'][i]
-        s, h = series['state'][i], series['hyd'][i]
+        s = series['state'][i]
         vals = {'t': (st - t0) * 1e-9, 'yd': d[0], 'yd1': d[1], 'yd2': d[2], 'yd3': d[3], 'y': m[0],
                 'p_pump': m[-2], 'q_pump': m[-1], 'voltage': c[0], 'coil': o[0], 'v_f0': c[2], 'v_fl': c[3],
-                'v_fbeta': c[4], 'v_b': c[5], 'error': c[6], 'true_y': s[0], 'true_v': s[1], 'true_pc': h[0],
-                'true_pr': h[1], 'spool': h[2], 'true_pp': h[3], 'true_qp': h[4]}
+                'v_fbeta': c[4], 'v_b': c[5], 'error': c[6], 'true_y': s[0], 'true_v': s[1], 'true_pc': s[2],
+                'true_pr': s[3], 'spool': s[4], 'true_pp': s[5], 'true_qp': s[6]}
         for k, v in vals.items():
             cols[k][i] = v
+    n_act = len(rig.actuators)
     raw = {'stamps': np.array(common, dtype=np.int64), 'counts': counts, 'log_times': log_times, 'join': join,
+           'latencies': [v[n_act] for v in rows['coil'].values() if len(v) > n_act],
            'all_stamps': {k: np.array(sorted(r), dtype=np.int64) for k, r in rows.items()}}
     return RunData(cols, rig, {'source': str(mcap)}), raw
 
@@ -102,8 +100,8 @@ def timing_figures(raw: dict[str, Any], tick: float) -> dict[str, Any]:
     """Achieved rate, missed ticks and sample-to-command latency, from the recording.
 
     Rate and missed ticks from the measurement stamps (the I/O loop's samples);
-    latency = the recorder's receive time of each command minus the stamp of the
-    sample it answers (so it includes the recorder's own delivery delay: an upper bound).
+    sample-to-command latency as the io_module measured it (the age of the sample a
+    command answers when the io_module took the command, a channel of /ehas/coil).
     """
     st = raw['all_stamps']['meas'].astype(float) * 1e-9
     out: dict[str, Any] = {'samples': int(st.size)}
@@ -115,8 +113,9 @@ def timing_figures(raw: dict[str, Any], tick: float) -> dict[str, Any]:
         out['missed_ticks'] = max(0, expected - int(st.size))
         out['missed_ticks_pct'] = 100.0 * out['missed_ticks'] / expected if expected else 0.0
         out['max_gap_ms'] = float(gaps.max() * 1e3)
-    lt = raw['log_times']['cmd']
-    lat = np.array([lt[s] - s for s in lt], dtype=float) * 1e-6
+    # the io_module's own measure: age of the answered sample when it took each command (coil channel)
+    lat = np.array(raw['latencies'], dtype=float) * 1e3
+    lat = lat[lat > 0.0]
     if lat.size:
         out.update(latency_p50_ms=float(np.percentile(lat, 50)), latency_p99_ms=float(np.percentile(lat, 99)),
                    latency_max_ms=float(lat.max()))

@@ -26,8 +26,8 @@ from typing import Any
 
 import yaml
 from ehas_plant.errors import RigError
-from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_HYDRAULICS, TOPIC_MEASUREMENTS,
-                                          TOPIC_PLANT_STATE, TOPIC_SENSORS, command_topic)
+from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
+                               command_topic)
 from ehas_plant.rig import Rig, rig_from_dict
 from ehas_plant.schema import unflatten
 
@@ -55,7 +55,7 @@ def rig_topics(rig: Rig) -> list[str]:
     """Every topic of the rig's graph (the recorder's list)."""
     names = [a.name for a in rig.actuators]
     return ['/clock', TOPIC_SENSORS, TOPIC_MEASUREMENTS, TOPIC_DEMAND, *[command_topic(n) for n in names],
-            TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_HYDRAULICS, '/diagnostics']
+            TOPIC_COIL, TOPIC_PLANT_STATE, '/diagnostics']
 
 
 def find_executable(package: str, executable: str) -> list[str]:
@@ -110,22 +110,29 @@ def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> Non
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
 
 
-def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path) -> list[NodeSpec]:
+def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 0) -> list[NodeSpec]:
     names = [a.name for a in rig.actuators]
     # lockstep: every clocked node stops after the run's ticks; realtime: the plant does, the bringup stops the rest
-    common = {'mode': mode, 'ticks': ticks if mode == 'lockstep' else 0}
+    common = {'mode': mode, 'ticks': ticks if mode == 'lockstep' else 0, 'rt_priority': rt_priority}
+
+    def prio(offset: int) -> int:
+        """SCHED_FIFO priorities around ``rt_priority``: the sample-to-command path (controller, then
+        io_module) preempts the plant and the planner; the recorder runs below all loops."""
+        return max(1, rt_priority + offset) if rt_priority else 0
+    # the recorder runs below the loops' priority but above everything else, so it keeps up
     specs = [NodeSpec('recorder', 'ehas_bringup', 'recorder',
-                      {'output': str(mcap), 'topics': rig_topics(rig), 'discovery_period': 0.1})]
-    specs.append(NodeSpec('io_module', 'ehas_plant', 'io_module', dict(common)))
+                      {'output': str(mcap), 'topics': rig_topics(rig), 'discovery_period': 0.1,
+                       'rt_priority': prio(-10)})]
+    specs.append(NodeSpec('io_module', 'ehas_plant', 'io_module', dict(common, rt_priority=prio(5))))
     for n in names:
         nm = 'valve_controller' if len(names) == 1 else f'valve_controller_{n}'
-        specs.append(NodeSpec(nm, 'ehas_control', 'valve_controller', {'mode': mode, 'actuator': n},
-                              [f'__node:={nm}']))
+        specs.append(NodeSpec(nm, 'ehas_control', 'valve_controller',
+                              {'mode': mode, 'actuator': n, 'rt_priority': prio(10)}, [f'__node:={nm}']))
     specs.append(NodeSpec('motion_planner', 'ehas_kinematics', 'motion_planner', dict(common)))
     # readers each topic must have before the clock starts (recorder included)
     n_ctl = len(names)
-    wait = {TOPIC_SENSORS: 2, TOPIC_MEASUREMENTS: n_ctl + 1, TOPIC_DEMAND: n_ctl + 1, TOPIC_COIL: 2,
-            TOPIC_PLANT_STATE: 1, TOPIC_HYDRAULICS: 1}
+    wait = {TOPIC_SENSORS: 2, TOPIC_MEASUREMENTS: n_ctl + 1 + (1 if mode == 'realtime' else 0),
+            TOPIC_DEMAND: n_ctl + 1, TOPIC_COIL: 2, TOPIC_PLANT_STATE: 1}
     wait.update({command_topic(n): 2 for n in names})
     if mode == 'lockstep':
         wait['/clock'] = 1 + 2 + n_ctl  # recorder, planner, io, controllers (each node's time source too)
@@ -170,7 +177,7 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
 
 
 def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
-              duration: float | None = None, progress: bool = True) -> RunResult:
+              duration: float | None = None, progress: bool = True, rt_priority: int | None = None) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return."""
     if mode not in ('lockstep', 'realtime'):
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
@@ -184,7 +191,9 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     (run_dir / 'logs').mkdir(parents=True)
     mcap = Path(record) if record is not None else run_dir / 'run.mcap'
     mcap = mcap if mcap.suffix == '.mcap' else mcap.with_suffix('.mcap')
-    specs = _node_specs(rig, mode, ticks, mcap.resolve())
+    if rt_priority is None:   # realtime loops ask for SCHED_FIFO like a cRIO's timed loop (root only)
+        rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
+    specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority)
     params = run_dir / 'params.yaml'
     _write_params(params, effective_raw(rig), specs)
     domain = private_domain_id()

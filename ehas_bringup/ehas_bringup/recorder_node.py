@@ -65,6 +65,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ehas_plant.errors import ConfigError
+from ehas_plant.node_common import run_node, spin_forever
 
 from .mcap_reader import get_message_class
 from .mcap_writer import RecorderError, Rosbag2McapWriter, dump_qos_profiles
@@ -265,20 +266,14 @@ class RecorderNode(Node):
         return super().destroy_node()
 
 
-def main(args=None) -> None:
-    """Entry point ``recorder``. Jazzy: explicit init (``with rclpy.init()`` is not a context manager there)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+def main(args=None) -> int:
+    """Entry point ``recorder``: SIGINT/SIGTERM close the file (``node.close``) before exit.
+
+    A take-all loop over the subscriptions (rclpy's executor costs ~0.3 ms per
+    wake-up here); the discovery, flush and diagnostics timers are served every 20 ms.
+    """
+    return run_node(RecorderNode, args, spin=lambda node: spin_forever(node, service_period=0.02))
 
 
 if __name__ == '__main__':
-    main()
+    raise SystemExit(main())

@@ -21,8 +21,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from ehas_plant.errors import ConfigError, RigError
 from ehas_plant.node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, channel_values,
                                     channels_msg, command_channels, command_topic, demand_channels,
-                                    measurement_channels, ns_of, rig_from_node, run_node, safe_publish,
-                                    spin_forever)
+                                    enter_realtime, measurement_channels, ns_of, rig_from_node, run_node,
+                                    safe_publish, spin_forever)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -51,6 +51,10 @@ class ValveControllerNode(Node):
             raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
         act = self.rig.actuators[self.index]
         self.controller = make_controller(self.rig.controller, self.rig.controller_model(act), self.rig.timing.tick)
+        # load the compiled kernels now (numba loads a cached function on its first call, ~0.1 s),
+        # not on the first tick; reset() then restores the initial state exactly
+        self.controller.update((0.0, 0.0, 0.0, 0.0), 0.0)
+        self.controller.reset()
         self.tick_ns = int(round(self.rig.timing.tick * 1e9))
         qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
         self.pub = self.create_publisher(JointState, command_topic(self.actuator), qos)
@@ -117,8 +121,15 @@ class ValveControllerNode(Node):
         safe_publish(self.pub_diag, arr)
 
 
+def _spin(node: ValveControllerNode) -> None:
+    if node.mode == 'realtime':
+        prio = int(node.get_parameter('rt_priority').value) if node.has_parameter('rt_priority') else 0
+        node.get_logger().info(f'realtime: {enter_realtime(node, prio)}')
+    spin_forever(node)
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node(ValveControllerNode, args, spin=spin_forever)
+    return run_node(ValveControllerNode, args, spin=_spin)
 
 
 if __name__ == '__main__':

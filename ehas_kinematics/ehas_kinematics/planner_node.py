@@ -14,8 +14,8 @@ import time
 import rclpy
 from ehas_plant.errors import ConfigError
 from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, FastSpin,
-                                    channels_msg, demand_channels, ns_of, rig_from_node, run_node, safe_publish,
-                                    spin_forever)
+                                    channels_msg, demand_channels, enter_realtime, ns_of, rig_from_node, run_node,
+                                    safe_publish, spin_forever)
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -69,6 +69,8 @@ class PlannerNode(Node):
         spinner = FastSpin(self)
         while rclpy.ok() and not self.live:
             spinner.spin_once(0.05)
+        prio = int(self.get_parameter('rt_priority').value) if self.has_parameter('rt_priority') else 0
+        self.get_logger().info(f'realtime loop: {enter_realtime(self, prio)}')
         start = time.perf_counter()
         k = 0
         while rclpy.ok():

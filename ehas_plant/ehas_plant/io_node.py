@@ -24,7 +24,7 @@ from sensor_msgs.msg import JointState
 
 from .errors import ConfigError, RigError
 from .io_module import IOModule
-from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, FastSpin, spin_forever, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS,
+from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, FastSpin, enter_realtime, spin_forever, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS,
                           TOPIC_SENSORS, channel_values, channels_msg, coil_channels, command_channels,
                           command_topic, measurement_channels, ns_of, rig_from_node, run_node, safe_publish,
                           sensor_channels)
@@ -33,6 +33,13 @@ from .sensors import SensorVoltages
 __all__ = ['IONode', 'main']
 
 _VOLTAGE = COMMAND_FIELDS.index('voltage')
+
+
+def _received_ns(info: object) -> int:
+    """The reader's reception timestamp [ns] from rclpy's message info (dict or object), 0 if absent."""
+    if isinstance(info, dict):
+        return int(info.get('received_timestamp', 0) or 0)
+    return int(getattr(info, 'received_timestamp', 0) or 0)
 
 
 class IONode(Node):
@@ -60,12 +67,14 @@ class IONode(Node):
         self.ch_coil = coil_channels(self.names)
         self.ch_cmd = {n: command_channels(n) for n in self.names}
         for i, n in enumerate(self.names):
-            self.create_subscription(JointState, command_topic(n), lambda m, i=i, n=n: self._on_command(i, n, m), qos)
+            self.create_subscription(JointState, command_topic(n),
+                                     lambda m, info, i=i, n=n: self._on_command(i, n, m, info), qos)
         self.commands: dict[int, dict[int, float]] = {}     # lockstep: tick -> valve index -> voltage
         self.latest_sensors: JointState | None = None       # realtime: newest sample
         self.latest_cmd: list[tuple[float, int] | None] = [None] * len(self.names)
         self.last_sample_ns = 0
         self.latencies: list[int] = []
+        self.latency = [0.0] * len(self.names)
         self.missed_deadlines = 0
         self.loops = 0
         self.saturations = 0
@@ -95,7 +104,7 @@ class IONode(Node):
         if vals is not None:
             safe_publish(self.pub_meas, channels_msg(self.ch_meas, vals, ns_of(msg.header.stamp)))
 
-    def _on_command(self, i: int, name: str, msg: JointState) -> None:
+    def _on_command(self, i: int, name: str, msg: JointState, info: object = None) -> None:
         try:
             v = channel_values(msg, self.ch_cmd[name], command_topic(name))[_VOLTAGE]
         except RigError as exc:
@@ -103,8 +112,11 @@ class IONode(Node):
             v = math.nan
         stamp = ns_of(msg.header.stamp)
         if self.mode == 'realtime':
+            # sample-to-command latency: DDS reception time of the command minus the sample it answers
+            received = _received_ns(info) or time.time_ns()
             self.latest_cmd[i] = (v, stamp)
-            self.latencies.append(time.time_ns() - stamp)
+            self.latency[i] = (received - stamp) * 1e-9
+            self.latencies.append(received - stamp)
             return
         k = stamp // self.tick_ns
         slot = self.commands.setdefault(k, {})
@@ -117,7 +129,7 @@ class IONode(Node):
                     self.diagnostics(2, f'{self.names[j]}: non-finite command {slot[j]!r}; coil held at 0 V')
                 coil.append(io.output(slot[j]))
                 self.saturations += int(io.saturated)
-            safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil, k * self.tick_ns))
+            safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil + [0.0] * len(coil), k * self.tick_ns))
 
     def diagnostics(self, level: int, message: str, **values: object) -> None:
         arr = DiagnosticArray()
@@ -130,6 +142,8 @@ class IONode(Node):
     # --- realtime loop (the cRIO loop) ----------------------------------------------------
     def run_realtime(self) -> None:
         period = self.tick
+        prio = int(self.get_parameter('rt_priority').value) if self.has_parameter('rt_priority') else 0
+        self.get_logger().info(f'cRIO loop: {enter_realtime(self, prio)}')
         nxt = time.perf_counter()
         spinner = FastSpin(self)
         while rclpy.ok():
@@ -153,7 +167,8 @@ class IONode(Node):
                                             f'{self.rig.io.watchdog_ticks} ticks; coil at 0 V')
                     coil.append(held)
             if all(c is not None for c in coil):
-                safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil, now_ns))
+                safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil + self.latency, now_ns))
+                self.latency = [0.0] * len(self.names)
             self.loops += 1
             if time.monotonic() - self.last_diag > 1.0:
                 self._timing_diagnostics()

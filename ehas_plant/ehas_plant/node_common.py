@@ -29,14 +29,16 @@ from .topics import *  # noqa: F403 - re-exported for the nodes
 from .topics import parameters_to_raw
 
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
-           'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever']
+           'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
+           'enter_realtime']
 
 # Lockstep: nothing may be lost, so reliable, keep-last deep enough for one tick's burst.
 LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 # Realtime: reliable too, so the recorder (reliable, deep queue) misses nothing; the nodes act on the
-# newest sample they have taken, like the cRIO's registers.
-REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+# newest sample they have taken, like the cRIO's registers. The depth (0.2 s at 1 kHz) keeps a reliable
+# writer from blocking (Fast DDS: up to 100 ms) when a reader such as the recorder lags for a moment.
+REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 
 
@@ -101,7 +103,18 @@ def safe_publish(pub: Any, msg: Any) -> bool:
 def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
              spin: Callable[[Node], None] | None = None) -> int:
     """Jazzy-safe main: init, build, spin (or a custom loop), destroy, shut down. Returns the exit code."""
-    rclpy.init(args=args if args is not None else sys.argv)
+    # Our own signal handling: SIGINT (and SIGTERM) raise KeyboardInterrupt in the main thread between
+    # bytecodes, so a loop never calls into a subscription that rclpy's handler already shut down
+    # (which segfaults), and the node's close() still runs.
+    import signal
+    from rclpy.signals import SignalHandlerOptions
+
+    def _interrupt(signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt(f'signal {signum}')
+
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     node = None
     code = 0
     try:
@@ -158,23 +171,33 @@ class FastSpin:
         except ImportError:  # pragma: no cover - other rclpy versions
             self._impl = None
         self._subs: list[Any] = []
+        self._with_info: list[bool] = []
         self._ws: Any = None
 
     def _refresh(self) -> None:
         self._subs = list(self.node.subscriptions)
+        self._refresh_kinds()
         self._ws = self._impl.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.node.context.handle) \
             if self._subs else None
 
+    def _refresh_kinds(self) -> None:
+        from rclpy.subscription import Subscription
+        self._with_info = [getattr(s, '_callback_type', None) is Subscription.CallbackType.WithMessageInfo
+                           for s in self._subs]
+
     def _take_all(self) -> int:
         n = 0
-        for sub in self._subs:
+        for sub, with_info in zip(self._subs, self._with_info):
             handle = sub.handle
             with handle:
                 while True:
                     taken = handle.take_message(sub.msg_type, sub.raw)
                     if taken is None:
                         break
-                    sub.callback(taken[0])
+                    if with_info:
+                        sub.callback(taken[0], taken[1])
+                    else:
+                        sub.callback(taken[0])
                     n += 1
         return n
 
@@ -207,14 +230,36 @@ class FastSpin:
         self.executor.shutdown(timeout_sec=0.0)
 
 
-def spin_forever(node: Node, stop: Callable[[], bool] | None = None) -> None:
+def spin_forever(node: Node, stop: Callable[[], bool] | None = None, service_period: float = 0.1) -> None:
     """Spin ``node`` with :class:`FastSpin` until shutdown (or ``stop()``)."""
-    spinner = FastSpin(node)
+    spinner = FastSpin(node, service_period=service_period)
     try:
         while rclpy.ok() and not (stop is not None and stop()):
             spinner.spin_once(0.1)
     finally:
         spinner.close()
+
+
+def enter_realtime(node: Node, priority: int) -> str:
+    """Prepare a 1 kHz loop: freeze the GC's survivors and, if allowed, take SCHED_FIFO ``priority``.
+
+    A real cRIO loop runs at real-time priority; here, as root on Linux, the same
+    is asked of the kernel (0 = leave the normal scheduler). ``gc.freeze()`` moves
+    everything allocated so far out of the collector's reach, so the loop's full
+    collections stay short. Returns what was done, for the log.
+    """
+    import gc
+    import os
+    gc.collect()
+    gc.freeze()
+    if priority <= 0 or not hasattr(os, 'sched_setscheduler'):
+        return 'normal scheduling'
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f'SCHED_FIFO priority {priority}'
+    except (PermissionError, OSError) as exc:
+        node.get_logger().warning(f'real-time priority {priority} refused ({exc}); normal scheduling')
+        return 'normal scheduling (refused)'
 
 
 def wait_until(predicate: Callable[[], bool], node: Node, timeout: float, period: float = 0.02) -> bool:

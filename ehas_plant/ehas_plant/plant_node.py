@@ -1,7 +1,7 @@
 """``plant``: the emulated rig's physics, LVDTs, pump pressure transducer and flowmeter.
 
 Publishes the analog sensor voltages (``/ehas/sensors``) and, for analysis, the
-true state (``/ehas/plant/joint_states``, ``/ehas/plant/hydraulics``); takes the
+true state (``/ehas/plant/state``); takes the
 coil voltages (``/ehas/coil``) from the io_module.
 
 Modes (parameter ``mode``):
@@ -27,9 +27,9 @@ from sensor_msgs.msg import JointState
 
 from .cylinder_plant import CylinderPlant
 from .errors import ConfigError, RigError
-from .node_common import (LOCKSTEP_QOS, FastSpin, REALTIME_QOS, TOPIC_COIL, TOPIC_HYDRAULICS, TOPIC_PLANT_STATE,
-                          TOPIC_SENSORS, channel_values, channels_msg, coil_channels, hydraulics_channels,
-                          ns_of, rig_from_node, run_node, safe_publish, sensor_channels, stamp_of)
+from .node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, FastSpin,
+                          channel_values, channels_msg, coil_channels, enter_realtime, ns_of, plant_state_channels,
+                          rig_from_node, run_node, safe_publish, sensor_channels, stamp_of)
 from .sensors import SensorBank
 
 __all__ = ['PlantNode', 'main']
@@ -58,7 +58,6 @@ class PlantNode(Node):
         qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
         self.pub_sensors = self.create_publisher(JointState, TOPIC_SENSORS, qos)
         self.pub_state = self.create_publisher(JointState, TOPIC_PLANT_STATE, qos)
-        self.pub_hyd = self.create_publisher(JointState, TOPIC_HYDRAULICS, qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_clock = self.create_publisher(Clock, '/clock', LOCKSTEP_QOS) if self.mode == 'lockstep' else None
         self.sub_coil = self.create_subscription(JointState, TOPIC_COIL, self._on_coil, qos)
@@ -69,7 +68,7 @@ class PlantNode(Node):
         self.overruns = 0
         self.ch_sensors = sensor_channels(self.names)
         self.ch_coil = coil_channels(self.names)
-        self.ch_hyd = hydraulics_channels(self.names)
+        self.ch_state = plant_state_channels(self.names)
         self.spinner = FastSpin(self)
 
     def _param(self, name: str, default):
@@ -84,6 +83,7 @@ class PlantNode(Node):
         except RigError as exc:
             self.get_logger().error(str(exc))
             return
+        values = values[:len(self.names)]   # then the io_module's latency channels
         if self.mode == 'realtime':
             self.coil = values
             return
@@ -103,17 +103,9 @@ class PlantNode(Node):
         if self.pub_clock is not None:
             safe_publish(self.pub_clock, Clock(clock=stamp_of(t_ns)))
         safe_publish(self.pub_sensors, channels_msg(self.ch_sensors, v, t_ns))
-        st = JointState()
-        st.header.stamp = stamp_of(t_ns)
-        st.name = self.names
-        act = self.rig.actuators[0].plant.cylinder
-        st.position = [out.position]
-        st.velocity = [out.velocity]
-        st.effort = [out.cap_pressure * act.cap_area - out.rod_pressure * act.rod_area]
-        safe_publish(self.pub_state, st)
-        safe_publish(self.pub_hyd, channels_msg(
-            self.ch_hyd, (out.cap_pressure, out.rod_pressure, out.spool, out.pump_pressure, out.pump_flow,
-                          out.valve_flow), t_ns))
+        safe_publish(self.pub_state, channels_msg(
+            self.ch_state, (out.position, out.velocity, out.cap_pressure, out.rod_pressure, out.spool,
+                            out.pump_pressure, out.pump_flow, out.valve_flow), t_ns))
 
     def diagnostics(self, level: int, message: str, **values: object) -> None:
         arr = DiagnosticArray()
@@ -176,6 +168,7 @@ class PlantNode(Node):
     def run_realtime(self) -> None:
         """1 kHz on absolute deadlines: advance one tick with the newest coil voltage, publish."""
         self._wait_for_graph()
+        self.get_logger().info(f'realtime loop: {enter_realtime(self, int(self._param("rt_priority", 0)))}')
         period = self.tick
         nxt = time.perf_counter()
         while rclpy.ok() and not self.done:

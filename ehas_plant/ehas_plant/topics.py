@@ -3,8 +3,6 @@
 Every rig topic is a ``sensor_msgs/JointState`` in the *named-channel* convention:
 ``name[i]`` labels a channel ``<actuator>/<quantity>`` (or ``pump/<quantity>``) and
 ``position[i]`` carries its value in SI units; ``header.stamp`` is the tick's time.
-The exception is ``/ehas/plant/joint_states``, a plain JointState (position [m],
-velocity [m/s], effort = net hydraulic force [N] per actuator).
 """
 from __future__ import annotations
 
@@ -15,16 +13,14 @@ from .errors import ConfigError
 from .schema import flatten, unflatten
 
 __all__ = ['TOPIC_SENSORS', 'TOPIC_MEASUREMENTS', 'TOPIC_DEMAND', 'TOPIC_COIL', 'TOPIC_PLANT_STATE',
-           'TOPIC_HYDRAULICS', 'command_topic', 'COMMAND_FIELDS', 'sensor_channels', 'measurement_channels',
-           'demand_channels', 'command_channels', 'coil_channels', 'hydraulics_channels', 'rig_to_parameters',
-           'parameters_to_raw']
+           'command_topic', 'COMMAND_FIELDS', 'sensor_channels', 'measurement_channels', 'demand_channels',
+           'command_channels', 'coil_channels', 'plant_state_channels', 'rig_to_parameters', 'parameters_to_raw']
 
 TOPIC_SENSORS = '/ehas/sensors'             # plant -> io_module, analog voltages [V]
 TOPIC_MEASUREMENTS = '/ehas/measurements'   # io_module -> controllers, SI after A/D
 TOPIC_DEMAND = '/ehas/demand'               # motion_planner -> controllers
 TOPIC_COIL = '/ehas/coil'                   # io_module -> plant, coil voltages after D/A [V]
-TOPIC_PLANT_STATE = '/ehas/plant/joint_states'  # plant: true y [m], v [m/s], hydraulic force [N]
-TOPIC_HYDRAULICS = '/ehas/plant/hydraulics'     # plant: true pressures [Pa], flows [m^3/s], spool [V]
+TOPIC_PLANT_STATE = '/ehas/plant/state'    # plant: the true state, for analysis (one topic: one publish per tick)
 
 
 def command_topic(actuator: str) -> str:
@@ -53,13 +49,16 @@ def command_channels(actuator: str) -> list[str]:
 
 
 def coil_channels(actuators: Sequence[str]) -> list[str]:
-    return [f'{a}/coil' for a in actuators]
+    """Coil voltage [V] per actuator, then the age [s] of the sample each command answered when the
+    io_module took it (realtime: sample-to-command latency; lockstep: 0)."""
+    return [f'{a}/coil' for a in actuators] + [f'{a}/command_latency' for a in actuators]
 
 
 
-def hydraulics_channels(actuators: Sequence[str]) -> list[str]:
-    return [f'{a}/{q}' for a in actuators for q in ('cap_pressure', 'rod_pressure', 'spool')] + [
-        'pump/pressure', 'pump/flow', 'pump/valve_flow']
+def plant_state_channels(actuators: Sequence[str]) -> list[str]:
+    """True state: y [m], v [m/s], P_c, P_r [Pa], spool [V] per actuator; pump P_p [Pa], Q_p, valve draw [m^3/s]."""
+    return [f'{a}/{q}' for a in actuators for q in ('position', 'velocity', 'cap_pressure', 'rod_pressure',
+                                                    'spool')] + ['pump/pressure', 'pump/flow', 'pump/valve_flow']
 
 
 # --- rig description <-> ROS parameters -------------------------------------------------------
