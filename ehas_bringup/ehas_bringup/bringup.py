@@ -86,7 +86,7 @@ class NodeSpec:
 
 @dataclass
 class RunResult:
-    """What a run left: its directory, the MCAP, per-node exit codes and problems."""
+    """What a run left: its directory, the MCAP, per-node exit codes and problems, CPU per node."""
 
     run_dir: Path
     mcap: Path
@@ -95,6 +95,8 @@ class RunResult:
     wall_time_s: float
     ticks: int
     domain_id: int
+    cpu_per_node: dict[str, float] = field(default_factory=dict)   # cores, from the clock start to the end
+    clocked_wall_s: float | None = None                               # wall time from the clock start to the end
 
     @property
     def ok(self) -> bool:
@@ -157,6 +159,15 @@ def private_domain_id() -> int:
     return 1 + os.getpid() % 100
 
 
+def _cpu_seconds(pid: int) -> float | None:
+    """utime + stime of a process from /proc (Linux), in seconds."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float = 5.0) -> None:
     """SIGINT each node's process group, then SIGTERM, then SIGKILL, each wait bounded."""
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
@@ -191,8 +202,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     (run_dir / 'logs').mkdir(parents=True)
     mcap = Path(record) if record is not None else run_dir / 'run.mcap'
     mcap = mcap if mcap.suffix == '.mcap' else mcap.with_suffix('.mcap')
-    if rt_priority is None:   # realtime loops ask for SCHED_FIFO like a cRIO's timed loop (root only)
-        rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
+    if rt_priority is None:   # the loops ask for SCHED_FIFO like a cRIO's timed loop (root only)
+        rt_priority = 50 if hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
     specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority)
     params = run_dir / 'params.yaml'
     _write_params(params, effective_raw(rig), specs)
@@ -201,6 +212,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
     problems: list[str] = []
+    cpu: dict[str, float] = {}
+    clocked: float | None = None
     started = time.monotonic()
     order = [s.name for s in specs]
     try:
@@ -217,8 +230,21 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             sys.stderr.write(f'run: {len(specs)} nodes started ({mode}, ROS_DOMAIN_ID={domain}), '
                              f'{ticks} ticks; logs in {run_dir / "logs"}\n')
         limit = ticks * rig.timing.tick * (1.0 if mode == 'realtime' else 60.0) + 120.0
+        plant_log = run_dir / 'logs' / 'plant.log'
+        cpu0: dict[str, float | None] = {}
+        t_clock: float | None = None
+        cpu_last: dict[str, tuple[float, float]] = {}   # node -> (time, cpu s) of its newest reading
         while True:
-            time.sleep(0.1)
+            time.sleep(0.05)
+            if t_clock is None and b'starting the clock' in plant_log.read_bytes():
+                t_clock = time.monotonic()
+                cpu0 = {n: _cpu_seconds(p.pid) for n, p in procs.items()}
+            if t_clock is not None:
+                now = time.monotonic()
+                for n, p in procs.items():
+                    c = _cpu_seconds(p.pid) if p.poll() is None else None
+                    if c is not None:
+                        cpu_last[n] = (now, c)
             plant = procs['plant'].poll()
             dead = [n for n in order if n != 'plant' and procs[n].poll() is not None]
             if dead:
@@ -232,6 +258,11 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             if time.monotonic() - started > limit:
                 problems.append(f'run did not finish within {limit:.0f} s')
                 break
+        if t_clock is not None:
+            clocked = time.monotonic() - t_clock
+            for n, (t1, c1) in cpu_last.items():
+                if cpu0.get(n) is not None and t1 > t_clock:
+                    cpu[n] = (c1 - cpu0[n]) / (t1 - t_clock)
         # let the recorder take in the last tick's messages, then stop everyone (recorder last)
         time.sleep(0.5)
     except KeyboardInterrupt:
@@ -245,4 +276,4 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     for n, c in codes.items():
         if c not in (0, None) and c != -signal.SIGINT and not any(n in p for p in problems):
             problems.append(f'node {n!r} exited with code {c} (see {run_dir / "logs" / (n + ".log")})')
-    return RunResult(run_dir, mcap, codes, problems, time.monotonic() - started, ticks, domain)
+    return RunResult(run_dir, mcap, codes, problems, time.monotonic() - started, ticks, domain, cpu, clocked)

@@ -91,7 +91,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         shutil.copy(res.run_dir / 'params.yaml', res.mcap.with_suffix('.params.yaml'))
     out: dict[str, Any] = {'run_dir': str(res.run_dir), 'mcap': str(res.mcap), 'mode': args.mode,
                            'ros_domain_id': res.domain_id, 'exit_codes': res.exit_codes, 'problems': res.problems,
-                           'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks}
+                           'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks,
+                           'cpu_cores_per_node': res.cpu_per_node,
+                           'cpu_cores_total': sum(res.cpu_per_node.values()) if res.cpu_per_node else None,
+                           'clocked_wall_s': res.clocked_wall_s}
     text = [f'run {res.run_dir.name}: {res.ticks} ticks in {res.wall_time_s:.1f} s wall; recording {res.mcap}']
     if res.mcap.exists():
         try:
@@ -101,9 +104,13 @@ def cmd_run(args: argparse.Namespace) -> int:
             tm = ana['timing']
             text.append(f"  recorded {ana['ticks']} ticks; " + ', '.join(
                 f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in tm.items()))
-            if args.mode == 'lockstep':
-                rt = ana['ticks'] * rig.timing.tick / res.wall_time_s
-                out['lockstep_realtime_factor_incl_startup'] = rt
+            if args.mode == 'lockstep' and res.clocked_wall_s:
+                out['lockstep_realtime_factor'] = ana['ticks'] * rig.timing.tick / res.clocked_wall_s
+                text.append(f"  lockstep: {ana['ticks'] / res.clocked_wall_s:.0f} ticks/s "
+                            f"({out['lockstep_realtime_factor']:.2f}x real time)")
+            if res.cpu_per_node:
+                text.append('  CPU [cores]: ' + ', '.join(f'{n} {c:.2f}' for n, c in res.cpu_per_node.items())
+                            + f' (total {sum(res.cpu_per_node.values()):.2f})')
             if not args.no_plots:
                 from .analysis import load_run, plot_run
                 out['plots'] = plot_run(load_run(res.mcap)[0], res.run_dir)

@@ -122,9 +122,8 @@ class ValveControllerNode(Node):
 
 
 def _spin(node: ValveControllerNode) -> None:
-    if node.mode == 'realtime':
-        prio = int(node.get_parameter('rt_priority').value) if node.has_parameter('rt_priority') else 0
-        node.get_logger().info(f'realtime: {enter_realtime(node, prio)}')
+    prio = int(node.get_parameter('rt_priority').value) if node.has_parameter('rt_priority') else 0
+    node.get_logger().info(f'{node.mode}: {enter_realtime(node, prio)}')
     spin_forever(node)
 
 

@@ -1,6 +1,6 @@
 """``motion_planner``: publishes the demand (y_d, y_d', y_d'', y_d''') of every actuator (3.12a).
 
-* ``lockstep``: on each ``/clock`` tick t_k it publishes the demand at t_k.
+* ``lockstep``: on each ``/clock`` tick t_k it publishes the demand at t_{k+1} (one tick ahead).
 * ``realtime``: a 1 kHz loop on absolute wall-clock deadlines publishes the
   demand at the time elapsed since its start.
 
@@ -44,6 +44,7 @@ class PlannerNode(Node):
         qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
         self.pub = self.create_publisher(JointState, TOPIC_DEMAND, qos)
         self.live = False
+        self.next_k: int | None = None   # lockstep: the next tick whose demand is still to publish
         if self.mode == 'lockstep':
             self.create_subscription(Clock, '/clock', self._on_clock, LOCKSTEP_QOS)
         else:
@@ -59,8 +60,17 @@ class PlannerNode(Node):
         return out
 
     def _on_clock(self, msg: Clock) -> None:
+        """Tick t_k: publish the demand of t_{k+1} (and, on the first tick, of t_k too).
+
+        The demand is open loop, so running one tick ahead takes the planner off the
+        lockstep's critical path: the controller has demand k before measurement k.
+        """
         k = ns_of(msg.clock) // self.tick_ns
-        safe_publish(self.pub, channels_msg(self.channels, self.sample(k), k * self.tick_ns))
+        if self.next_k is None or k >= self.next_k:
+            self.next_k = k
+        while self.next_k <= k + 1 and not (self.ticks and self.next_k >= self.ticks):
+            safe_publish(self.pub, channels_msg(self.channels, self.sample(self.next_k), self.next_k * self.tick_ns))
+            self.next_k += 1
 
     def _on_first_measurement(self, _msg: JointState) -> None:
         self.live = True
@@ -88,6 +98,8 @@ def _spin(node: PlannerNode) -> None:
     if node.mode == 'realtime':
         node.run_realtime()
     else:
+        prio = int(node.get_parameter('rt_priority').value) if node.has_parameter('rt_priority') else 0
+        node.get_logger().info(f'lockstep: {enter_realtime(node, prio)}')
         spin_forever(node)
 
 

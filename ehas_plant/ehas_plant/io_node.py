@@ -198,6 +198,8 @@ def _spin(node: IONode) -> None:
     if node.mode == 'realtime':
         node.run_realtime()
     else:
+        prio = int(node.get_parameter('rt_priority').value) if node.has_parameter('rt_priority') else 0
+        node.get_logger().info(f'lockstep: {enter_realtime(node, prio)}')
         spin_forever(node)
 
 

@@ -100,9 +100,10 @@ class PlantNode(Node):
             t_ns = self.k * self.tick_ns
         out = self.plant.outputs()
         v = self.sensors.sample(out.position, out.pump_pressure, out.pump_flow)
+        # the sensors first: they start the tick's critical path (io_module -> controller -> io_module)
+        safe_publish(self.pub_sensors, channels_msg(self.ch_sensors, v, t_ns))
         if self.pub_clock is not None:
             safe_publish(self.pub_clock, Clock(clock=stamp_of(t_ns)))
-        safe_publish(self.pub_sensors, channels_msg(self.ch_sensors, v, t_ns))
         safe_publish(self.pub_state, channels_msg(
             self.ch_state, (out.position, out.velocity, out.cap_pressure, out.rod_pressure, out.spool,
                             out.pump_pressure, out.pump_flow, out.valve_flow), t_ns))
@@ -119,6 +120,7 @@ class PlantNode(Node):
     def run_lockstep(self) -> None:
         """Wait for the graph, then tick: publish t_k, wait for coil t_k, advance."""
         self._wait_for_graph()
+        self.get_logger().info(f'lockstep loop: {enter_realtime(self, int(self._param("rt_priority", 0)))}')
         self._publish_tick()
         started = time.monotonic()
         while rclpy.ok() and not self.done:
