@@ -117,5 +117,65 @@ def run_bench(args: Any) -> dict[str, Any]:
         out['offline'][f'closed_loop_{c}_x_realtime'] = f
         lines.append(f'  closed loop {c:7s} (sensors, I/O, controller, plant) {f:8.1f}x real time '
                      f'({f / base:.0f}x the baseline)')
+    if not getattr(args, 'offline_only', False):
+        out['graph'] = _graph_bench(rig, args, lines)
     out['text'] = '\n'.join(lines)
     return out
+
+
+def _talker_listener(seconds: float) -> dict[str, Any]:
+    """Stock rclpy 1 kHz talker -> listener in two processes (the baseline of the graph figures)."""
+    import json
+    import os
+    import subprocess
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['ROS_DOMAIN_ID'] = env.get('ROS_DOMAIN_ID') or str(1 + (os.getpid() + 7) % 100)
+    cmd = [sys.executable, '-m', 'ehas_bringup.baseline_nodes']
+    listener = subprocess.Popen(cmd + ['listener', str(seconds)], stdout=subprocess.PIPE, env=env, text=True)
+    talker = subprocess.Popen(cmd + ['talker', str(seconds + 2.0)], stdout=subprocess.PIPE, env=env, text=True)
+    lo, _ = listener.communicate(timeout=seconds + 60)
+    to, _ = talker.communicate(timeout=seconds + 60)
+    t, li = json.loads(to.strip().splitlines()[-1]), json.loads(lo.strip().splitlines()[-1])
+    return {'talker_rate_hz': t['rate_hz'], 'listener_rate_hz': li['rate_hz'],
+            'cpu_cores': t['cpu_cores'] + li['cpu_cores'], 'talker_cpu': t['cpu_cores'],
+            'listener_cpu': li['cpu_cores']}
+
+
+def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
+    """(a) stock talker/listener, (b) realtime graph with recording, (c) lockstep real-time factor."""
+    import tempfile
+
+    from .analysis import analyze
+    from .bringup import run_graph
+    res: dict[str, Any] = {}
+    sec = float(args.graph_seconds)
+    sys.stderr.write('bench: stock rclpy 1 kHz talker -> listener ...\n')
+    tl = _talker_listener(sec)
+    res['talker_listener'] = tl
+    lines += ['', 'ROS 2 graph (this machine, same run):',
+              f"  baseline: stock rclpy talker -> listener at 1 kHz: talker {tl['talker_rate_hz']:.0f} Hz, "
+              f"listener {tl['listener_rate_hz']:.0f} Hz, {tl['cpu_cores']:.2f} cores"]
+    with tempfile.TemporaryDirectory(prefix='ehas-bench-') as tmp:
+        sys.stderr.write(f'bench: realtime graph with recording, {sec:g} s ...\n')
+        rt = run_graph(rig.with_options(controller='osffpi'), mode='realtime', duration=sec,
+                       run_root=Path(tmp), progress=False)
+        tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
+        res['realtime'] = {'timing': tm, 'cpu_cores_per_node': rt.cpu_per_node,
+                           'cpu_cores_total': sum(rt.cpu_per_node.values()), 'problems': rt.problems}
+        lines.append(f"  realtime graph + recorder: {tm.get('achieved_rate_hz', float('nan')):.1f} Hz, missed "
+                     f"{tm.get('missed_ticks_pct', float('nan')):.2f} % of ticks, sample-to-command latency p50 "
+                     f"{tm.get('latency_p50_ms', float('nan')):.3f} / p99 {tm.get('latency_p99_ms', float('nan')):.3f}"
+                     f" / max {tm.get('latency_max_ms', float('nan')):.3f} ms, CPU "
+                     f"{res['realtime']['cpu_cores_total']:.2f} cores ("
+                     + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_per_node.items()) + ')')
+        sys.stderr.write('bench: lockstep graph, 3 cycles at 1 Hz ...\n')
+        ls = run_graph(rig.with_options(controller='osffpi', frequency=1.0, cycles=3), mode='lockstep',
+                       run_root=Path(tmp), progress=False)
+        factor = ls.ticks * rig.timing.tick / ls.clocked_wall_s if ls.clocked_wall_s else float('nan')
+        res['lockstep'] = {'ticks': ls.ticks, 'wall_s': ls.clocked_wall_s, 'realtime_factor': factor,
+                           'cpu_cores_per_node': ls.cpu_per_node, 'problems': ls.problems}
+        lines.append(f"  lockstep graph + recorder: {ls.ticks / ls.clocked_wall_s:.0f} ticks/s = {factor:.2f}x real "
+                     f"time, CPU {sum(ls.cpu_per_node.values()):.2f} cores")
+    lines.append('  targets: realtime >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.6 cores; lockstep >= 1.0x')
+    return res

@@ -152,11 +152,27 @@ def _env(domain_id: int) -> dict[str, str]:
     return env
 
 
+_RUNS_STARTED = [0]
+
+
 def private_domain_id() -> int:
-    """ROS_DOMAIN_ID from the environment if set, else one derived from the process id (1..100)."""
+    """ROS_DOMAIN_ID from the environment if set, else a fresh one per run (1..100, from pid and run count)."""
     if os.environ.get('ROS_DOMAIN_ID'):
         return int(os.environ['ROS_DOMAIN_ID'])
-    return 1 + os.getpid() % 100
+    _RUNS_STARTED[0] += 1
+    return 1 + (os.getpid() * 7 + _RUNS_STARTED[0] * 13) % 100
+
+
+def _child_setup() -> None:
+    """In each node's process: its own process group, and SIGTERM when the bringup dies (Linux),
+    so that no node outlives a killed bringup and talks into a later run's domain."""
+    os.setsid()
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def _cpu_seconds(pid: int) -> float | None:
@@ -225,7 +241,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
                 cmd += ['-r', r]
             logs[s.name] = open(run_dir / 'logs' / f'{s.name}.log', 'wb')
             procs[s.name] = subprocess.Popen(cmd, stdout=logs[s.name], stderr=subprocess.STDOUT, env=env,
-                                             start_new_session=True, cwd=run_dir)
+                                             preexec_fn=_child_setup, cwd=run_dir)
         if progress:
             sys.stderr.write(f'run: {len(specs)} nodes started ({mode}, ROS_DOMAIN_ID={domain}), '
                              f'{ticks} ticks; logs in {run_dir / "logs"}\n')

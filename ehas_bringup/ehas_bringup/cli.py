@@ -247,7 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser('bench', help='speed benchmarks with same-run baselines')
     p.add_argument('--rig', default='single_cylinder')
-    p.add_argument('--seconds', type=float, default=3.0, help='simulated seconds per measurement')
+    p.add_argument('--seconds', type=float, default=3.0, help='simulated seconds per offline measurement')
+    p.add_argument('--graph-seconds', type=float, default=10.0, help='wall seconds of the graph measurements')
+    p.add_argument('--offline-only', action='store_true', help='skip the ROS graph measurements')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_bench)
 
