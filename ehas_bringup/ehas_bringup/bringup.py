@@ -125,11 +125,13 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     specs = [NodeSpec('recorder', 'ehas_bringup', 'recorder',
                       {'output': str(mcap), 'topics': rig_topics(rig), 'discovery_period': 0.1,
                        'rt_priority': prio(-10)})]
-    specs.append(NodeSpec('io_module', 'ehas_plant', 'io_module', dict(common, rt_priority=prio(5))))
+    specs.append(NodeSpec('io_module', 'ehas_plant', 'io_module',
+                          dict(common, rt_priority=prio(5), rt_threads='all')))
     for n in names:
         nm = 'valve_controller' if len(names) == 1 else f'valve_controller_{n}'
         specs.append(NodeSpec(nm, 'ehas_control', 'valve_controller',
-                              {'mode': mode, 'actuator': n, 'rt_priority': prio(10)}, [f'__node:={nm}']))
+                              {'mode': mode, 'actuator': n, 'rt_priority': prio(10), 'rt_threads': 'all'},
+                              [f'__node:={nm}']))
     specs.append(NodeSpec('motion_planner', 'ehas_kinematics', 'motion_planner', dict(common)))
     # readers each topic must have before the clock starts (recorder included)
     n_ctl = len(names)

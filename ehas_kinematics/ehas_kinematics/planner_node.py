@@ -49,7 +49,8 @@ class PlannerNode(Node):
             self.create_subscription(Clock, '/clock', self._on_clock, LOCKSTEP_QOS)
         else:
             # realtime: the demand's t = 0 is the rig's first measurement (the plant starts after the graph is up)
-            self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_first_measurement, REALTIME_QOS)
+            self.first_sub = self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_first_measurement,
+                                                      REALTIME_QOS)
 
     def sample(self, k: int) -> list[float]:
         """Demand of every actuator at t_k = k * tick (the simulator's t)."""
@@ -79,6 +80,8 @@ class PlannerNode(Node):
         spinner = FastSpin(self)
         while rclpy.ok() and not self.live:
             spinner.spin_once(0.05)
+        self.destroy_subscription(self.first_sub)   # one reader less for the io_module to serve each tick
+        spinner.refresh()
         prio = int(self.get_parameter('rt_priority').value) if self.has_parameter('rt_priority') else 0
         self.get_logger().info(f'realtime loop: {enter_realtime(self, prio)}')
         start = time.perf_counter()

@@ -174,6 +174,11 @@ class FastSpin:
         self._with_info: list[bool] = []
         self._ws: Any = None
 
+    def refresh(self) -> None:
+        """Re-read the node's subscriptions (call after destroying one)."""
+        if self._impl is not None:
+            self._refresh()
+
     def _refresh(self) -> None:
         self._subs = list(self.node.subscriptions)
         self._refresh_kinds()
@@ -240,11 +245,12 @@ def spin_forever(node: Node, stop: Callable[[], bool] | None = None, service_per
         spinner.close()
 
 
-def enter_realtime(node: Node, priority: int) -> str:
+def enter_realtime(node: Node, priority: int, cpu: int | None = None) -> str:
     """Prepare a 1 kHz loop: freeze the GC's survivors and, if allowed, take SCHED_FIFO ``priority``.
 
     A real cRIO loop runs at real-time priority; here, as root on Linux, the same
-    is asked of the kernel (0 = leave the normal scheduler). ``gc.freeze()`` moves
+    is asked of the kernel for every thread of the process, the DDS receive threads
+    included (0 = leave the normal scheduler). ``gc.freeze()`` moves
     everything allocated so far out of the collector's reach, so the loop's full
     collections stay short. Returns what was done, for the log.
     """
@@ -252,14 +258,30 @@ def enter_realtime(node: Node, priority: int) -> str:
     import os
     gc.collect()
     gc.freeze()
+    if cpu is None and node.has_parameter('cpu'):
+        cpu = int(node.get_parameter('cpu').value)
+    pinned = ''
+    if cpu is not None and cpu >= 0 and hasattr(os, 'sched_setaffinity'):
+        try:
+            if cpu < (os.cpu_count() or 1):
+                os.sched_setaffinity(0, {cpu})
+                pinned = f', on CPU {cpu}'
+        except OSError as exc:
+            node.get_logger().warning(f'CPU affinity {cpu} refused ({exc})')
     if priority <= 0 or not hasattr(os, 'sched_setscheduler'):
-        return 'normal scheduling'
+        return 'normal scheduling' + pinned
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        return f'SCHED_FIFO priority {priority}'
+        # rt_threads 'all': every thread, the DDS receive threads too (they deliver what the loop waits for:
+        # the sample-to-command path); 'main': the loop's thread only
+        every = node.has_parameter('rt_threads') and node.get_parameter('rt_threads').value == 'all'
+        threads = [int(t) for t in os.listdir('/proc/self/task')] if every and os.path.isdir('/proc/self/task') \
+            else [0]
+        for tid in threads:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        return f'SCHED_FIFO priority {priority} ({len(threads)} threads){pinned}'
     except (PermissionError, OSError) as exc:
         node.get_logger().warning(f'real-time priority {priority} refused ({exc}); normal scheduling')
-        return 'normal scheduling (refused)'
+        return 'normal scheduling (refused)' + pinned
 
 
 def wait_until(predicate: Callable[[], bool], node: Node, timeout: float, period: float = 0.02) -> bool:
