@@ -220,8 +220,10 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     (run_dir / 'logs').mkdir(parents=True)
     mcap = Path(record) if record is not None else run_dir / 'run.mcap'
     mcap = mcap if mcap.suffix == '.mcap' else mcap.with_suffix('.mcap')
-    if rt_priority is None:   # the loops ask for SCHED_FIFO like a cRIO's timed loop (root only)
-        rt_priority = 50 if hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
+    if rt_priority is None:
+        # realtime: the loops ask for SCHED_FIFO like a cRIO's timed loop (root only). Lockstep keeps the
+        # normal scheduler: with every DDS thread at FIFO priority a lockstep chain was seen to stall.
+        rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
     specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority)
     params = run_dir / 'params.yaml'
     _write_params(params, effective_raw(rig), specs)

@@ -32,8 +32,9 @@ __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
            'enter_realtime']
 
-# Lockstep: nothing may be lost, so reliable, keep-last deep enough for one tick's burst.
-LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+# Lockstep: nothing may be lost, so reliable, and a writer history deep enough (about 1 s of ticks) that a
+# reader running behind the chain, such as the recorder, still gets every sample.
+LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 # Realtime: reliable too, so the recorder (reliable, deep queue) misses nothing; the nodes act on the
 # newest sample they have taken, like the cRIO's registers. The depth (0.2 s at 1 kHz) keeps a reliable
