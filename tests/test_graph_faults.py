@@ -1,0 +1,76 @@
+"""Bad input to the graph: a malformed parameter stops a node naming it; a killed node fails the run
+and the recording it leaves is complete."""
+import os
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from ehas_bringup.bringup import _write_params, effective_raw, find_executable, run_graph
+from ehas_bringup.mcap_reader import summary
+from ehas_plant.rig import load_rig
+
+pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
+
+
+def _start(package, exe, params, tmp_path):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(150 + os.getpid() % 50), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    cmd = find_executable(package, exe) + ['--ros-args', '--params-file', str(params)]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+
+
+@pytest.mark.parametrize('path, value, words', [
+    (('known', 'cylinder', 'bore'), None, "missing parameter 'actuators.cylinder.rig.model.cylinder.bore'"),
+    (('rig', 'effects', 'spool_bandwidth'), -3.0, "'actuators.cylinder.rig.effects.spool_bandwidth'"),
+    (('controller', 'type'), 'bangbang', "'bangbang'"),
+])
+def test_bad_parameter_stops_the_node_naming_it(tmp_path, path, value, words):
+    """A missing, out-of-range or unknown rig parameter stops the node at start with its name."""
+    raw = effective_raw(load_rig('single_cylinder'))
+    node = raw
+    for key in path[:-1]:
+        node = node[key]
+    if value is None:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    params = tmp_path / 'params.yaml'
+    _write_params(params, raw, [])
+    proc = _start('ehas_control', 'valve_controller', params, tmp_path)
+    assert proc.returncode != 0
+    assert words in proc.stderr + proc.stdout
+
+
+def test_malformed_params_file_is_refused(tmp_path):
+    """A params file that is not YAML stops the node with an error."""
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters: {rig: [unclosed\n')
+    proc = _start('ehas_plant', 'io_module', params, tmp_path)
+    assert proc.returncode != 0
+
+
+def test_killed_controller_fails_the_run_and_the_recording_is_complete(tmp_path):
+    """Killing the valve controller mid-run: the bringup reports it, and the MCAP is closed and indexed."""
+    rig = load_rig('single_cylinder').with_options(cycles=60)
+
+    def killer():
+        end = time.monotonic() + 120
+        while time.monotonic() < end:
+            for log in tmp_path.glob('*/logs/plant.log'):
+                if b'starting the clock' in log.read_bytes():
+                    time.sleep(1.0)
+                    subprocess.run(['pkill', '-KILL', '-f', f'valve_controller.*{log.parent.parent}'], check=False)
+                    return
+            time.sleep(0.1)
+
+    t = threading.Thread(target=killer)
+    t.start()
+    res = run_graph(rig, mode='lockstep', run_root=tmp_path, progress=False)
+    t.join()
+    assert not res.ok
+    assert any('valve_controller' in p for p in res.problems), res.problems
+    info = summary(res.mcap)
+    assert info['complete']
+    assert info['topics']['/ehas/sensors']['count'] > 100
