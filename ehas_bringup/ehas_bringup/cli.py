@@ -204,6 +204,58 @@ def cmd_stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _field(obj: Any, path: str) -> float:
+    for part in path.split('.'):
+        obj = getattr(obj, part)
+    return float(obj)
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    """RCGA identification (thesis sec. 3.5) of the OSFF or CFF model from a recorded PI run."""
+    from ehas_control.identification import identify, identify_de, plot_convergence, problem_from_run
+    from .analysis import load_run
+    run, _raw = load_run(args.mcap)
+    rig = run.rig
+    problem = problem_from_run(rig, run, model=args.model, cycles=min(3.0, rig.demand.cycles))
+    true_model = rig.actuators[0].plant
+    if args.method == 'de':
+        res = identify_de(problem, seed=args.seed)
+        best = dict(zip([p.name for p in problem.parameters], res.x))
+        out = {'method': 'de', 'best_cost_m_s': float(res.cost), 'parameters': {
+            p.name: {'value': float(best[p.name]), 'true': _field(true_model, p.path),
+                     'rel_err': float(best[p.name] / _field(true_model, p.path) - 1.0)} for p in problem.parameters}}
+        text = '\n'.join(f"  {k:8s} {v['value']:.4g} (true {v['true']:.4g}, {100 * v['rel_err']:+.1f} %)"
+                         for k, v in out['parameters'].items())
+        _emit(out, args.json, f'DE on {args.mcap} ({args.model}): best Is {res.cost:.4g} m s\n' + text)
+        return 0
+
+    def progress(gen: int, active: int, best: Any) -> None:
+        import numpy as np
+        sys.stderr.write(f'\ridentify: generation {gen:3d}, {active:2d} runs active, best Is '
+                         f'{float(np.min(best)):.4g} m s ')
+        sys.stderr.flush()
+
+    res = identify(problem, runs=args.runs, seed=args.seed, progress=progress)
+    sys.stderr.write('\n')
+    summ = res.summary()
+    params = {}
+    for p in problem.parameters:
+        true = _field(true_model, p.path)
+        params[p.name] = dict(summ[p.name], true=true, rel_err=summ[p.name]['mean'] / true - 1.0)
+    out = {'method': 'rcga', 'model': args.model, 'runs': args.runs, 'wall_time_s': res.wall_time,
+           'candidates_per_second': res.candidates_per_second, 'parameters': params}
+    text = res.table() + '\nrig true values: ' + ', '.join(
+        f"{k} {v['true'] / p.table_scale:.4g} ({100 * v['rel_err']:+.1f} %)"
+        for (k, v), p in zip(params.items(), problem.parameters))
+    if not args.no_plots:
+        path = Path(args.mcap).resolve().parent / f'identification_{args.model}.png'
+        plot_convergence(res, str(path))
+        out['plot'] = str(path)
+        text += f'\nconvergence plot: {path}'
+    _emit(out, args.json, text)
+    return 0
+
+
 def cmd_test(args: argparse.Namespace) -> int:
     """Run the test suite (pytest) with the bootstrapped environment."""
     extra = list(args.pytest_args)
@@ -271,6 +323,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-plots', action='store_true')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_stability)
+
+    p = sub.add_parser('identify', help='RCGA identification of the OSFF/CFF model from a recorded PI run')
+    p.add_argument('mcap')
+    p.add_argument('--model', choices=('osff', 'cff'), default='osff')
+    p.add_argument('--runs', type=int, default=50)
+    p.add_argument('--method', choices=('ga', 'de'), default='ga')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--no-plots', action='store_true')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_identify)
 
     p = sub.add_parser('test', help='run the test suite')
     p.add_argument('pytest_args', nargs=argparse.REMAINDER, help='extra pytest arguments')
