@@ -232,8 +232,8 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
     qp0, qc, pci, qmax = p[_QP0], p[_QC], p[_PCI], p[_QMAX]
     lo, hi = 0.0, qmax
     q = guess_q if 0.0 < guess_q < qmax else 0.5 * qmax
-    # Newton's error after a step of size d is ~ c d^2: a step below 1e-7 Q_p0 leaves ~1e-14 relative
-    tol = 1e-7 * qp0
+    # Newton's error after a step of size d is ~ c d^2: a step below 1e-6 Q_p0 leaves ~1e-12 relative
+    tol = 1e-6 * qp0
     checked_low = False
     checked_high = False
     for _ in range(200):
@@ -249,7 +249,7 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
             hi = q
         qn = q + hq / (ddraw * pci * 4.0 * e / (qc * em1 * em1) + 1.0)
         if abs(qn - q) <= tol:
-            # Newton's error after this step is ~ c (1e-7 Q_p0)^2: (f1(qn), qn) is balanced
+            # Newton's error after this step is ~ c (1e-6 Q_p0)^2: (f1(qn), qn) is balanced
             e = math.exp(2.0 * (qn - qp0) / qc)
             return pci * (2.0 + (e + 1.0) / (e - 1.0)), qn
         if qn <= lo or qn >= hi:
