@@ -185,9 +185,13 @@ class PlantNode(Node):
             delay = nxt - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-            elif delay < -period:
+            else:
                 self.overruns += 1
-                nxt = time.perf_counter()
+                if delay < -period:
+                    nxt = time.perf_counter()
+            if self.k % 1000 == 0:
+                self.diagnostics(1 if self.overruns else 0, f'{self.overruns} overruns in {self.k} ticks',
+                                 ticks=self.k, overruns=self.overruns)
 
 
 def _spin(node: PlantNode) -> None:
