@@ -4,10 +4,8 @@ import os
 import subprocess
 import threading
 import time
-from pathlib import Path
 
 import pytest
-import yaml
 from ehas_bringup.bringup import _write_params, effective_raw, find_executable, run_graph
 from ehas_bringup.mcap_reader import summary
 from ehas_plant.rig import load_rig

@@ -41,13 +41,13 @@ from typing import NamedTuple
 from numba import njit
 
 from ehas_plant.errors import ConfigError
-from ehas_plant.hydraulics import bell_leakage, pump_pressure, stribeck_friction
+from ehas_plant.hydraulics import JIT_OPTIONS, bell_leakage, pump_pressure, stribeck_friction
 
 from .feedback import validate_period
 
 __all__ = ['CffOutput', 'ConventionalFeedforward', 'cff_kernel', 'retraction_sign']
 
-_JIT = {'cache': True, 'nogil': True}
+_JIT = JIT_OPTIONS
 
 #: Fraction of the dead volume below which the chamber-volume denominators are floored [A].
 VOLUME_FLOOR_FRACTION = 0.01

@@ -16,13 +16,12 @@ from ``rig.controller``).
 """
 from __future__ import annotations
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
 from ehas_plant.node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, channel_values,
                                     channels_msg, command_channels, command_topic, demand_channels,
-                                    enter_realtime, measurement_channels, ns_of, rig_from_node, run_node,
-                                    safe_publish, spin_forever)
+                                    diagnostic_array, enter_loop, measurement_channels, ns_of, param_or,
+                                    rig_from_node, run_node, safe_publish, spin_forever)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -42,11 +41,11 @@ class ValveControllerNode(Node):
                          allow_undeclared_parameters=True)
         self.rig = rig_from_node(self)
         names = [a.name for a in self.rig.actuators]
-        self.actuator = self.get_parameter('actuator').value if self.has_parameter('actuator') else names[0]
+        self.actuator = param_or(self, 'actuator', names[0])
         if self.actuator not in names:
             raise ConfigError(f"parameter 'actuator' = {self.actuator!r}; the rig's actuators are {names}")
         self.index = names.index(self.actuator)
-        self.mode = self.get_parameter('mode').value if self.has_parameter('mode') else 'lockstep'
+        self.mode = param_or(self, 'mode', 'lockstep')
         if self.mode not in ('lockstep', 'realtime'):
             raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
         act = self.rig.actuators[self.index]
@@ -113,17 +112,12 @@ class ValveControllerNode(Node):
         safe_publish(self.pub, channels_msg(self.ch_cmd, cmd, stamp_ns))
 
     def _diag(self, level: int, message: str) -> None:
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        st = DiagnosticStatus(level=bytes([level]), name=f'valve_controller/{self.actuator}', message=message)
-        st.values = [KeyValue(key='controller', value=self.rig.controller.type)]
-        arr.status = [st]
-        safe_publish(self.pub_diag, arr)
+        safe_publish(self.pub_diag, diagnostic_array(self, level, f'valve_controller/{self.actuator}', message,
+                                                     controller=self.rig.controller.type))
 
 
 def _spin(node: ValveControllerNode) -> None:
-    prio = int(node.get_parameter('rt_priority').value) if node.has_parameter('rt_priority') else 0
-    node.get_logger().info(f'{node.mode}: {enter_realtime(node, prio)}')
+    enter_loop(node, node.mode)
     spin_forever(node)
 
 

@@ -109,7 +109,7 @@ from typing import Any
 import numpy as np
 from numba import njit, prange
 
-from ehas_plant.hydraulics import bell_leakage, orifice, stribeck_friction
+from ehas_plant.hydraulics import bell_leakage, orifice, orifice_and_slope, stribeck_friction
 from ehas_plant.params import HydraulicModel
 
 __all__ = ['DecisionParameter', 'OSFF_PARAMETERS', 'CFF_PARAMETERS', 'DECISION_VECTORS', 'IdentificationProblem',
@@ -199,7 +199,7 @@ _JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
 
 def _pack_model(model: HydraulicModel, transition_pressure: float) -> np.ndarray:
     """Packed model vector of one HydraulicModel (derived columns filled by :func:`_finish`)."""
-    c, f, v, p = model.cylinder, model.friction, model.valve, model.pump
+    c = model.cylinder
     x = np.zeros(_NCOL)
     x[_AC], x[_AR] = c.cap_area, c.rod_area
     for path, col in _PATH_COLUMN.items():
@@ -224,19 +224,6 @@ def _finish(P: np.ndarray) -> np.ndarray:
 
 
 @njit(**_JIT)
-def _root(dp: float, dpt: float) -> tuple[float, float]:
-    """Orifice root r(dp) of ``hydraulics.orifice`` and its slope."""
-    if dp >= dpt:
-        r = math.sqrt(dp)
-        return r, 0.5 / r
-    if dp <= -dpt:
-        r = math.sqrt(-dp)
-        return -r, 0.5 / r
-    s = 1.0 / math.sqrt(dpt)
-    return dp * s, s
-
-
-@njit(**_JIT)
 def _draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray, qla: float,
           qlb: float) -> tuple[float, float, float, float, float, float]:
     """Valve draw from the pump Q_p (2.5b,c), dQ_p/dP_p, r(P_p - P_c), r(P_p - P_r) and the roots' slopes.
@@ -246,12 +233,12 @@ def _draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray, qla: float,
     dpt = p[_DPT]
     if p[_BELL] > 0.0:
         if w >= 0.0:
-            ra, dra = _root(pp - pc, dpt)
+            ra, dra = orifice_and_slope(pp - pc, dpt)
             return p[_CVA] * w * ra + qlb, p[_CVA] * w * dra, ra, 0.0, dra, 0.0
-        rb, drb = _root(pp - pr, dpt)
+        rb, drb = orifice_and_slope(pp - pr, dpt)
         return -p[_CVB] * w * rb + qla, -p[_CVB] * w * drb, 0.0, rb, 0.0, drb
-    ra, dra = _root(pp - pc, dpt)
-    rb, drb = _root(pp - pr, dpt)
+    ra, dra = orifice_and_slope(pp - pc, dpt)
+    rb, drb = orifice_and_slope(pp - pr, dpt)
     if w >= 0.0:
         return p[_CVA] * w * ra + p[_CLB] * rb, p[_CVA] * w * dra + p[_CLB] * drb, ra, rb, dra, drb
     return -p[_CVB] * w * rb + p[_CLA] * ra, -p[_CVB] * w * drb + p[_CLA] * dra, ra, rb, dra, drb

@@ -36,13 +36,13 @@ from typing import NamedTuple
 
 from numba import njit
 
-from ehas_plant.hydraulics import coulomb_friction, pump_pressure
+from ehas_plant.hydraulics import JIT_OPTIONS, coulomb_friction, pump_pressure
 
 from .cff import VOLUME_FLOOR_FRACTION, retraction_sign
 
 __all__ = ['OsffOutput', 'OrderSeparatedFeedforward', 'motive_gain', 'osff_kernel', 'MIN_MOTIVE_FORCE']
 
-_JIT = {'cache': True, 'nogil': True}
+_JIT = JIT_OPTIONS
 
 #: Floor of the motive-voltage denominator D_m [N] (spec 2.1 guard, "1 N") [A].
 MIN_MOTIVE_FORCE = 1.0

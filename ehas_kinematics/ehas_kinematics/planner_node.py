@@ -14,8 +14,8 @@ import time
 import rclpy
 from ehas_plant.errors import ConfigError
 from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, FastSpin,
-                                    channels_msg, demand_channels, enter_realtime, ns_of, rig_from_node, run_node,
-                                    safe_publish, spin_forever)
+                                    channels_msg, demand_channels, enter_loop, ns_of, param_or, rig_from_node,
+                                    run_node, safe_publish, spin_forever)
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -32,10 +32,10 @@ class PlannerNode(Node):
         super().__init__('motion_planner', automatically_declare_parameters_from_overrides=True,
                          allow_undeclared_parameters=True)
         self.rig = rig_from_node(self)
-        self.mode = self.get_parameter('mode').value if self.has_parameter('mode') else 'lockstep'
+        self.mode = param_or(self, 'mode', 'lockstep')
         if self.mode not in ('lockstep', 'realtime'):
             raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
-        self.ticks = int(self.get_parameter('ticks').value) if self.has_parameter('ticks') else 0
+        self.ticks = int(param_or(self, 'ticks', 0))
         self.names = [a.name for a in self.rig.actuators]
         self.demands = [SinusoidDemand.from_settings(self.rig.demand) for _ in self.names]
         self.tick = self.rig.timing.tick
@@ -82,8 +82,7 @@ class PlannerNode(Node):
             spinner.spin_once(0.05)
         self.destroy_subscription(self.first_sub)   # one reader less for the io_module to serve each tick
         spinner.refresh()
-        prio = int(self.get_parameter('rt_priority').value) if self.has_parameter('rt_priority') else 0
-        self.get_logger().info(f'realtime loop: {enter_realtime(self, prio)}')
+        enter_loop(self, 'realtime loop')
         start = time.perf_counter()
         k = 0
         while rclpy.ok():
@@ -101,8 +100,7 @@ def _spin(node: PlannerNode) -> None:
     if node.mode == 'realtime':
         node.run_realtime()
     else:
-        prio = int(node.get_parameter('rt_priority').value) if node.has_parameter('rt_priority') else 0
-        node.get_logger().info(f'lockstep: {enter_realtime(node, prio)}')
+        enter_loop(node, 'lockstep')
         spin_forever(node)
 
 

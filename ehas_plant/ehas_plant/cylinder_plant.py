@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from .errors import SimulationError
-from .hydraulics import bell_leakage, orifice, pump_cutoff_pressure, stribeck_friction
+from .hydraulics import bell_leakage, orifice, orifice_and_slope, pump_cutoff_pressure, stribeck_friction
 from .params import HydraulicModel, RigEffects
 
 __all__ = ['PARAM_NAMES', 'pack_params', 'CylinderPlant', 'PlantOutputs', 'initial_state',
@@ -138,35 +138,22 @@ def _valve_flows(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tu
 
 
 @njit(cache=True, nogil=True)
-def _root_and_slope(dp: float, dpt: float) -> tuple[float, float]:
-    """The orifice root r(dp) of ``hydraulics.orifice`` and its slope dr/d(dp), one sqrt."""
-    if dp >= dpt:
-        r = math.sqrt(dp)
-        return r, 0.5 / r
-    if dp <= -dpt:
-        r = math.sqrt(-dp)
-        return -r, 0.5 / r
-    s = 1.0 / math.sqrt(dpt)
-    return dp * s, s
-
-
-@njit(cache=True, nogil=True)
 def _pump_draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float]:
     """Valve draw from the pump Q_p (2.5b,c) and its slope dQ_p/dP_p."""
     dpt = p[_DPT]
     if p[_BELL] > 0.0:
         qla, qlb = bell_leakage(pc, pr, p[_QL0], p[_QL1], p[_AL])
         if w >= 0.0:
-            r, dr = _root_and_slope(pp - pc, dpt)
+            r, dr = orifice_and_slope(pp - pc, dpt)
             return p[_CVA] * w * r + qlb, p[_CVA] * w * dr
-        r, dr = _root_and_slope(pp - pr, dpt)
+        r, dr = orifice_and_slope(pp - pr, dpt)
         return -p[_CVB] * w * r + qla, -p[_CVB] * w * dr
     if w >= 0.0:
-        r, dr = _root_and_slope(pp - pc, dpt)
-        rl, drl = _root_and_slope(pp - pr, dpt)
+        r, dr = orifice_and_slope(pp - pc, dpt)
+        rl, drl = orifice_and_slope(pp - pr, dpt)
         return p[_CVA] * w * r + p[_CLB] * rl, p[_CVA] * w * dr + p[_CLB] * drl
-    r, dr = _root_and_slope(pp - pr, dpt)
-    rl, drl = _root_and_slope(pp - pc, dpt)
+    r, dr = orifice_and_slope(pp - pr, dpt)
+    rl, drl = orifice_and_slope(pp - pc, dpt)
     return -p[_CVB] * w * r + p[_CLA] * rl, -p[_CVB] * w * dr + p[_CLA] * drl
 
 

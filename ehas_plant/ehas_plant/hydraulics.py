@@ -11,9 +11,11 @@ import math
 from numba import njit
 
 __all__ = ['pump_pressure', 'pump_flow', 'pump_cutoff_pressure', 'stribeck_friction', 'coulomb_friction',
-           'bell_leakage', 'sqrt_pos', 'signed_sqrt', 'orifice']
+           'bell_leakage', 'sqrt_pos', 'signed_sqrt', 'orifice', 'orifice_and_slope', 'JIT_OPTIONS']
 
-_JIT = {'cache': True, 'nogil': True}
+#: numba options of every compiled law and kernel of ehas (on-disk cache, GIL released)
+JIT_OPTIONS = {'cache': True, 'nogil': True}
+_JIT = JIT_OPTIONS
 
 
 @njit(**_JIT)
@@ -107,3 +109,16 @@ def orifice(dp: float, transition: float) -> float:
     if dp <= -transition:
         return -math.sqrt(-dp)
     return dp / math.sqrt(transition)
+
+
+@njit(**_JIT)
+def orifice_and_slope(dp: float, transition: float) -> tuple[float, float]:
+    """:func:`orifice` and its slope d r / d(dp), with one square root (for Newton iterations)."""
+    if dp >= transition:
+        r = math.sqrt(dp)
+        return r, 0.5 / r
+    if dp <= -transition:
+        r = math.sqrt(-dp)
+        return -r, 0.5 / r
+    s = 1.0 / math.sqrt(transition)
+    return dp * s, s

@@ -18,16 +18,16 @@ import time
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from .errors import ConfigError, RigError
 from .io_module import IOModule
-from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, FastSpin, enter_realtime, spin_forever, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS,
-                          TOPIC_SENSORS, channel_values, channels_msg, coil_channels, command_channels,
-                          command_topic, measurement_channels, ns_of, rig_from_node, run_node, safe_publish,
-                          sensor_channels)
+from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS,
+                          FastSpin, channel_values, channels_msg, coil_channels, command_channels, command_topic,
+                          diagnostic_array, enter_loop, measurement_channels, ns_of, param_or, rig_from_node,
+                          run_node, safe_publish, sensor_channels, spin_forever)
 from .sensors import SensorVoltages
 
 __all__ = ['IONode', 'main']
@@ -49,10 +49,10 @@ class IONode(Node):
         super().__init__('io_module', automatically_declare_parameters_from_overrides=True,
                          allow_undeclared_parameters=True)
         self.rig = rig_from_node(self)
-        self.mode = self.get_parameter('mode').value if self.has_parameter('mode') else 'lockstep'
+        self.mode = param_or(self, 'mode', 'lockstep')
         if self.mode not in ('lockstep', 'realtime'):
             raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
-        self.ticks = int(self.get_parameter('ticks').value) if self.has_parameter('ticks') else 0
+        self.ticks = int(param_or(self, 'ticks', 0))
         self.names = [a.name for a in self.rig.actuators]
         self.tick = self.rig.timing.tick
         self.tick_ns = int(round(self.tick * 1e9))
@@ -132,18 +132,12 @@ class IONode(Node):
             safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil + [0.0] * len(coil), k * self.tick_ns))
 
     def diagnostics(self, level: int, message: str, **values: object) -> None:
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        st = DiagnosticStatus(level=bytes([level]), name='io_module', message=message, hardware_id=self.rig.name)
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        arr.status = [st]
-        safe_publish(self.pub_diag, arr)
+        safe_publish(self.pub_diag, diagnostic_array(self, level, 'io_module', message, self.rig.name, **values))
 
     # --- realtime loop (the cRIO loop) ----------------------------------------------------
     def run_realtime(self) -> None:
         period = self.tick
-        prio = int(self.get_parameter('rt_priority').value) if self.has_parameter('rt_priority') else 0
-        self.get_logger().info(f'cRIO loop: {enter_realtime(self, prio)}')
+        enter_loop(self, 'cRIO loop')
         nxt = time.perf_counter()
         spinner = FastSpin(self)
         while rclpy.ok():
@@ -198,8 +192,7 @@ def _spin(node: IONode) -> None:
     if node.mode == 'realtime':
         node.run_realtime()
     else:
-        prio = int(node.get_parameter('rt_priority').value) if node.has_parameter('rt_priority') else 0
-        node.get_logger().info(f'lockstep: {enter_realtime(node, prio)}')
+        enter_loop(node, 'lockstep')
         spin_forever(node)
 
 

@@ -30,7 +30,7 @@ from .topics import parameters_to_raw
 
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
-           'enter_realtime']
+           'enter_realtime', 'param_or', 'diagnostic_array', 'enter_loop']
 
 # Lockstep: nothing may be lost, so reliable, and a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample.
@@ -283,6 +283,28 @@ def enter_realtime(node: Node, priority: int, cpu: int | None = None) -> str:
     except (PermissionError, OSError) as exc:
         node.get_logger().warning(f'real-time priority {priority} refused ({exc}); normal scheduling')
         return 'normal scheduling (refused)' + pinned
+
+
+def param_or(node: Node, name: str, default: Any) -> Any:
+    """A node parameter's value if it was given (declared from overrides), else ``default``."""
+    return node.get_parameter(name).value if node.has_parameter(name) else default
+
+
+def enter_loop(node: Node, label: str) -> None:
+    """Log and apply the loop's scheduling (parameter ``rt_priority``, default 0: normal)."""
+    node.get_logger().info(f'{label}: {enter_realtime(node, int(param_or(node, "rt_priority", 0)))}')
+
+
+def diagnostic_array(node: Node, level: int, name: str, message: str, hardware_id: str = '',
+                     **values: object) -> Any:
+    """One ``diagnostic_msgs/DiagnosticArray`` with a single status, stamped with the node's clock."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    arr = DiagnosticArray()
+    arr.header.stamp = node.get_clock().now().to_msg()
+    st = DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id=hardware_id)
+    st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+    arr.status = [st]
+    return arr
 
 
 def wait_until(predicate: Callable[[], bool], node: Node, timeout: float, period: float = 0.02) -> bool:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import time
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -28,8 +28,9 @@ from sensor_msgs.msg import JointState
 from .cylinder_plant import CylinderPlant
 from .errors import ConfigError, RigError
 from .node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, FastSpin,
-                          channel_values, channels_msg, coil_channels, enter_realtime, ns_of, plant_state_channels,
-                          rig_from_node, run_node, safe_publish, sensor_channels, stamp_of)
+                          channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of,
+                          param_or, plant_state_channels, rig_from_node, run_node, safe_publish, sensor_channels,
+                          stamp_of)
 from .sensors import SensorBank
 
 __all__ = ['PlantNode', 'main']
@@ -72,9 +73,7 @@ class PlantNode(Node):
         self.spinner = FastSpin(self)
 
     def _param(self, name: str, default):
-        if self.has_parameter(name):
-            return self.get_parameter(name).value
-        return default
+        return param_or(self, name, default)
 
     # --- messages -------------------------------------------------------------------------
     def _on_coil(self, msg: JointState) -> None:
@@ -109,18 +108,13 @@ class PlantNode(Node):
                             out.pump_pressure, out.pump_flow, out.valve_flow), t_ns))
 
     def diagnostics(self, level: int, message: str, **values: object) -> None:
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        st = DiagnosticStatus(level=bytes([level]), name='plant', message=message, hardware_id=self.rig.name)
-        st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        arr.status = [st]
-        safe_publish(self.pub_diag, arr)
+        safe_publish(self.pub_diag, diagnostic_array(self, level, 'plant', message, self.rig.name, **values))
 
     # --- loops ----------------------------------------------------------------------------
     def run_lockstep(self) -> None:
         """Wait for the graph, then tick: publish t_k, wait for coil t_k, advance."""
         self._wait_for_graph()
-        self.get_logger().info(f'lockstep loop: {enter_realtime(self, int(self._param("rt_priority", 0)))}')
+        enter_loop(self, 'lockstep loop')
         self._publish_tick()
         started = time.monotonic()
         while rclpy.ok() and not self.done:
@@ -170,7 +164,7 @@ class PlantNode(Node):
     def run_realtime(self) -> None:
         """1 kHz on absolute deadlines: advance one tick with the newest coil voltage, publish."""
         self._wait_for_graph()
-        self.get_logger().info(f'realtime loop: {enter_realtime(self, int(self._param("rt_priority", 0)))}')
+        enter_loop(self, 'realtime loop')
         period = self.tick
         nxt = time.perf_counter()
         while rclpy.ok() and not self.done:
