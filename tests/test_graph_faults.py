@@ -72,3 +72,28 @@ def test_killed_controller_fails_the_run_and_the_recording_is_complete(tmp_path)
     info = summary(res.mcap)
     assert info['complete']
     assert info['topics']['/ehas/sensors']['count'] > 100
+
+
+def test_lockstep_stall_is_reported_not_hung(tmp_path):
+    """A lockstep graph whose controller stops answering ends with a clear error within the stall timeout."""
+    rig = load_rig('single_cylinder').with_options(cycles=60)
+
+    def stopper():
+        end = time.monotonic() + 120
+        while time.monotonic() < end:
+            for log in tmp_path.glob('*/logs/plant.log'):
+                if b'starting the clock' in log.read_bytes():
+                    time.sleep(0.5)
+                    subprocess.run(['pkill', '-STOP', '-f', f'valve_controller.*{log.parent.parent}'], check=False)
+                    return
+            time.sleep(0.1)
+
+    t = threading.Thread(target=stopper)
+    t.start()
+    started = time.monotonic()
+    res = run_graph(rig, mode='lockstep', run_root=tmp_path, progress=False, stall_timeout=3.0)
+    t.join()
+    assert time.monotonic() - started < 60
+    assert not res.ok
+    log = (res.run_dir / 'logs' / 'plant.log').read_text()
+    assert 'lockstep stalled' in log

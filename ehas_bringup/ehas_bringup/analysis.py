@@ -15,10 +15,12 @@ from ehas_plant.rig import rig_from_dict
 from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, command_topic,
                                parameters_to_raw)
 
+from ehas_control.monitoring import ConditionMonitor, ConditionStatus, demand_phase
+
 from .mcap_reader import read_messages
 from .simulator import COLUMNS, RunData, evaluate
 
-__all__ = ['AnalysisError', 'load_run', 'timing_figures', 'analyze', 'plot_run']
+__all__ = ['AnalysisError', 'load_run', 'timing_figures', 'analyze', 'plot_run', 'condition_trend']
 
 
 class AnalysisError(RigError):
@@ -122,10 +124,52 @@ def timing_figures(raw: dict[str, Any], tick: float) -> dict[str, Any]:
     return out
 
 
+class _Cmd:
+    """The fields of a VoltageCommand the monitor reads, from recorded columns."""
+
+    __slots__ = ('v_b', 'error', 'unsaturated')
+
+
+def condition_trend(run: RunData, monitor: ConditionMonitor | None = None) -> list[ConditionStatus]:
+    """Replay the controller's condition monitor over a run's columns (one status per completed cycle).
+
+    The same per-tick inputs as the node's monitor (demand phase from y_d, y_d'; v_b; e; and
+    V_f0 + v_fl + v_fbeta + v_b, the unsaturated voltage), so a lockstep recording gives the
+    node's verdicts.
+    """
+    mon = monitor or ConditionMonitor()
+    amp, freq = run.rig.demand.amplitude, run.rig.demand.frequency
+    c = run.columns
+    cmd = _Cmd()
+    out = []
+    for i in range(len(run)):
+        cmd.v_b = float(c['v_b'][i])
+        cmd.error = float(c['error'][i])
+        cmd.unsaturated = float(c['v_f0'][i]) + float(c['v_fl'][i]) + float(c['v_fbeta'][i]) + cmd.v_b
+        st = mon.update(float(c['t'][i]), demand_phase((c['yd'][i], c['yd1'][i]), amp, freq), cmd)
+        if st is not None:
+            out.append(st)
+    if len(run):
+        st = mon.finish(float(c['t'][-1]))
+        if st is not None:
+            out.append(st)
+    return out
+
+
+def condition_summary(trend: list[ConditionStatus]) -> dict[str, Any]:
+    """JSON shape of a condition trend: per monitored cycle, and the worst level."""
+    mon = [s for s in trend if s.state == 'monitor']
+    worst = max((s.level for s in mon), default=0)
+    return {'worst_level': ('OK', 'WARN', 'ERROR')[worst], 'baseline_cycles': sum(s.state == 'baseline' for s in trend),
+            'cycles': [{'cycle': s.cycle, 'level': s.level_name, 'score': s.score, 'error_ratio': s.error_ratio,
+                        'likely_cause': s.likely_cause} for s in mon]}
+
+
 def analyze(mcap: str | Path) -> dict[str, Any]:
-    """Indices (the ``ehas sim`` JSON shape) and timing figures of a recording."""
+    """Indices (the ``ehas sim`` JSON shape), timing figures and condition trend of a recording."""
     run, raw = load_run(mcap)
     res = evaluate(run)
+    res['condition'] = condition_summary(condition_trend(run))
     res['amplitude_m'] = run.rig.demand.amplitude
     res['timing'] = timing_figures(raw, run.rig.timing.tick)
     res['message_counts'] = raw['counts']
@@ -166,4 +210,25 @@ def plot_run(run: RunData, out: Path) -> list[str]:
     p = out / 'run.png'
     fig.savefig(p, dpi=110)
     plt.close(fig)
-    return [str(p)]
+    paths = [str(p)]
+    trend = [s for s in condition_trend(run) if s.state == 'monitor']
+    if trend:
+        mon = ConditionMonitor()
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        cyc = [s.cycle for s in trend]
+        ax.plot(cyc, [s.score for s in trend], 'o-', label='feedback deviation / cycle voltage')
+        ax.axhline(mon.warn, color='C1', ls='--', label='WARN')
+        ax.axhline(mon.error, color='C3', ls='--', label='ERROR')
+        ax.set_xlabel('cycle')
+        ax.set_ylabel('score')
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        last = trend[-1]
+        ax.set_title(f'condition: {last.level_name}' + (f' ({last.likely_cause})' if last.likely_cause else ''),
+                     fontsize=8)
+        fig.tight_layout()
+        p2 = out / 'condition.png'
+        fig.savefig(p2, dpi=110)
+        plt.close(fig)
+        paths.append(str(p2))
+    return paths

@@ -75,7 +75,8 @@ def _euler_baseline(rig, seconds: float, h: float = 1e-5) -> float:
 def _plant_speed(rig, seconds: float) -> float:
     from ehas_plant.cylinder_plant import CylinderPlant
     act = rig.actuators[0]
-    plant = CylinderPlant(act.plant, act.effects, pump_mode=rig.pump_mode, substep=rig.timing.plant_substep)
+    plant = CylinderPlant(act.plant, act.effects, pump_mode=rig.pump_mode, substep=rig.timing.plant_substep,
+                          ageing=act.ageing)
     plant.advance(0.0, rig.timing.tick)  # compile / load the cache outside the timing
     plant.reset()
     dt = rig.timing.tick

@@ -206,7 +206,8 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
 
 
 def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
-              duration: float | None = None, progress: bool = True, rt_priority: int | None = None) -> RunResult:
+              duration: float | None = None, progress: bool = True, rt_priority: int | None = None,
+              stall_timeout: float = 30.0) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return."""
     if mode not in ('lockstep', 'realtime'):
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
@@ -225,6 +226,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         # normal scheduler: with every DDS thread at FIFO priority a lockstep chain was seen to stall.
         rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
     specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority)
+    specs[-1].params['stall_timeout'] = float(stall_timeout)   # the plant ends a stalled lockstep run
     params = run_dir / 'params.yaml'
     _write_params(params, effective_raw(rig), specs)
     domain = private_domain_id()

@@ -129,6 +129,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     res = analyze(args.mcap)
     text = format_result(res) + '\n  timing: ' + ', '.join(
         f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in res['timing'].items())
+    cond = res.get('condition', {})
+    if cond.get('cycles'):
+        text += f"\n  condition: {cond['worst_level']} (worst); per cycle score " + ', '.join(
+            f"{c['cycle']}:{c['score']:.3f}{'' if c['level'] == 'OK' else ' ' + c['level']}" for c in cond['cycles'])
+        causes = {c['likely_cause'] for c in cond['cycles'] if c['likely_cause']}
+        if causes:
+            text += '\n  likely cause: ' + '; '.join(sorted(causes))
+    elif cond:
+        text += f"\n  condition: too few cycles to monitor ({cond['baseline_cycles']} baseline)"
     if not args.no_plots:
         out = Path(args.out) if args.out else Path(args.mcap).resolve().parent
         res['plots'] = plot_run(load_run(args.mcap)[0], out)

@@ -166,9 +166,12 @@ class RecorderNode(Node):
             return
         offered = [info.qos_profile for info in publishers]
         best_effort = any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
+        # like rosbag2: ask transient-local when every publisher offers it (then nothing published before
+        # the match is missed), else volatile
+        latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._depth,
                          reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
         if best_effort:
             self.get_logger().warning(f'{topic}: a publisher offers best effort only; subscribing best effort')
         try:

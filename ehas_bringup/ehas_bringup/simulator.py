@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from ehas_control.controllers import make_controller
+from ehas_control.monitoring import ConditionMonitor, demand_phase
 from ehas_kinematics.demand import SinusoidDemand
 from ehas_plant.cylinder_plant import CylinderPlant
 from ehas_plant.io_module import IOModule
@@ -52,7 +53,8 @@ def build_stages(rig: Rig, actuator_index: int = 0) -> RigStages:
     """Build plant, sensors, I/O, controller and demand of one actuator from the rig."""
     act = rig.actuators[actuator_index]
     dt = rig.timing.tick
-    plant = CylinderPlant(act.plant, act.effects, pump_mode=rig.pump_mode, substep=rig.timing.plant_substep)
+    plant = CylinderPlant(act.plant, act.effects, pump_mode=rig.pump_mode, substep=rig.timing.plant_substep,
+                          ageing=act.ageing)
     sensors = SensorBank(act.sensors, seed_offset=actuator_index)
     io = IOModule(rig.io, act.sensors, act.plant.valve.max_voltage)
     model = rig.controller_model(act)
@@ -81,9 +83,15 @@ def tick_count(rig: Rig) -> int:
     return int(round(rig.demand.duration / rig.timing.tick))
 
 
-def simulate(rig: Rig, *, progress: bool = False) -> RunData:
-    """Run the rig's loop offline for ``rig.demand.cycles`` cycles from rest."""
+def simulate(rig: Rig, *, progress: bool = False, monitor: ConditionMonitor | None = None) -> RunData:
+    """Run the rig's loop offline for ``rig.demand.cycles`` cycles from rest.
+
+    ``monitor``: a :class:`~ehas_control.monitoring.ConditionMonitor` fed every tick as the
+    controller node feeds it; its per-cycle statuses land in ``meta['condition']``.
+    """
     st = build_stages(rig)
+    conditions = []
+    amp, freq = rig.demand.amplitude, rig.demand.frequency
     n = tick_count(rig)
     out = {c: np.empty(n) for c in COLUMNS}
     plant, sensors, io, ctl, dem, dt = st.plant, st.sensors, st.io, st.controller, st.demand, st.dt
@@ -96,6 +104,10 @@ def simulate(rig: Rig, *, progress: bool = False) -> RunData:
         d = dem.sample(t)
         cmd = ctl.update(d, meas.position)
         coil = io.output(cmd.voltage)
+        if monitor is not None:
+            status = monitor.update(t, demand_phase(d, amp, freq), cmd)
+            if status is not None:
+                conditions.append(status)
         row = (t, d[0], d[1], d[2], d[3], meas.position, meas.pump_pressure, meas.pump_flow, cmd.voltage, coil,
                cmd.v_f0, cmd.v_fl, cmd.v_fbeta, cmd.v_b, cmd.error, truth.position, truth.velocity,
                truth.cap_pressure, truth.rod_pressure, truth.pump_pressure, truth.pump_flow, truth.spool)
@@ -108,7 +120,13 @@ def simulate(rig: Rig, *, progress: bool = False) -> RunData:
     if progress:
         sys.stderr.write('\n')
     wall = time.perf_counter() - started
-    return RunData(out, rig, {'wall_time_s': wall, 'realtime_factor': n * dt / wall if wall > 0 else float('inf')})
+    meta = {'wall_time_s': wall, 'realtime_factor': n * dt / wall if wall > 0 else float('inf')}
+    if monitor is not None:
+        last = monitor.finish(t)
+        if last is not None:
+            conditions.append(last)
+        meta['condition'] = conditions
+    return RunData(out, rig, meta)
 
 
 def evaluate(run: RunData) -> dict[str, Any]:

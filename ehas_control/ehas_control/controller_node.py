@@ -26,6 +26,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from .controllers import VoltageCommand, make_controller
+from .monitoring import ConditionMonitor, demand_phase
 
 __all__ = ['ValveControllerNode', 'main']
 
@@ -66,6 +67,8 @@ class ValveControllerNode(Node):
         self.meas: dict[int, float] = {}
         self.dem: dict[int, tuple[float, float, float, float]] = {}
         self.latest_demand: tuple[float, float, float, float] | None = None
+        # condition monitoring (thesis 4.6): per-cycle feedback deviation from a baseline, /diagnostics
+        self.monitor = ConditionMonitor() if param_or(self, 'condition_monitor', True) else None
         self.get_logger().info(f'{self.rig.controller.type} on {self.actuator!r}, mode {self.mode}')
 
     def _on_measurement(self, msg: JointState) -> None:
@@ -110,6 +113,23 @@ class ValveControllerNode(Node):
             safe_publish(self.pub, channels_msg(self.ch_cmd, [0.0] * len(self.ch_cmd), stamp_ns))
             return
         safe_publish(self.pub, channels_msg(self.ch_cmd, cmd, stamp_ns))
+        if self.monitor is not None:
+            dem = self.rig.demand
+            status = self.monitor.update(stamp_ns * 1e-9, demand_phase(demand, dem.amplitude, dem.frequency), cmd)
+            if status is not None:
+                self._condition(status)
+
+    def _condition(self, st) -> None:
+        """One status per completed cycle on ``valve_controller/<act>/condition`` (OK, WARN, ERROR)."""
+        if st.transition and st.level == 2:   # one call site per severity (rclpy caches it by caller)
+            self.get_logger().error(f'{self.actuator} condition ERROR: {st.message()}')
+        elif st.transition and st.level == 1:
+            self.get_logger().warning(f'{self.actuator} condition WARN: {st.message()}')
+        safe_publish(self.pub_diag, diagnostic_array(
+            self, st.level, f'valve_controller/{self.actuator}/condition', st.message(),
+            controller=self.rig.controller.type, cycle=st.cycle, state=st.state, score=f'{st.score:.4f}',
+            error_ratio=f'{st.error_ratio:.3f}', reversal_share=f'{st.reversal_share:.3f}',
+            velocity_corr=f'{st.velocity_corr:.3f}', likely_cause=st.likely_cause))
 
     def _diag(self, level: int, message: str) -> None:
         safe_publish(self.pub_diag, diagnostic_array(self, level, f'valve_controller/{self.actuator}', message,

@@ -28,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .ageing import AgeingProfile, apply_ageing
 from .errors import SimulationError
 from .hydraulics import bell_leakage, orifice, orifice_and_slope, pump_cutoff_pressure, stribeck_friction
 from .params import HydraulicModel, RigEffects
@@ -467,16 +468,20 @@ class CylinderPlant:
     """Stateful emulated actuator: ``advance(coil_voltage, dt)`` and ``outputs()``.
 
     Runs in the plant node's loop and in the offline simulator alike (same calls,
-    same numbers).
+    same numbers). ``ageing`` (:class:`~ehas_plant.ageing.AgeingProfile`) drifts the
+    leakage, friction and valve coefficients with the plant's own time.
     """
 
     def __init__(self, model: HydraulicModel, effects: RigEffects, *, pump_mode: str = 'vd',
-                 substep: float = 1e-5) -> None:
+                 substep: float = 1e-5, ageing: AgeingProfile | None = None) -> None:
         self.model = model
         self.effects = effects
         self.pump_mode = pump_mode
         self.substep = float(substep)
         self.params = pack_params(model, effects, pump_mode)
+        #: the healthy parameter vector; ``params`` is rewritten from it each tick when ageing is active
+        self.baseline = self.params.copy()
+        self.ageing = None if ageing is None or ageing.healthy else ageing
         self.x = initial_state(model, pump_mode)
         self.aux = np.zeros(3)
         self.time = 0.0
@@ -488,6 +493,8 @@ class CylinderPlant:
         self.aux[:] = 0.0
         self.aux[0] = self.x[2] + self.x[3]
         self.time = 0.0
+        if self.ageing is not None:
+            self.params[:] = self.baseline
         advance(self.x, 0.0, self.params, self.substep, 0, self.aux)
 
     def advance(self, coil_voltage: float, dt: float) -> None:
@@ -498,6 +505,9 @@ class CylinderPlant:
         u = float(coil_voltage)
         if not math.isfinite(u):
             raise SimulationError(f'coil voltage is {u!r}')
+        if self.ageing is not None:
+            # the rig as aged at the start of this tick, held over it (simulator and plant node alike)
+            apply_ageing(self.params, self.baseline, self.ageing, self.time)
         finite = advance(self.x, u, self.params, self.substep, n, self.aux)
         self.time += n * self.substep
         if not finite:

@@ -32,10 +32,12 @@ __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
            'enter_realtime', 'param_or', 'diagnostic_array', 'enter_loop']
 
-# Lockstep: nothing may be lost, so reliable, and a writer history deep enough (about 1 s of ticks) that a
-# reader running behind the chain, such as the recorder, still gets every sample.
+# Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
+# reader running behind the chain, such as the recorder, still gets every sample, and transient-local
+# durability: discovery is pairwise, so a reader whose match with a writer completes just after tick 0
+# was published still receives it (a volatile tick 0 was seen lost, stalling the chain at start).
 LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Realtime: reliable too, so the recorder (reliable, deep queue) misses nothing; the nodes act on the
 # newest sample they have taken, like the cRIO's registers. The depth (0.2 s at 1 kHz) keeps a reliable
 # writer from blocking (Fast DDS: up to 100 ms) when a reader such as the recorder lags for a moment.

@@ -54,7 +54,7 @@ class PlantNode(Node):
         self.tick = self.rig.timing.tick
         self.tick_ns = int(round(self.tick * 1e9))
         self.plant = CylinderPlant(act.plant, act.effects, pump_mode=self.rig.pump_mode,
-                                   substep=self.rig.timing.plant_substep)
+                                   substep=self.rig.timing.plant_substep, ageing=act.ageing)
         self.sensors = SensorBank(act.sensors, seed_offset=0)
         qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
         self.pub_sensors = self.create_publisher(JointState, TOPIC_SENSORS, qos)
@@ -117,8 +117,15 @@ class PlantNode(Node):
         enter_loop(self, 'lockstep loop')
         self._publish_tick()
         started = time.monotonic()
+        stall = float(self._param('stall_timeout', 30.0))
+        last_progress = time.monotonic()
         while rclpy.ok() and not self.done:
             self.spinner.spin_once(0.5)
+            if self.k in self.pending:
+                last_progress = time.monotonic()
+            elif time.monotonic() - last_progress > stall:
+                raise RigError(f'lockstep stalled: no coil voltage for tick {self.k} within {stall:g} s '
+                               f'(a node stopped answering or a message was lost)')
             while self.k in self.pending:
                 coil = self.pending.pop(self.k)
                 self.plant.advance(coil[0], self.tick)

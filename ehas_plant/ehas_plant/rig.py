@@ -8,7 +8,8 @@ A rig file (``ehas_bringup/config/<rig>.yaml``) has these sections::
     known       Table 3.1: common to the rig and to every controller model
     identified  {set_name: partial HydraulicModel}, the identified sets (Tables 3.2/3.3)
     rig         model: the emulated rig's true values (over ``known``),
-                effects: RigEffects, sensors: SensorParams
+                effects: RigEffects, sensors: SensorParams,
+                ageing: AgeingProfile (optional; drift / fault injection, default healthy)
     actuators   [{name: ..., (optional) rig/identified overrides}]
     controller  type, gains, model set, sign conventions (ControllerSettings)
     demand      amplitude, frequency, cycles (DemandSettings)
@@ -27,6 +28,7 @@ import re
 
 import yaml
 
+from .ageing import HEALTHY, AgeingProfile
 from .errors import ConfigError
 from .params import HydraulicModel, IOParams, RigEffects, SensorParams, TimingParams
 from .schema import choice, from_dict, merge, param
@@ -86,6 +88,7 @@ class Actuator:
     effects: RigEffects
     sensors: SensorParams
     models: dict[str, HydraulicModel]
+    ageing: AgeingProfile = HEALTHY   # rig.ageing: drift / step fault of the true plant (default healthy)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -242,9 +245,11 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         plant = from_dict(HydraulicModel, merge(act_known, act_rig.get('model')), f'{where}.rig.model')
         effects = from_dict(RigEffects, act_rig.get('effects', {}), f'{where}.rig.effects')
         sensors = from_dict(SensorParams, act_rig.get('sensors', {}), f'{where}.rig.sensors')
+        ageing = from_dict(AgeingProfile, act_rig.get('ageing') or {}, f'{where}.rig.ageing')
         models = {k: from_dict(HydraulicModel, merge(act_known, v), f'{where}.identified.{k}')
                   for k, v in identified.items()}
-        actuators.append(Actuator(name=name, plant=plant, effects=effects, sensors=sensors, models=models))
+        actuators.append(Actuator(name=name, plant=plant, effects=effects, sensors=sensors, models=models,
+                                  ageing=ageing))
     pump_mode = data.get('pump_mode', 'vd')
     if pump_mode not in ('vd', 'fd'):
         raise ConfigError(f'{source}: pump_mode {pump_mode!r}; valid choices are [\'vd\', \'fd\']')

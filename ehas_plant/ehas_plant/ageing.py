@@ -1,0 +1,88 @@
+"""Ageing and fault injection of the emulated rig (issue 4, condition monitoring; thesis §4.6).
+
+The rig's true parameters drift while the controllers keep their catalogue /
+identified values, so the feedback has to absorb the difference. An
+:class:`AgeingProfile` (rig YAML section ``rig.ageing``, per actuator
+overridable; every default means *no ageing*) scales, as a function of the run
+time t [s]:
+
+* leakage coefficients c_lA, c_lB (valve wear, or an opened clearance),
+* Coulomb and static friction F_c, F_s (seal degradation, clogged clearance),
+* valve coefficients c_vA, c_vB (valve wear / lost metering gain),
+
+each by ``max(0, 1 + rate t) * (fault_factor if t >= fault_time else 1)``: a
+linear relative drift per second of run and/or a step fault at ``fault_time``.
+The piston (cross-port) leakage c_lc of the thesis is *not* emulated: the plant
+has no chamber-to-chamber path (docs/assumptions.md, "Condition monitoring").
+
+:func:`apply_ageing` writes the aged values into a :class:`CylinderPlant`'s
+parameter vector from a copy of the healthy baseline; ``CylinderPlant`` calls it
+at the start of every ``advance`` with the tick time, so the offline simulator
+and the plant node age identically (held over the tick). No rclpy.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .schema import param
+
+__all__ = ['AgeingProfile', 'ageing_factors', 'apply_ageing', 'HEALTHY']
+
+
+@dataclass(frozen=True, kw_only=True)
+class AgeingProfile:
+    """Drift and step fault of the rig's leakage, friction and valve coefficients (all defaults: healthy)."""
+
+    leakage_rate: float = param(0.0, unit='1/s', doc='relative change of c_lA, c_lB per second of run',
+                                ref='thesis 4.6 (valve wear)', minimum=-1.0)
+    friction_rate: float = param(0.0, unit='1/s', doc='relative change of F_c, F_s per second of run',
+                                 ref='thesis 4.6 (seal degradation)', minimum=-1.0)
+    valve_rate: float = param(0.0, unit='1/s', doc='relative change of c_vA, c_vB per second of run '
+                              '(negative: wear reduces the metering gain)', ref='[A]', minimum=-1.0)
+    fault_time: float = param(0.0, unit='s', doc='time of the step fault (the factors below apply from then on)',
+                              minimum=0.0)
+    fault_leakage_factor: float = param(1.0, unit='1', doc='step factor on c_lA, c_lB at fault_time',
+                                        minimum=0.0, exclusive_minimum=True)
+    fault_friction_factor: float = param(1.0, unit='1', doc='step factor on F_c, F_s at fault_time',
+                                         minimum=0.0, exclusive_minimum=True)
+    fault_valve_factor: float = param(1.0, unit='1', doc='step factor on c_vA, c_vB at fault_time',
+                                      minimum=0.0, exclusive_minimum=True)
+
+    @property
+    def healthy(self) -> bool:
+        """True when the profile changes nothing at any time."""
+        return (self.leakage_rate == 0.0 and self.friction_rate == 0.0 and self.valve_rate == 0.0
+                and self.fault_leakage_factor == 1.0 and self.fault_friction_factor == 1.0
+                and self.fault_valve_factor == 1.0)
+
+
+HEALTHY = AgeingProfile()
+
+
+def ageing_factors(profile: AgeingProfile, t: float) -> tuple[float, float, float]:
+    """(leakage, friction, valve) multipliers at run time ``t`` [s]."""
+    fault = t >= profile.fault_time
+    lk = max(0.0, 1.0 + profile.leakage_rate * t) * (profile.fault_leakage_factor if fault else 1.0)
+    fr = max(0.0, 1.0 + profile.friction_rate * t) * (profile.fault_friction_factor if fault else 1.0)
+    cv = max(0.0, 1.0 + profile.valve_rate * t) * (profile.fault_valve_factor if fault else 1.0)
+    return lk, fr, cv
+
+
+def apply_ageing(params: np.ndarray, baseline: np.ndarray, profile: AgeingProfile, t: float) -> None:
+    """Write the aged c_lA, c_lB, F_c, F_s, c_vA, c_vB at time ``t`` into ``params`` (from ``baseline``).
+
+    Deterministic: the same (baseline, profile, t) always gives the same vector.
+    A valve factor of 0 is kept at 1e-12 of the baseline (the kernel divides by nothing,
+    but a zero gain would make the pump solver's bracket degenerate).
+    """
+    from .cylinder_plant import _CLA, _CLB, _CVA, _CVB, _FC, _FS
+    lk, fr, cv = ageing_factors(profile, t)
+    cv = max(cv, 1e-12)
+    params[_CLA] = baseline[_CLA] * lk
+    params[_CLB] = baseline[_CLB] * lk
+    params[_FC] = baseline[_FC] * fr
+    params[_FS] = baseline[_FS] * fr
+    params[_CVA] = baseline[_CVA] * cv
+    params[_CVB] = baseline[_CVB] * cv

@@ -1,0 +1,126 @@
+"""Condition monitoring (issue 4): rig ageing / fault injection and the controller's feedback monitor.
+
+Offline simulator runs of ``single_cylinder`` OSFFPI at 1 Hz, 9 cycles (one start-up cycle, two
+baseline cycles, then monitoring), with the fault stepped in at the start of cycle 4.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+from ehas_bringup.analysis import condition_summary, condition_trend
+from ehas_bringup.simulator import build_stages, simulate
+from ehas_control.monitoring import ERROR, OK, WARN, ConditionMonitor, demand_phase
+from ehas_plant.ageing import AgeingProfile, ageing_factors
+from ehas_plant.cylinder_plant import _CLA, _CLB, _CVA, _FC, _FS
+from ehas_plant.errors import ConfigError
+from ehas_plant.rig import load_rig, rig_from_dict
+from ehas_plant.schema import merge
+from ehas_plant.topics import parameters_to_raw, rig_to_parameters
+
+CYCLES = 9
+FAULT_CYCLE = 4
+#: WARN must come within this many completed cycles of the fault, ERROR within one more
+MAX_WARN_DELAY = 2
+
+
+def _rig(controller='osffpi', **ageing):
+    base = load_rig('single_cylinder')
+    raw = merge(base.raw, {'demand': {'frequency': 1.0, 'cycles': CYCLES}, 'controller': {'type': controller}})
+    if ageing:
+        raw = merge(raw, {'rig': {'ageing': ageing}})
+    return rig_from_dict(raw)
+
+
+def _monitored(rig):
+    return [s for s in simulate(rig, monitor=ConditionMonitor()).meta['condition'] if s.state == 'monitor']
+
+
+@pytest.fixture(scope='module')
+def healthy():
+    return _monitored(_rig())
+
+
+@pytest.fixture(scope='module')
+def leakage_fault():
+    return _monitored(_rig(fault_time=float(FAULT_CYCLE), fault_leakage_factor=10.0))
+
+
+def test_existing_rig_is_healthy_and_section_validates():
+    rig = load_rig('single_cylinder')
+    assert rig.actuators[0].ageing.healthy
+    with pytest.raises(ConfigError, match='rig.ageing'):
+        _rig(fault_leakage_factor=-1.0)
+    with pytest.raises(ConfigError, match='unknown'):
+        _rig(leak_rate=0.1)
+
+
+def test_ageing_survives_the_ros_parameter_round_trip():
+    """The plant node rebuilds the rig from its parameters: the profile must arrive intact."""
+    rig = _rig(fault_time=4.0, fault_leakage_factor=10.0, friction_rate=0.01)
+    back = rig_from_dict(parameters_to_raw(rig_to_parameters(rig.raw)))
+    assert back.actuators[0].ageing == rig.actuators[0].ageing
+
+
+def test_plant_parameters_follow_the_profile():
+    prof = AgeingProfile(leakage_rate=0.1, fault_time=2.0, fault_friction_factor=3.0, fault_valve_factor=0.5)
+    assert ageing_factors(prof, 1.0) == pytest.approx((1.1, 1.0, 1.0))
+    assert ageing_factors(prof, 2.0) == pytest.approx((1.2, 3.0, 0.5))
+    rig = dataclasses.replace(_rig(), actuators=(dataclasses.replace(_rig().actuators[0], ageing=prof),))
+    plant = build_stages(rig).plant
+    base = plant.baseline.copy()
+    for _ in range(2100):
+        plant.advance(0.0, rig.timing.tick)
+    t = plant.time - rig.timing.tick   # the last tick's start: parameters held over it
+    assert plant.params[_CLA] == pytest.approx(base[_CLA] * (1 + 0.1 * t), rel=1e-12)
+    assert plant.params[_CLB] == pytest.approx(base[_CLB] * (1 + 0.1 * t), rel=1e-12)
+    assert plant.params[_FC] == pytest.approx(3 * base[_FC]) and plant.params[_FS] == pytest.approx(3 * base[_FS])
+    assert plant.params[_CVA] == pytest.approx(0.5 * base[_CVA])
+    plant.reset()
+    assert np.array_equal(plant.params, base)
+
+
+def test_demand_phase():
+    a, f = 0.02, 1.0
+    for t in (0.0, 0.1, 0.25, 0.5, 0.74, 0.99):
+        th = 2 * np.pi * f * t
+        d = (a * (1 - np.cos(th)), a * 2 * np.pi * f * np.sin(th), 0.0, 0.0)
+        assert demand_phase(d, a, f) == pytest.approx(t, abs=1e-9)
+
+
+def test_healthy_run_raises_nothing(healthy):
+    assert len(healthy) == CYCLES - 3
+    assert all(s.level == OK and not s.likely_cause for s in healthy), [(s.cycle, s.score) for s in healthy]
+    assert max(s.score for s in healthy) < 0.2 * ConditionMonitor().warn
+
+
+def test_leakage_step_is_flagged_within_bound(leakage_fault):
+    levels = {s.cycle: s.level for s in leakage_fault}
+    assert all(levels[c] == OK for c in levels if c < FAULT_CYCLE)
+    warn = min(c for c, lv in levels.items() if lv >= WARN)
+    err = min(c for c, lv in levels.items() if lv == ERROR)
+    assert FAULT_CYCLE <= warn <= FAULT_CYCLE + MAX_WARN_DELAY - 1
+    assert warn < err <= warn + 1, 'OK -> WARN -> ERROR, one step per cycle'
+    assert levels[CYCLES - 1] == ERROR
+    first_warn = next(s for s in leakage_fault if s.cycle == warn)
+    assert first_warn.transition
+    assert 'leakage' in first_warn.likely_cause and 'valve wear' in first_warn.likely_cause
+    assert all('leakage' in s.likely_cause for s in leakage_fault if s.level)
+
+
+def test_valve_coefficient_loss_is_not_called_leakage():
+    st = _monitored(_rig(fault_time=float(FAULT_CYCLE), fault_valve_factor=0.7))
+    flagged = [s for s in st if s.level]
+    assert flagged and flagged[0].cycle <= FAULT_CYCLE + MAX_WARN_DELAY - 1
+    assert all('valve coefficient' in s.likely_cause for s in flagged), [s.likely_cause for s in flagged]
+
+
+def test_replay_of_recorded_columns_gives_the_same_verdicts():
+    """analyze's trend (from the command columns) equals the in-loop monitor's."""
+    rig = _rig(fault_time=float(FAULT_CYCLE), fault_leakage_factor=10.0)
+    run = simulate(rig, monitor=ConditionMonitor())
+    replay = condition_trend(run)
+    assert [(s.cycle, s.level, s.likely_cause) for s in replay] == \
+        [(s.cycle, s.level, s.likely_cause) for s in run.meta['condition']]
+    assert [s.score for s in replay] == pytest.approx([s.score for s in run.meta['condition']], rel=1e-9, abs=1e-12)
+    assert condition_summary(replay)['worst_level'] == 'ERROR'
+
