@@ -246,8 +246,26 @@ class RecorderNode(Node):
     def writer(self) -> Rosbag2McapWriter:
         return self._writer
 
+    def _drain_all(self) -> int:
+        """Write every message still queued on the subscriptions (at stop, so nothing received is lost)."""
+        n = 0
+        for topic, sub in list(self._subscriptions_by_topic.items()):
+            try:
+                with sub.handle:
+                    while True:
+                        taken = sub.handle.take_message(sub.msg_type, True)
+                        if taken is None:
+                            break
+                        self._on_message(topic, taken[0], taken[1])
+                        n += 1
+            except Exception as exc:  # noqa: BLE001 - the context may already be gone; keep closing
+                self.get_logger().warning(f'drain of {topic} stopped: {exc!r}')
+        return n
+
     def close(self) -> None:
-        """Stop recording and finish the file (idempotent). Messages arriving later are dropped."""
+        """Stop recording and finish the file (idempotent): first drain what is queued, then close."""
+        if not self._closed and self.context.ok():
+            self._drain_all()
         with self._lock:
             if self._closed:
                 return

@@ -13,9 +13,9 @@ import time
 
 import rclpy
 from ehas_plant.errors import ConfigError
-from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, FastSpin,
+from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, Deadlines, FastSpin,
                                     channels_msg, demand_channels, enter_loop, ns_of, param_or, rig_from_node,
-                                    run_node, safe_publish, spin_forever)
+                                    run_node, safe_publish, spin_by_mode)
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -83,7 +83,7 @@ class PlannerNode(Node):
         self.destroy_subscription(self.first_sub)   # one reader less for the io_module to serve each tick
         spinner.refresh()
         enter_loop(self, 'realtime loop')
-        start = time.perf_counter()
+        deadlines = Deadlines(self.tick)
         k = 0
         while rclpy.ok():
             spinner.spin_once(0.0)
@@ -91,21 +91,11 @@ class PlannerNode(Node):
             k += 1
             if self.ticks and k >= self.ticks:
                 break
-            delay = start + k * self.tick - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-
-
-def _spin(node: PlannerNode) -> None:
-    if node.mode == 'realtime':
-        node.run_realtime()
-    else:
-        enter_loop(node, 'lockstep')
-        spin_forever(node)
+            deadlines.wait()
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(PlannerNode, args, spin=_spin)
+    return run_node(PlannerNode, args, spin=spin_by_mode)
 
 
 if __name__ == '__main__':

@@ -25,9 +25,9 @@ from sensor_msgs.msg import JointState
 from .errors import ConfigError, RigError
 from .io_module import IOModule
 from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS,
-                          FastSpin, channel_values, channels_msg, coil_channels, command_channels, command_topic,
+                          Deadlines, FastSpin, channel_values, channels_msg, coil_channels, command_channels, command_topic,
                           diagnostic_array, enter_loop, measurement_channels, ns_of, param_or, rig_from_node,
-                          run_node, safe_publish, sensor_channels, spin_forever)
+                          run_node, safe_publish, sensor_channels, spin_by_mode)
 from .sensors import SensorVoltages
 
 __all__ = ['IONode', 'main']
@@ -138,7 +138,7 @@ class IONode(Node):
     def run_realtime(self) -> None:
         period = self.tick
         enter_loop(self, 'cRIO loop')
-        nxt = time.perf_counter()
+        deadlines = Deadlines(period)
         spinner = FastSpin(self)
         while rclpy.ok():
             spinner.spin_once(0.0)
@@ -168,14 +168,8 @@ class IONode(Node):
                 self._timing_diagnostics()
             if self.ticks and self.loops >= self.ticks:
                 break
-            nxt += period
-            delay = nxt - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            else:
+            if not deadlines.wait():
                 self.missed_deadlines += 1
-                if delay < -period:
-                    nxt = time.perf_counter()
 
     def _timing_diagnostics(self) -> None:
         self.last_diag = time.monotonic()
@@ -188,16 +182,8 @@ class IONode(Node):
         self.diagnostics(2 if tripped else 0, 'watchdog tripped' if tripped else 'ok', **vals)
 
 
-def _spin(node: IONode) -> None:
-    if node.mode == 'realtime':
-        node.run_realtime()
-    else:
-        enter_loop(node, 'lockstep')
-        spin_forever(node)
-
-
 def main(args: list[str] | None = None) -> int:
-    return run_node(IONode, args, spin=_spin)
+    return run_node(IONode, args, spin=spin_by_mode)
 
 
 if __name__ == '__main__':

@@ -30,7 +30,7 @@ from .topics import parameters_to_raw
 
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
-           'enter_realtime', 'param_or', 'diagnostic_array', 'enter_loop']
+           'enter_realtime', 'param_or', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample, and transient-local
@@ -307,6 +307,39 @@ def diagnostic_array(node: Node, level: int, name: str, message: str, hardware_i
     st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
     arr.status = [st]
     return arr
+
+
+class Deadlines:
+    """Absolute 1/period deadlines on ``time.perf_counter`` for a timed loop (like a cRIO timed loop).
+
+    :meth:`wait` sleeps until the next deadline and returns True, or returns False
+    when the deadline was already missed; more than one period behind, the
+    schedule restarts from now (those ticks are lost, not caught up in a burst).
+    """
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self.next = time.perf_counter()
+
+    def wait(self) -> bool:
+        self.next += self.period
+        delay = self.next - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+            return True
+        if delay < -self.period:
+            self.next = time.perf_counter()
+        return False
+
+
+def spin_by_mode(node: Node) -> None:
+    """``main``'s loop of a node with a lockstep and a realtime mode: its own timed loop, or the
+    message-driven :func:`spin_forever`."""
+    if node.mode == 'realtime':
+        node.run_realtime()
+    else:
+        enter_loop(node, 'lockstep')
+        spin_forever(node)
 
 
 def wait_until(predicate: Callable[[], bool], node: Node, timeout: float, period: float = 0.02) -> bool:

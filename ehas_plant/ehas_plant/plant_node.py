@@ -20,6 +20,7 @@ from __future__ import annotations
 import time
 
 import rclpy
+from rclpy.duration import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -27,7 +28,8 @@ from sensor_msgs.msg import JointState
 
 from .cylinder_plant import CylinderPlant
 from .errors import ConfigError, RigError
-from .node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, FastSpin,
+from .node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, Deadlines,
+                          FastSpin,
                           channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of,
                           param_or, plant_state_channels, rig_from_node, run_node, safe_publish, sensor_channels,
                           stamp_of)
@@ -173,7 +175,7 @@ class PlantNode(Node):
         self._wait_for_graph()
         enter_loop(self, 'realtime loop')
         period = self.tick
-        nxt = time.perf_counter()
+        deadlines = Deadlines(period)
         while rclpy.ok() and not self.done:
             self.spinner.spin_once(0.0)
             self.plant.advance(self.coil[0], period)
@@ -182,14 +184,8 @@ class PlantNode(Node):
             if self.ticks and self.k >= self.ticks:
                 self.done = True
                 break
-            nxt += period
-            delay = nxt - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            else:
+            if not deadlines.wait():
                 self.overruns += 1
-                if delay < -period:
-                    nxt = time.perf_counter()
             if self.k % 1000 == 0:
                 self.diagnostics(1 if self.overruns else 0, f'{self.overruns} overruns in {self.k} ticks',
                                  ticks=self.k, overruns=self.overruns)
@@ -200,6 +196,10 @@ def _spin(node: PlantNode) -> None:
         node.run_lockstep()
     else:
         node.run_realtime()
+    # let the readers (the recorder above all) acknowledge the last samples before the process ends
+    for pub in (node.pub_sensors, node.pub_state, node.pub_clock, node.pub_diag):
+        if pub is not None:
+            pub.wait_for_all_acked(Duration(seconds=2.0))
 
 
 def main(args: list[str] | None = None) -> int:
