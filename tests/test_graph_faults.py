@@ -49,22 +49,29 @@ def test_malformed_params_file_is_refused(tmp_path):
     assert proc.returncode != 0
 
 
-def test_killed_controller_fails_the_run_and_the_recording_is_complete(tmp_path):
-    """Killing the valve controller mid-run: the bringup reports it, and the MCAP is closed and indexed."""
-    rig = load_rig('single_cylinder').with_options(cycles=60)
-
-    def killer():
+def _signal_controller_after_start(tmp_path, signal_flag, delay):
+    """A thread that sends ``signal_flag`` (pkill style) to the run's valve_controller ``delay`` s after
+    the plant starts the clock."""
+    def act():
         end = time.monotonic() + 120
         while time.monotonic() < end:
             for log in tmp_path.glob('*/logs/plant.log'):
                 if b'starting the clock' in log.read_bytes():
-                    time.sleep(1.0)
-                    subprocess.run(['pkill', '-KILL', '-f', f'valve_controller.*{log.parent.parent}'], check=False)
+                    time.sleep(delay)
+                    subprocess.run(['pkill', signal_flag, '-f', f'valve_controller.*{log.parent.parent}'], check=False)
                     return
             time.sleep(0.1)
 
-    t = threading.Thread(target=killer)
+    t = threading.Thread(target=act)
     t.start()
+    return t
+
+
+def test_killed_controller_fails_the_run_and_the_recording_is_complete(tmp_path):
+    """Killing the valve controller mid-run: the bringup reports it, and the MCAP is closed and indexed."""
+    rig = load_rig('single_cylinder').with_options(cycles=60)
+
+    t = _signal_controller_after_start(tmp_path, '-KILL', 1.0)
     res = run_graph(rig, mode='lockstep', run_root=tmp_path, progress=False)
     t.join()
     assert not res.ok
@@ -78,18 +85,7 @@ def test_lockstep_stall_is_reported_not_hung(tmp_path):
     """A lockstep graph whose controller stops answering ends with a clear error within the stall timeout."""
     rig = load_rig('single_cylinder').with_options(cycles=60)
 
-    def stopper():
-        end = time.monotonic() + 120
-        while time.monotonic() < end:
-            for log in tmp_path.glob('*/logs/plant.log'):
-                if b'starting the clock' in log.read_bytes():
-                    time.sleep(0.5)
-                    subprocess.run(['pkill', '-STOP', '-f', f'valve_controller.*{log.parent.parent}'], check=False)
-                    return
-            time.sleep(0.1)
-
-    t = threading.Thread(target=stopper)
-    t.start()
+    t = _signal_controller_after_start(tmp_path, '-STOP', 0.5)
     started = time.monotonic()
     res = run_graph(rig, mode='lockstep', run_root=tmp_path, progress=False, stall_timeout=3.0)
     t.join()

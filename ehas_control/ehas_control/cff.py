@@ -45,7 +45,7 @@ from ehas_plant.hydraulics import JIT_OPTIONS, bell_leakage, pump_pressure, stri
 
 from .feedback import validate_period
 
-__all__ = ['CffOutput', 'ConventionalFeedforward', 'cff_kernel', 'retraction_sign']
+__all__ = ['CffOutput', 'ConventionalFeedforward', 'cff_kernel', 'retraction_sign', 'clamp_chamber_pressures']
 
 _JIT = JIT_OPTIONS
 
@@ -69,6 +69,15 @@ def retraction_sign(convention: str, thesis: float, physical: float) -> float:
     if convention == 'physical':
         return physical
     raise ConfigError(f"controller.retraction_signs = {convention!r}; valid choices are ['physical', 'thesis']")
+
+
+@njit(**_JIT)
+def clamp_chamber_pressures(pc: float, pr: float, pp: float, margin: float) -> tuple[float, float]:
+    """Guard [A] (spec 2.1): feedforward chamber pressures kept in [margin, P_pf - margin]."""
+    hi = pp - margin
+    pc = margin if pc < margin else (hi if pc > hi else pc)
+    pr = margin if pr < margin else (hi if pr > hi else pr)
+    return pc, pr
 
 
 @njit(**_JIT)
@@ -108,15 +117,7 @@ def cff_kernel(yd, yd1, yd2, yd3, pc_prev, pr_prev, dpc_prev, dpr_prev,
     fd = mass * yd2 + k * yd + preload + stribeck_friction(yd1, fc, fs, vs, sigma)
     pc = (fd + pp * ar) / (ac + ar)             # (3.4b)
     pr = (pp * ac - fd) / (ac + ar)             # (3.4c)
-    hi = pp - margin
-    if pc < margin:
-        pc = margin
-    elif pc > hi:
-        pc = hi
-    if pr < margin:
-        pr = margin
-    elif pr > hi:
-        pr = hi
+    pc, pr = clamp_chamber_pressures(pc, pr, pp, margin)
     # 4. backward differences (3.5b,c)
     dpc = (pc - pc_prev) / dt
     dpr = (pr - pr_prev) / dt

@@ -18,9 +18,9 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
-from ehas_plant.node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, channel_values,
-                                    channels_msg, command_channels, command_topic, demand_channels,
-                                    diagnostic_array, enter_loop, measurement_channels, ns_of, param_or,
+from ehas_plant.node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
+                                    channel_values, channels_msg, command_channels, command_topic, demand_channels,
+                                    diagnostic_array, enter_loop, measurement_channels, node_mode, ns_of, param_or,
                                     rig_from_node, run_node, safe_publish, spin_forever)
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -46,9 +46,7 @@ class ValveControllerNode(Node):
         if self.actuator not in names:
             raise ConfigError(f"parameter 'actuator' = {self.actuator!r}; the rig's actuators are {names}")
         self.index = names.index(self.actuator)
-        self.mode = param_or(self, 'mode', 'lockstep')
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
+        self.mode = node_mode(self)
         act = self.rig.actuators[self.index]
         self.controller = make_controller(self.rig.controller, self.rig.controller_model(act), self.rig.timing.tick)
         # load the compiled kernels now (numba loads a cached function on its first call, ~0.1 s),

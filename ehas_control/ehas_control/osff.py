@@ -38,7 +38,7 @@ from numba import njit
 
 from ehas_plant.hydraulics import JIT_OPTIONS, coulomb_friction, pump_pressure
 
-from .cff import VOLUME_FLOOR_FRACTION, retraction_sign
+from .cff import VOLUME_FLOOR_FRACTION, clamp_chamber_pressures, retraction_sign
 
 __all__ = ['OsffOutput', 'OrderSeparatedFeedforward', 'motive_gain', 'osff_kernel', 'MIN_MOTIVE_FORCE']
 
@@ -100,15 +100,7 @@ def osff_kernel(yd, yd1, yd2, yd3,
     else:
         pc = dm / d3
         pr = pp - dm / (omega2 * d3)
-    hi = pp - margin
-    if pc < margin:
-        pc = margin
-    elif pc > hi:
-        pc = hi
-    if pr < margin:
-        pr = margin
-    elif pr > hi:
-        pr = hi
+    pc, pr = clamp_chamber_pressures(pc, pr, pp, margin)
     vc = v0c + ac * yd
     if vc < vmin_c:
         vc = vmin_c

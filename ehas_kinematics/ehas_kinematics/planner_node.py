@@ -12,10 +12,9 @@ from __future__ import annotations
 import time
 
 import rclpy
-from ehas_plant.errors import ConfigError
-from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, Deadlines, FastSpin,
-                                    channels_msg, demand_channels, enter_loop, ns_of, param_or, rig_from_node,
-                                    run_node, safe_publish, spin_by_mode)
+from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, Deadlines,
+                                    FastSpin, channels_msg, demand_channels, enter_loop, node_mode, ns_of, param_or,
+                                    rig_from_node, run_node, safe_publish, spin_by_mode)
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -32,9 +31,7 @@ class PlannerNode(Node):
         super().__init__('motion_planner', automatically_declare_parameters_from_overrides=True,
                          allow_undeclared_parameters=True)
         self.rig = rig_from_node(self)
-        self.mode = param_or(self, 'mode', 'lockstep')
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
+        self.mode = node_mode(self)
         self.ticks = int(param_or(self, 'ticks', 0))
         self.names = [a.name for a in self.rig.actuators]
         self.demands = [SinusoidDemand.from_settings(self.rig.demand) for _ in self.names]

@@ -22,12 +22,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from .errors import ConfigError, RigError
+from .errors import RigError
 from .io_module import IOModule
 from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS,
-                          Deadlines, FastSpin, channel_values, channels_msg, coil_channels, command_channels, command_topic,
-                          diagnostic_array, enter_loop, measurement_channels, ns_of, param_or, rig_from_node,
-                          run_node, safe_publish, sensor_channels, spin_by_mode)
+                          Deadlines, FastSpin, channel_values, channels_msg, coil_channels, command_channels,
+                          command_topic, diagnostic_array, enter_loop, measurement_channels, node_mode, ns_of,
+                          param_or, rig_from_node, run_node, safe_publish, sensor_channels, spin_by_mode)
 from .sensors import SensorVoltages
 
 __all__ = ['IONode', 'main']
@@ -49,9 +49,7 @@ class IONode(Node):
         super().__init__('io_module', automatically_declare_parameters_from_overrides=True,
                          allow_undeclared_parameters=True)
         self.rig = rig_from_node(self)
-        self.mode = param_or(self, 'mode', 'lockstep')
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
+        self.mode = node_mode(self)
         self.ticks = int(param_or(self, 'ticks', 0))
         self.names = [a.name for a in self.rig.actuators]
         self.tick = self.rig.timing.tick

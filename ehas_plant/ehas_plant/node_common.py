@@ -30,7 +30,7 @@ from .topics import parameters_to_raw
 
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
-           'enter_realtime', 'param_or', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode']
+           'enter_realtime', 'param_or', 'node_mode', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample, and transient-local
@@ -290,6 +290,17 @@ def enter_realtime(node: Node, priority: int, cpu: int | None = None) -> str:
 def param_or(node: Node, name: str, default: Any) -> Any:
     """A node parameter's value if it was given (declared from overrides), else ``default``."""
     return node.get_parameter(name).value if node.has_parameter(name) else default
+
+
+MODES = ('lockstep', 'realtime')
+
+
+def node_mode(node: Node) -> str:
+    """The node's ``mode`` parameter (default lockstep), validated: ConfigError naming it otherwise."""
+    mode = param_or(node, 'mode', 'lockstep')
+    if mode not in MODES:
+        raise ConfigError(f"parameter 'mode' = {mode!r}; valid choices are {list(MODES)}")
+    return mode
 
 
 def enter_loop(node: Node, label: str) -> None:

@@ -29,10 +29,9 @@ from sensor_msgs.msg import JointState
 from .cylinder_plant import CylinderPlant
 from .errors import ConfigError, RigError
 from .node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, Deadlines,
-                          FastSpin,
-                          channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of,
-                          param_or, plant_state_channels, rig_from_node, run_node, safe_publish, sensor_channels,
-                          stamp_of)
+                          FastSpin, channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop,
+                          node_mode, ns_of, param_or, plant_state_channels, rig_from_node, run_node, safe_publish,
+                          sensor_channels, stamp_of)
 from .sensors import SensorBank
 
 __all__ = ['PlantNode', 'main']
@@ -45,9 +44,7 @@ class PlantNode(Node):
         super().__init__('plant', automatically_declare_parameters_from_overrides=True,
                          allow_undeclared_parameters=True)
         self.rig = rig_from_node(self)
-        self.mode = self._param('mode', 'lockstep')
-        if self.mode not in ('lockstep', 'realtime'):
-            raise ConfigError(f"parameter 'mode' = {self.mode!r}; valid choices are ['lockstep', 'realtime']")
+        self.mode = node_mode(self)
         self.ticks = int(self._param('ticks', 0))
         self.names = [a.name for a in self.rig.actuators]
         if len(self.names) != 1:
