@@ -20,7 +20,8 @@ Physics (state x = [y, v, P_c, P_r, x_s, x_s']):
                   Q_p = -c_vB w r(P_p-P_r) + Q_lA, leak P->A and B->T        (2.4d,f), (2.5c)
   orifice leakage Q_lA, Q_lB = c_l r(drop across the closed land)            (2.3c,d)
   bell leakage (2.3a,b) with the chamber pressures floored at 1 Pa, same topology
-* chambers P_c' = beta (Q_A - A_c v)/(V_0c + A_c y), P_r' = beta (A_r v - Q_B)/(V_0r - A_r y),
+* piston leakage q_lc = c_lc (P_c - P_r), laminar, cap -> rod chamber (4.7j,k; spec manipulators 3.2)
+* chambers P_c' = beta (Q_A - A_c v - q_lc)/(V_0c + A_c y), P_r' = beta (A_r v - Q_B + q_lc)/(V_0r - A_r y),
   a chamber at the floor P_min does not fall further                         (2.4a,b)
 * pump    P_p algebraic, valve draw(P_p) = supply(P_p) by ``scipy.optimize.brentq``:
   supply = Q_pump(P_p) - G_rv max(P_p - P_rv, 0), Q_pump the inverse of (2.5a) in
@@ -97,6 +98,7 @@ class RefParams:
     kstop: float
     cstop: float
     pmin: float
+    clc: float       # piston (cross-port) leakage coefficient c_lc [m^3/(s Pa)]
     #: derived in ``__post_init__``: P_p0 = P_ci (2 - coth(Q_p0/Q_c)), (2.5a) at zero flow
     cutoff_pressure: float = field(init=False)
     #: derived: (2.5a) inverted at P_p = 0, Q_p0 - Q_c artanh(1/2)
@@ -121,7 +123,8 @@ class RefParams:
             prv=p.relief_pressure if pump_mode == 'fd' else effects.relief_pressure_vd,
             grv=effects.relief_gradient, wn=2.0 * math.pi * effects.spool_bandwidth,
             zeta=effects.spool_damping, ov=effects.overlap_voltage, dpt=effects.orifice_transition_pressure,
-            kstop=effects.end_stop_stiffness, cstop=effects.end_stop_damping, pmin=effects.min_pressure)
+            kstop=effects.end_stop_stiffness, cstop=effects.end_stop_damping, pmin=effects.min_pressure,
+            clc=c.piston_leakage_coefficient)
 
     def __post_init__(self) -> None:
         z = self.qp0 / self.qc
@@ -253,9 +256,10 @@ def algebraic(x, p: RefParams, hint: list | None = None) -> tuple[float, float, 
 
 
 def chamber_rates(x, v: float, qa: float, qb: float, p: RefParams) -> tuple[float, float]:
-    """(dP_c/dt, dP_r/dt) (2.4a,b) with the pressure floor."""
-    dpc = p.beta * (qa - p.ac * v) / (p.v0c + p.ac * x[0])
-    dpr = p.beta * (p.ar * v - qb) / (p.v0r - p.ar * x[0])
+    """(dP_c/dt, dP_r/dt) (2.4a,b) with the piston leak cap -> rod (4.7j,k) and the pressure floor."""
+    q_piston = p.clc * (x[2] - x[3])
+    dpc = p.beta * (qa - p.ac * v - q_piston) / (p.v0c + p.ac * x[0])
+    dpr = p.beta * (p.ar * v - qb + q_piston) / (p.v0r - p.ar * x[0])
     if x[2] <= p.pmin and dpc < 0.0:
         dpc = 0.0
     if x[3] <= p.pmin and dpr < 0.0:

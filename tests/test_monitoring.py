@@ -10,8 +10,8 @@ import pytest
 from ehas_bringup.analysis import condition_summary, condition_trend
 from ehas_bringup.simulator import build_stages, simulate
 from ehas_control.monitoring import ERROR, OK, WARN, ConditionMonitor, demand_phase
-from ehas_plant.ageing import AgeingProfile, ageing_factors
-from ehas_plant.cylinder_plant import _CLA, _CLB, _CVA, _FC, _FS
+from ehas_plant.ageing import AgeingProfile, aged_piston_leakage, ageing_factors
+from ehas_plant.cylinder_plant import _CLA, _CLB, _CLC, _CVA, _FC, _FS
 from ehas_plant.errors import ConfigError
 from ehas_plant.rig import load_rig, rig_from_dict
 from ehas_plant.schema import merge
@@ -21,6 +21,9 @@ CYCLES = 9
 FAULT_CYCLE = 4
 #: WARN must come within this many completed cycles of the fault, ERROR within one more
 MAX_WARN_DELAY = 2
+#: piston leakage c_lc stepped in at the fault [m^3/(s Pa)]: 3e-5 m^3/s at 1 MPa across the piston, the size
+#: of the valve's own leakage at this rig's pressures (c_lA sqrt(P) ~ 1e-5 m^3/s)
+PISTON_FAULT = 3e-11
 
 
 def _rig(controller='osffpi', **ageing):
@@ -45,6 +48,11 @@ def leakage_fault():
     return _monitored(_rig(fault_time=float(FAULT_CYCLE), fault_leakage_factor=10.0))
 
 
+@pytest.fixture(scope='module')
+def piston_fault():
+    return _monitored(_rig(fault_time=float(FAULT_CYCLE), fault_piston_leakage=PISTON_FAULT))
+
+
 def test_existing_rig_is_healthy_and_section_validates():
     rig = load_rig('single_cylinder')
     assert rig.actuators[0].ageing.healthy
@@ -52,11 +60,17 @@ def test_existing_rig_is_healthy_and_section_validates():
         _rig(fault_leakage_factor=-1.0)
     with pytest.raises(ConfigError, match='unknown'):
         _rig(leak_rate=0.1)
+    with pytest.raises(ConfigError, match='fault_piston_leakage'):
+        _rig(fault_piston_leakage=-1e-11)
+    assert rig.actuators[0].plant.cylinder.piston_leakage_coefficient == 0.0, 'Ch. 2/3 neglect c_lc'
+    assert not AgeingProfile(fault_piston_leakage=1e-11).healthy
+    assert not AgeingProfile(piston_leakage_rate=1e-12).healthy
 
 
 def test_ageing_survives_the_ros_parameter_round_trip():
     """The plant node rebuilds the rig from its parameters: the profile must arrive intact."""
-    rig = _rig(fault_time=4.0, fault_leakage_factor=10.0, friction_rate=0.01)
+    rig = _rig(fault_time=4.0, fault_leakage_factor=10.0, friction_rate=0.01, piston_leakage_rate=2.5e-12,
+               fault_piston_leakage=3e-11)
     back = rig_from_dict(parameters_to_raw(rig_to_parameters(rig.raw)))
     assert back.actuators[0].ageing == rig.actuators[0].ageing
 
@@ -75,6 +89,26 @@ def test_plant_parameters_follow_the_profile():
     assert plant.params[_CLB] == pytest.approx(base[_CLB] * (1 + 0.1 * t), rel=1e-12)
     assert plant.params[_FC] == pytest.approx(3 * base[_FC]) and plant.params[_FS] == pytest.approx(3 * base[_FS])
     assert plant.params[_CVA] == pytest.approx(0.5 * base[_CVA])
+    assert plant.params[_CLC] == base[_CLC] == 0.0, 'no piston ageing in this profile'
+    plant.reset()
+    assert np.array_equal(plant.params, base)
+
+
+def test_piston_leakage_ages_by_absolute_terms():
+    """c_lc(t) = max(0, c_lc0 + rate t + fault from fault_time on), written into the plant's vector each tick."""
+    prof = AgeingProfile(piston_leakage_rate=1e-12, fault_time=2.0, fault_piston_leakage=2e-11)
+    assert aged_piston_leakage(prof, 0.0, 1.0) == pytest.approx(1e-12)
+    assert aged_piston_leakage(prof, 0.0, 2.0) == pytest.approx(2.2e-11)
+    assert aged_piston_leakage(prof, 5e-12, 1.0) == pytest.approx(6e-12)
+    assert aged_piston_leakage(AgeingProfile(piston_leakage_rate=-1e-12), 3e-12, 10.0) == 0.0, 'kept >= 0'
+    rig = dataclasses.replace(_rig(), actuators=(dataclasses.replace(_rig().actuators[0], ageing=prof),))
+    plant = build_stages(rig).plant
+    base = plant.baseline.copy()
+    for _ in range(2100):
+        plant.advance(0.0, rig.timing.tick)
+    t = plant.time - rig.timing.tick
+    assert plant.params[_CLC] == pytest.approx(1e-12 * t + 2e-11, rel=1e-12)
+    assert plant.params[_CLA] == base[_CLA] and plant.params[_CVA] == base[_CVA], 'the other terms stay healthy'
     plant.reset()
     assert np.array_equal(plant.params, base)
 
@@ -105,6 +139,40 @@ def test_leakage_step_is_flagged_within_bound(leakage_fault):
     assert first_warn.transition
     assert 'leakage' in first_warn.likely_cause and 'valve wear' in first_warn.likely_cause
     assert all('leakage' in s.likely_cause for s in leakage_fault if s.level)
+
+
+def test_piston_leakage_step_is_flagged_and_named_piston_clearance(piston_fault):
+    """A cross-port leak needs a steady bias flow: a same-sign offset of v_b over the whole cycle."""
+    print(f'\nc_lc +{PISTON_FAULT:g} m^3/(s Pa) at cycle {FAULT_CYCLE} (cycle:score/offset share level): ' + ', '.join(
+        f'{s.cycle}:{s.score:.3f}/{s.offset_share:.2f} {s.level_name}' for s in piston_fault))
+    levels = {s.cycle: s.level for s in piston_fault}
+    assert all(levels[c] == OK for c in levels if c < FAULT_CYCLE)
+    warn = min(c for c, lv in levels.items() if lv >= WARN)
+    err = min(c for c, lv in levels.items() if lv == ERROR)
+    assert FAULT_CYCLE <= warn <= FAULT_CYCLE + MAX_WARN_DELAY - 1
+    assert warn < err <= warn + 1, 'OK -> WARN -> ERROR, one step per cycle'
+    flagged = [s for s in piston_fault if s.level]
+    assert all('piston clearance' in s.likely_cause and 'valve' not in s.likely_cause for s in flagged), \
+        [s.likely_cause for s in flagged]
+    assert all(s.offset_share >= ConditionMonitor().offset_threshold for s in flagged)
+
+
+@pytest.mark.parametrize('size', [1e-11, 1e-10])
+def test_piston_leakage_sizes_are_named_piston_clearance(size):
+    """Smaller and larger c_lc steps: flagged within the bound and named piston clearance (scores printed, -s)."""
+    st = _monitored(_rig(fault_time=float(FAULT_CYCLE), fault_piston_leakage=size))
+    print(f'\nc_lc +{size:g} m^3/(s Pa) at cycle {FAULT_CYCLE}: ' + ', '.join(
+        f'{s.cycle}:{s.score:.3f}/{s.offset_share:.2f} {s.level_name}' for s in st))
+    flagged = [s for s in st if s.level]
+    assert flagged and FAULT_CYCLE <= flagged[0].cycle <= FAULT_CYCLE + MAX_WARN_DELAY - 1
+    assert all('piston clearance' in s.likely_cause for s in flagged), [s.likely_cause for s in flagged]
+
+
+def test_valve_faults_are_not_called_piston_clearance(leakage_fault):
+    """Valve leakage growth changes sign with the motion: little of its deviation is a cycle-mean offset."""
+    flagged = [s for s in leakage_fault if s.level]
+    assert flagged and all(s.offset_share < ConditionMonitor().offset_threshold for s in flagged)
+    assert not any('piston' in s.likely_cause for s in flagged)
 
 
 def test_valve_coefficient_loss_is_not_called_leakage():

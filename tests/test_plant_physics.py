@@ -45,6 +45,14 @@ def _no_leak_model():
     return dataclasses.replace(act.plant, valve=valve)
 
 
+#: piston (cross-port) leakage of the c_lc cases [m^3/(s Pa)] (4.7j,k; the rig file leaves it at 0)
+PISTON_LEAKAGE = 3e-11
+
+
+def _with_piston_leakage(model, clc: float = PISTON_LEAKAGE):
+    return dataclasses.replace(model, cylinder=dataclasses.replace(model.cylinder, piston_leakage_coefficient=clc))
+
+
 def _zero_draw_pressure(p: RefParams) -> float:
     """Pump pressure when the valve draws nothing: P_p0 (VD), P_rv + Q_p0/G_rv (FD: all of Q_p0 over the relief)."""
     return p.prv + p.qp0 / p.grv if p.fd else p.cutoff_pressure
@@ -107,6 +115,46 @@ def test_zero_command_creep_mid_stroke_is_bounded_by_leakage(mode):
     assert plant.x[0] < y0, 'the cap drains (A->T) and the rod fills (P->B): it creeps towards retraction'
 
 
+@pytest.mark.parametrize('mode', MODES)
+def test_piston_leak_equalises_closed_chambers(mode):
+    """Closed spool, no valve leakage: only the piston leak (4.7j,k) joins the chambers.
+
+    From rest at y0 with P_c > P_r (force-balanced, spring compressed) the oil crosses from
+    cap to rod at the rate c_lc (P_c - P_r) while the piston sticks (dP_c/dt = -beta q/V_c,
+    dP_r/dt = +beta q/V_r), and the rig settles with P_c = P_r = P and the rod-area thrust
+    P (A_c - A_r) balancing the spring within breakaway. Without c_lc nothing moves.
+    """
+    tight = _no_leak_model()
+    model = _with_piston_leakage(tight)
+    p = _ref(mode, model)
+    y0, pc = 0.1, 3e6
+    pr = (pc * p.ac - p.k * y0 - p.f0) / p.ar
+    assert pc - pr > 1e6
+    x0 = np.array([y0, 0.0, pc, pr, 0.0, 0.0])
+    held = _plant(mode, tight)
+    held.reset(x0)
+    for _ in range(200):
+        held.advance(0.0, 1e-3)
+    assert held.x[0] == y0 and held.x[2] == pc and held.x[3] == pr, 'no path between the chambers: nothing moves'
+    plant = _plant(mode, model)
+    plant.reset(x0)
+    h = plant.substep
+    plant.advance(0.0, h)
+    assert plant.x[1] == 0.0 and plant.x[0] == y0, 'still stuck after one substep'
+    q = p.clc * (pc - pr)
+    assert plant.x[2] - pc == pytest.approx(-p.beta * q / (p.v0c + p.ac * y0) * h, rel=0.02), 'cap loses the leak'
+    assert plant.x[3] - pr == pytest.approx(p.beta * q / (p.v0r - p.ar * y0) * h, rel=0.02), 'rod gains it'
+    for _ in range(2000):                                   # 2 s, ~400 time constants of the leak
+        plant.advance(0.0, 1e-3)
+    y, v, pc1, pr1 = plant.x[:4]
+    assert abs(v) < 1e-6, 'at rest'
+    assert abs(pc1 - pr1) <= 1e-3 * pc1, 'the leak has equalised the chambers'
+    # within breakaway, up to the force the remaining difference can still shift while the leak finishes
+    assert abs(net_force(plant.x, p, v=0.0)) <= p.fs + abs(pc1 - pr1) * p.ac, \
+        'rod-area thrust P (A_c - A_r) balances the spring'
+    assert y < y0, 'the cap force fell as the leak drained it: the piston gave way towards retraction'
+
+
 @functools.lru_cache(maxsize=None)
 def _full_stroke_run(mode: str):
     """2 s at +10 V then 2 s at -10 V from rest at y = 0: states and pump pressures at every tick."""
@@ -159,11 +207,14 @@ def _random_states(rng, n: int, p_high: float):
                         rng.uniform(1e3, p_high), rng.uniform(-10.6, 10.6), rng.uniform(-500.0, 500.0)])
 
 
+@pytest.mark.parametrize('clc', [0.0, PISTON_LEAKAGE])
 @pytest.mark.parametrize('mode', MODES)
-def test_chamber_mass_balance(mode):
-    """dP/dt (V/beta) equals net inflow minus the swept-volume rate in each chamber, (2.4a,b), at random states."""
-    p = _ref(mode)
-    params = cp.pack_params(_rig()[1].plant, _rig()[1].effects, mode)
+def test_chamber_mass_balance(mode, clc):
+    """dP/dt (V/beta) equals net inflow minus the swept-volume rate in each chamber, (2.4a,b), at random states;
+    the piston leak c_lc (P_c - P_r) (4.7j,k) leaves the cap chamber and enters the rod chamber."""
+    model = _with_piston_leakage(_rig()[1].plant, clc)
+    p = _ref(mode, model)
+    params = cp.pack_params(model, _rig()[1].effects, mode)
     rng = np.random.default_rng(11)
     dx = np.empty(6)
     for x in _random_states(rng, 3000, 14e6):
@@ -173,10 +224,11 @@ def test_chamber_mass_balance(mode):
         qa, qb, qp = cp._valve_flows(w, pp, x[2], x[3], params)
         qa_r, qb_r, qp_r = flows(w, pp, x[2], x[3], p)
         assert (qa, qb, qp) == pytest.approx((qa_r, qb_r, qp_r), rel=1e-12, abs=1e-18)
-        cap_balance = dx[2] * (p.v0c + p.ac * x[0]) / p.beta - (qa - p.ac * x[1])
-        rod_balance = dx[3] * (p.v0r - p.ar * x[0]) / p.beta - (p.ar * x[1] - qb)
-        assert abs(cap_balance) <= 1e-12 * (abs(qa) + p.ac * abs(x[1])) + 1e-20
-        assert abs(rod_balance) <= 1e-12 * (abs(qb) + p.ar * abs(x[1])) + 1e-20
+        q_piston = clc * (x[2] - x[3])
+        cap_balance = dx[2] * (p.v0c + p.ac * x[0]) / p.beta - (qa - p.ac * x[1] - q_piston)
+        rod_balance = dx[3] * (p.v0r - p.ar * x[0]) / p.beta - (p.ar * x[1] - qb + q_piston)
+        assert abs(cap_balance) <= 1e-12 * (abs(qa) + p.ac * abs(x[1]) + abs(q_piston)) + 1e-20
+        assert abs(rod_balance) <= 1e-12 * (abs(qb) + p.ar * abs(x[1]) + abs(q_piston)) + 1e-20
 
 
 def _pump_cases(rng, n: int, region: str, p: RefParams):

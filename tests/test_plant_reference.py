@@ -11,10 +11,12 @@ per state), restarted at every tick and at every switching surface, with ideal
 stick phases integrated as separate segments.
 
 Bounds (project acceptance): position within 1 um, cap/rod/pump pressures within
-0.1 MPa, at every tick.
+0.1 MPa, at every tick. The same scenario is repeated with a piston (cross-port)
+leakage c_lc = PISTON_LEAKAGE (4.7j,k), which the rig file leaves at 0.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -34,6 +36,9 @@ CYCLES = 3
 OFFSET, AMPLITUDE = 1.0, 3.0          # V
 POSITION_BOUND = 1e-6                 # m
 PRESSURE_BOUND = 0.1e6                # Pa
+#: piston leakage of the c_lc case [m^3/(s Pa)]: the size of the condition-monitoring fault
+#: (docs/assumptions.md, "Condition monitoring"): 3e-5 m^3/s (1.8 l/min) at 1 MPa across the piston
+PISTON_LEAKAGE = 3e-11
 
 
 def voltage(k: int) -> float:
@@ -50,11 +55,18 @@ def _rig():
     return rig, rig.actuators[0]
 
 
+def _model(clc: float):
+    """The rig's true model with the piston leakage coefficient c_lc [m^3/(s Pa)]."""
+    _, act = _rig()
+    return dataclasses.replace(act.plant, cylinder=dataclasses.replace(act.plant.cylinder,
+                                                                     piston_leakage_coefficient=clc))
+
+
 @functools.lru_cache(maxsize=None)
-def reference_run(mode: str):
+def reference_run(mode: str, clc: float = 0.0):
     """Reference outputs (y, v, P_c, P_r, P_p) at every tick boundary, its segment log, run time."""
     _, act = _rig()
-    ref = ReferencePlant(RefParams.from_rig(act.plant, act.effects, mode), rtol=1e-10)
+    ref = ReferencePlant(RefParams.from_rig(_model(clc), act.effects, mode), rtol=1e-10)
     start = time.perf_counter()
     out = [ref.outputs()]
     for k in range(N_TICKS):
@@ -63,10 +75,10 @@ def reference_run(mode: str):
     return np.array(out), tuple(ref.log), time.perf_counter() - start
 
 
-def kernel_run(mode: str, substep: float):
+def kernel_run(mode: str, substep: float, clc: float = 0.0):
     """Kernel outputs (y, v, P_c, P_r, P_p) at every tick boundary, stepped by ``advance(u, 1 ms)``."""
     _, act = _rig()
-    plant = CylinderPlant(act.plant, act.effects, pump_mode=mode, substep=substep)
+    plant = CylinderPlant(_model(clc), act.effects, pump_mode=mode, substep=substep)
     o = plant.outputs()
     out = [(o.position, o.velocity, o.cap_pressure, o.rod_pressure, o.pump_pressure)]
     for k in range(N_TICKS):
@@ -76,10 +88,10 @@ def kernel_run(mode: str, substep: float):
     return np.array(out)
 
 
-def errors(mode: str, substep: float) -> dict[str, float]:
+def errors(mode: str, substep: float, clc: float = 0.0) -> dict[str, float]:
     """Maximum absolute kernel-minus-reference differences over the run."""
-    ref = reference_run(mode)[0]
-    ker = kernel_run(mode, substep)
+    ref = reference_run(mode, clc)[0]
+    ker = kernel_run(mode, substep, clc)
     e = np.abs(ker - ref)
     return {'position': e[:, 0].max(), 'cap': e[:, 2].max(), 'rod': e[:, 3].max(), 'pump': e[:, 4].max(),
             'worst_tick': int(e[:, 0].argmax())}
@@ -104,6 +116,29 @@ def test_kernel_matches_reference_open_loop_4hz(mode):
     assert max(e['cap'], e['rod'], e['pump']) <= PRESSURE_BOUND, e
 
 
+def test_kernel_matches_reference_with_piston_leakage():
+    """With c_lc > 0 (4.7j,k) the kernel still tracks the reference within the bounds, and the leak matters.
+
+    The c_lc run must differ from the c_lc = 0 run by more than the bounds, so a kernel
+    that dropped (or mis-signed) the cross-port term could not pass.
+    """
+    rig, _ = _rig()
+    substep = rig.timing.plant_substep
+    ref, log, seconds = reference_run('vd', PISTON_LEAKAGE)
+    tight = reference_run('vd')[0]
+    assert np.all(ref[:, 2:4] > 1e6), 'the chamber pressures stay clear of the floor'
+    effect = np.abs(ref - tight)
+    assert effect[:, 0].max() > POSITION_BOUND and effect[:, 2:4].max() > PRESSURE_BOUND, \
+        'the piston leak changes the run by more than the bounds'
+    e = errors('vd', substep, PISTON_LEAKAGE)
+    print(f'\n[vd, c_lc = {PISTON_LEAKAGE:g}] max |dy| = {e["position"] * 1e6:.4f} um (tick {e["worst_tick"]}), '
+          f'max |dP_c| = {e["cap"] / 1e6:.5f} MPa, |dP_r| = {e["rod"] / 1e6:.5f} MPa, |dP_p| = '
+          f'{e["pump"] / 1e6:.6f} MPa; leak effect |dy| {effect[:, 0].max() * 1e3:.3f} mm, |dP| '
+          f'{effect[:, 2:4].max() / 1e6:.3f} MPa; reference {seconds:.1f} s')
+    assert e['position'] <= POSITION_BOUND, e
+    assert max(e['cap'], e['rod'], e['pump']) <= PRESSURE_BOUND, e
+
+
 def _random_sliding_states(rng, p: RefParams, n: int, p_high: float):
     for _ in range(n):
         v = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(math.log10(2.0 * 1e-4), math.log10(0.4))
@@ -112,16 +147,18 @@ def _random_sliding_states(rng, p: RefParams, n: int, p_high: float):
                rng.uniform(-10.0, 10.0))
 
 
+@pytest.mark.parametrize('clc', [0.0, PISTON_LEAKAGE])
 @pytest.mark.parametrize('mode', ['vd', 'fd'])
-def test_kernel_rhs_matches_reference_rhs(mode):
+def test_kernel_rhs_matches_reference_rhs(mode, clc):
     """At random sliding states (|v| beyond the stick band, chambers below P_p0) kernel dx/dt and P_p equal the reference's.
 
     Chamber pressures above the VD cut-off (back-flow into the pump line) are
     covered by test_plant_physics.test_pump_pressure_balances_supply_and_draw.
     """
     _, act = _rig()
-    p = RefParams.from_rig(act.plant, act.effects, mode)
-    params = cp.pack_params(act.plant, act.effects, mode)
+    model = _model(clc)
+    p = RefParams.from_rig(model, act.effects, mode)
+    params = cp.pack_params(model, act.effects, mode)
     assert act.effects.stick_velocity < 2e-4
     rng = np.random.default_rng(7)
     dx = np.empty(6)

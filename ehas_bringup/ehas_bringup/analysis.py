@@ -162,7 +162,8 @@ def condition_summary(trend: list[ConditionStatus]) -> dict[str, Any]:
     worst = max((s.level for s in mon), default=0)
     return {'worst_level': ('OK', 'WARN', 'ERROR')[worst], 'baseline_cycles': sum(s.state == 'baseline' for s in trend),
             'cycles': [{'cycle': s.cycle, 'level': s.level_name, 'score': s.score, 'error_ratio': s.error_ratio,
-                        'likely_cause': s.likely_cause} for s in mon]}
+                        'reversal_share': s.reversal_share, 'offset_share': s.offset_share,
+                        'velocity_corr': s.velocity_corr, 'likely_cause': s.likely_cause} for s in mon]}
 
 
 def analyze(mcap: str | Path) -> dict[str, Any]:

@@ -21,10 +21,21 @@ phi in [0, 1) (:func:`demand_phase`) and the tick's :class:`VoltageCommand`:
    at most). Back to OK as soon as a cycle scores below ``warn``.
 5. ``likely_cause`` from the shape of d (only at WARN or ERROR):
 
+   * ``offset_share`` = mean_b(d)^2 / mean_b(d^2), the share of the deviation
+     energy in its cycle mean (1: the same offset in every bin; 0: no net offset).
+   * offset-dominated (``offset_share`` >= ``offset_threshold``, checked first): **piston clearance**,
+     "piston clearance: cross-port flow past the piston (c_lc up)". A laminar leak
+     c_lc (P_c - P_r) across the piston (4.7j,k) flows all cycle long, and the valve
+     can only make it up with a bias flow, i.e. a same-sign voltage offset in every
+     bin, like a holding voltage (its sign follows the sign of P_c - P_r over the
+     cycle, which the controller does not measure, so the rule does not use it).
+     Valve leakage, valve gain or friction changes instead change sign with the
+     motion: at 1 Hz their flagged cycles have offset shares of 0.002-0.03, c_lc
+     steps of 1e-11..1e-10 0.90-0.96 (docs/assumptions.md).
    * ``reversal_share`` = share of sum(d_b^2) in the bins within
      ``reversal_window`` cycles after a velocity reversal (phi = 0 and 0.5 for the
      demand a(1 - cos 2 pi f t)); uniform spreading gives about 2 window.
-   * reversal-dominated (share >= ``reversal_threshold``) with d in those bins
+   * otherwise, reversal-dominated (share >= ``reversal_threshold``) with d in those bins
      signed like the leakage compensation of the half-cycle just ended
      (negative after phi = 0, positive after phi = 0.5: the PI still pushes in the
      old direction): **leakage growth**, "valve wear or opened clearance (c_lA/c_lB up)".
@@ -39,8 +50,10 @@ Limits (measured on ``single_cylinder`` OSFFPI 1 Hz; docs/assumptions.md): the r
 is a heuristic calibrated on that rig and demand; the PI's lag shifts the
 deviation by ~1-2 bins; friction changes of the size of the rig's F_c barely move
 v_b (a 2x F_c/F_s step scores ~0.002, far below ``warn``) so seal friction is only
-named when it dominates; piston leakage is not emulated so "piston clearance" is
-never named; simultaneous causes are named by whichever dominates.
+named when it dominates; any steady bias (a valve null shift, a constant external
+load; neither emulated) would look like piston clearance, and so does a 10x valve
+leakage step at 0.5 Hz OSFFPI (offset share 0.81 there); simultaneous causes are
+named by whichever dominates.
 """
 from __future__ import annotations
 
@@ -75,6 +88,7 @@ class ConditionStatus:
     score: float               # RMS_b(v_b - baseline) / V_rms of the baseline (0 before monitoring)
     error_ratio: float         # mean |e| of the cycle / baseline mean |e| (1 healthy)
     reversal_share: float      # share of the deviation energy just after reversals
+    offset_share: float        # mean_b(d)^2 / mean_b(d^2): share of the deviation in its cycle mean
     velocity_corr: float       # correlation of the deviation with sin(2 pi phi)
     likely_cause: str          # '' when OK
     transition: bool           # the level changed with this cycle
@@ -102,6 +116,7 @@ class ConditionMonitor:
     consecutive: int = 2
     reversal_window: float = 0.15
     reversal_threshold: float = 0.4
+    offset_threshold: float = 0.6
     history: list[ConditionStatus] = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
@@ -162,14 +177,14 @@ class ConditionMonitor:
         cyc = self.cycle
         prev = self.level
         if cyc < self.skip_cycles or not all(self._cnt):
-            st = ConditionStatus(cyc, t, 'skip', OK, 0.0, 1.0, 0.0, 0.0, '', False)
+            st = ConditionStatus(cyc, t, 'skip', OK, 0.0, 1.0, 0.0, 0.0, 0.0, '', False)
         elif not self.baseline_ready:
             k = self._n_base
             self._base_vb = [(self._base_vb[i] * k + vb[i]) / (k + 1) for i in range(nb)]
             self._base_e = (self._base_e * k + e_mean) / (k + 1)
             self._base_vsq = (self._base_vsq * k + vsq) / (k + 1)
             self._n_base += 1
-            st = ConditionStatus(cyc, t, 'baseline', OK, 0.0, 1.0, 0.0, 0.0, '', False)
+            st = ConditionStatus(cyc, t, 'baseline', OK, 0.0, 1.0, 0.0, 0.0, 0.0, '', False)
         else:
             st = self._judge(cyc, t, vb, e_mean, prev)
         self.history.append(st)
@@ -188,6 +203,8 @@ class ConditionMonitor:
         after_half = [i for i, c in enumerate(centres) if 0.5 <= c < 0.5 + self.reversal_window]
         rev_energy = sum(d[i] ** 2 for i in after0 + after_half)
         share = rev_energy / energy if energy > 0 else 0.0
+        mean_d = sum(d) / nb
+        offset = mean_d * mean_d * nb / energy if energy > 0 else 0.0
         sv = [math.sin(2.0 * math.pi * c) for c in centres]
         norm = math.sqrt(energy * sum(s * s for s in sv))
         corr = sum(a * b for a, b in zip(d, sv)) / norm if norm > 0 else 0.0
@@ -201,7 +218,10 @@ class ConditionMonitor:
             level = OK
         cause = ''
         if level >= WARN:
-            if share >= self.reversal_threshold:
+            if offset >= self.offset_threshold:
+                # a leak across the piston needs a steady bias flow through the valve all cycle long
+                cause = 'piston clearance: cross-port flow past the piston (c_lc up)'
+            elif share >= self.reversal_threshold:
                 # leakage: the PI still pushes in the direction of the half-cycle just ended
                 signed = -sum(d[i] for i in after0) + sum(d[i] for i in after_half)
                 cause = ('leakage growth: valve wear or opened clearance (c_lA/c_lB up)' if signed > 0 else
@@ -214,4 +234,4 @@ class ConditionMonitor:
                 cause = 'unclassified feedback growth'
         self.level = level
         e_ratio = e_mean / self._base_e if self._base_e > 0 else 1.0
-        return ConditionStatus(cyc, t, 'monitor', level, score, e_ratio, share, corr, cause, level != prev)
+        return ConditionStatus(cyc, t, 'monitor', level, score, e_ratio, share, offset, corr, cause, level != prev)

@@ -14,7 +14,10 @@ Equations (thesis numbering; see ``docs/plant.md``):
            retraction Q_A = c_vA w r(P_c) + Q_lA,   Q_B = c_vB w r(P_p-P_r) + Q_lB    (2.4d,f)
            r() the orifice root with a laminar core [A]; w the open spool (overlap [A])
 * leakage  orifice (2.3c,d) or bell (2.3a,b), physical topology (spec 1.5)
-* chambers P_c' = beta (Q_A - A_c v)/(V_0c + A_c y),  P_r' = beta (A_r v - Q_B)/(V_0r - A_r y)  (2.4a,b)
+* piston leakage q_lc = c_lc (P_c - P_r), cap -> rod chamber, laminar (4.7j,k; spec manipulators 3.2);
+           c_lc = 0 on the single-cylinder rig (Ch. 2/3 neglect it), > 0 through ageing
+* chambers P_c' = beta (Q_A - A_c v - q_lc)/(V_0c + A_c y),  P_r' = beta (A_r v - Q_B + q_lc)/(V_0r - A_r y)
+           (2.4a,b) with the cross-port term of (4.7j,k)
 * pump     VD: Q = (2.5a) inverted, relief above its VD setting; FD: Q_p0, relief at P_rv  (2.5a), (3.17e)
 
 Integration: classical RK4 with step ``h`` (``timing.plant_substep``); after each
@@ -44,7 +47,7 @@ PARAM_NAMES = (
     'cv_a', 'cv_b', 'cl_a', 'cl_b', 'bell', 'bell_amplitude', 'bell_floor', 'bell_width', 'max_voltage',
     'nominal_flow', 'cutin_pressure', 'characteristic_flow', 'relief_fd', 'fd_mode', 'spool_omega',
     'spool_zeta', 'overlap', 'transition', 'stick_velocity', 'stop_stiffness', 'stop_damping',
-    'relief_vd', 'relief_gradient', 'min_pressure', 'cutoff_pressure', 'starved_flow',
+    'relief_vd', 'relief_gradient', 'min_pressure', 'cutoff_pressure', 'starved_flow', 'piston_leakage',
 )
 # indices into the parameter vector (numba reads module globals as compile-time constants)
 _CAP_AREA, _ROD_AREA, _MASS, _SPRING_RATE, _SPRING_PRELOAD, _STROKE = 0, 1, 2, 3, 4, 5
@@ -53,6 +56,7 @@ _CVA, _CVB, _CLA, _CLB, _BELL, _QL0, _QL1, _AL, _VMAX = 14, 15, 16, 17, 18, 19, 
 _QP0, _PCI, _QC, _PRV, _FD = 23, 24, 25, 26, 27
 _WN, _ZETA, _OVERLAP, _DPT, _VSTICK, _KSTOP, _CSTOP, _PRV_VD, _GRV, _PMIN, _PP0, _QMAX = (
     28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39)
+_CLC = 40
 
 
 def pack_params(model: HydraulicModel, effects: RigEffects, pump_mode: str = 'vd') -> np.ndarray:
@@ -80,6 +84,7 @@ def pack_params(model: HydraulicModel, effects: RigEffects, pump_mode: str = 'vd
         min_pressure=effects.min_pressure,
         cutoff_pressure=pump_cutoff_pressure(p.cutin_pressure, p.nominal_flow, p.characteristic_flow),
         starved_flow=p.nominal_flow - p.characteristic_flow * math.atanh(0.5),   # (2.5a) at P_p = 0
+        piston_leakage=c.piston_leakage_coefficient,
     )
     if effects.overlap_voltage >= v.max_voltage:
         raise ValueError('overlap_voltage must be below max_voltage')
@@ -314,8 +319,10 @@ def derivatives(x: np.ndarray, u: float, p: np.ndarray, guess_p: float, guess_q:
         vol_c = floor_c
     if vol_r < floor_r:
         vol_r = floor_r
-    dpc = p[_BETA] * (qa - ac * v) / vol_c
-    dpr = p[_BETA] * (ar * v - qb) / vol_r
+    # piston (cross-port) leakage, laminar, from the cap to the rod chamber (4.7j,k; spec manipulators 3.2)
+    qlc = p[_CLC] * (pc - pr)
+    dpc = p[_BETA] * (qa - ac * v - qlc) / vol_c      # (2.4a) less the piston leak
+    dpr = p[_BETA] * (ar * v - qb + qlc) / vol_r      # (2.4b) plus the piston leak
     pmin = p[_PMIN]
     if pc <= pmin and dpc < 0.0:
         dpc = 0.0
@@ -469,7 +476,7 @@ class CylinderPlant:
 
     Runs in the plant node's loop and in the offline simulator alike (same calls,
     same numbers). ``ageing`` (:class:`~ehas_plant.ageing.AgeingProfile`) drifts the
-    leakage, friction and valve coefficients with the plant's own time.
+    valve leakage, piston leakage, friction and valve coefficients with the plant's own time.
     """
 
     def __init__(self, model: HydraulicModel, effects: RigEffects, *, pump_mode: str = 'vd',

@@ -20,7 +20,7 @@ __all__ = ['CylinderParams', 'FrictionParams', 'ValveParams', 'PumpParams', 'Hyd
 
 @dataclass(frozen=True, kw_only=True)
 class CylinderParams:
-    """Double-acting single-rod cylinder with its load (thesis 2.1a-c, Table 3.1)."""
+    """Double-acting single-rod cylinder with its load (thesis 2.1a-c, Table 3.1) and its piston leakage (4.7j,k)."""
 
     bore: float = param(unit='m', doc='piston (bore) diameter d_c', ref='Table 3.1', minimum=0, exclusive_minimum=True)
     rod_diameter: float = param(unit='m', doc='rod diameter d_r', ref='Table 3.1', minimum=0, exclusive_minimum=True)
@@ -30,6 +30,10 @@ class CylinderParams:
     spring_preload: float = param(0.0, unit='N', doc='spring force at y = 0 [A13: not quantified, 0]', minimum=0)
     dead_volume_cap: float = param(unit='m^3', doc='cap-side oil volume at y = 0, V0c', ref='Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
     dead_volume_rod: float = param(unit='m^3', doc='rod-side oil volume at y = 0, V0r', ref='Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
+    piston_leakage_coefficient: float = param(
+        0.0, unit='m^3/(s Pa)', doc='laminar piston (cross-port) leakage c_lc: q_lc = c_lc (P_c - P_r), cap -> rod '
+        'chamber; emulated plant only (the Ch. 2/3 feedforwards, stability test and identification omit it)',
+        ref='(4.7j,k); Ch. 2/3 neglect it (0)', minimum=0)
 
     @property
     def cap_area(self) -> float:
