@@ -195,11 +195,33 @@ def rig_path(name_or_path: str) -> Path:
     raise ConfigError(f'unknown rig {name_or_path!r}; available rigs are {available_rigs()}')
 
 
-def load_rig(name_or_path: str) -> Rig:
-    """Load and validate a rig by name or path."""
-    path = rig_path(name_or_path)
+def resolve_extends(path: Path, _chain: tuple[Path, ...] = ()) -> Any:
+    """A rig file's data with its ``extends:`` chain merged in (base first, the file's keys win).
+
+    ``extends: single_cylinder`` (a rig name, or a path relative to the file) lets a variant
+    state only what differs from its base, so no value is typed twice. Mappings merge key by
+    key; lists (``actuators``) and scalars are replaced whole.
+    """
+    if path in _chain:
+        raise ConfigError(f'{str(path)!r}: extends cycle {" -> ".join(str(p) for p in _chain + (path,))}')
     data = load_yaml(path)
-    return rig_from_dict(data, source=str(path))
+    if not isinstance(data, dict) or 'extends' not in data:
+        return data
+    base_ref = data['extends']
+    if not isinstance(base_ref, str) or not base_ref:
+        raise ConfigError(f'{str(path)!r}: extends must name a rig or a YAML path, got {base_ref!r}')
+    rel = path.parent / base_ref
+    base_path = rel.resolve() if rel.suffix in ('.yaml', '.yml') and rel.exists() else rig_path(base_ref)
+    base = resolve_extends(base_path, _chain + (path,))
+    if not isinstance(base, dict):
+        raise ConfigError(f'{str(base_path)!r} (extended by {str(path)!r}) must be a mapping')
+    return merge(base, {k: v for k, v in data.items() if k != 'extends'})
+
+
+def load_rig(name_or_path: str) -> Rig:
+    """Load and validate a rig by name or path (following ``extends:``)."""
+    path = rig_path(name_or_path)
+    return rig_from_dict(resolve_extends(path), source=str(path))
 
 
 def _section(data: dict[str, Any], key: str, source: str) -> Any:

@@ -1,0 +1,68 @@
+"""Rig descriptions: ``extends:`` variants state only what differs from their base (one description of a rig)."""
+import pytest
+from ehas_bringup.simulator import simulate
+from ehas_control.monitoring import ERROR, ConditionMonitor
+from ehas_plant.errors import ConfigError
+from ehas_plant.rig import load_rig, load_yaml, rig_path
+from ehas_plant.schema import flatten
+
+
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
+def test_model_variant_differs_from_its_base_only_where_it_says():
+    base, model = load_rig('single_cylinder'), load_rig('single_cylinder_model')
+    own = flatten({k: v for k, v in load_yaml(rig_path('single_cylinder_model')).items() if k != 'extends'})
+    b, m = flatten(base.raw), flatten(model.raw)
+    assert set(b) == set(m)
+    changed = {k for k in b if b[k] != m[k]}
+    assert changed and changed <= set(own)
+    assert model.actuators[0].plant.friction_model == 'coulomb'
+    assert model.actuators[0].effects.overlap_voltage == 0.0
+    assert model.timing.plant_substep == 1e-5
+    # everything the variant does not name comes from the base
+    assert model.actuators[0].plant.valve == base.actuators[0].plant.valve
+    assert model.actuators[0].models == base.actuators[0].models
+    assert model.controller == base.controller
+
+
+def test_extends_by_relative_path_and_override(tmp_path):
+    _write(tmp_path / 'base.yaml', rig_path('single_cylinder').read_text())
+    child = _write(tmp_path / 'child.yaml', 'extends: base.yaml\nname: child\ndemand: {frequency: 2.0}\n')
+    rig = load_rig(str(child))
+    assert rig.name == 'child'
+    assert rig.demand.frequency == 2.0
+    assert rig.demand.amplitude == load_rig('single_cylinder').demand.amplitude
+
+
+def test_extends_cycle_and_bad_values_are_named(tmp_path):
+    a = _write(tmp_path / 'a.yaml', 'extends: b.yaml\nname: a\n')
+    _write(tmp_path / 'b.yaml', 'extends: a.yaml\nname: b\n')
+    with pytest.raises(ConfigError, match='extends cycle'):
+        load_rig(str(a))
+    bad = _write(tmp_path / 'bad.yaml', 'extends: [single_cylinder]\nname: bad\n')
+    with pytest.raises(ConfigError, match='extends must name a rig'):
+        load_rig(str(bad))
+    missing = _write(tmp_path / 'missing.yaml', 'extends: no_such_rig\nname: missing\n')
+    with pytest.raises(ConfigError, match="unknown rig 'no_such_rig'"):
+        load_rig(str(missing))
+    scalar = _write(tmp_path / 'scalar.yaml', '3\n')
+    _write(tmp_path / 'onscalar.yaml', 'extends: scalar.yaml\nname: x\n')
+    with pytest.raises(ConfigError, match='must be a mapping'):
+        load_rig(str(tmp_path / 'onscalar.yaml'))
+
+
+@pytest.mark.parametrize('name, cause', [('single_cylinder_piston_wear', 'piston clearance'),
+                                         ('single_cylinder_valve_wear', 'leakage growth')])
+def test_shipped_wear_rigs_are_flagged_and_named(name, cause):
+    """The demonstration rigs of the README: the monitor reaches ERROR after the fault with the right cause."""
+    rig = load_rig(name)
+    assert not rig.actuators[0].ageing.healthy
+    statuses = simulate(rig, monitor=ConditionMonitor()).meta['condition']
+    fault_cycle = int(rig.actuators[0].ageing.fault_time * rig.demand.frequency)
+    assert all(s.level == 0 for s in statuses if s.cycle < fault_cycle)
+    errors = [s for s in statuses if s.level == ERROR]
+    assert errors and errors[0].cycle <= fault_cycle + 3
+    assert cause in errors[0].likely_cause
