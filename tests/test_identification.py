@@ -6,6 +6,7 @@ identification model's structure and known true values (Table 3.3 bounds).
 """
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -283,3 +284,144 @@ def test_rcga_recovers_the_true_osff_parameters(problem, truth, tmp_path):
     assert res.history.shape[0] == 24 and np.all(np.diff(res.convergence) <= 0)
     out = idn.plot_convergence(res, str(tmp_path / 'fig_3_5.png'))
     assert (tmp_path / 'fig_3_5.png').stat().st_size > 10_000 and out.endswith('.png')
+
+
+# ----------------------------------------------------------------------------- prediction, bias, --validate
+
+@pytest.fixture(scope='module')
+def held_rig(model_rig):
+    return model_rig.with_options(frequency=1.0, cycles=2)
+
+
+@pytest.fixture(scope='module')
+def held_recording(held_rig):
+    return simulate(held_rig)
+
+
+@pytest.fixture(scope='module')
+def held_problem(held_rig, held_recording):
+    return idn.problem_from_run(held_rig, held_recording, 'osff', cycles=2)
+
+
+def test_true_parameters_predict_a_held_out_run(held_problem, held_recording, held_rig, truth):
+    """On the model rig the true vector predicts a held-out run (1 Hz, not the 1.5 Hz of identification)
+    down to the quantisation floor; the Table 3.3 means, 1-3 SD from the truth, do far worse."""
+    from ehas_bringup.indices import tracking_indices
+    a = held_rig.demand.amplitude
+    pt = idn.predict(held_problem, truth, a)
+    assert len(held_problem.voltage) == 2000 and a == 0.02
+    assert pt.Is < 2.5 * held_problem.quantisation_floor          # measured 1.7x (stick on the 1 ms grid)
+    assert pt.Is == pytest.approx(held_problem.cost(truth[None])[0], rel=1e-12)
+    # IAE (3.17a) of the prediction error: the normalisation of ehas_bringup.indices
+    e = pt.y - held_problem.y_measured
+    assert pt.IAE == pytest.approx(tracking_indices(e, e, held_problem.dt, a, 10.0)['IAE'], rel=1e-12)
+    assert pt.IAE == pytest.approx(pt.Is / (a * held_problem.duration), rel=1e-12)
+    assert pt.max_abs_error < 25e-6                                 # measured 15 um; LSB 6.4 um
+    np.testing.assert_allclose(pt.y, held_recording['true_y'][:2000], atol=25e-6)
+    means = np.array([p.thesis_mean for p in idn.OSFF_PARAMETERS])
+    pm = idn.predict(held_problem, means, a)
+    assert pm.Is > 50 * pt.Is and pm.IAE > 50 * pt.IAE
+    # a vector and the HydraulicModel it stands for predict identically
+    assert idn.predict(held_problem, held_problem.model_for(means), a).Is == pm.Is
+    with pytest.raises(ValueError):
+        idn.predict(held_problem, truth, 0.0)
+
+
+def test_reference_models_and_decision_values(problem, held_problem, model_rig, truth):
+    act = model_rig.actuators[0]
+    refs, missing = idn.reference_models(problem, act.models['osff'], act.plant)
+    assert list(refs) == ['catalogue', 'true_in_model', 'rig_plant'] and missing == {}
+    assert refs['catalogue'] is act.models['osff']
+    np.testing.assert_array_equal(idn.decision_values(problem.parameters, refs['true_in_model']), truth)
+    preds = idn.validate(refs, held_problem, 0.02)
+    # the model rig's plant has the identification structure: the two true-value models coincide
+    assert preds['true_in_model'].Is == preds['rig_plant'].Is
+    assert preds['catalogue'].Is > 50 * preds['true_in_model'].Is
+    text = idn.format_predictions([('held-out', held_problem, preds)], idn.prediction_labels('osff'))
+    assert 'Table 3.3 means' in text and 'quantisation floor' in text
+    # CFF: the rig (Coulomb friction, orifice leakage) has no Stribeck or bell-leakage values
+    cff = replace(problem, kind='cff', parameters=idn.CFF_PARAMETERS, base_model=act.models['cff'])
+    vals = idn.decision_values(cff.parameters, act.plant)
+    assert [n for n, v in zip(cff.names, vals) if not math.isfinite(v)] == ['Fs', 'vs', 'Ql0', 'Ql1', 'a_l']
+    refs, missing = idn.reference_models(cff, act.models['cff'], act.plant)
+    assert 'true_in_model' not in refs and 'Ql0' in missing['true_in_model']
+
+
+def test_bound_hits_and_bias_report(short_problem, truth):
+    lo, hi = short_problem.lower, short_problem.upper
+    span = hi - lo
+    x = lo + 0.5 * span
+    x[0] = lo[0] + 0.009 * span[0]           # within 1 % of the range: at the lower bound
+    x[1] = lo[1] + 0.011 * span[1]           # just outside
+    x[4] = hi[4] - 0.005 * span[4]
+    assert idn.bound_hits(x, lo, hi) == ['lower', None, None, None, 'upper', None]
+    assert idn.bound_hits(x, lo, hi, fraction=0.02) == ['lower', 'lower', None, None, 'upper', None]
+    res = idn.identify(short_problem, runs=2, seed=0, settings=idn.GASettings(max_generations=1, window=100))
+    est = np.array([x, x + 0.1 * span * np.array([0, 0, 1, 0, 0, 0])])     # run 2 moves V0c only
+    res = replace(res, estimates=est)
+    true = truth.copy()
+    true[3] = np.nan                                                        # e.g. not in the rig's structure
+    rep = idn.bias_report(res, true)
+    assert rep['Fc']['at_bound'] == 'lower' and rep['Qc']['at_bound'] == 'upper'
+    assert rep['sigma_v']['at_bound'] is None and rep['Fc']['runs_at_bound'] == 1.0
+    assert rep['V0c']['runs_at_bound'] == 0.0
+    assert rep['Pci']['bias'] == pytest.approx(x[5] - truth[5])
+    assert rep['Pci']['rel_bias'] == pytest.approx(x[5] / truth[5] - 1)
+    assert rep['V0c']['bias_in_sd'] == pytest.approx((x[2] + 0.05 * span[2] - truth[2]) / (0.05 * span[2]))
+    assert rep['Fc']['bias_in_sd'] is None                                 # SD 0 over the runs
+    assert rep['V0r']['bias'] is None and rep['V0r']['true'] is None
+    table = idn.format_bias_table(res, rep)
+    assert 'bias vs rig true value' in table and 'Fc (lower), Qc (upper)' in table and 'n/a' in table
+
+
+def test_full_rig_bias_and_held_out_prediction():
+    """On the full rig (spool lag, 0.8 V overlap, noise: not in the model) P_ci and Q_c end at their
+    bounds; the identified model predicts a held-out run better than the catalogue and the rig's true
+    values in the model structure do, yet stays orders of magnitude above the quantisation floor."""
+    rig = load_rig('single_cylinder').with_options(controller='pi', frequency=1.5, cycles=3, kp=180.0, ki=100.0,
+                                                   amplitude=0.02)
+    prob = idn.problem_from_run(rig, simulate(rig), 'osff')
+    held_rig = rig.with_options(controller='osffpi', frequency=1.0, cycles=2)
+    held = idn.problem_from_run(held_rig, simulate(held_rig), 'osff', cycles=2)
+    res = idn.identify(prob, runs=6, seed=0)
+    act = rig.actuators[0]
+    rep = idn.bias_report(res, idn.decision_values(prob.parameters, act.plant))
+    assert rep['Pci']['at_bound'] == 'lower' and rep['Qc']['at_bound'] == 'upper'
+    refs, _ = idn.reference_models(prob, act.models['osff'], act.plant)
+    preds = idn.validate({'identified_mean': res.mean, **refs}, held, 0.02)
+    assert preds['identified_mean'].Is < 0.95 * min(preds['catalogue'].Is, preds['true_in_model'].Is)
+    assert preds['identified_mean'].Is > 100 * held.quantisation_floor
+
+
+def test_cli_identify_validate_json(monkeypatch, capsys, tmp_path, model_rig, recording, held_rig,
+                                    held_recording, truth):
+    """``ehas identify RUN --validate HELD --json`` on simulated recordings (load_run patched: no MCAP)."""
+    import json
+
+    from ehas_bringup import analysis, cli
+    ident, held = tmp_path / 'ident' / 'run.mcap', tmp_path / 'held' / 'run.mcap'
+    ident.parent.mkdir()
+    held.parent.mkdir()
+    runs = {str(ident): recording, str(held): held_recording}
+    monkeypatch.setattr(analysis, 'load_run', lambda path: (runs[str(path)], {}))
+    assert cli.main(['identify', str(ident), '--runs', '2', '--validate', str(held), '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['runs'] == 2 and list(out['parameters']) == [p.name for p in idn.OSFF_PARAMETERS]
+    pci = out['parameters']['Pci']
+    assert pci['true'] == truth[5] and pci['rel_err'] == pytest.approx(pci['mean'] / truth[5] - 1)
+    assert {'bias', 'at_bound', 'runs_at_bound', 'lower', 'upper', 'sd'} <= set(pci)
+    val = out['validation']
+    assert [r['role'] for r in val['recordings']] == ['in-sample', 'held-out']
+    h = val['recordings'][1]
+    assert h['frequency_hz'] == 1.0 and h['duration_s'] == pytest.approx(2.0)
+    p = h['predictions']
+    assert set(p) == {'identified_mean', 'identified_best', 'catalogue', 'true_in_model', 'rig_plant'}
+    assert p['true_in_model']['Is_m_s'] < 2.5 * h['quantisation_floor_m_s']
+    assert p['catalogue']['Is_m_s'] > 10 * p['identified_best']['Is_m_s']
+    assert val['models']['true_in_model']['parameters']['Qc'] == truth[4]
+    # the plots: convergence beside RUN, predicted vs recorded y for in-sample and held-out
+    assert (ident.parent / 'identification_osff.png').exists()
+    assert sorted(Path(x).name for x in val['plots']) == ['prediction_osff_held.png', 'prediction_osff_in_sample.png']
+    assert cli.main(['identify', str(ident), '--runs', '1', '--validate', str(held), '--no-plots']) == 0
+    text = capsys.readouterr().out
+    assert 'bias vs rig true value' in text and 'held-out' in text and 'rig true values, model structure' in text

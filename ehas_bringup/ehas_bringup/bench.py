@@ -5,6 +5,12 @@ with every rig effect on, (a) the plant alone (numba RK4 at the rig's substep),
 (b) the whole closed loop (``simulator.simulate``), against the baseline (c): the
 very same plant code run interpreted (numba's ``njit`` replaced by the identity)
 and integrated by a plain explicit-Euler Python loop at 10 us steps.
+
+Identification (issue 4, thesis sec. 3.5): 50 RCGA runs of the OSFF model on the
+identification recording (PI, 20 mm, 1.5 Hz, K_P 180, K_I 100, 3 cycles) produced
+offline by the simulator (the lockstep graph records the same samples bit for bit),
+against the target of 60 s on this 2-core machine; the 1-minute load average at the
+start is printed beside it, since the batched kernel uses every core.
 """
 from __future__ import annotations
 
@@ -94,6 +100,27 @@ def _closed_loop_speed(rig, seconds: float) -> float:
     return run.meta['realtime_factor']
 
 
+def _identification_speed(rig, runs: int = 50) -> dict[str, Any]:
+    """Wall time of ``runs`` OSFF RCGA runs (``ehas identify``'s default) on a simulated PI recording."""
+    import os
+
+    import numba
+
+    from ehas_control.identification import identify, problem_from_run
+
+    from .simulator import simulate
+    ident = rig.with_options(controller='pi', frequency=1.5, cycles=3, kp=180.0, ki=100.0, amplitude=0.02)
+    problem = problem_from_run(ident, simulate(ident), 'osff')
+    problem.cost(0.5 * (problem.lower + problem.upper)[None, :])   # compile / load the cache outside the timing
+    load = os.getloadavg()[0]
+    res = identify(problem, runs=runs, seed=0)
+    return {'rig': rig.name, 'runs': runs, 'wall_s': res.wall_time, 'runs_per_s': runs / res.wall_time,
+            'simulations': res.evaluations, 'candidates_per_s': res.candidates_per_second,
+            'generations_max': int(res.generations.max()), 'best_cost_m_s': float(res.costs.min()),
+            'ticks_per_simulation': len(problem.voltage), 'threads': numba.get_num_threads(),
+            'load_average_1min_at_start': load, 'target_s': 60.0, 'meets_target': res.wall_time <= 60.0}
+
+
 def run_bench(args: Any) -> dict[str, Any]:
     """Measure and format the offline-simulation speed figures."""
     rig = load_rig(args.rig)
@@ -118,6 +145,15 @@ def run_bench(args: Any) -> dict[str, Any]:
         out['offline'][f'closed_loop_{c}_x_realtime'] = f
         lines.append(f'  closed loop {c:7s} (sensors, I/O, controller, plant) {f:8.1f}x real time '
                      f'({f / base:.0f}x the baseline)')
+    sys.stderr.write('bench: identification, 50 OSFF RCGA runs ...\n')
+    idf = _identification_speed(rig)
+    out['identification'] = idf
+    lines += ['', f"identification (RCGA, OSFF, {idf['runs']} runs, PI 1.5 Hz recording of {rig.name}, "
+                  f"{idf['ticks_per_simulation']} ticks per simulation, {idf['threads']} threads):",
+              f"  {idf['wall_s']:.1f} s wall ({idf['runs_per_s']:.2f} runs/s, {idf['simulations']} simulations, "
+              f"{idf['candidates_per_s']:.0f} candidates/s, best Is {idf['best_cost_m_s']:.4g} m s); target "
+              f"<= 60 s: {'met' if idf['meets_target'] else 'NOT met'} (load average "
+              f"{idf['load_average_1min_at_start']:.2f} at the start)"]
     if not getattr(args, 'offline_only', False):
         out['graph'] = _graph_bench(rig, args, lines)
     out['text'] = '\n'.join(lines)
