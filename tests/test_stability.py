@@ -333,3 +333,185 @@ def test_bad_arguments_raise_config_error(rig, models):
         analyze_cycle(m, rig.controller, 'osffpi', 180.0, 100.0, A, 1.0, points=2)
     with pytest.raises(ConfigError, match='frequency'):
         analyze_cycle(m, rig.controller, 'osffpi', 180.0, 100.0, A, 0.0)
+
+
+# ----------------------------------------------------------------------------- closed-loop check (issue 4)
+
+from ehas_bringup import stability_check as SC                                       # noqa: E402
+from ehas_bringup.stability_check import (DEFAULT_THRESHOLDS, Thresholds, agreement, closed_loop_check,  # noqa: E402
+                                          envelope, oscillation_metrics, overall_agreement, plot_closed_loop)
+from ehas_plant.errors import SimulationError                                        # noqa: E402
+
+DT = 1e-3
+FAST_VALVE = {'spool_bandwidth': 200.0, 'overlap_voltage': 0.0}   # near-ideal valve: the criterion's assumption
+
+
+@pytest.fixture(scope='module')
+def closed(rig):
+    """Short closed-loop runs (2 cycles, the first skipped) of the cases the tests below classify."""
+    runs = {}
+    for key, (ct, kp, freq, eff) in {
+            'osffpi180': ('osffpi', 180.0, 1.0, None), 'osffpi2500': ('osffpi', 2500.0, 1.0, None),
+            'osffpi5000': ('osffpi', 5000.0, 1.0, None), 'cffpi180': ('cffpi', 180.0, 1.0, None),
+            'fast180': ('osffpi', 180.0, 1.0, FAST_VALVE), 'fast5000': ('osffpi', 5000.0, 1.0, FAST_VALVE),
+    }.items():
+        runs[key] = closed_loop_check(rig, ct, kp, 100.0, freq, cycles=2.0, effects=eff)
+    return runs
+
+
+def _square_error(freq, cycles, level=0.5e-3):
+    """A demand-locked, square-ish tracking error (friction/integrator steps at the reversals) [m]."""
+    t = np.arange(int(round(cycles / freq / DT))) * DT
+    return t, level * np.tanh(5.0 * np.sin(2 * np.pi * freq * t))
+
+
+def test_oscillation_detector_responds_to_an_injected_limit_cycle():
+    """Period-count test: a 14 Hz, 0.5 mm oscillation during extension is found; the bare error is not."""
+    f, fo = 0.2, 14.0
+    t, base = _square_error(f, 2)
+    noise = np.random.default_rng(0).normal(0.0, 3e-6, t.size)       # LVDT-like noise
+    ext = (t * f) % 1.0 < 0.5
+    osc = np.where(ext, 0.5e-3 * np.sin(2 * np.pi * fo * t), 0.0)
+    clean = oscillation_metrics(base + noise, DT, f, A)
+    hit = oscillation_metrics(base + noise + osc, DT, f, A)
+    assert clean['test'] == hit['test'] == 'period count'
+    assert not clean['oscillating'] and clean['hf_power_fraction'] < 0.01
+    assert hit['oscillating'] and hit['dominant_frequency'] == pytest.approx(fo, abs=0.5)
+    assert hit['periods_above']['extension'] > 0.9 * fo / (2 * f)
+    assert hit['periods_above']['retraction'] < 0.1 * hit['periods_above']['extension']   # only the envelope's spill
+
+
+def test_oscillation_detector_rejects_a_decaying_ring_down():
+    """A zeta = 0.1 ring-down after every reversal carries high-frequency power but is not sustained."""
+    f, fo, zeta = 0.2, 14.0, 0.1
+    t, base = _square_error(f, 2, level=0.2e-3)
+    w = 2 * np.pi * fo
+    ring = np.zeros_like(t)
+    for t0 in np.arange(0.0, t[-1], 0.5 / f):                          # reversals at phases 0 and 0.5
+        s = t - t0
+        ring += np.where(s >= 0, 0.5e-3 * np.exp(-zeta * w * np.clip(s, 0, None)) * np.sin(w * s), 0.0)
+    m = oscillation_metrics(base + ring, DT, f, A)
+    assert m['hf_power_fraction'] >= DEFAULT_THRESHOLDS.osc_power_fraction      # the power-share guard passes ...
+    assert max(m['periods_above'].values()) < DEFAULT_THRESHOLDS.osc_min_cycles  # ... the period count does not
+    assert not m['oscillating']
+    sustained = oscillation_metrics(base + 0.5e-3 * np.sin(w * t), DT, f, A)     # same amplitude, not decaying
+    assert sustained['oscillating']
+
+
+def test_oscillation_detector_power_share_regime():
+    """At 2 Hz a stroke holds < 12 periods of 14 Hz: the power-share test decides, both ways."""
+    f = 2.0
+    t = np.arange(int(round(2 / f / DT))) * DT
+    base = 1e-3 * np.sin(2 * np.pi * f * t) + 0.2e-3 * np.sin(6 * np.pi * f * t)   # lag error + 3rd harmonic
+    osc = 0.8e-3 * np.sin(2 * np.pi * 14.0 * t)
+    a, b = oscillation_metrics(base, DT, f, A), oscillation_metrics(base + osc, DT, f, A)
+    assert a['test'] == b['test'] == 'power share'
+    assert not a['oscillating'] and b['oscillating']
+    tiny = oscillation_metrics(base * 1e-3 + osc * 1e-3, DT, f, A)   # oscillation-dominated but below 0.1 mm
+    assert tiny['hf_power_fraction'] > 0.25 and not tiny['oscillating']
+
+
+def test_envelope_and_threshold_validation():
+    """The sliding rms of a sine is A/sqrt(2); bad thresholds and unknown rig effects are rejected."""
+    x = 2.0 * np.sin(2 * np.pi * np.arange(2000) / 50.0)
+    assert envelope(x, 100)[100:-100] == pytest.approx(np.full(1800, 2.0 / math.sqrt(2)), rel=1e-9)
+    with pytest.raises(ConfigError):
+        Thresholds(osc_power_fraction=1.5)
+    with pytest.raises(ConfigError):
+        Thresholds(settle_cycles=-1.0)
+    with pytest.raises(ConfigError, match='spool_bandwith'):
+        SC.with_effects(load_rig('single_cylinder'), {'spool_bandwith': 1.0})
+    with pytest.raises(ConfigError, match='rig.effects.spool_bandwidth'):
+        SC.with_effects(load_rig('single_cylinder'), {'spool_bandwidth': -5.0})
+    fast = SC.with_effects(load_rig('single_cylinder'), FAST_VALVE).actuators[0].effects
+    assert fast.spool_bandwidth == 200.0 and fast.overlap_voltage == 0.0
+
+
+def test_closed_loop_osffpi_180_is_bounded_without_oscillation(closed, results):
+    """OSFFPI 180/100 at 1 Hz: bounded, no sustained oscillation, no saturation; agrees with (3.15f)."""
+    r = closed['osffpi180']
+    assert r.failure is None and r.bounded and not r.oscillating and not r.saturating
+    assert r.saturation < DEFAULT_THRESHOLDS.saturation_fraction and r.stop_strikes == 0
+    assert r.max_abs_error < 0.5 * A and r.max_chamber_pressure < r.pressure_limit
+    assert r.hf_power_fraction < DEFAULT_THRESHOLDS.osc_power_fraction_short
+    crit = results['osffpi', 180.0, 100.0][FREQS.index(1.0)]
+    assert agreement(crit.stable, r)['verdict'] == 'agree (stable)'
+
+
+def test_closed_loop_osffpi_5000_is_a_bounded_saturated_limit_cycle(closed, results):
+    """OSFFPI 5000/100 at 1 Hz: r31 < 0 and the rig runs a bounded ~14 Hz limit cycle at the +-10 V limit."""
+    r = closed['osffpi5000']
+    assert r.bounded and r.oscillating and r.saturating
+    assert r.saturation > 0.3 and r.hf_power_fraction > 0.5
+    assert 10.0 <= r.dominant_frequency <= 20.0            # the spool-lag loop mode, not the ~300 Hz resonance
+    assert r.max_abs_error < A                              # contained, as in the thesis' Fig. 3.6
+    assert r.indices['IAE'] > closed['osffpi180'].indices['IAE'] * 0.5   # no better tracking than 180 V/m
+    crit = results['osffpi', 5000.0, 100.0][FREQS.index(1.0)]
+    a = agreement(crit.stable, r)
+    assert a['verdict'] == 'agree (unstable)' and not a['conservative']
+
+
+def test_closed_loop_oscillates_where_the_criterion_still_holds(rig, models, closed):
+    """OSFFPI 2500/100 at 1 Hz: (3.15f) holds, the rig with its 15 Hz spool lag oscillates (criterion optimistic)."""
+    crit = analyze_cycle(models['osffpi'], rig.controller, 'osffpi', 2500.0, 100.0, A, 1.0)
+    r = closed['osffpi2500']
+    assert crit.stable and r.bounded and r.oscillating
+    a = agreement(crit.stable, r)
+    assert a['optimistic'] and not a['agree'] and a['verdict'] == 'optimistic'
+
+
+def test_closed_loop_cffpi_180_criterion_is_conservative(closed, results):
+    """CFFPI 180/100 at 1 Hz: (3.15f) fails near the reversals (Stribeck slope) but the run is bounded and calm."""
+    r = closed['cffpi180']
+    crit = results['cffpi', 180.0, 100.0][FREQS.index(1.0)]
+    assert not crit.stable and r.bounded and not r.oscillating
+    a = agreement(crit.stable, r)
+    assert a['conservative'] and a['verdict'] == 'conservative'
+    summary = overall_agreement([1.0], [a])
+    assert summary['conservative'] and summary['conservative_at_hz'] == [1.0] and not summary['agree']
+
+
+def test_fast_valve_runs_5000_without_oscillation(closed, results):
+    """With a 200 Hz spool and no overlap 5000 V/m is bounded, calm and tracks better than 180 V/m (cf. Fig. 3.6)."""
+    fast, slow = closed['fast5000'], closed['fast180']
+    assert fast.bounded and not fast.oscillating and not fast.saturating
+    assert fast.indices['IAE'] < slow.indices['IAE']
+    crit = results['osffpi', 5000.0, 100.0][FREQS.index(1.0)]
+    assert agreement(crit.stable, fast)['verdict'] == 'conservative'
+
+
+def test_simulation_failure_counts_as_unbounded(rig, monkeypatch):
+    """A run the simulator stops (non-finite state) is reported unbounded, with its message."""
+    def boom(_rig, **_kw):
+        raise SimulationError('plant state is nan')
+    monkeypatch.setattr(SC, 'simulate', boom)
+    r = closed_loop_check(rig, 'osffpi', 180.0, 100.0, 1.0, cycles=2.0)
+    assert not r.bounded and r.unstable and r.failure == 'plant state is nan'
+    d = json.loads(json.dumps(r.to_json(), allow_nan=False))
+    assert d['verdict'] == 'unbounded' and d['indices']['IAE'] is None
+    assert agreement(True, r)['verdict'] == 'optimistic'
+
+
+def test_closed_loop_json_and_plot(closed, tmp_path):
+    """to_json is strict JSON without the arrays; plot_closed_loop writes a PNG."""
+    d = json.loads(json.dumps(closed['osffpi5000'].to_json(), allow_nan=False))
+    assert d['verdict'] == 'bounded, sustained oscillation, saturating' and 'error' not in d
+    assert set(d['periods_above']) == {'extension', 'retraction'}
+    p = plot_closed_loop([closed['osffpi180'], closed['osffpi5000']], tmp_path / 'cl.png')
+    with open(p, 'rb') as fh:
+        assert fh.read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_cli_stability_sets_simulation_beside_criterion(capsys):
+    """`ehas stability --json` carries a closed_loop object per frequency and an overall agreement."""
+    from ehas_bringup.cli import main
+    assert main(['stability', '--kp', '180', '--freq', '1', '--sim-cycles', '2', '--no-plots', '--json']) == 0
+    d = json.loads(capsys.readouterr().out)
+    cl = d['per_frequency'][0]['closed_loop']
+    assert cl['bounded'] is True and cl['agreement']['verdict'] == 'agree (stable)'
+    assert d['agreement']['agree'] is True and d['agreement']['conservative'] is False
+    assert d['closed_loop_settings']['cycles'] == 2.0
+    assert main(['stability', '--freq', '1', '--no-closed-loop', '--no-plots', '--json']) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert 'closed_loop' not in d['per_frequency'][0] and 'agreement' not in d
+    assert main(['stability', '--freq', '1', '--effect', 'spool_bandwidth', '--no-plots']) == 2

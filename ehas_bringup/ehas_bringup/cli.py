@@ -180,34 +180,84 @@ def _freq_range(text: str) -> list[float]:
     return [float(x) for x in text.split(',')]
 
 
+def _effect_overrides(items: list[str] | None) -> dict[str, float]:
+    """['spool_bandwidth=200', 'overlap_voltage=0'] -> {'spool_bandwidth': 200.0, 'overlap_voltage': 0.0}."""
+    from ehas_plant.errors import ConfigError
+    out: dict[str, float] = {}
+    for item in items or []:
+        name, sep, value = item.partition('=')
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            sep = ''
+        if not sep or not name.strip():
+            raise ConfigError(f'--effect {item!r}: expected NAME=NUMBER, e.g. spool_bandwidth=200')
+    return out
+
+
 def cmd_stability(args: argparse.Namespace) -> int:
-    """Extended Routh criterion (3.15f) of the linearised error dynamics (3.14a) along demand cycles."""
+    """Extended Routh criterion (3.15f) of the linearised error dynamics (3.14a) along demand cycles,
+    set beside closed-loop simulations of the same gains on the emulated rig (unless --no-closed-loop)."""
     from ehas_control.stability import plot_coefficients, plot_routh, sweep, to_json
     from ehas_plant.rig import load_rig
     rig = load_rig(args.rig)
     act = rig.actuators[0]
     model = rig.controller_model(act, args.controller)
     freqs = _freq_range(args.freq)
+    effects = _effect_overrides(args.effect)
+    if effects:
+        from .stability_check import with_effects
+        with_effects(rig, effects)          # reject bad overrides before any work
     results = sweep(model, rig.controller, args.controller, args.kp, args.ki, rig.demand.amplitude, freqs,
                     points=args.points)
     rows = [to_json(r) for r in results]
     stable = all(r['stable'] for r in rows)
     out = {'controller': args.controller, 'kp': args.kp, 'ki': args.ki, 'frequencies_hz': freqs,
            'stable': stable, 'per_frequency': rows}
+    closed = []
+    if not args.no_closed_loop:
+        from dataclasses import asdict
+        from .stability_check import DEFAULT_THRESHOLDS, agreement, closed_loop_check, overall_agreement
+        for f, r in zip(freqs, rows):
+            if not args.json:
+                sys.stderr.write(f'\rstability: closed-loop simulation at {f:g} Hz ({args.sim_cycles:g} cycles)   ')
+                sys.stderr.flush()
+            cl = closed_loop_check(rig, args.controller, args.kp, args.ki, f, args.sim_cycles, effects=effects)
+            closed.append(cl)
+            r['closed_loop'] = dict(cl.to_json(), agreement=agreement(r['stable'], cl))
+        if not args.json:
+            sys.stderr.write('\n')
+        out['agreement'] = overall_agreement(freqs, [r['closed_loop']['agreement'] for r in rows])
+        out['closed_loop_settings'] = {'cycles': args.sim_cycles, 'rig_effects': effects,
+                                       'thresholds': asdict(DEFAULT_THRESHOLDS)}
     lines = [f'{args.controller.upper()} K_P {args.kp:g} V/m, K_I {args.ki:g} V/(m s), a = '
              f'{rig.demand.amplitude * 1e3:g} mm: criterion (3.15f) {"HOLDS" if stable else "FAILS"}']
-    for r in rows:
+    for i, r in enumerate(rows):
         s = r['summary']
         lines.append(f"  {r['frequency']:4g} Hz {'stable  ' if r['stable'] else 'UNSTABLE'} "
                      f"a2 {s['a2']['min']:.3g}..{s['a2']['max']:.3g}  a0 {s['a0']['min']:.3g}..{s['a0']['max']:.3g}  "
                      f"r31 min {s['r31']['min']:.3g}  r41 min {s['r41']['min']:.3g}"
                      + ''.join(f"\n      {f['text']}" for f in r['failures']))
+        if closed:
+            lines.append(f"      closed loop: {closed[i].describe()}\n"
+                         f"      -> {r['closed_loop']['agreement']['verdict']}")
+    if closed:
+        ag = out['agreement']
+        eff = (' with rig effects ' + ', '.join(f'{k}={v:g}' for k, v in effects.items())) if effects else ''
+        lines.append(f'  closed loop{eff} ({args.sim_cycles:g} cycles, first skipped): '
+                     + ('criterion and simulation agree at every frequency' if ag['agree'] else
+                        'criterion conservative at ' + (', '.join(f'{f:g}' for f in ag['conservative_at_hz']) or '-')
+                        + ' Hz; optimistic at ' + (', '.join(f'{f:g}' for f in ag['optimistic_at_hz']) or '-')
+                        + ' Hz'))
     if not args.no_plots:
         outdir = Path(args.out)
         outdir.mkdir(parents=True, exist_ok=True)
         tag = f'{args.controller}_kp{args.kp:g}_ki{args.ki:g}'
         out['plots'] = [plot_coefficients(results, outdir / f'coefficients_{tag}.png'),
                         plot_routh(results, outdir / f'routh_{tag}.png')]
+        if closed:
+            from .stability_check import plot_closed_loop
+            out['plots'].append(plot_closed_loop(closed, outdir / f'closed_loop_{tag}.png'))
         lines.append('  plots: ' + ', '.join(out['plots']))
     _emit(out, args.json, '\n'.join(lines))
     return 0
@@ -220,48 +270,119 @@ def _field(obj: Any, path: str) -> float:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    """RCGA identification (thesis sec. 3.5) of the OSFF or CFF model from a recorded PI run."""
-    from ehas_control.identification import identify, identify_de, plot_convergence, problem_from_run
+    """RCGA (or DE) identification (thesis sec. 3.5) of the OSFF or CFF model from a recorded PI run: the
+    mean/SD table (3.12f,g), the bias vs the rig's true values with the bounds the estimates sit at, and
+    with ``--validate`` the identified model's open-loop prediction (Is (3.12d), IAE (3.17a)) of the
+    identification recording (in-sample) and of held-out recordings, beside the catalogue model's."""
+    import math
+
+    import numpy as np
+    from ehas_control import identification as idn
+    from ehas_plant.errors import ConfigError
+
     from .analysis import load_run
-    run, _raw = load_run(args.mcap)
-    rig = run.rig
-    problem = problem_from_run(rig, run, model=args.model, cycles=min(3.0, rig.demand.cycles))
-    true_model = rig.actuators[0].plant
+
+    def num(x: Any) -> Any:            # JSON has no NaN/inf: None
+        return float(x) if x is not None and math.isfinite(float(x)) else None
+
+    def problem_of(path: str):
+        run, _raw = load_run(path)
+        rig = run.rig
+        try:
+            prob = idn.problem_from_run(rig, run, model=args.model, cycles=min(3.0, rig.demand.cycles))
+        except ValueError as exc:
+            raise ConfigError(f'{path}: {exc}') from exc
+        return rig, prob
+
+    rig, problem = problem_of(args.mcap)
+    act = rig.actuators[0]
+    true = idn.decision_values(problem.parameters, act.plant)
+    head = (f'{args.mcap}: rig {rig.name}, {rig.controller.type} at {rig.demand.frequency:g} Hz, '
+            f'{problem.duration:g} s scored, model {args.model}')
+    text = [head]
+    if rig.controller.type != 'pi':
+        text.append(f'  note: the thesis identifies from a PI-only run; this one ran {rig.controller.type}')
+    out: dict[str, Any] = {'method': args.method, 'model': args.model, 'recording': str(args.mcap),
+                           'rig': rig.name, 'controller': rig.controller.type,
+                           'frequency_hz': rig.demand.frequency, 'duration_s': problem.duration}
     if args.method == 'de':
-        res = identify_de(problem, seed=args.seed)
-        best = dict(zip([p.name for p in problem.parameters], res.x))
-        out = {'method': 'de', 'best_cost_m_s': float(res.cost), 'parameters': {
-            p.name: {'value': float(best[p.name]), 'true': _field(true_model, p.path),
-                     'rel_err': float(best[p.name] / _field(true_model, p.path) - 1.0)} for p in problem.parameters}}
-        text = '\n'.join(f"  {k:8s} {v['value']:.4g} (true {v['true']:.4g}, {100 * v['rel_err']:+.1f} %)"
-                         for k, v in out['parameters'].items())
-        _emit(out, args.json, f'DE on {args.mcap} ({args.model}): best Is {res.cost:.4g} m s\n' + text)
-        return 0
+        de = idn.identify_de(problem, seed=args.seed)
+        identified = {'identified_best': de.best}
+        out.update(best_cost_m_s=de.best_cost, wall_time_s=de.wall_time, evaluations=de.evaluations,
+                   parameters={p.name: {'value': float(x), 'lower': p.lower, 'upper': p.upper, 'true': num(t),
+                                        'rel_err': num(x / t - 1.0) if t else None}
+                               for p, x, t in zip(problem.parameters, de.best, true)})
+        text.append(f'DE: best Is {de.best_cost:.4g} m s, {de.evaluations} simulations in {de.wall_time:.1f} s')
+        text += [f"  {k:8s} {v['value'] / p.table_scale:.4g} {p.table_unit}" + (
+            '' if v['true'] is None else f" (true {v['true'] / p.table_scale:.4g}, {100 * v['rel_err']:+.1f} %)")
+            for (k, v), p in zip(out['parameters'].items(), problem.parameters)]
+    else:
+        def progress(gen: int, active: int, best: Any) -> None:
+            sys.stderr.write(f'\ridentify: generation {gen:3d}, {active:2d} runs active, best Is '
+                             f'{float(np.min(best)):.4g} m s ')
+            sys.stderr.flush()
 
-    def progress(gen: int, active: int, best: Any) -> None:
-        import numpy as np
-        sys.stderr.write(f'\ridentify: generation {gen:3d}, {active:2d} runs active, best Is '
-                         f'{float(np.min(best)):.4g} m s ')
-        sys.stderr.flush()
+        res = idn.identify(problem, runs=args.runs, seed=args.seed, progress=progress)
+        sys.stderr.write('\n')
+        bias = idn.bias_report(res, true)
+        identified = {'identified_mean': res.mean, 'identified_best': res.estimates[int(np.argmin(res.costs))]}
+        params = {}
+        for p in problem.parameters:
+            b = dict(bias[p.name])
+            params[p.name] = dict(res.summary()[p.name], rel_err=b.pop('rel_bias'), **b)
+        out.update(runs=args.runs, wall_time_s=res.wall_time, evaluations=res.evaluations,
+                   candidates_per_second=res.candidates_per_second, best_cost_m_s=float(np.min(res.costs)),
+                   parameters=params)
+        text += [res.table(), idn.format_bias_table(res, bias)]
+        if not args.no_plots:
+            path = Path(args.mcap).resolve().parent / f'identification_{args.model}.png'
+            out['plot'] = idn.plot_convergence(res, str(path))
+            text.append(f'convergence plot: {path}')
 
-    res = identify(problem, runs=args.runs, seed=args.seed, progress=progress)
-    sys.stderr.write('\n')
-    summ = res.summary()
-    params = {}
-    for p in problem.parameters:
-        true = _field(true_model, p.path)
-        params[p.name] = dict(summ[p.name], true=true, rel_err=summ[p.name]['mean'] / true - 1.0)
-    out = {'method': 'rcga', 'model': args.model, 'runs': args.runs, 'wall_time_s': res.wall_time,
-           'candidates_per_second': res.candidates_per_second, 'parameters': params}
-    text = res.table() + '\nrig true values: ' + ', '.join(
-        f"{k} {v['true'] / p.table_scale:.4g} ({100 * v['rel_err']:+.1f} %)"
-        for (k, v), p in zip(params.items(), problem.parameters))
-    if not args.no_plots:
-        path = Path(args.mcap).resolve().parent / f'identification_{args.model}.png'
-        plot_convergence(res, str(path))
-        out['plot'] = str(path)
-        text += f'\nconvergence plot: {path}'
-    _emit(out, args.json, text)
+    if args.validate:
+        labels = idn.prediction_labels(args.model)
+        refs, missing = idn.reference_models(problem, act.models[args.model], act.plant)
+        models = {**{k: problem.model_for(x) for k, x in identified.items()}, **refs}
+        recs = [('in-sample', args.mcap, rig, problem)] + [('held-out', h, *problem_of(h)) for h in args.validate]
+        val: dict[str, Any] = {'models': {k: {
+            'label': labels[k], 'friction_model': m.friction_model, 'leakage_model': m.leakage_model,
+            'parameters': {n: num(x) for n, x in zip(problem.names, idn.decision_values(problem.parameters, m))}}
+            for k, m in models.items()}, 'missing': missing, 'recordings': [], 'plots': []}
+        table = []
+        for role, path, hrig, hprob in recs:
+            preds = idn.validate(models, hprob, hrig.demand.amplitude)
+            entry = {'role': role, 'mcap': str(path), 'rig': hrig.name, 'controller': hrig.controller.type,
+                     'frequency_hz': hrig.demand.frequency, 'amplitude_m': hrig.demand.amplitude,
+                     'duration_s': hprob.duration, 'quantisation_floor_m_s': hprob.quantisation_floor,
+                     'predictions': {k: {n: num(v) for n, v in p.as_dict().items()} for k, p in preds.items()}}
+            title = (f'{role} {path} ({hrig.controller.type}, {hrig.demand.frequency:g} Hz'
+                     + (f', rig {hrig.name}' if hrig.name != rig.name else '') + ')')
+            if hrig.name != rig.name:
+                entry['note'] = f'recorded on rig {hrig.name}, identified on {rig.name}'
+            table.append((title, hprob, preds))
+            val['recordings'].append(entry)
+            if not args.no_plots:
+                tag = 'in_sample' if role == 'in-sample' else Path(path).resolve().parent.name
+                ppath = Path(args.mcap).resolve().parent / f'prediction_{args.model}_{tag}.png'
+                val['plots'].append(idn.plot_prediction(
+                    hprob, preds, str(ppath), labels=labels,
+                    title=f'{args.model.upper()} model identified on {Path(args.mcap).resolve().parent.name}\n'
+                          f'{role}: {Path(path).resolve().parent.name}'))
+        text.append('open-loop prediction of the recorded y from the recorded voltage (Is (3.12d), '
+                    'IAE (3.17a) of prediction vs recording):')
+        text.append(idn.format_predictions(table, labels))
+        best_key = 'identified_mean' if 'identified_mean' in models else 'identified_best'
+        text.append(f'  Is of the {labels[best_key]} / Is of the reference:')
+        for (role, path, hrig, _hp), (_t, _p, preds) in zip(recs, table):
+            gains = ', '.join(f'{preds[best_key].Is / preds[k].Is:.3g} {k}'
+                              for k in refs if math.isfinite(preds[k].Is) and preds[k].Is > 0)
+            text.append(f'    {role:9s} {hrig.controller.type:6s} {hrig.demand.frequency:4g} Hz: {gains}')
+        for k, why in missing.items():
+            text.append(f'  {labels[k]}: not available ({why})')
+        if val['plots']:
+            text.append('prediction plots: ' + ', '.join(val['plots']))
+        out['validation'] = val
+    _emit(out, args.json, '\n'.join(text))
     return 0
 
 
@@ -328,6 +449,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--ki', type=float, default=100.0)
     p.add_argument('--freq', default='0.1..3', help="frequencies: '0.1..3', '1,2' or '2' [Hz]")
     p.add_argument('--points', type=int, default=400)
+    p.add_argument('--no-closed-loop', action='store_true',
+                   help='skip the closed-loop simulations of the same gains (docs/stability.md)')
+    p.add_argument('--sim-cycles', type=float, default=3.0,
+                   help='demand cycles per closed-loop simulation; the first is skipped as start-up (default 3)')
+    p.add_argument('--effect', action='append', metavar='NAME=VALUE',
+                   help='override a rig effect for the simulations only (SI units, repeatable), '
+                        'e.g. --effect spool_bandwidth=200 --effect overlap_voltage=0')
     p.add_argument('--out', default=str(repo_root() / 'reports' / 'stability'))
     p.add_argument('--no-plots', action='store_true')
     p.add_argument('--json', action='store_true')
@@ -339,6 +467,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--runs', type=int, default=50)
     p.add_argument('--method', choices=('ga', 'de'), default='ga')
     p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--validate', nargs='+', metavar='HELD.mcap',
+                   help='held-out recordings: open-loop prediction (Is, IAE) by the identified model, the '
+                        'catalogue model and the rig\'s true values, and the same on RUN.mcap (in-sample)')
     p.add_argument('--no-plots', action='store_true')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_identify)
