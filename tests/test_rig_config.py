@@ -66,3 +66,15 @@ def test_shipped_wear_rigs_are_flagged_and_named(name, cause):
     errors = [s for s in statuses if s.level == ERROR]
     assert errors and errors[0].cycle <= fault_cycle + 3
     assert cause in errors[0].likely_cause
+
+
+def test_sim_command_reports_the_condition_trend(capsys):
+    """`ehas sim --rig single_cylinder_valve_wear --json` carries the monitor's per-cycle verdicts."""
+    import json
+
+    from ehas_bringup.cli import main
+    assert main(['sim', '--rig', 'single_cylinder_valve_wear', '--json']) == 0
+    cond = json.loads(capsys.readouterr().out)['condition']
+    assert cond['worst_level'] == 'ERROR'
+    assert [c['cycle'] for c in cond['cycles']] == list(range(3, 8))
+    assert cond['cycles'][0]['level'] == 'OK' and cond['cycles'][-1]['level'] == 'ERROR'

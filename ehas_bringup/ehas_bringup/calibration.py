@@ -8,7 +8,6 @@ grid so the chosen values in the rig file can be checked and re-derived.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import sys
 from typing import Any
@@ -18,13 +17,7 @@ from ehas_plant.rig import Rig, load_rig
 from .simulator import evaluate, simulate
 from .thesis_data import TABLE_3_4, TABLE_3_4_FREQS
 
-__all__ = ['with_effects', 'score', 'sweep']
-
-
-def with_effects(rig: Rig, **changes: float) -> Rig:
-    """Copy of ``rig`` with RigEffects fields of its actuators replaced."""
-    acts = tuple(dataclasses.replace(a, effects=dataclasses.replace(a.effects, **changes)) for a in rig.actuators)
-    return dataclasses.replace(rig, actuators=acts)
+__all__ = ['score', 'sweep']
 
 
 def score(rig: Rig, freqs: tuple[float, ...], controllers: tuple[str, ...] = ('pi', 'osffpi')) -> dict[str, Any]:
@@ -52,7 +45,7 @@ def sweep(rig_name: str, bandwidths: list[float], overlaps: list[float],
         for ov in overlaps:
             sys.stderr.write(f'\rcalibrate: spool {bw:g} Hz, overlap {ov:g} V   ')
             sys.stderr.flush()
-            s = score(with_effects(base, spool_bandwidth=bw, overlap_voltage=ov), freqs)
+            s = score(base.with_effects(spool_bandwidth=bw, overlap_voltage=ov), freqs)
             rows.append({'spool_bandwidth_hz': bw, 'overlap_voltage': ov, **s})
     sys.stderr.write('\n')
     rows.sort(key=lambda r: r['score'])

@@ -65,16 +65,34 @@ def format_result(res: dict[str, Any]) -> str:
             f"power saved {res['power_saved_w'] / 1000:.2f} kW")
 
 
+def format_condition(cond: dict[str, Any], too_few: bool = False) -> str:
+    """Lines of a condition trend (``analysis.condition_summary``); '' when no cycle was monitored
+    (unless ``too_few``: then say so)."""
+    if cond.get('cycles'):
+        text = f"\n  condition: {cond['worst_level']} (worst); per cycle score " + ', '.join(
+            f"{c['cycle']}:{c['score']:.3f}{'' if c['level'] == 'OK' else ' ' + c['level']}" for c in cond['cycles'])
+        causes = {c['likely_cause'] for c in cond['cycles'] if c['likely_cause']}
+        if causes:
+            text += '\n  likely cause: ' + '; '.join(sorted(causes))
+        return text
+    if cond and too_few:
+        return f"\n  condition: too few cycles to monitor ({cond['baseline_cycles']} baseline)"
+    return ''
+
+
 def cmd_sim(args: argparse.Namespace) -> int:
     """Offline simulation of one run; prints the thesis indices (3.17a-e)."""
+    from .analysis import condition_summary, condition_trend
     from .simulator import evaluate, simulate
     rig = _rig_from_args(args)
     run = simulate(rig, progress=not args.json)
     res = evaluate(run)
     res['amplitude_m'] = rig.demand.amplitude
     res['realtime_factor'] = run.meta['realtime_factor']
+    res['condition'] = condition_summary(condition_trend(run))
     _emit(res, args.json, format_result(res) + f"\n  simulated {len(run) * rig.timing.tick:.2f} s at "
-                                               f"{run.meta['realtime_factor']:.0f}x real time")
+                                               f"{run.meta['realtime_factor']:.0f}x real time"
+          + format_condition(res['condition']))
     return 0
 
 
@@ -100,7 +118,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         try:
             ana = analyze(res.mcap)
             out['analysis'] = ana
-            text.append(format_result(ana))
+            text.append(format_result(ana) + format_condition(ana['condition']))
             tm = ana['timing']
             text.append(f"  recorded {ana['ticks']} ticks; " + ', '.join(
                 f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in tm.items()))
@@ -129,15 +147,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     res = analyze(args.mcap)
     text = format_result(res) + '\n  timing: ' + ', '.join(
         f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in res['timing'].items())
-    cond = res.get('condition', {})
-    if cond.get('cycles'):
-        text += f"\n  condition: {cond['worst_level']} (worst); per cycle score " + ', '.join(
-            f"{c['cycle']}:{c['score']:.3f}{'' if c['level'] == 'OK' else ' ' + c['level']}" for c in cond['cycles'])
-        causes = {c['likely_cause'] for c in cond['cycles'] if c['likely_cause']}
-        if causes:
-            text += '\n  likely cause: ' + '; '.join(sorted(causes))
-    elif cond:
-        text += f"\n  condition: too few cycles to monitor ({cond['baseline_cycles']} baseline)"
+    text += format_condition(res.get('condition', {}), too_few=True)
     if not args.no_plots:
         out = Path(args.out) if args.out else Path(args.mcap).resolve().parent
         res['plots'] = plot_run(load_run(args.mcap)[0], out)
@@ -261,12 +271,6 @@ def cmd_stability(args: argparse.Namespace) -> int:
         lines.append('  plots: ' + ', '.join(out['plots']))
     _emit(out, args.json, '\n'.join(lines))
     return 0
-
-
-def _field(obj: Any, path: str) -> float:
-    for part in path.split('.'):
-        obj = getattr(obj, part)
-    return float(obj)
 
 
 def cmd_identify(args: argparse.Namespace) -> int:

@@ -56,9 +56,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.params import RigEffects
 from ehas_plant.rig import Rig
-from ehas_plant.schema import from_dict, to_dict
 
 from .indices import tracking_indices
 from .simulator import simulate
@@ -411,17 +409,8 @@ def classify_run(run, thresholds: Thresholds = DEFAULT_THRESHOLDS, *, wall_time:
 
 
 def with_effects(rig: Rig, effects: dict[str, float] | None) -> Rig:
-    """Copy of ``rig`` with RigEffects fields of every actuator replaced (e.g. spool_bandwidth=200)."""
-    if not effects:
-        return rig
-    acts = []
-    for a in rig.actuators:     # validated like the rig file (unknown names, ranges), e.g. 'rig.effects.spool_bandwidth'
-        eff = from_dict(RigEffects, {**to_dict(a.effects), **effects}, 'rig.effects')
-        if eff.overlap_voltage >= a.plant.valve.max_voltage:
-            raise ConfigError(f"parameter 'rig.effects.overlap_voltage' = {eff.overlap_voltage:g} V must be below "
-                              f'max_voltage = {a.plant.valve.max_voltage:g} V')
-        acts.append(dataclasses.replace(a, effects=eff))
-    return dataclasses.replace(rig, actuators=tuple(acts))
+    """Copy of ``rig`` with RigEffects fields of every actuator replaced (``Rig.with_effects``)."""
+    return rig.with_effects(**(effects or {}))
 
 
 def closed_loop_check(rig: Rig, controller: str, kp: float, ki: float, frequency: float, cycles: float = 3.0,

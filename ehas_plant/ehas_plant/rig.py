@@ -31,7 +31,7 @@ import yaml
 from .ageing import HEALTHY, AgeingProfile
 from .errors import ConfigError
 from .params import HydraulicModel, IOParams, RigEffects, SensorParams, TimingParams
-from .schema import choice, from_dict, merge, param
+from .schema import choice, from_dict, merge, param, to_dict
 
 __all__ = ['Gains', 'ControllerSettings', 'DemandSettings', 'Actuator', 'Rig', 'load_rig', 'rig_from_dict',
            'config_dir', 'rig_path', 'available_rigs', 'load_yaml']
@@ -129,6 +129,20 @@ class Rig:
         if mode not in ('vd', 'fd'):
             raise ConfigError(f'pump_mode {mode!r}; valid choices are [\'vd\', \'fd\']')
         return replace(self, controller=ctl, demand=dem, pump_mode=mode)
+
+    def with_effects(self, **changes: float) -> Rig:
+        """Copy with RigEffects fields of every actuator replaced (e.g. ``spool_bandwidth=200``),
+        validated like the rig file (unknown names, ranges, overlap below the valve's max voltage)."""
+        if not changes:
+            return self
+        acts = []
+        for a in self.actuators:
+            eff = from_dict(RigEffects, {**to_dict(a.effects), **changes}, 'rig.effects')
+            if eff.overlap_voltage >= a.plant.valve.max_voltage:
+                raise ConfigError(f"parameter 'rig.effects.overlap_voltage' = {eff.overlap_voltage:g} V must be "
+                                  f'below max_voltage = {a.plant.valve.max_voltage:g} V')
+            acts.append(replace(a, effects=eff))
+        return replace(self, actuators=tuple(acts))
 
     def controller_model(self, actuator: Actuator, controller_type: str | None = None) -> HydraulicModel:
         """The identified model a controller type uses: 'cff' for CFFPI, 'osff' otherwise."""
