@@ -49,7 +49,8 @@ def test_every_recorded_sample_equals_the_offline_simulator(lockstep_run):
     checks = {
         TOPIC_DEMAND: ('yd', 'yd1', 'yd2', 'yd3'),
         TOPIC_MEASUREMENTS: ('y', 'p_pump', 'q_pump'),
-        command_topic(act): ('voltage', None, 'v_f0', 'v_fl', 'v_fbeta', 'v_b', 'error'),
+        command_topic(act): ('voltage', None, 'v_f0', 'v_fl', 'v_fbeta', 'v_b', 'error', 'p_pump_est', 'p_cap_est',
+                             'p_rod_est'),
         TOPIC_COIL: ('coil',),
         TOPIC_PLANT_STATE: ('true_y', 'true_v', 'true_pc', 'true_pr', 'spool', 'true_pp', 'true_qp'),
     }

@@ -26,9 +26,9 @@ MAX_WARN_DELAY = 2
 PISTON_FAULT = 3e-11
 
 
-def _rig(controller='osffpi', **ageing):
+def _rig(controller='osffpi', frequency=1.0, **ageing):
     base = load_rig('single_cylinder')
-    raw = merge(base.raw, {'demand': {'frequency': 1.0, 'cycles': CYCLES}, 'controller': {'type': controller}})
+    raw = merge(base.raw, {'demand': {'frequency': frequency, 'cycles': CYCLES}, 'controller': {'type': controller}})
     if ageing:
         raw = merge(raw, {'rig': {'ageing': ageing}})
     return rig_from_dict(raw)
@@ -182,13 +182,51 @@ def test_valve_coefficient_loss_is_not_called_leakage():
     assert all('valve coefficient' in s.likely_cause for s in flagged), [s.likely_cause for s in flagged]
 
 
-def test_replay_of_recorded_columns_gives_the_same_verdicts():
-    """analyze's trend (from the command columns) equals the in-loop monitor's."""
-    rig = _rig(fault_time=float(FAULT_CYCLE), fault_leakage_factor=10.0)
+@pytest.mark.parametrize('fault', [{'fault_leakage_factor': 10.0}, {'fault_piston_leakage': PISTON_FAULT}])
+def test_replay_of_recorded_columns_gives_the_same_verdicts(fault):
+    """analyze's trend (from the command columns, feedforward pressure estimates included) equals the
+    in-loop monitor's."""
+    rig = _rig(fault_time=float(FAULT_CYCLE), **fault)
     run = simulate(rig, monitor=ConditionMonitor())
     replay = condition_trend(run)
     assert [(s.cycle, s.level, s.likely_cause) for s in replay] == \
         [(s.cycle, s.level, s.likely_cause) for s in run.meta['condition']]
     assert [s.score for s in replay] == pytest.approx([s.score for s in run.meta['condition']], rel=1e-9, abs=1e-12)
+    assert [s.pressure_difference for s in replay] == [s.pressure_difference for s in run.meta['condition']]
     assert condition_summary(replay)['worst_level'] == 'ERROR'
 
+
+
+def test_steady_offsets_are_told_apart_by_the_sign_of_the_feedforward_pressures():
+    """At 0.5 Hz a tenfold valve leakage also shows as a steady offset of v_b, but of the sign opposite to a
+    cross-port leak's: the cap/rod pressure difference P_cf - P_rf of the OSFF model (negative on this rig all
+    cycle) says which. Both deviations are offset-dominated, so the sign is what decides."""
+    mon = ConditionMonitor()
+    at = float(FAULT_CYCLE) / 0.5
+    valve = [s for s in _monitored(_rig(frequency=0.5, fault_time=at, fault_leakage_factor=10.0)) if s.level]
+    piston = [s for s in _monitored(_rig(frequency=0.5, fault_time=at, fault_piston_leakage=PISTON_FAULT)) if s.level]
+    assert valve and piston
+    assert all(s.offset_share >= mon.offset_threshold for s in valve + piston)
+    assert all(s.pressure_difference < -mon.sign_pressure for s in valve + piston)
+    assert all(s.likely_cause.startswith('leakage growth') for s in valve), [s.likely_cause for s in valve]
+    assert all(s.likely_cause.startswith('piston clearance:') for s in piston), [s.likely_cause for s in piston]
+
+
+def test_without_feedforward_pressures_a_steady_offset_is_named_ambiguously():
+    """PI computes no P_cf, P_rf: a piston leak is flagged but not told from valve leakage."""
+    flagged = [s for s in _monitored(_rig('pi', fault_time=float(FAULT_CYCLE), fault_piston_leakage=PISTON_FAULT))
+               if s.level]
+    assert flagged and all(s.pressure_difference == 0.0 for s in flagged)
+    assert all(s.likely_cause.startswith('piston clearance or valve leakage') for s in flagged)
+
+
+def test_condition_table_reports_each_fault(capsys):
+    """`ehas condition` rows: the healthy control is never flagged, a fault is, with its WARN cycle and cause."""
+    from ehas_bringup.condition_report import condition_table
+    res = condition_table('single_cylinder', ('osffpi',), (1.0,),
+                          {'healthy': {}, 'piston': {'fault_piston_leakage': PISTON_FAULT}}, progress=False)
+    healthy, piston = res['rows']
+    assert healthy['first_warn_cycle'] is None and healthy['worst_level'] == 'OK'
+    assert FAULT_CYCLE <= piston['first_warn_cycle'] <= FAULT_CYCLE + MAX_WARN_DELAY - 1
+    assert piston['worst_level'] == 'ERROR' and piston['last']['likely_cause'].startswith('piston clearance:')
+    assert '| OSFFPI 1 Hz | - (' in res['text'] and 'ERROR piston clearance' in res['text']

@@ -28,7 +28,7 @@ from ehas_plant import cylinder_plant as cp
 from ehas_plant.cylinder_plant import CylinderPlant
 from ehas_plant.rig import load_rig
 
-from reference_plant import RefParams, ReferencePlant, algebraic, net_force, rhs
+from reference_plant import RefParams, ReferencePlant, algebraic, rhs
 
 TICK = 1e-3
 FREQUENCY = 4.0

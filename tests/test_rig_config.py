@@ -48,7 +48,7 @@ def test_extends_cycle_and_bad_values_are_named(tmp_path):
     missing = _write(tmp_path / 'missing.yaml', 'extends: no_such_rig\nname: missing\n')
     with pytest.raises(ConfigError, match="unknown rig 'no_such_rig'"):
         load_rig(str(missing))
-    scalar = _write(tmp_path / 'scalar.yaml', '3\n')
+    _write(tmp_path / 'scalar.yaml', '3\n')
     _write(tmp_path / 'onscalar.yaml', 'extends: scalar.yaml\nname: x\n')
     with pytest.raises(ConfigError, match='must be a mapping'):
         load_rig(str(tmp_path / 'onscalar.yaml'))

@@ -79,7 +79,8 @@ def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
         s = series['state'][i]
         vals = {'t': (st - t0) * 1e-9, 'yd': d[0], 'yd1': d[1], 'yd2': d[2], 'yd3': d[3], 'y': m[0],
                 'p_pump': m[-2], 'q_pump': m[-1], 'voltage': c[0], 'coil': o[0], 'v_f0': c[2], 'v_fl': c[3],
-                'v_fbeta': c[4], 'v_b': c[5], 'error': c[6], 'true_y': s[0], 'true_v': s[1], 'true_pc': s[2],
+                'v_fbeta': c[4], 'v_b': c[5], 'error': c[6], 'p_pump_est': c[7], 'p_cap_est': c[8],
+                'p_rod_est': c[9], 'true_y': s[0], 'true_v': s[1], 'true_pc': s[2],
                 'true_pr': s[3], 'spool': s[4], 'true_pp': s[5], 'true_qp': s[6]}
         for k, v in vals.items():
             cols[k][i] = v
@@ -127,14 +128,15 @@ def timing_figures(raw: dict[str, Any], tick: float) -> dict[str, Any]:
 class _Cmd:
     """The fields of a VoltageCommand the monitor reads, from recorded columns."""
 
-    __slots__ = ('v_b', 'error', 'unsaturated')
+    __slots__ = ('v_b', 'error', 'unsaturated', 'p_cap_est', 'p_rod_est')
 
 
 def condition_trend(run: RunData, monitor: ConditionMonitor | None = None) -> list[ConditionStatus]:
     """Replay the controller's condition monitor over a run's columns (one status per completed cycle).
 
-    The same per-tick inputs as the node's monitor (demand phase from y_d, y_d'; v_b; e; and
-    V_f0 + v_fl + v_fbeta + v_b, the unsaturated voltage), so a lockstep recording gives the
+    The same per-tick inputs as the node's monitor (demand phase from y_d, y_d'; v_b; e;
+    V_f0 + v_fl + v_fbeta + v_b, the unsaturated voltage; the feedforward's P_cf, P_rf), so a lockstep
+    recording gives the
     node's verdicts.
     """
     mon = monitor or ConditionMonitor()
@@ -146,6 +148,8 @@ def condition_trend(run: RunData, monitor: ConditionMonitor | None = None) -> li
         cmd.v_b = float(c['v_b'][i])
         cmd.error = float(c['error'][i])
         cmd.unsaturated = float(c['v_f0'][i]) + float(c['v_fl'][i]) + float(c['v_fbeta'][i]) + cmd.v_b
+        cmd.p_cap_est = float(c['p_cap_est'][i])
+        cmd.p_rod_est = float(c['p_rod_est'][i])
         st = mon.update(float(c['t'][i]), demand_phase((c['yd'][i], c['yd1'][i]), amp, freq), cmd)
         if st is not None:
             out.append(st)
@@ -163,6 +167,7 @@ def condition_summary(trend: list[ConditionStatus]) -> dict[str, Any]:
     return {'worst_level': ('OK', 'WARN', 'ERROR')[worst], 'baseline_cycles': sum(s.state == 'baseline' for s in trend),
             'cycles': [{'cycle': s.cycle, 'level': s.level_name, 'score': s.score, 'error_ratio': s.error_ratio,
                         'reversal_share': s.reversal_share, 'offset_share': s.offset_share,
+                        'pressure_difference_pa': s.pressure_difference,
                         'velocity_corr': s.velocity_corr, 'likely_cause': s.likely_cause} for s in mon]}
 
 

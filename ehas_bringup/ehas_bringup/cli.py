@@ -165,6 +165,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_condition(args: argparse.Namespace) -> int:
+    """The condition monitor's verdicts for injected faults, per controller and frequency (thesis sec. 4.6)."""
+    from .condition_report import condition_table
+    res = condition_table(args.rig, tuple(args.controllers), tuple(args.freqs), progress=not args.json)
+    _emit(res, args.json, res['text'])
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     """Speed figures of this machine (offline simulation; later the ROS graph)."""
     from .bench import run_bench
@@ -430,6 +438,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-plots', action='store_true')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser('condition', help='condition monitor verdicts for injected faults (thesis sec. 4.6)')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--controllers', nargs='+', choices=('pi', 'cffpi', 'osffpi'), default=['osffpi', 'cffpi', 'pi'])
+    p.add_argument('--freqs', type=float, nargs='+', default=[0.5, 1.0, 2.0])
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_condition)
 
     p = sub.add_parser('bench', help='speed benchmarks with same-run baselines')
     p.add_argument('--rig', default='single_cylinder')

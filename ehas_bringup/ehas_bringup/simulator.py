@@ -33,7 +33,8 @@ from .indices import power_saved, tracking_indices
 __all__ = ['RigStages', 'build_stages', 'simulate', 'RunData', 'evaluate', 'COLUMNS']
 
 COLUMNS = ('t', 'yd', 'yd1', 'yd2', 'yd3', 'y', 'p_pump', 'q_pump', 'voltage', 'coil', 'v_f0', 'v_fl',
-           'v_fbeta', 'v_b', 'error', 'true_y', 'true_v', 'true_pc', 'true_pr', 'true_pp', 'true_qp', 'spool')
+           'v_fbeta', 'v_b', 'error', 'p_pump_est', 'p_cap_est', 'p_rod_est',
+           'true_y', 'true_v', 'true_pc', 'true_pr', 'true_pp', 'true_qp', 'spool')
 
 
 @dataclass
@@ -109,7 +110,8 @@ def simulate(rig: Rig, *, progress: bool = False, monitor: ConditionMonitor | No
             if status is not None:
                 conditions.append(status)
         row = (t, d[0], d[1], d[2], d[3], meas.position, meas.pump_pressure, meas.pump_flow, cmd.voltage, coil,
-               cmd.v_f0, cmd.v_fl, cmd.v_fbeta, cmd.v_b, cmd.error, truth.position, truth.velocity,
+               cmd.v_f0, cmd.v_fl, cmd.v_fbeta, cmd.v_b, cmd.error, cmd.p_pump_est, cmd.p_cap_est, cmd.p_rod_est,
+               truth.position, truth.velocity,
                truth.cap_pressure, truth.rod_pressure, truth.pump_pressure, truth.pump_flow, truth.spool)
         for c, v in zip(COLUMNS, row):
             out[c][k] = v

@@ -127,7 +127,8 @@ class ValveControllerNode(Node):
             self, st.level, f'valve_controller/{self.actuator}/condition', st.message(),
             controller=self.rig.controller.type, cycle=st.cycle, state=st.state, score=f'{st.score:.4f}',
             error_ratio=f'{st.error_ratio:.3f}', reversal_share=f'{st.reversal_share:.3f}',
-            offset_share=f'{st.offset_share:.3f}', velocity_corr=f'{st.velocity_corr:.3f}',
+            offset_share=f'{st.offset_share:.3f}', pressure_difference=f'{st.pressure_difference:.4g}',
+            velocity_corr=f'{st.velocity_corr:.3f}',
             likely_cause=st.likely_cause))
 
     def _diag(self, level: int, message: str) -> None:

@@ -27,11 +27,18 @@ phi in [0, 1) (:func:`demand_phase`) and the tick's :class:`VoltageCommand`:
      "piston clearance: cross-port flow past the piston (c_lc up)". A laminar leak
      c_lc (P_c - P_r) across the piston (4.7j,k) flows all cycle long, and the valve
      can only make it up with a bias flow, i.e. a same-sign voltage offset in every
-     bin, like a holding voltage (its sign follows the sign of P_c - P_r over the
-     cycle, which the controller does not measure, so the rule does not use it).
-     Valve leakage, valve gain or friction changes instead change sign with the
-     motion: at 1 Hz their flagged cycles have offset shares of 0.002-0.03, c_lc
-     steps of 1e-11..1e-10 0.90-0.96 (docs/assumptions.md).
+     bin, like a holding voltage. Its sign follows P_c - P_r: a leak out of the cap
+     (P_c > P_r) must be made up by extension flow, a positive offset (positive
+     voltage extends, (2.4c,e)). The chambers are not measured on this rig, so the
+     rule takes the sign of the cycle mean of the feedforward's own estimates
+     P_cf - P_rf (``pressure_difference``; the OSFF/CFF models compute them, PI
+     has none): offset signed like it -> piston clearance; signed against it ->
+     **leakage growth** (valve wear; at low frequency the larger valve leakage
+     also shows as an offset, of the other sign: measured at 0.5 Hz OSFFPI);
+     |P_cf - P_rf| below ``sign_pressure`` (PI) -> "piston clearance or valve
+     leakage" (cannot tell). Valve leakage at 1-2 Hz, valve gain and friction
+     changes change sign with the motion: at 1 Hz their flagged cycles have offset
+     shares of 0.002-0.03, c_lc steps of 1e-11..1e-10 0.90-0.96 (docs/assumptions.md).
    * ``reversal_share`` = share of sum(d_b^2) in the bins within
      ``reversal_window`` cycles after a velocity reversal (phi = 0 and 0.5 for the
      demand a(1 - cos 2 pi f t)); uniform spreading gives about 2 window.
@@ -51,9 +58,8 @@ is a heuristic calibrated on that rig and demand; the PI's lag shifts the
 deviation by ~1-2 bins; friction changes of the size of the rig's F_c barely move
 v_b (a 2x F_c/F_s step scores ~0.002, far below ``warn``) so seal friction is only
 named when it dominates; any steady bias (a valve null shift, a constant external
-load; neither emulated) would look like piston clearance, and so does a 10x valve
-leakage step at 0.5 Hz OSFFPI (offset share 0.81 there); simultaneous causes are
-named by whichever dominates.
+load; neither emulated) would look like piston clearance or valve leakage, by its
+sign; simultaneous causes are named by whichever dominates.
 """
 from __future__ import annotations
 
@@ -89,6 +95,7 @@ class ConditionStatus:
     error_ratio: float         # mean |e| of the cycle / baseline mean |e| (1 healthy)
     reversal_share: float      # share of the deviation energy just after reversals
     offset_share: float        # mean_b(d)^2 / mean_b(d^2): share of the deviation in its cycle mean
+    pressure_difference: float  # cycle mean of the feedforward's P_cf - P_rf [Pa] (0 without feedforward)
     velocity_corr: float       # correlation of the deviation with sin(2 pi phi)
     likely_cause: str          # '' when OK
     transition: bool           # the level changed with this cycle
@@ -117,6 +124,7 @@ class ConditionMonitor:
     reversal_window: float = 0.15
     reversal_threshold: float = 0.4
     offset_threshold: float = 0.6
+    sign_pressure: float = 1.0e5   # Pa: |mean P_cf - P_rf| needed to read the sign of a cross-port leak [A]
     history: list[ConditionStatus] = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
@@ -143,6 +151,8 @@ class ConditionMonitor:
         self._cnt = [0] * self.bins
         self._sum_e = 0.0
         self._sum_vsq = 0.0
+        self._sum_dp = 0.0
+        self._n_dp = 0
         self._n = 0
 
     @property
@@ -160,6 +170,10 @@ class ConditionMonitor:
         self._cnt[b] += 1
         self._sum_e += abs(cmd.error)
         self._sum_vsq += cmd.unsaturated * cmd.unsaturated
+        dp = getattr(cmd, 'p_cap_est', 0.0) - getattr(cmd, 'p_rod_est', 0.0)
+        if math.isfinite(dp):
+            self._sum_dp += dp
+            self._n_dp += 1
         self._n += 1
         return status
 
@@ -177,14 +191,14 @@ class ConditionMonitor:
         cyc = self.cycle
         prev = self.level
         if cyc < self.skip_cycles or not all(self._cnt):
-            st = ConditionStatus(cyc, t, 'skip', OK, 0.0, 1.0, 0.0, 0.0, 0.0, '', False)
+            st = ConditionStatus(cyc, t, 'skip', OK, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, '', False)
         elif not self.baseline_ready:
             k = self._n_base
             self._base_vb = [(self._base_vb[i] * k + vb[i]) / (k + 1) for i in range(nb)]
             self._base_e = (self._base_e * k + e_mean) / (k + 1)
             self._base_vsq = (self._base_vsq * k + vsq) / (k + 1)
             self._n_base += 1
-            st = ConditionStatus(cyc, t, 'baseline', OK, 0.0, 1.0, 0.0, 0.0, 0.0, '', False)
+            st = ConditionStatus(cyc, t, 'baseline', OK, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, '', False)
         else:
             st = self._judge(cyc, t, vb, e_mean, prev)
         self.history.append(st)
@@ -204,6 +218,7 @@ class ConditionMonitor:
         rev_energy = sum(d[i] ** 2 for i in after0 + after_half)
         share = rev_energy / energy if energy > 0 else 0.0
         mean_d = sum(d) / nb
+        dp = self._sum_dp / self._n_dp if self._n_dp else 0.0
         offset = mean_d * mean_d * nb / energy if energy > 0 else 0.0
         sv = [math.sin(2.0 * math.pi * c) for c in centres]
         norm = math.sqrt(energy * sum(s * s for s in sv))
@@ -219,8 +234,14 @@ class ConditionMonitor:
         cause = ''
         if level >= WARN:
             if offset >= self.offset_threshold:
-                # a leak across the piston needs a steady bias flow through the valve all cycle long
-                cause = 'piston clearance: cross-port flow past the piston (c_lc up)'
+                # a leak across the piston needs a steady bias flow through the valve all cycle long,
+                # extending (positive) when it drains the cap (P_c > P_r)
+                if abs(dp) < self.sign_pressure:
+                    cause = 'piston clearance or valve leakage: steady bias flow (c_lc or c_lA/c_lB up)'
+                elif (mean_d > 0) == (dp > 0):
+                    cause = 'piston clearance: cross-port flow past the piston (c_lc up)'
+                else:
+                    cause = 'leakage growth: valve wear or opened clearance (c_lA/c_lB up)'
             elif share >= self.reversal_threshold:
                 # leakage: the PI still pushes in the direction of the half-cycle just ended
                 signed = -sum(d[i] for i in after0) + sum(d[i] for i in after_half)
@@ -234,4 +255,5 @@ class ConditionMonitor:
                 cause = 'unclassified feedback growth'
         self.level = level
         e_ratio = e_mean / self._base_e if self._base_e > 0 else 1.0
-        return ConditionStatus(cyc, t, 'monitor', level, score, e_ratio, share, offset, corr, cause, level != prev)
+        return ConditionStatus(cyc, t, 'monitor', level, score, e_ratio, share, offset, dp, corr, cause,
+                               level != prev)
