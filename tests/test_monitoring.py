@@ -38,6 +38,18 @@ def _monitored(rig):
     return [s for s in simulate(rig, monitor=ConditionMonitor()).meta['condition'] if s.state == 'monitor']
 
 
+def _escalation(statuses):
+    """Levels per cycle and the first WARN cycle, asserting OK before the fault, WARN within the bound,
+    then ERROR one cycle later at most (OK -> WARN -> ERROR, one step per cycle)."""
+    levels = {s.cycle: s.level for s in statuses}
+    assert all(levels[c] == OK for c in levels if c < FAULT_CYCLE)
+    warn = min(c for c, lv in levels.items() if lv >= WARN)
+    err = min(c for c, lv in levels.items() if lv == ERROR)
+    assert FAULT_CYCLE <= warn <= FAULT_CYCLE + MAX_WARN_DELAY - 1
+    assert warn < err <= warn + 1, 'OK -> WARN -> ERROR, one step per cycle'
+    return levels, warn
+
+
 @pytest.fixture(scope='module')
 def healthy():
     return _monitored(_rig())
@@ -128,12 +140,7 @@ def test_healthy_run_raises_nothing(healthy):
 
 
 def test_leakage_step_is_flagged_within_bound(leakage_fault):
-    levels = {s.cycle: s.level for s in leakage_fault}
-    assert all(levels[c] == OK for c in levels if c < FAULT_CYCLE)
-    warn = min(c for c, lv in levels.items() if lv >= WARN)
-    err = min(c for c, lv in levels.items() if lv == ERROR)
-    assert FAULT_CYCLE <= warn <= FAULT_CYCLE + MAX_WARN_DELAY - 1
-    assert warn < err <= warn + 1, 'OK -> WARN -> ERROR, one step per cycle'
+    levels, warn = _escalation(leakage_fault)
     assert levels[CYCLES - 1] == ERROR
     first_warn = next(s for s in leakage_fault if s.cycle == warn)
     assert first_warn.transition
@@ -145,12 +152,7 @@ def test_piston_leakage_step_is_flagged_and_named_piston_clearance(piston_fault)
     """A cross-port leak needs a steady bias flow: a same-sign offset of v_b over the whole cycle."""
     print(f'\nc_lc +{PISTON_FAULT:g} m^3/(s Pa) at cycle {FAULT_CYCLE} (cycle:score/offset share level): ' + ', '.join(
         f'{s.cycle}:{s.score:.3f}/{s.offset_share:.2f} {s.level_name}' for s in piston_fault))
-    levels = {s.cycle: s.level for s in piston_fault}
-    assert all(levels[c] == OK for c in levels if c < FAULT_CYCLE)
-    warn = min(c for c, lv in levels.items() if lv >= WARN)
-    err = min(c for c, lv in levels.items() if lv == ERROR)
-    assert FAULT_CYCLE <= warn <= FAULT_CYCLE + MAX_WARN_DELAY - 1
-    assert warn < err <= warn + 1, 'OK -> WARN -> ERROR, one step per cycle'
+    levels, warn = _escalation(piston_fault)
     flagged = [s for s in piston_fault if s.level]
     assert all('piston clearance' in s.likely_cause and 'valve' not in s.likely_cause for s in flagged), \
         [s.likely_cause for s in flagged]
