@@ -425,3 +425,221 @@ def test_cli_identify_validate_json(monkeypatch, capsys, tmp_path, model_rig, re
     assert cli.main(['identify', str(ident), '--runs', '1', '--validate', str(held), '--no-plots']) == 0
     text = capsys.readouterr().out
     assert 'bias vs rig true value' in text and 'held-out' in text and 'rig true values, model structure' in text
+
+
+# ----------------------------------------------------------------------------- condition set (thesis sec. 4.6)
+
+def _aged(rig, **kw):
+    from ehas_plant.ageing import AgeingProfile
+    act = rig.actuators[0]
+    return replace(rig, actuators=(replace(act, ageing=AgeingProfile(**kw)),))
+
+
+@pytest.fixture(scope='module')
+def piston_rig(model_rig):
+    return _aged(model_rig, fault_time=0.0, fault_piston_leakage=3e-11)
+
+
+@pytest.fixture(scope='module')
+def piston_recording(piston_rig):
+    return simulate(piston_rig)
+
+
+@pytest.fixture(scope='module')
+def piston_problem(piston_rig, piston_recording):
+    return idn.problem_from_run(piston_rig, piston_recording, 'osff')
+
+
+def test_piston_leak_term_matches_the_plant(piston_rig, piston_recording, piston_problem):
+    """The kernel's laminar cross-port term c_lc (P_c - P_r) (out of (2.4a), into (2.4b)) is the plant's: with
+    the rig's true values and c_lc = 3e-11 the model reproduces a c_lc recording down to the quantisation
+    floor; without the term (c_lc = 0), or with it the wrong way round, it misses it by orders of magnitude."""
+    prob = piston_problem
+    act = piston_rig.actuators[0]
+    aged = idn.aged_model(act.plant, act.ageing, 0.0)
+    assert aged.cylinder.piston_leakage_coefficient == 3e-11 and act.plant.cylinder.piston_leakage_coefficient == 0.0
+    with_leak = prob.cost_of_model(aged)
+    assert with_leak < 1.6 * prob.quantisation_floor                    # measured 1.2x
+    assert prob.cost_of_model(act.plant) > 1000 * with_leak             # c_lc = 0: measured 7700x
+    sim = prob.simulate(aged)
+    rec = piston_recording
+    assert np.max(np.abs(sim['y'] - rec['true_y'][:2000])) < 10e-6
+    for k, col in (('p_cap', 'true_pc'), ('p_rod', 'true_pr')):
+        assert np.max(np.abs(sim[k] - rec[col][:2000])) < 0.05e6, k
+    # the leak runs rod -> cap on this rig (P_r > P_c on average): a term of the wrong sign is far off
+    assert np.mean(rec['true_pc'][:2000] - rec['true_pr'][:2000]) < 0.0
+    clc = idn.DecisionParameter('c_lc', 'cylinder.piston_leakage_coefficient', 0.0, 1e-10, 'm^3/(s Pa)',
+                                '1e-12 m^3/(s Pa)', 1e-12, math.nan, math.nan, math.nan)
+    p1 = replace(prob, base_model=aged, parameters=(clc,))
+    c = p1.cost(np.array([[3e-11], [0.0], [-3e-11], [6e-11]]))
+    assert c[0] == with_leak
+    assert c[2] == np.inf                                               # negative c_lc: non-physical
+    assert c[1] > 1000 * c[0] and c[3] > 1000 * c[0]
+
+
+def test_tied_parameters_keep_the_catalogue_ratio(problem, model_rig, truth):
+    """c_lB follows c_lA (and c_vB c_vA) in the base model's 2:1 ratio (A6); the packed vector and model_for agree."""
+    plant = model_rig.actuators[0].plant
+    cond = idn.condition_problem(problem, plant)
+    assert cond.names == ('c_vA', 'c_lA', 'c_lc', 'Fc', 'sigma_v') and cond.kind == 'condition'
+    v = plant.valve
+    b = idn.CONDITION_BOUNDS
+    lo = {p.name: p.lower for p in cond.parameters}
+    hi = {p.name: p.upper for p in cond.parameters}
+    assert (lo['c_lA'], hi['c_lA']) == (b.leakage_factor[0] * v.leakage_coefficient_a,
+                                        b.leakage_factor[1] * v.leakage_coefficient_a)
+    assert (lo['c_vA'], hi['c_vA']) == (b.valve_factor[0] * v.valve_coefficient_a,
+                                        b.valve_factor[1] * v.valve_coefficient_a)
+    assert (lo['c_lc'], hi['c_lc'], lo['Fc'], hi['sigma_v']) == (b.piston_leakage[0], b.piston_leakage[1],
+                                                                 b.coulomb[0], b.viscous[1])
+    x = np.array([0.7 * v.valve_coefficient_a, 10 * v.leakage_coefficient_a, 3e-11, 104.0, 475.0])
+    m = cond.model_for(x)
+    assert m.valve.leakage_coefficient_b == pytest.approx(x[1] / 2, rel=1e-15)
+    assert m.valve.valve_coefficient_b == pytest.approx(x[0] / 2, rel=1e-15)
+    assert m.cylinder.piston_leakage_coefficient == 3e-11 and m.friction.coulomb == 104.0
+    assert m.cylinder.dead_volume_cap == plant.cylinder.dead_volume_cap               # the rest: the base model
+    assert cond.cost(x[None])[0] == cond.cost_of_model(m)
+    # the true healthy vector in this structure is the plant itself: the quantisation floor again
+    t = idn.decision_values(cond.parameters, plant)
+    assert cond.cost(t[None])[0] == problem.cost(truth[None])[0]
+    with pytest.raises(ValueError):                                    # a tied field set twice
+        replace(cond, parameters=cond.parameters + (idn.DecisionParameter(
+            'c_lB', 'valve.leakage_coefficient_b', 1e-10, 1e-8, '', '', 1.0, 0, 0, 0),))
+    with pytest.raises(ValueError):                                    # the CFF's bell leakage has no c_lA
+        idn.condition_parameters(model_rig.actuators[0].models['cff'])
+
+
+def test_aged_decision_values_only_for_a_constant_condition(model_rig):
+    plant = model_rig.actuators[0].plant
+    prm = idn.condition_parameters(plant)
+    from ehas_plant.ageing import AgeingProfile
+    worn = idn.aged_decision_values(prm, plant, AgeingProfile(fault_time=0.0, fault_leakage_factor=10.0,
+                                                              fault_friction_factor=2.0), 2.0)
+    np.testing.assert_allclose(worn, [plant.valve.valve_coefficient_a, 10 * plant.valve.leakage_coefficient_a, 0.0,
+                                      2 * plant.friction.coulomb, plant.friction.viscous], rtol=1e-15)
+    # a step inside the recording, or a drift: no single true value
+    step = idn.aged_decision_values(prm, plant, AgeingProfile(fault_time=1.0, fault_piston_leakage=1e-11), 2.0)
+    assert math.isnan(step[2]) and not np.any(np.isnan(np.delete(step, 2)))
+    drift = idn.aged_decision_values(prm, plant, AgeingProfile(valve_rate=-0.01), 2.0)
+    assert math.isnan(drift[0]) and not np.any(np.isnan(drift[1:]))
+
+
+def _result(problem, estimates):
+    res = idn.identify(problem, runs=1, seed=0, settings=idn.GASettings(max_generations=1, window=100))
+    return replace(res, estimates=np.asarray(estimates, dtype=float))
+
+
+def test_condition_changes_spread_threshold_and_readings(problem, model_rig):
+    """A change is read when it exceeds 2 SD of either identification's runs AND 10 % (c_lc: 3e-12 absolute);
+    the thesis' reading follows the wear direction; friction is read through F_m = F_c + sigma_v v_m."""
+    short = replace(problem, voltage=problem.voltage[:300], y_measured=problem.y_measured[:300])
+    cond = idn.condition_problem(short, model_rig.actuators[0].plant)
+    base = np.array([3.46e-8, 3.8e-9, 1e-14, 52.0, 475.0])
+    jitter = np.array([[1.0], [1.001], [0.999]])
+    b = _result(cond, base * jitter)
+    # c_vA -5 % (beyond the spread, below 10 %), c_lA x10, c_lc +3e-11, F_c up 60 N with sigma_v down 100:
+    # F_m (v_m 0.11) +49 N
+    aged = base * np.array([0.95, 10.0, 1.0, 1.0, 1.0]) + np.array([0.0, 0.0, 3e-11, 60.0, -100.0])
+    a = _result(cond, aged * jitter)
+    ch = idn.condition_changes(b, a, v_m=0.11)
+    assert list(ch) == ['c_vA', 'c_lA', 'c_lc', 'Fc', 'sigma_v', 'F_m']
+    assert ch['c_vA']['exceeds_spread'] and not ch['c_vA']['significant'] and ch['c_vA']['reading'] is None
+    assert ch['c_lA']['significant'] and ch['c_lA']['rel_change'] == pytest.approx(9.0)
+    assert ch['c_lA']['reading'].startswith('valve wear')
+    assert ch['c_lc']['rel_change'] is None and ch['c_lc']['significant']              # from ~0: absolute
+    assert ch['c_lc']['reading'].startswith('piston clearance')
+    assert ch['Fc']['significant'] and ch['Fc']['reading'] is None and not ch['Fc']['read']    # read via F_m
+    assert ch['F_m']['change'] == pytest.approx(60.0 - 0.11 * 100.0)
+    assert ch['F_m']['reading'].startswith('seal degradation')
+    found = idn.condition_findings(ch)
+    assert [f.split(':')[0] for f in found] == ['c_lA', 'c_lc', 'F_m']
+    # the other way round: c_lA falls 90 % -- significant, but against the wear direction
+    back = idn.condition_changes(a, b, v_m=0.11)
+    assert back['c_lA']['significant'] and back['c_lA']['reading'].startswith('opposite')
+    assert 'c_lA' not in ' '.join(idn.condition_findings(back))
+    # a change inside the runs' spread is not significant however large
+    wide = _result(cond, base * np.array([[0.5], [1.0], [1.5]]))
+    assert not idn.condition_changes(wide, _result(cond, base * 1.3 * jitter))['c_vA']['significant']
+    # c_lc below the absolute threshold, and no F_m row without v_m
+    small = idn.condition_changes(b, _result(cond, (base + np.array([0, 0, 2e-12, 0, 0])) * jitter))
+    assert small['c_lc']['exceeds_spread'] and not small['c_lc']['significant'] and 'F_m' not in small
+    assert small['Fc']['read']
+    # a mean at a positive lower bound (c_lA at 0.2x, 0.6 % of the range above zero) keeps a relative change
+    low = base.copy()
+    low[1] = cond.lower[1]
+    at_low = idn.condition_changes(_result(cond, low * jitter), _result(cond, low * 1.002 * jitter))
+    assert at_low['c_lA']['rel_change'] == pytest.approx(0.002) and not at_low['c_lA']['significant']
+    assert at_low['c_lA']['baseline_at_bound'] == 'lower'
+    text = idn.format_condition_table(a, ch)
+    assert 'valve wear' in text and 'piston clearance' in text and 'F_m = Fc + sigma_v v_m' in text
+    with pytest.raises(ValueError):
+        idn.condition_changes(b, _result(short, np.tile([50.0, 450.0, 3.2e-4, 3e-4, 2e-4, 12.5e6], (3, 1))))
+    # v_m of a recording: mean(v^2)/mean|v|, between the mean and the peak speed of the 1.5 Hz, 20 mm demand
+    vm = idn.friction_speed(problem)
+    v = np.diff(problem.y_measured) / problem.dt
+    assert np.mean(np.abs(v)) < vm < np.max(np.abs(v))
+
+
+def test_condition_reidentification_reads_the_injected_faults(model_rig, recording, piston_rig, piston_problem,
+                                                              problem):
+    """On the model rig (the identification structure) DE re-identification of the condition set, the other
+    values fixed at the rig's, recovers a piston leak and a tenfold valve leakage in size and direction, and
+    names them; the untouched valve coefficient is not read. Short DE (2 runs, <= 40 iterations)."""
+    plant = model_rig.actuators[0].plant
+    leak_rig = _aged(model_rig, fault_time=0.0, fault_leakage_factor=10.0)
+    leak_problem = idn.problem_from_run(leak_rig, simulate(leak_rig), 'osff')
+    kw = dict(runs=2, seed=0, maxiter=40)
+    healthy = idn.identify_de_runs(idn.condition_problem(problem, plant), **kw)
+    assert healthy.history.shape[0] == 2 and np.all(healthy.generations <= 40)
+    vm = idn.friction_speed(problem)
+    for rig, prob, name, true_change in ((piston_rig, piston_problem, 'c_lc', 3e-11),
+                                         (leak_rig, leak_problem, 'c_lA', 9 * plant.valve.leakage_coefficient_a)):
+        cond = idn.condition_problem(prob, plant)
+        res = idn.identify_de_runs(cond, **kw)
+        act = rig.actuators[0]
+        true = idn.aged_decision_values(cond.parameters, act.plant, act.ageing, cond.duration)
+        ch = idn.condition_changes(healthy, res, v_m=vm, true_aged=true,
+                                   true_baseline=idn.decision_values(cond.parameters, plant))
+        assert ch[name]['change'] == pytest.approx(true_change, rel=0.05), name
+        assert ch[name]['true_change'] == pytest.approx(true_change)
+        assert ch[name]['significant'] and ch[name]['direction'] == 'up'
+        assert ch['c_vA']['reading'] is None, name
+        assert name in [f.split(':')[0] for f in idn.condition_findings(ch)]
+
+
+def test_cli_identify_condition_baseline_json(monkeypatch, capsys, tmp_path, recording, piston_recording):
+    """``ehas identify AGED --condition --baseline HEALTHY --json`` (load_run patched: simulated recordings;
+    1 DE run of <= 40 iterations each, so only the large piston-leak change is asserted)."""
+    import json
+
+    from ehas_bringup import analysis, cli
+    healthy, aged = tmp_path / 'healthy' / 'run.mcap', tmp_path / 'aged' / 'run.mcap'
+    healthy.parent.mkdir()
+    aged.parent.mkdir()
+    runs = {str(healthy): recording, str(aged): piston_recording}
+    monkeypatch.setattr(analysis, 'load_run', lambda path: (runs[str(path)], {}))
+    argv = ['identify', str(aged), '--condition', '--baseline', str(healthy), '--runs', '1',
+            '--generations', '40']
+    assert cli.main(argv + ['--json', '--no-plots']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert (out['set'], out['method'], out['runs'], out['fixed'], out['max_generations']) == (
+        'condition', 'de', 1, 'identified', 40)
+    assert list(out['fixed_identification']['parameters']) == [p.name for p in idn.OSFF_PARAMETERS]
+    assert list(out['changes']) == ['c_vA', 'c_lA', 'c_lc', 'Fc', 'sigma_v', 'F_m']
+    c = out['changes']['c_lc']
+    assert c['significant'] and c['direction'] == 'up' and c['reading'].startswith('piston clearance')
+    assert c['true_baseline'] == 0.0 and c['true_aged'] == 3e-11
+    assert c['change'] == pytest.approx(3e-11, rel=0.1)
+    assert any(f.startswith('c_lc: piston clearance') for f in out['findings'])
+    ids = out['identifications']
+    assert set(ids) == {'baseline', 'aged'} and ids['aged']['parameters']['c_lc']['true'] == 3e-11
+    assert out['bounds']['c_lA']['tied'] == ['valve.leakage_coefficient_b']
+    assert out['thresholds'] == {'significance_sd': 2.0, 'min_relative': 0.1, 'min_piston_leakage': 3e-12}
+    # text, catalogue values fixed, with the convergence plot of both identifications
+    assert cli.main(argv[:-4] + ['--runs', '1', '--generations', '20', '--fixed', 'catalogue']) == 0
+    text = capsys.readouterr().out
+    assert 'fixed values: the catalogue' in text and 'reading (thesis sec. 4.6)' in text
+    assert (aged.parent / 'identification_condition.png').exists()
+    # misuse is a one-line error (exit 2)
+    assert cli.main(['identify', str(aged), '--baseline', str(healthy)]) == 2
+    assert cli.main(argv + ['--model', 'cff']) == 2

@@ -78,3 +78,26 @@ def test_sim_command_reports_the_condition_trend(capsys):
     assert cond['worst_level'] == 'ERROR'
     assert [c['cycle'] for c in cond['cycles']] == list(range(3, 8))
     assert cond['cycles'][0]['level'] == 'OK' and cond['cycles'][-1]['level'] == 'ERROR'
+
+
+def test_set_overrides_merge_and_validate():
+    """`--set KEY=VALUE`: dotted keys into the description, YAML values, validated like the file."""
+    from ehas_bringup.cli import parse_overrides
+    base = load_rig('single_cylinder')
+    over = parse_overrides(['rig.ageing.fault_leakage_factor=10', 'rig.ageing.fault_time=4.0',
+                            'controller.gains.kp=5e2'])
+    assert over == {'rig.ageing.fault_leakage_factor': 10, 'rig.ageing.fault_time': 4.0, 'controller.gains.kp': 500.0}
+    rig = base.with_overrides(over)
+    assert rig.actuators[0].ageing.fault_leakage_factor == 10.0 and rig.actuators[0].ageing.fault_time == 4.0
+    assert rig.controller.gains.kp == 500.0
+    assert rig.raw['rig']['ageing']['fault_time'] == 4.0          # travels to the nodes with the description
+    assert base.actuators[0].ageing.healthy                        # the base is untouched
+    with pytest.raises(ConfigError, match='fault_leakage_factr'):
+        base.with_overrides(parse_overrides(['rig.ageing.fault_leakage_factr=10']))
+    with pytest.raises(ConfigError, match='must be a number'):
+        base.with_overrides(parse_overrides(['controller.gains.kp=abc']))
+    for bad in ('nonsense', '=3'):
+        with pytest.raises(ConfigError, match='expected KEY=VALUE'):
+            parse_overrides([bad])
+    with pytest.raises(ConfigError, match='dotted key'):
+        base.with_overrides({'rig..ageing': 1})

@@ -43,12 +43,28 @@ def _add_run_options(p: argparse.ArgumentParser, *, cycles_default: float | None
     p.add_argument('--pump', choices=('vd', 'fd'), help='pump mode (default: the rig file\'s)')
     p.add_argument('--kp', type=float, help='proportional gain [V/m]')
     p.add_argument('--ki', type=float, help='integral gain [V/(m s)]')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE', dest='overrides',
+                   help='override one value of the rig description (YAML value, dotted key), e.g. '
+                        'rig.ageing.fault_leakage_factor=10; repeatable')
     p.add_argument('--json', action='store_true', help='machine-readable result on stdout')
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """['a.b=1', ...] -> {'a.b': 1, ...}; the value is parsed as YAML (numbers, booleans, lists)."""
+    from ehas_plant.errors import ConfigError
+    from ehas_plant.rig import parse_yaml_value
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        if not sep or not key.strip():
+            raise ConfigError(f'--set {item!r}: expected KEY=VALUE, e.g. rig.ageing.fault_time=4.0')
+        out[key.strip()] = parse_yaml_value(value)
+    return out
 
 
 def _rig_from_args(args: argparse.Namespace):
     from ehas_plant.rig import load_rig
-    rig = load_rig(args.rig)
+    rig = load_rig(args.rig).with_overrides(parse_overrides(getattr(args, 'overrides', [])))
     return rig.with_options(controller=args.controller, frequency=args.freq, cycles=args.cycles,
                             amplitude=args.amplitude, pump_mode=args.pump, kp=args.kp, ki=args.ki)
 
@@ -285,7 +301,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     """RCGA (or DE) identification (thesis sec. 3.5) of the OSFF or CFF model from a recorded PI run: the
     mean/SD table (3.12f,g), the bias vs the rig's true values with the bounds the estimates sit at, and
     with ``--validate`` the identified model's open-loop prediction (Is (3.12d), IAE (3.17a)) of the
-    identification recording (in-sample) and of held-out recordings, beside the catalogue model's."""
+    identification recording (in-sample) and of held-out recordings, beside the catalogue model's.
+
+    ``--condition`` (thesis sec. 4.6 step 2): the condition set (c_v, c_l, c_lc, F_c, sigma_v) on RUN.mcap
+    and, with ``--baseline``, on the baseline recording with the same seeds and settings: per parameter the
+    two estimates, the change, whether it exceeds the runs' spread and the thesis' reading."""
     import math
 
     import numpy as np
@@ -306,6 +326,126 @@ def cmd_identify(args: argparse.Namespace) -> int:
             raise ConfigError(f'{path}: {exc}') from exc
         return rig, prob
 
+    def condition(method: str, runs: int) -> int:
+        """--condition: re-identification of the condition set (thesis sec. 4.6 step 2)."""
+        de_iter = args.generations or 300
+        settings = idn.GASettings(max_generations=args.generations) if args.generations else idn.GASettings()
+
+        def fit(prob: Any, tag: str) -> Any:
+            def progress(i: int, left: int, best: Any) -> None:
+                sys.stderr.write(f'\ridentify ({tag}): {"generation" if method == "ga" else "run"} {i + 1:3d}, '
+                                 f'{left:2d} runs {"active" if method == "ga" else "left"}, best Is '
+                                 f'{float(np.min(best)):.4g} m s ')
+                sys.stderr.flush()
+            if method == 'ga':
+                res = idn.identify(prob, runs=runs, seed=args.seed, settings=settings, progress=progress)
+            else:
+                res = idn.identify_de_runs(prob, runs=runs, seed=args.seed, maxiter=de_iter, progress=progress)
+            sys.stderr.write('\n')
+            return res
+
+        def ident(res: Any, truth: Any) -> dict[str, Any]:
+            hits = idn.bound_hits(res.mean, res.lower, res.upper)
+            return {'best_cost_m_s': float(np.min(res.costs)), 'wall_time_s': res.wall_time,
+                    'evaluations': res.evaluations, 'generations': [int(g) for g in res.generations],
+                    'parameters': {p.name: {'mean': float(m), 'sd': float(sd), 'sd_percent': num(sp),
+                                            'at_bound': h, 'true': num(t), 'lower': p.lower, 'upper': p.upper,
+                                            'unit': p.unit}
+                                   for p, m, sd, sp, h, t in zip(res.parameters, res.mean, res.sd, res.sd_percent,
+                                                                 hits, truth)}}
+
+        ref = args.baseline or args.mcap
+        rig_b, prob_b = problem_of(ref)
+        fixed = args.fixed or ('identified' if args.baseline else 'catalogue')
+        catalogue = rig_b.actuators[0].models['osff']
+        out: dict[str, Any] = {'set': 'condition', 'method': method, 'model': 'osff', 'recording': str(args.mcap),
+                               'baseline': args.baseline, 'runs': runs, 'seed': args.seed,
+                               'max_generations': settings.max_generations if method == 'ga' else de_iter,
+                               'fixed': fixed}
+        text = [f'condition re-identification (thesis sec. 4.6): {method.upper()}, {runs} runs, seed {args.seed}']
+        if fixed == 'identified':
+            std = fit(prob_b, f'{"baseline" if args.baseline else "recording"} OSFF (3.12c)')
+            base_model = prob_b.model_for(std.mean)
+            out['fixed_identification'] = {'recording': str(ref), 'best_cost_m_s': float(np.min(std.costs)),
+                                           'parameters': {n: float(x) for n, x in zip(prob_b.names, std.mean)}}
+            text.append(f'fixed values: OSFF (3.12c) identification of {ref} (mean of the runs; best Is '
+                        f'{float(np.min(std.costs)):.4g} m s): ' + ', '.join(
+                            f'{p.name} {x / p.table_scale:.4g} {p.table_unit}'
+                            for p, x in zip(prob_b.parameters, std.mean)))
+        else:
+            base_model = catalogue
+            text.append('fixed values: the catalogue (rig file Table 3.1 and Table 3.3 means)')
+        cond_b = idn.condition_problem(prob_b, base_model)
+        out['bounds'] = {p.name: {'lower': p.lower, 'upper': p.upper, 'unit': p.unit,
+                                  'tied': list(p.tied)} for p in cond_b.parameters}
+        rig_a, prob_a = problem_of(args.mcap)
+        act_a = rig_a.actuators[0]
+        if rig_a.actuators[0].models['osff'] != catalogue:
+            text.append(f'  note: the catalogue of rig {rig_a.name} differs from that of {rig_b.name}; '
+                        f'both are identified on the values fixed above')
+        for path, rg in {args.mcap: rig_a, **({args.baseline: rig_b} if args.baseline else {})}.items():
+            if rg.controller.type != 'pi':
+                text.append(f'  note: {path} ran {rg.controller.type}; the thesis identifies from a PI-only run')
+        cond_a = idn.condition_problem(prob_a, base_model)
+        true_a = idn.aged_decision_values(cond_a.parameters, act_a.plant, act_a.ageing, cond_a.duration)
+        out['rig'] = rig_a.name
+        res_a = fit(cond_a, 'aged' if args.baseline else 'recording')
+        if args.baseline:
+            act_b = rig_b.actuators[0]
+            true_b = idn.aged_decision_values(cond_b.parameters, act_b.plant, act_b.ageing, cond_b.duration)
+            res_b = fit(cond_b, 'baseline')
+            vm = idn.friction_speed(prob_b)
+            try:
+                th = idn.ConditionThresholds(significance=args.significance, min_relative=args.min_change)
+            except ValueError as exc:
+                raise ConfigError(f'--significance / --min-change: {exc}') from exc
+            changes = idn.condition_changes(res_b, res_a, thresholds=th, v_m=vm, true_baseline=true_b,
+                                            true_aged=true_a)
+            findings = idn.condition_findings(changes)
+            out.update(baseline_rig=rig_b.name, friction_speed_m_s=vm,
+                       thresholds={'significance_sd': th.significance, 'min_relative': th.min_relative,
+                                   'min_piston_leakage': th.min_piston_leakage},
+                       identifications={'baseline': ident(res_b, true_b), 'aged': ident(res_a, true_a)},
+                       changes={k: {n: (num(x) if isinstance(x, float) else x) for n, x in c.items()}
+                                for k, c in changes.items()},
+                       findings=findings)
+            for role, path, rg, res in (('baseline', args.baseline, rig_b, res_b),
+                                        ('aged    ', args.mcap, rig_a, res_a)):
+                text.append(f'{role} {path} (rig {rg.name}): best Is {float(np.min(res.costs)):.4g} m s, '
+                            f'{res.evaluations} simulations in {res.wall_time:.1f} s')
+            text.append(idn.format_condition_table(res_a, changes, th))
+            conv: Any = {'baseline': res_b, 'aged': res_a}
+        else:
+            bias = idn.bias_report(res_a, true_a)
+            out.update(identifications={'recording': ident(res_a, true_a)},
+                       parameters={k: {n: (num(x) if isinstance(x, float) else x) for n, x in b.items()}
+                                   for k, b in bias.items()})
+            text += [res_a.table(), idn.format_bias_table(res_a, bias)]
+            conv = {'condition set': res_a}
+        if not args.no_plots:
+            path = Path(args.mcap).resolve().parent / 'identification_condition.png'
+            out['plot'] = idn.plot_convergence(conv, str(path),
+                                               title='condition re-identification (thesis sec. 4.6)')
+            text.append(f'convergence plot: {path}')
+        _emit(out, args.json, '\n'.join(text))
+        return 0
+
+    method = args.method or ('de' if args.condition else 'ga')
+    runs = args.runs if args.runs is not None else (5 if args.condition and method == 'de' else 50)
+    if runs < 1:
+        raise ConfigError(f'--runs {runs}: at least 1')
+    if args.generations is not None and args.generations < 1:
+        raise ConfigError(f'--generations {args.generations}: at least 1')
+    if not args.condition and (args.baseline or args.fixed):
+        raise ConfigError('--baseline and --fixed belong to --condition')
+    if args.condition:
+        if args.model != 'osff':
+            raise ConfigError('--condition re-identifies the OSFF model (orifice leakage c_lA, 2.3c,d), '
+                              'not --model cff')
+        if args.validate:
+            raise ConfigError('--validate is not available with --condition')
+        return condition(method, runs)
+
     rig, problem = problem_of(args.mcap)
     act = rig.actuators[0]
     true = idn.decision_values(problem.parameters, act.plant)
@@ -314,11 +454,11 @@ def cmd_identify(args: argparse.Namespace) -> int:
     text = [head]
     if rig.controller.type != 'pi':
         text.append(f'  note: the thesis identifies from a PI-only run; this one ran {rig.controller.type}')
-    out: dict[str, Any] = {'method': args.method, 'model': args.model, 'recording': str(args.mcap),
+    out: dict[str, Any] = {'method': method, 'model': args.model, 'recording': str(args.mcap),
                            'rig': rig.name, 'controller': rig.controller.type,
                            'frequency_hz': rig.demand.frequency, 'duration_s': problem.duration}
-    if args.method == 'de':
-        de = idn.identify_de(problem, seed=args.seed)
+    if method == 'de':
+        de = idn.identify_de(problem, seed=args.seed, maxiter=args.generations or 100)
         identified = {'identified_best': de.best}
         out.update(best_cost_m_s=de.best_cost, wall_time_s=de.wall_time, evaluations=de.evaluations,
                    parameters={p.name: {'value': float(x), 'lower': p.lower, 'upper': p.upper, 'true': num(t),
@@ -334,7 +474,8 @@ def cmd_identify(args: argparse.Namespace) -> int:
                              f'{float(np.min(best)):.4g} m s ')
             sys.stderr.flush()
 
-        res = idn.identify(problem, runs=args.runs, seed=args.seed, progress=progress)
+        settings = idn.GASettings(max_generations=args.generations) if args.generations else None
+        res = idn.identify(problem, runs=runs, seed=args.seed, settings=settings, progress=progress)
         sys.stderr.write('\n')
         bias = idn.bias_report(res, true)
         identified = {'identified_mean': res.mean, 'identified_best': res.estimates[int(np.argmin(res.costs))]}
@@ -342,7 +483,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         for p in problem.parameters:
             b = dict(bias[p.name])
             params[p.name] = dict(res.summary()[p.name], rel_err=b.pop('rel_bias'), **b)
-        out.update(runs=args.runs, wall_time_s=res.wall_time, evaluations=res.evaluations,
+        out.update(runs=runs, wall_time_s=res.wall_time, evaluations=res.evaluations,
                    candidates_per_second=res.candidates_per_second, best_cost_m_s=float(np.min(res.costs)),
                    parameters=params)
         text += [res.table(), idn.format_bias_table(res, bias)]
@@ -483,8 +624,27 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('identify', help='RCGA identification of the OSFF/CFF model from a recorded PI run')
     p.add_argument('mcap')
     p.add_argument('--model', choices=('osff', 'cff'), default='osff')
-    p.add_argument('--runs', type=int, default=50)
-    p.add_argument('--method', choices=('ga', 'de'), default='ga')
+    p.add_argument('--condition', action='store_true',
+                   help='identify the condition set (the wear parameters c_vA, c_lA, c_lc, F_c, sigma_v of the '
+                        'OSFF model, thesis sec. 4.6 step 2) instead of the model\'s decision vector (3.12b,c)')
+    p.add_argument('--baseline', metavar='HEALTHY.mcap',
+                   help='--condition: also identify this earlier recording (same seeds and settings) and '
+                        'report the change of every parameter from it, with the thesis\' reading')
+    p.add_argument('--fixed', choices=('identified', 'catalogue'),
+                   help="--condition: the values of the other parameters: 'identified' = the model-set "
+                        "identification of the baseline recording (default with --baseline), 'catalogue' = "
+                        "the rig file's (default without)")
+    p.add_argument('--runs', type=int,
+                   help='independent runs (default 50; 5 for --condition with DE)')
+    p.add_argument('--method', choices=('ga', 'de'),
+                   help='RCGA (default) or differential evolution (default for --condition)')
+    p.add_argument('--generations', type=int,
+                   help='maximum generations per run (default: RCGA 100; DE 100, 300 for --condition)')
+    p.add_argument('--significance', type=float, default=2.0,
+                   help='--baseline: a change is significant above this many SDs of the runs of either '
+                        'identification (default 2)')
+    p.add_argument('--min-change', type=float, default=0.10,
+                   help='--baseline: ... and at least this relative change (default 0.10)')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--validate', nargs='+', metavar='HELD.mcap',
                    help='held-out recordings: open-loop prediction (Is, IAE) by the identified model, the '

@@ -34,7 +34,7 @@ from .params import HydraulicModel, IOParams, RigEffects, SensorParams, TimingPa
 from .schema import choice, from_dict, merge, param, to_dict
 
 __all__ = ['Gains', 'ControllerSettings', 'DemandSettings', 'Actuator', 'Rig', 'load_rig', 'rig_from_dict',
-           'config_dir', 'rig_path', 'available_rigs', 'load_yaml']
+           'config_dir', 'rig_path', 'available_rigs', 'load_yaml', 'parse_yaml_value']
 
 CONTROLLER_TYPES = ('pi', 'pid', 'cffpi', 'osffpi', 'osffpid')
 
@@ -130,6 +130,24 @@ class Rig:
             raise ConfigError(f'pump_mode {mode!r}; valid choices are [\'vd\', \'fd\']')
         return replace(self, controller=ctl, demand=dem, pump_mode=mode)
 
+    def with_overrides(self, assignments: dict[str, Any]) -> Rig:
+        """Copy with dotted-key overrides of the description merged in and validated like the file,
+        e.g. ``{'rig.ageing.fault_leakage_factor': 10.0, 'controller.gains.kp': 500.0}``."""
+        if not assignments:
+            return self
+        tree: dict[str, Any] = {}
+        for key, value in assignments.items():
+            parts = key.split('.')
+            if not key or any(not part for part in parts):
+                raise ConfigError(f'override {key!r}: expected a dotted key like rig.ageing.fault_time')
+            node = tree
+            for part in parts[:-1]:
+                node = node.setdefault(part, {})
+                if not isinstance(node, dict):
+                    raise ConfigError(f'override {key!r} conflicts with another override')
+            node[parts[-1]] = value
+        return rig_from_dict(merge(self.raw, tree), source=f'{self.source} + overrides')
+
     def with_effects(self, **changes: float) -> Rig:
         """Copy with RigEffects fields of every actuator replaced (e.g. ``spool_bandwidth=200``),
         validated like the rig file (unknown names, ranges, overlap below the valve's max voltage)."""
@@ -175,6 +193,14 @@ def load_yaml(path: str | Path) -> Any:
         raise ConfigError(f'{str(path)!r} is not valid YAML: {exc}') from exc
     except OSError as exc:
         raise ConfigError(f'cannot read {str(path)!r}: {exc}') from exc
+
+
+def parse_yaml_value(text: str) -> Any:
+    """One value as the rig files read it (``1e-11`` a float, ``true`` a bool); ConfigError on bad syntax."""
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 (SafeLoader subclass)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'{text!r} is not a valid YAML value: {exc}') from exc
 
 
 def config_dir() -> Path:
