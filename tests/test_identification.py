@@ -427,6 +427,16 @@ def test_cli_identify_validate_json(monkeypatch, capsys, tmp_path, model_rig, re
     assert 'bias vs rig true value' in text and 'held-out' in text and 'rig true values, model structure' in text
 
 
+def test_outputs_of_recordings_sharing_a_directory_keep_apart(tmp_path):
+    """RUN/run.mcap -> RUN/identification_osff.png; DIR/a.mcap and DIR/b.mcap -> DIR/a_..., DIR/b_..."""
+    from ehas_bringup.cli import beside, run_label
+    assert beside(tmp_path / 'r1' / 'run.mcap', 'x.png') == tmp_path / 'r1' / 'x.png'
+    assert run_label(tmp_path / 'r1' / 'run.mcap') == 'r1'
+    a, b = beside(tmp_path / 'a.mcap', 'x.png'), beside(tmp_path / 'b.mcap', 'x.png')
+    assert a != b and a.parent == b.parent == tmp_path
+    assert run_label(tmp_path / 'a.mcap') == 'a'
+
+
 # ----------------------------------------------------------------------------- condition set (thesis sec. 4.6)
 
 def _aged(rig, **kw):

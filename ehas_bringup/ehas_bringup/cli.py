@@ -297,6 +297,19 @@ def cmd_stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_label(mcap: str | Path) -> str:
+    """A recording's short name: its run directory for ``RUN/run.mcap``, else the file's stem."""
+    p = Path(mcap).resolve()
+    return p.parent.name if p.name == 'run.mcap' else p.stem
+
+
+def beside(mcap: str | Path, name: str) -> Path:
+    """Output file next to a recording: ``RUN/name`` for ``RUN/run.mcap``, else ``DIR/<stem>_name``
+    (several recordings in one directory keep their own plots)."""
+    p = Path(mcap).resolve()
+    return p.parent / (name if p.name == 'run.mcap' else f'{p.stem}_{name}')
+
+
 def cmd_identify(args: argparse.Namespace) -> int:
     """RCGA (or DE) identification (thesis sec. 3.5) of the OSFF or CFF model from a recorded PI run: the
     mean/SD table (3.12f,g), the bias vs the rig's true values with the bounds the estimates sit at, and
@@ -423,7 +436,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
             text += [res_a.table(), idn.format_bias_table(res_a, bias)]
             conv = {'condition set': res_a}
         if not args.no_plots:
-            path = Path(args.mcap).resolve().parent / 'identification_condition.png'
+            path = beside(args.mcap, 'identification_condition.png')
             out['plot'] = idn.plot_convergence(conv, str(path),
                                                title='condition re-identification (thesis sec. 4.6)')
             text.append(f'convergence plot: {path}')
@@ -488,7 +501,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
                    parameters=params)
         text += [res.table(), idn.format_bias_table(res, bias)]
         if not args.no_plots:
-            path = Path(args.mcap).resolve().parent / f'identification_{args.model}.png'
+            path = beside(args.mcap, f'identification_{args.model}.png')
             out['plot'] = idn.plot_convergence(res, str(path))
             text.append(f'convergence plot: {path}')
 
@@ -515,12 +528,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
             table.append((title, hprob, preds))
             val['recordings'].append(entry)
             if not args.no_plots:
-                tag = 'in_sample' if role == 'in-sample' else Path(path).resolve().parent.name
-                ppath = Path(args.mcap).resolve().parent / f'prediction_{args.model}_{tag}.png'
+                tag = 'in_sample' if role == 'in-sample' else run_label(path)
+                ppath = beside(args.mcap, f'prediction_{args.model}_{tag}.png')
                 val['plots'].append(idn.plot_prediction(
                     hprob, preds, str(ppath), labels=labels,
-                    title=f'{args.model.upper()} model identified on {Path(args.mcap).resolve().parent.name}\n'
-                          f'{role}: {Path(path).resolve().parent.name}'))
+                    title=f'{args.model.upper()} model identified on {run_label(args.mcap)}\n'
+                          f'{role}: {run_label(path)}'))
         text.append('open-loop prediction of the recorded y from the recorded voltage (Is (3.12d), '
                     'IAE (3.17a) of prediction vs recording):')
         text.append(idn.format_predictions(table, labels))
