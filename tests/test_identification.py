@@ -429,7 +429,7 @@ def test_cli_identify_validate_json(monkeypatch, capsys, tmp_path, model_rig, re
 
 def test_outputs_of_recordings_sharing_a_directory_keep_apart(tmp_path):
     """RUN/run.mcap -> RUN/identification_osff.png; DIR/a.mcap and DIR/b.mcap -> DIR/a_..., DIR/b_..."""
-    from ehas_bringup.cli import beside, run_label
+    from ehas_bringup.identify_report import beside, run_label
     assert beside(tmp_path / 'r1' / 'run.mcap', 'x.png') == tmp_path / 'r1' / 'x.png'
     assert run_label(tmp_path / 'r1' / 'run.mcap') == 'r1'
     a, b = beside(tmp_path / 'a.mcap', 'x.png'), beside(tmp_path / 'b.mcap', 'x.png')
