@@ -64,9 +64,12 @@ def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
         series = {k: [r[st] for st in common] for k, r in rows.items()}
         join = 'stamp'
     else:
-        # realtime: each node stamps with its own clock; put every topic on the commands' samples
-        # (the measurement each command answers) by holding its newest value at or before that time
-        common = sorted(rows['cmd'])
+        # realtime: each node stamps with its own clock (all wall clock); put every topic on the commands'
+        # samples (the measurement each command answers) by holding its newest value at or before that
+        # time, over the span the plant ran: after its last tick the io_module still samples the frozen
+        # rig and the controller still answers, but those commands never reach a plant
+        state = sorted(rows['state'])
+        common = [st for st in sorted(rows['cmd']) if state[0] <= st <= state[-1]]
         series = {k: _hold(r, common) for k, r in rows.items()}
         join = 'zero-order hold on the command samples'
     n = len(common)

@@ -1,0 +1,36 @@
+"""The realtime graph (wall-clock 1 kHz): a run completes, records every plant tick, and ``analyze`` scores
+only the span the plant ran (after its last tick the io_module and the controller keep going on the
+frozen rig until the bringup stops them; those commands never reach a plant)."""
+import os
+
+import numpy as np
+import pytest
+from ehas_bringup.analysis import load_run
+from ehas_bringup.bringup import run_graph
+from ehas_plant.rig import load_rig
+
+pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
+
+
+@pytest.fixture(scope='module')
+def realtime_run(tmp_path_factory):
+    rig = load_rig('single_cylinder').with_options(frequency=1.0, cycles=2)
+    res = run_graph(rig, mode='realtime', run_root=tmp_path_factory.mktemp('rt'), progress=False)
+    assert res.ok, res.problems
+    return rig, res
+
+
+def test_every_plant_tick_is_recorded(realtime_run):
+    rig, res = realtime_run
+    _run, raw = load_run(res.mcap)
+    assert raw['join'].startswith('zero-order hold')
+    assert len(raw['all_stamps']['state']) == round(rig.demand.cycles / rig.demand.frequency / rig.timing.tick)
+
+
+def test_analysis_scores_only_the_plant_span(realtime_run):
+    _rig, res = realtime_run
+    run, raw = load_run(res.mcap)
+    state = raw['all_stamps']['state']
+    assert state[0] <= raw['stamps'][0] and raw['stamps'][-1] <= state[-1]
+    assert len(run) <= len(state) + 5
+    assert np.all(np.isfinite(run['error']))
