@@ -119,6 +119,11 @@ def timing_figures(raw: dict[str, Any], tick: float) -> dict[str, Any]:
         out['missed_ticks'] = max(0, expected - int(st.size))
         out['missed_ticks_pct'] = 100.0 * out['missed_ticks'] / expected if expected else 0.0
         out['max_gap_ms'] = float(gaps.max() * 1e3)
+    # when the loop closed: the first command against the plant's first tick (0 in lockstep; in realtime
+    # the planner's first demand, ~0.05-0.08 s; docs/timing.md for a run where it came late)
+    cmd, state = raw['all_stamps']['cmd'], raw['all_stamps']['state']
+    if cmd.size and state.size:
+        out['first_command_s'] = float((int(cmd[0]) - int(state[0])) * 1e-9)
     # the io_module's own measure: age of the answered sample when it took each command (coil channel)
     lat = np.array(raw['latencies'], dtype=float) * 1e3
     lat = lat[lat > 0.0]
