@@ -18,11 +18,10 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
-from ehas_plant.node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
-                                    channel_values, channels_msg, command_channels, command_topic, demand_channels,
-                                    diagnostic_array, enter_loop, measurement_channels, node_mode, ns_of, param_or,
-                                    rig_from_node, run_node, safe_publish, spin_forever)
-from rclpy.node import Node
+from ehas_plant.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode, channel_values,
+                                    channels_msg, command_channels, command_topic, demand_channels,
+                                    diagnostic_array, enter_loop, measurement_channels, ns_of, param_or, run_node,
+                                    safe_publish, spin_forever)
 from sensor_msgs.msg import JointState
 
 from .controllers import VoltageCommand, make_controller
@@ -34,34 +33,29 @@ if VoltageCommand._fields != COMMAND_FIELDS:  # the command topic's channel layo
     raise ImportError(f'VoltageCommand fields {VoltageCommand._fields} != command channels {COMMAND_FIELDS}')
 
 
-class ValveControllerNode(Node):
+class ValveControllerNode(RigNode):
     """Thin shell over one :class:`ehas_control.controllers.ValveController`."""
 
     def __init__(self) -> None:
-        super().__init__('valve_controller', automatically_declare_parameters_from_overrides=True,
-                         allow_undeclared_parameters=True)
-        self.rig = rig_from_node(self)
-        names = [a.name for a in self.rig.actuators]
+        super().__init__('valve_controller')
+        names = self.names
         self.actuator = param_or(self, 'actuator', names[0])
         if self.actuator not in names:
             raise ConfigError(f"parameter 'actuator' = {self.actuator!r}; the rig's actuators are {names}")
         self.index = names.index(self.actuator)
-        self.mode = node_mode(self)
         act = self.rig.actuators[self.index]
         self.controller = make_controller(self.rig.controller, self.rig.controller_model(act), self.rig.timing.tick)
         # load the compiled kernels now (numba loads a cached function on its first call, ~0.1 s),
         # not on the first tick; reset() then restores the initial state exactly
         self.controller.update((0.0, 0.0, 0.0, 0.0), 0.0)
         self.controller.reset()
-        self.tick_ns = int(round(self.rig.timing.tick * 1e9))
-        qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
-        self.pub = self.create_publisher(JointState, command_topic(self.actuator), qos)
+        self.pub = self.create_publisher(JointState, command_topic(self.actuator), self.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.ch_meas = measurement_channels(names)
         self.ch_dem = demand_channels(names)
         self.ch_cmd = command_channels(self.actuator)
-        self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_measurement, qos)
-        self.create_subscription(JointState, TOPIC_DEMAND, self._on_demand, qos)
+        self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_measurement, self.qos)
+        self.create_subscription(JointState, TOPIC_DEMAND, self._on_demand, self.qos)
         self.meas: dict[int, float] = {}
         self.dem: dict[int, tuple[float, float, float, float]] = {}
         self.latest_demand: tuple[float, float, float, float] | None = None

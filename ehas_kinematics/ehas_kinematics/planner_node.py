@@ -13,9 +13,8 @@ import time
 
 import rclpy
 from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, Deadlines,
-                                    FastSpin, channels_msg, demand_channels, enter_loop, node_mode, ns_of, param_or,
-                                    rig_from_node, run_node, safe_publish, spin_by_mode)
-from rclpy.node import Node
+                                    FastSpin, RigNode, channels_msg, demand_channels, enter_loop, ns_of, run_node,
+                                    safe_publish, spin_by_mode)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -24,22 +23,14 @@ from .demand import SinusoidDemand
 __all__ = ['PlannerNode', 'main']
 
 
-class PlannerNode(Node):
+class PlannerNode(RigNode):
     """Thin shell over :class:`SinusoidDemand` (one per actuator)."""
 
     def __init__(self) -> None:
-        super().__init__('motion_planner', automatically_declare_parameters_from_overrides=True,
-                         allow_undeclared_parameters=True)
-        self.rig = rig_from_node(self)
-        self.mode = node_mode(self)
-        self.ticks = int(param_or(self, 'ticks', 0))
-        self.names = [a.name for a in self.rig.actuators]
+        super().__init__('motion_planner')
         self.demands = [SinusoidDemand.from_settings(self.rig.demand) for _ in self.names]
-        self.tick = self.rig.timing.tick
-        self.tick_ns = int(round(self.tick * 1e9))
         self.channels = demand_channels(self.names)
-        qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
-        self.pub = self.create_publisher(JointState, TOPIC_DEMAND, qos)
+        self.pub = self.create_publisher(JointState, TOPIC_DEMAND, self.qos)
         self.live = False
         self.next_k: int | None = None   # lockstep: the next tick whose demand is still to publish
         if self.mode == 'lockstep':

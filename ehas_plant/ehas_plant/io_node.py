@@ -19,15 +19,14 @@ import time
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from .errors import RigError
 from .io_module import IOModule
-from .node_common import (COMMAND_FIELDS, LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS,
-                          Deadlines, FastSpin, channel_values, channels_msg, coil_channels, command_channels,
-                          command_topic, diagnostic_array, enter_loop, measurement_channels, node_mode, ns_of,
-                          param_or, rig_from_node, run_node, safe_publish, sensor_channels, spin_by_mode)
+from .node_common import (COMMAND_FIELDS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, Deadlines, FastSpin,
+                          RigNode, channel_values, channels_msg, coil_channels, command_channels, command_topic,
+                          diagnostic_array, enter_loop, measurement_channels, ns_of, run_node, safe_publish,
+                          sensor_channels, spin_by_mode)
 from .sensors import SensorVoltages
 
 __all__ = ['IONode', 'main']
@@ -42,31 +41,23 @@ def _received_ns(info: object) -> int:
     return int(getattr(info, 'received_timestamp', 0) or 0)
 
 
-class IONode(Node):
+class IONode(RigNode):
     """Thin shell over :class:`IOModule`, one per actuator."""
 
     def __init__(self) -> None:
-        super().__init__('io_module', automatically_declare_parameters_from_overrides=True,
-                         allow_undeclared_parameters=True)
-        self.rig = rig_from_node(self)
-        self.mode = node_mode(self)
-        self.ticks = int(param_or(self, 'ticks', 0))
-        self.names = [a.name for a in self.rig.actuators]
-        self.tick = self.rig.timing.tick
-        self.tick_ns = int(round(self.tick * 1e9))
+        super().__init__('io_module')
         self.io = [IOModule(self.rig.io, a.sensors, a.plant.valve.max_voltage) for a in self.rig.actuators]
-        qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
-        self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENTS, qos)
-        self.pub_coil = self.create_publisher(JointState, TOPIC_COIL, qos)
+        self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENTS, self.qos)
+        self.pub_coil = self.create_publisher(JointState, TOPIC_COIL, self.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(JointState, TOPIC_SENSORS, self._on_sensors, qos)
+        self.create_subscription(JointState, TOPIC_SENSORS, self._on_sensors, self.qos)
         self.ch_sensors = sensor_channels(self.names)
         self.ch_meas = measurement_channels(self.names)
         self.ch_coil = coil_channels(self.names)
         self.ch_cmd = {n: command_channels(n) for n in self.names}
         for i, n in enumerate(self.names):
             self.create_subscription(JointState, command_topic(n),
-                                     lambda m, info, i=i, n=n: self._on_command(i, n, m, info), qos)
+                                     lambda m, info, i=i, n=n: self._on_command(i, n, m, info), self.qos)
         self.commands: dict[int, dict[int, float]] = {}     # lockstep: tick -> valve index -> voltage
         self.latest_sensors: JointState | None = None       # realtime: newest sample
         self.latest_cmd: list[tuple[float, int] | None] = [None] * len(self.names)

@@ -30,7 +30,8 @@ from .topics import parameters_to_raw
 
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
-           'enter_realtime', 'param_or', 'node_mode', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode']
+           'enter_realtime', 'param_or', 'node_mode', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode',
+           'RigNode']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample, and transient-local
@@ -301,6 +302,22 @@ def node_mode(node: Node) -> str:
     if mode not in MODES:
         raise ConfigError(f"parameter 'mode' = {mode!r}; valid choices are {list(MODES)}")
     return mode
+
+
+class RigNode(Node):
+    """Base of the rig's nodes: the rig description from the ``rig.*`` parameters, the timing ``mode``
+    and its topic QoS, the run's ``ticks`` (0: unbounded), the actuator names and the tick period."""
+
+    def __init__(self, node_name: str) -> None:
+        super().__init__(node_name, automatically_declare_parameters_from_overrides=True,
+                         allow_undeclared_parameters=True)
+        self.rig = rig_from_node(self)
+        self.mode = node_mode(self)
+        self.qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
+        self.ticks = int(param_or(self, 'ticks', 0))
+        self.names = [a.name for a in self.rig.actuators]
+        self.tick = self.rig.timing.tick
+        self.tick_ns = int(round(self.tick * 1e9))
 
 
 def enter_loop(node: Node, label: str) -> None:

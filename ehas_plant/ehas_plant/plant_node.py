@@ -22,45 +22,35 @@ import time
 import rclpy
 from rclpy.duration import Duration
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from .cylinder_plant import CylinderPlant
 from .errors import ConfigError, RigError
-from .node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, Deadlines,
-                          FastSpin, channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop,
-                          node_mode, ns_of, param_or, plant_state_channels, rig_from_node, run_node, safe_publish,
-                          sensor_channels, stamp_of)
+from .node_common import (LOCKSTEP_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, Deadlines, FastSpin, RigNode,
+                          channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of,
+                          param_or, plant_state_channels, run_node, safe_publish, sensor_channels, stamp_of)
 from .sensors import SensorBank
 
 __all__ = ['PlantNode', 'main']
 
 
-class PlantNode(Node):
+class PlantNode(RigNode):
     """Thin shell over :class:`CylinderPlant` and :class:`SensorBank`, one per actuator."""
 
     def __init__(self) -> None:
-        super().__init__('plant', automatically_declare_parameters_from_overrides=True,
-                         allow_undeclared_parameters=True)
-        self.rig = rig_from_node(self)
-        self.mode = node_mode(self)
-        self.ticks = int(self._param('ticks', 0))
-        self.names = [a.name for a in self.rig.actuators]
+        super().__init__('plant')
         if len(self.names) != 1:
             raise ConfigError(f'the plant node emulates one actuator per rig for now, got {self.names}')
         act = self.rig.actuators[0]
-        self.tick = self.rig.timing.tick
-        self.tick_ns = int(round(self.tick * 1e9))
         self.plant = CylinderPlant(act.plant, act.effects, pump_mode=self.rig.pump_mode,
                                    substep=self.rig.timing.plant_substep, ageing=act.ageing)
         self.sensors = SensorBank(act.sensors, seed_offset=0)
-        qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
-        self.pub_sensors = self.create_publisher(JointState, TOPIC_SENSORS, qos)
-        self.pub_state = self.create_publisher(JointState, TOPIC_PLANT_STATE, qos)
+        self.pub_sensors = self.create_publisher(JointState, TOPIC_SENSORS, self.qos)
+        self.pub_state = self.create_publisher(JointState, TOPIC_PLANT_STATE, self.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_clock = self.create_publisher(Clock, '/clock', LOCKSTEP_QOS) if self.mode == 'lockstep' else None
-        self.sub_coil = self.create_subscription(JointState, TOPIC_COIL, self._on_coil, qos)
+        self.sub_coil = self.create_subscription(JointState, TOPIC_COIL, self._on_coil, self.qos)
         self.k = 0
         self.coil = [0.0]
         self.pending: dict[int, list[float]] = {}
