@@ -191,6 +191,15 @@ def analyze(mcap: str | Path) -> dict[str, Any]:
     return res
 
 
+def save_png(fig, path: Path, dpi: int = 110) -> str:
+    """Lay out, write and close a pyplot figure; returns the path as text."""
+    import matplotlib.pyplot as plt
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return str(path)
+
+
 def plot_run(run: RunData, out: Path) -> list[str]:
     """PNG plots: demand vs response, error, voltage and its components, pump pressure and flow."""
     import matplotlib
@@ -220,11 +229,7 @@ def plot_run(run: RunData, out: Path) -> list[str]:
         a.grid(True, alpha=0.3)
     r = run.rig
     fig.suptitle(f'{r.name} {r.controller.type.upper()} {r.demand.frequency:g} Hz ({r.pump_mode.upper()} pump)')
-    fig.tight_layout()
-    p = out / 'run.png'
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths = [str(p)]
+    paths = [save_png(fig, out / 'run.png')]
     trend = [s for s in condition_trend(run) if s.state == 'monitor']
     if trend:
         mon = ConditionMonitor()
@@ -240,9 +245,5 @@ def plot_run(run: RunData, out: Path) -> list[str]:
         last = trend[-1]
         ax.set_title(f'condition: {last.level_name}' + (f' ({last.likely_cause})' if last.likely_cause else ''),
                      fontsize=8)
-        fig.tight_layout()
-        p2 = out / 'condition.png'
-        fig.savefig(p2, dpi=110)
-        plt.close(fig)
-        paths.append(str(p2))
+        paths.append(save_png(fig, out / 'condition.png'))
     return paths

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from ehas_plant.rig import load_rig
 
+from .analysis import save_png
 from .simulator import RunData, evaluate, simulate
 from .thesis_data import TABLE_3_4, TABLE_3_4_FREQS
 
@@ -108,11 +109,7 @@ def _plots(rows: list[dict[str, Any]], runs_1hz: dict[str, RunData], fd_runs: di
     ax[0].set_title('Frequency response on the emulated rig (cf. thesis Fig. 3.10)')
     for a in ax:
         a.grid(True, alpha=0.3)
-    fig.tight_layout()
-    p = out / 'fig_3_10_frequency_response.png'
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    files.append(str(p))
+    files.append(save_png(fig, out / 'fig_3_10_frequency_response.png'))
 
     if runs_1hz:
         fig, ax = plt.subplots(2, 2, figsize=(10, 6))
@@ -148,9 +145,5 @@ def _plots(rows: list[dict[str, Any]], runs_1hz: dict[str, RunData], fd_runs: di
             ax[1, 1].legend(fontsize=8)
         for a in ax.flat:
             a.grid(True, alpha=0.3)
-        fig.tight_layout()
-        p = out / 'fig_3_17_pump.png'
-        fig.savefig(p, dpi=110)
-        plt.close(fig)
-        files.append(str(p))
+        files.append(save_png(fig, out / 'fig_3_17_pump.png'))
     return files
