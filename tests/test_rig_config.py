@@ -101,3 +101,14 @@ def test_set_overrides_merge_and_validate():
             parse_overrides([bad])
     with pytest.raises(ConfigError, match='dotted key'):
         base.with_overrides({'rig..ageing': 1})
+
+
+def test_test_verb_passes_every_argument_to_pytest(monkeypatch):
+    """`ehas test -k NAME` (a leading option) reaches pytest with the suite; a named test file replaces it."""
+    from ehas_bringup import cli
+    calls = []
+    monkeypatch.setattr(cli.subprocess, 'call', lambda cmd, cwd: calls.append(cmd) or 0)
+    assert cli.main(['test', '-k', 'extends']) == 0
+    assert calls[-1][-3:] == [str(cli.repo_root() / 'tests'), '-k', 'extends']
+    assert cli.main(['test', 'tests/test_rig_config.py', '-x']) == 0
+    assert str(cli.repo_root() / 'tests') not in calls[-1] and calls[-1][-2:] == ['tests/test_rig_config.py', '-x']

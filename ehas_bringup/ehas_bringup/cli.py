@@ -341,7 +341,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
 def cmd_test(args: argparse.Namespace) -> int:
     """Run the test suite (pytest) with the bootstrapped environment."""
     extra = list(args.pytest_args)
-    targets = [] if any(not a.startswith('-') for a in extra) else [str(repo_root() / 'tests')]
+    # the suite unless a test path is named (an option's value such as '-k name' is not a path)
+    named = any(not a.startswith('-') and (repo_root() / a.split('::')[0]).exists() for a in extra)
+    targets = [] if named else [str(repo_root() / 'tests')]
     quiet = [] if any(a.startswith(('-q', '-v')) for a in extra) else ['-q']
     cmd = [sys.executable, '-m', 'pytest', *quiet, *targets, *extra]
     return subprocess.call(cmd, cwd=repo_root())
@@ -459,7 +461,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ['test']:
+        # everything after 'test' is pytest's, options first included (argparse's REMAINDER refuses
+        # a leading option such as '-q' or '-k')
+        args = argparse.Namespace(verb='test', func=cmd_test, pytest_args=argv[1:])
+    else:
+        args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
     except RigError as exc:
