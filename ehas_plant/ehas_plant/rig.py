@@ -59,6 +59,36 @@ class ControllerSettings:
                                        'physical (derived, default) or thesis (as printed, 3.10b/3.11b/3.4a)')
     min_pump_pressure: float = param(2e6, unit='Pa', doc='guard: floor of the feedforward pump pressure estimate [A, spec 2.1]', minimum=0)
     pressure_margin: float = param(1e4, unit='Pa', doc='guard: radicand / chamber-pressure margin of the feedforward [A, spec 2.1]', minimum=0, exclusive_minimum=True)
+    # --- serial leg / quadruped (model_manipulators.md); defaults keep the single cylinder's laws unchanged
+    valve_polarity: str = choice('positive_extends', choices=('positive_extends', 'negative_extends'),
+                                 doc='valve wiring: V = +u (positive voltage extends, Ch. 3 rig) or V = -u (negative '
+                                     'voltage extends, leg/quadruped: v_b = -PID(e)); u = opening, extension-positive',
+                                 ref='manipulators spec 0.2')
+    feedforward: str = choice('proportional', choices=('proportional', 'servo'),
+                              doc='OSFF law of osffpi/osffpid: proportional (Ch. 3 valve, pump curve, 3.6a-3.11b) or '
+                                  'servo (zero-lap servo valve at the relief pressure, 4.4, 4.7a-o, 5.7a-c)',
+                              ref='manipulators spec 3.4')
+    feedback_form: str = choice('plain', choices=('plain', 'filtered'),
+                                doc='PID discretisation: plain (backward-difference derivative, no anti-windup, spec 2.1) '
+                                    'or filtered (first-order filtered derivative, integrator clamp) [A]',
+                                ref='manipulators spec 3.5')
+    derivative_filter_time: float = param(5e-3, unit='s', doc='time constant of the derivative filter '
+                                          '(feedback_form filtered; 0 = unfiltered) [A]',
+                                          ref='manipulators spec 3.5 (5 ms)', minimum=0)
+    integrator_clamp: float = param(2.0, unit='V', doc='bound of |K_I int(e dt)| (feedback_form filtered) [A]',
+                                    ref='manipulators spec 3.5 (+-2 V)', minimum=0, exclusive_minimum=True)
+    leak_ff_mode: str = choice('thesis', choices=('thesis', 'consistent', 'off'),
+                               doc='servo leakage voltage: thesis (5.7b,c with leak_ff_coefficient), consistent '
+                                   '(exact inverse of the steady plant law minus V_f0, model c_lA, c_lB, c_lc) or off',
+                               ref='manipulators spec 3.4(b), 7 V3')
+    leak_ff_coefficient: float = param(8.82e-11, unit='m^3/(s Pa^0.5)',
+                                       doc='c_l,ff: port-A leakage coefficient of the thesis leakage voltage; port B '
+                                           'uses c_l,ff c_vB/c_vA (4.6c) [A]',
+                                       ref='manipulators spec 3.4(b) recommendation', minimum=0)
+    friction_ff: bool = param(False, unit='1', doc='servo friction-compensating voltage (4.7l-o) on/off, with the '
+                              "model's F_c and viscous coefficient", ref='manipulators spec 3.4(c), 7 V6')
+    servo_load_force: float = param(0.0, unit='N', doc='F_eff = F_id/f_icp of the servo motive voltage '
+                                    '(0 in every experiment)', ref='manipulators spec 3.4(a), 7 V5')
 
     def validate(self, path: str = '') -> None:
         if self.gains is None:
