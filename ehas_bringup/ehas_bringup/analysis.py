@@ -28,15 +28,24 @@ class AnalysisError(RigError):
 
 
 def _rig_of_run(mcap: Path):
-    """The rig as the run's nodes had it: the params file beside the recording (run dir)."""
+    """The rig as the run's nodes had it: the description embedded in the recording (attachment or the
+    latched /ehas/rig_description topic), else, for a recording made before they carried one, the params
+    file beside it (run dir)."""
     import yaml
+    from .mcap_reader import rig_description
+    if not mcap.is_file():
+        raise AnalysisError(f'no such file: {mcap}')
+    text = rig_description(mcap)
+    if text is not None:
+        return rig_from_dict(yaml.safe_load(text), source=f'{mcap} (embedded rig description)')
     for cand in (mcap.parent / 'params.yaml', mcap.with_suffix('.params.yaml')):
         if cand.exists():
             doc = yaml.safe_load(cand.read_text())
             from ehas_plant.schema import flatten
             flat = flatten(doc['/**']['ros__parameters'])
             return rig_from_dict(parameters_to_raw(flat), source=str(cand))
-    raise AnalysisError(f'no params.yaml beside {str(mcap)!r}: cannot tell which rig and controller ran')
+    raise AnalysisError(f'{str(mcap)!r} carries no rig description and has no params.yaml beside it: '
+                        f'cannot tell which rig and controller ran')
 
 
 def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:

@@ -227,8 +227,13 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
     specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority)
     specs[-1].params['stall_timeout'] = float(stall_timeout)   # the plant ends a stalled lockstep run
+    raw = effective_raw(rig)
+    # the recorder puts the resolved rig and the run information (version, command line) into the MCAP
+    from .mcap_writer import run_info
+    specs[0].params.update(rig_description=yaml.safe_dump(raw, sort_keys=False), run_info=yaml.safe_dump(
+        run_info(mode=mode, rig=rig.name, run_dir=str(run_dir)), sort_keys=False))
     params = run_dir / 'params.yaml'
-    _write_params(params, effective_raw(rig), specs)
+    _write_params(params, raw, specs)
     domain = private_domain_id()
     env = _env(domain)
     procs: dict[str, subprocess.Popen] = {}

@@ -6,25 +6,33 @@ No rclpy at import time; :func:`read_messages` imports ``rclpy.serialization``
 A complete file (summary and footer present) is read through its indexes in
 log-time order. An incomplete file (the writer was killed before ``close()``)
 is read in streaming mode, in file order, up to the last complete chunk; the
-truncated tail is skipped silently (``summary()['complete']`` tells which).
+truncated tail is skipped silently (``summary()['complete']`` tells which);
+``ehas repair`` (:mod:`ehas_bringup.mcap_repair`) rebuilds its summary.
+
+A recording of ours carries its run: :func:`rig_description` (the resolved rig
+YAML, from the ``rig_description.yaml`` attachment or the latched
+``/ehas/rig_description`` topic) and :func:`run_info` (software version,
+command line), so that it is analysed from the ``.mcap`` alone.
 """
 from __future__ import annotations
 
 import importlib
 import io
 import os
+import struct
 from pathlib import Path
 from typing import Any, Iterable, Iterator, NamedTuple
 
 import yaml
-from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.reader import SeekingReader
 from mcap.stream_reader import StreamReader, breakup_chunk
 
-from .mcap_writer import RecorderError, normalize_type_name
+from .mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC, RUN_INFO_ATTACHMENT, RecorderError,
+                          normalize_type_name)
 
 __all__ = ['RawMessage', 'is_complete', 'read_raw_messages', 'read_messages', 'summary', 'format_summary',
-           'get_message_class']
+           'get_message_class', 'attachments', 'rig_description', 'run_info', 'decode_string_cdr']
 
 _MAGIC = b'\x89MCAP0\r\n'
 _FOOTER_RECORD_SIZE = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
@@ -46,7 +54,7 @@ def _path(path: str | os.PathLike) -> Path:
             raise RecorderError(f'{p} is a directory with {len(found)} .mcap files; name the file')
         p = found[0]
     if not p.is_file():
-        raise RecorderError(f'{p} does not exist')
+        raise RecorderError(f'no such file: {p}')
     return p
 
 
@@ -135,6 +143,58 @@ def read_messages(path: str | os.PathLike, topics: Iterable[str] | None = None) 
         if cls is None:
             cls = classes[raw.type_name] = get_message_class(raw.type_name)
         yield raw.topic, raw.type_name, raw.log_time_ns, deserialize_message(raw.data, cls)
+
+
+def attachments(path: str | os.PathLike) -> dict[str, Attachment]:
+    """The file's attachments by name (the first of a name wins); an incomplete file is scanned."""
+    p = _path(path)
+    out: dict[str, Attachment] = {}
+    with open(p, 'rb') as f:
+        if is_complete(p):
+            records: Iterable[Any] = SeekingReader(f).iter_attachments()
+            for a in records:
+                out.setdefault(a.name, a)
+            return out
+        for record in _stream_records(f):
+            if isinstance(record, Attachment):
+                out.setdefault(record.name, record)
+    return out
+
+
+def decode_string_cdr(data: bytes) -> str:
+    """The ``data`` field of a CDR-serialised ``std_msgs/String`` (either byte order)."""
+    if len(data) < 8 or data[0] != 0 or data[1] not in (0, 1):
+        raise RecorderError('not a CDR std_msgs/String')
+    (n,) = struct.unpack('<I' if data[1] == 1 else '>I', data[4:8])
+    if n < 1 or 8 + n > len(data):
+        raise RecorderError('not a CDR std_msgs/String (bad length)')
+    return data[8:8 + n - 1].decode('utf-8')
+
+
+def rig_description(path: str | os.PathLike) -> str | None:
+    """The resolved rig YAML a recording carries, or None (a recording made before they did).
+
+    The ``rig_description.yaml`` attachment, else the first message of the latched
+    ``/ehas/rig_description`` topic (std_msgs/String).
+    """
+    found = attachments(path).get(RIG_DESCRIPTION_ATTACHMENT)
+    if found is not None:
+        return bytes(found.data).decode('utf-8')
+    for raw in read_raw_messages(path, topics=[RIG_DESCRIPTION_TOPIC]):
+        return decode_string_cdr(raw.data)
+    return None
+
+
+def run_info(path: str | os.PathLike) -> dict[str, Any] | None:
+    """The run information attachment (software version, command line, ...) as a dict, or None."""
+    found = attachments(path).get(RUN_INFO_ATTACHMENT)
+    if found is None:
+        return None
+    try:
+        data = yaml.safe_load(bytes(found.data).decode('utf-8'))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise RecorderError(f'{path}: attachment {RUN_INFO_ATTACHMENT} is not YAML: {exc}') from exc
+    return data if isinstance(data, dict) else None
 
 
 def _rosbag2_metadata(records: Iterable[Metadata]) -> tuple[dict[str, Any] | None, str | None]:

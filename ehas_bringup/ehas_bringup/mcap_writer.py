@@ -22,7 +22,15 @@ rosbag2's ``rosbag2_storage_mcap`` plugin):
 * At :meth:`Rosbag2McapWriter.close`: a Metadata record named ``rosbag2`` with
   key ``serialized_metadata`` (the bag metadata YAML, version 9 as in Jazzy)
   and key ``ROS_DISTRO``, then the summary section (schemas, channels,
-  statistics, chunk and metadata indexes, summary offsets) and the footer.
+  statistics, chunk and metadata indexes, summary offsets) and the footer;
+  and, unless ``bag_metadata_file=False``, the rosbag2 ``metadata.yaml``
+  beside the file (:func:`write_bag_metadata_file`), so that the folder is a
+  rosbag2 bag (``ros2 bag info DIR``, ``rosbags.rosbag2.Reader(DIR)``).
+* Attachments (:meth:`Rosbag2McapWriter.add_attachment`) go between chunks at
+  once: the recorder attaches the run's rig description
+  (:data:`RIG_DESCRIPTION_ATTACHMENT`) and run information
+  (:data:`RUN_INFO_ATTACHMENT`: software version, command line) right after
+  the header, so a killed recording keeps them too.
 
 Crash safety. The file is opened unbuffered at the Python level, so whatever
 the MCAP library hands over is in the kernel at once; a chunk is handed over
@@ -47,6 +55,9 @@ import json
 import operator
 import os
 import re
+import shlex
+import subprocess
+import sys
 import threading
 import time
 from functools import lru_cache
@@ -62,7 +73,9 @@ __all__ = [
     'RecorderError', 'Rosbag2McapWriter', 'message_definition', 'schema_for_type', 'type_description_hash',
     'normalize_type_name', 'qos_profile_to_dict', 'dump_qos_profiles', 'DEFAULT_CHUNK_SIZE',
     'DEFAULT_FLUSH_INTERVAL_S', 'ROSBAG2_METADATA_VERSION', 'PROFILE', 'SCHEMA_ENCODING_MSG',
-    'SCHEMA_ENCODING_IDL', 'MESSAGE_ENCODING',
+    'SCHEMA_ENCODING_IDL', 'MESSAGE_ENCODING', 'RIG_DESCRIPTION_TOPIC', 'RIG_DESCRIPTION_TYPE',
+    'RIG_DESCRIPTION_ATTACHMENT', 'RUN_INFO_ATTACHMENT', 'YAML_MEDIA_TYPE', 'BAG_METADATA_FILE',
+    'rig_description_qos', 'software_version', 'run_info', 'write_bag_metadata_file', 'bag_metadata_document',
 ]
 
 
@@ -78,6 +91,15 @@ MESSAGE_ENCODING = 'cdr'
 ROSBAG2_METADATA_VERSION = 9
 DEFAULT_CHUNK_SIZE = 64 * 1024
 DEFAULT_FLUSH_INTERVAL_S = 0.5
+#: The run's resolved rig description: a latched topic (std_msgs/String holding the rig YAML), as /robot_description.
+RIG_DESCRIPTION_TOPIC = '/ehas/rig_description'
+RIG_DESCRIPTION_TYPE = 'std_msgs/msg/String'
+#: MCAP attachments of a recording: the resolved rig YAML and the run information (version, command line).
+RIG_DESCRIPTION_ATTACHMENT = 'rig_description.yaml'
+RUN_INFO_ATTACHMENT = 'run_info.yaml'
+YAML_MEDIA_TYPE = 'application/yaml'
+#: The rosbag2 bag metadata file beside the .mcap.
+BAG_METADATA_FILE = 'metadata.yaml'
 
 _DELIMITER = '=' * 80 + '\n'
 _MAX_DEPTH = 50
@@ -313,6 +335,101 @@ def dump_qos_profiles(profiles: Iterable[Any]) -> str:
     return yaml.safe_dump(dicts, sort_keys=False, default_flow_style=False)
 
 
+# --------------------------------------------------------------------------- run description
+
+def rig_description_qos() -> dict[str, Any]:
+    """QoS of :data:`RIG_DESCRIPTION_TOPIC` as rosbag2 stores it: reliable, keep-last 1, transient local
+    (robot_state_publisher's ``/robot_description``), other policies at their defaults."""
+    infinite = {'sec': 9223372036, 'nsec': 854775807}
+    return {'history': 'keep_last', 'depth': 1, 'reliability': 'reliable', 'durability': 'transient_local',
+            'deadline': dict(infinite), 'lifespan': dict(infinite), 'liveliness': 'automatic',
+            'liveliness_lease_duration': dict(infinite), 'avoid_ros_namespace_conventions': False}
+
+
+def _source_root() -> Path:
+    """The checkout this module runs from (EHAS_ROOT from ./ehas, else derived from this file's real path)."""
+    env = os.environ.get('EHAS_ROOT')
+    return Path(env) if env else Path(__file__).resolve().parents[2]
+
+
+@lru_cache(maxsize=1)
+def software_version() -> dict[str, str]:
+    """What software wrote a recording: ``git describe --always --dirty --tags`` and the commit of the
+    checkout, or the installed package version where there is no git checkout."""
+    out: dict[str, str] = {}
+    root = _source_root()
+    try:
+        def git(*args: str) -> str:
+            return subprocess.run(['git', '-C', str(root), *args], capture_output=True, text=True, timeout=5,
+                                  check=True).stdout.strip()
+        out['version'] = git('describe', '--always', '--dirty', '--tags')
+        out['commit'] = git('rev-parse', 'HEAD')
+        out['source'] = 'git'
+    except (OSError, subprocess.SubprocessError):
+        out = {}
+    if not out:
+        try:
+            from importlib.metadata import version
+            out = {'version': version('ehas_bringup'), 'commit': '', 'source': 'package'}
+        except Exception:  # noqa: BLE001 - not installed as a distribution
+            out = {'version': 'unknown', 'commit': '', 'source': 'none'}
+    return out
+
+
+def _display_argv(argv: list[str]) -> list[str]:
+    """``python -m ehas_bringup.cli run ...`` (what ./ehas execs) shown as ``ehas run ...``."""
+    argv = [str(a) for a in argv]
+    if argv and Path(argv[0]).name == 'cli.py' and Path(argv[0]).parent.name == 'ehas_bringup':
+        return ['ehas', *argv[1:]]
+    return argv
+
+
+def run_info(argv: list[str] | None = None, **extra: Any) -> dict[str, Any]:
+    """The run information a recording carries (:data:`RUN_INFO_ATTACHMENT`): software version, command
+    line (``argv``, default this process's), working directory, host, start time, and ``extra`` keys."""
+    import platform
+    argv = _display_argv(list(sys.argv if argv is None else argv))
+    info: dict[str, Any] = {'software': 'ehas', **software_version(), 'command_line': shlex.join(argv),
+                            'argv': argv, 'cwd': os.getcwd(), 'host': platform.node(),
+                            'python': platform.python_version(),
+                            'ros_distro': os.environ.get('ROS_DISTRO') or 'jazzy',
+                            'started_utc': time.strftime('%Y-%m-%dT%H:%M:%SZ', time.gmtime())}
+    info.update(extra)
+    return info
+
+
+def bag_metadata_document(bag: Mapping[str, Any]) -> str:
+    """The text of a rosbag2 ``metadata.yaml``: ``rosbag2_bagfile_information:`` and the bag metadata."""
+    return yaml.safe_dump({'rosbag2_bagfile_information': dict(bag)}, sort_keys=False, default_flow_style=False)
+
+
+def write_bag_metadata_file(mcap_path: str | os.PathLike, bag: Mapping[str, Any]) -> tuple[Path | None, str]:
+    """Write ``metadata.yaml`` beside ``mcap_path`` (atomically); returns (path or None, why not).
+
+    Not written (None and the reason) when a ``metadata.yaml`` already there names other files (another
+    bag's folder): a recording never overwrites another bag's metadata.
+    """
+    mcap_path = Path(mcap_path)
+    target = mcap_path.parent / BAG_METADATA_FILE
+    if target.exists():
+        try:
+            old = yaml.safe_load(target.read_text(encoding='utf-8')) or {}
+            files = [Path(str(f)).name for f in old['rosbag2_bagfile_information']['relative_file_paths']]
+        except (OSError, yaml.YAMLError, KeyError, TypeError):
+            files = None
+        if files is None:
+            return None, f'{target} exists and is not a rosbag2 metadata file; left alone'
+        if files != [mcap_path.name]:
+            return None, f'{target} belongs to another bag ({", ".join(files)}); left alone'
+    tmp = target.with_name(target.name + '.tmp')
+    try:
+        tmp.write_text(bag_metadata_document(bag), encoding='utf-8')
+        os.replace(tmp, target)
+    except OSError as exc:
+        return None, f'cannot write {target}: {exc}'
+    return target, ''
+
+
 # --------------------------------------------------------------------------- writer
 
 class _UnbufferedFile:
@@ -386,13 +503,16 @@ class Rosbag2McapWriter:
     bytes and ``flush_interval_s`` seconds bound what a killed process loses
     (see the module docstring). Times are integer nanoseconds; ``log_time``
     is the receive time (rosbag2's ``recv_timestamp``), ``publish_time`` the
-    send time (defaults to ``log_time``). Thread safe (one lock).
+    send time (defaults to ``log_time``). ``bag_metadata_file``: at
+    :meth:`close` also write the rosbag2 ``metadata.yaml`` beside the file
+    (:func:`write_bag_metadata_file`; ``self.bag_metadata_path`` is where, or
+    None with the reason in ``self.bag_metadata_note``). Thread safe (one lock).
     """
 
     def __init__(self, path: str | os.PathLike, *, storage_id: str = 'mcap', compression: str | None = None,
                  chunk_size: int = DEFAULT_CHUNK_SIZE, flush_interval_s: float | None = DEFAULT_FLUSH_INTERVAL_S,
                  overwrite: bool = False, ros_distro: str | None = None,
-                 custom_data: Mapping[str, str] | None = None):
+                 custom_data: Mapping[str, str] | None = None, bag_metadata_file: bool = True):
         if storage_id != 'mcap':
             raise RecorderError(f"storage_id {storage_id!r} is not supported; only 'mcap' is")
         key = compression.lower() if isinstance(compression, str) else compression
@@ -411,6 +531,10 @@ class Rosbag2McapWriter:
         self.ros_distro = ros_distro or os.environ.get('ROS_DISTRO') or 'jazzy'
         self._custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         self._flush_interval = None if flush_interval_s is None else float(flush_interval_s)
+        self._bag_metadata_file = bool(bag_metadata_file)
+        self.bag_metadata_path: Path | None = None
+        self.bag_metadata_note = ''
+        self._attachments: list[str] = []
         self._lock = threading.Lock()
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
@@ -549,6 +673,30 @@ class Rosbag2McapWriter:
             if self._end is None or log_time_ns > self._end:
                 self._end = log_time_ns
 
+    def add_attachment(self, name: str, data: bytes | str, media_type: str = YAML_MEDIA_TYPE, *,
+                       log_time_ns: int | None = None) -> None:
+        """Write an MCAP attachment now (between chunks: it survives a later kill). ``str`` data is UTF-8.
+
+        ``log_time_ns`` (default: now, system clock) is the attachment's log time; its create time is now.
+        """
+        if not isinstance(name, str) or not name:
+            raise RecorderError(f'attachment name must be a non-empty string, got {name!r}')
+        payload = data.encode('utf-8') if isinstance(data, str) else bytes(data)
+        now = time.time_ns()
+        with self._lock:
+            self._check_open()
+            try:
+                self._mcap.add_attachment(create_time=now, log_time=now if log_time_ns is None else int(log_time_ns),
+                                          name=name, media_type=str(media_type), data=payload)
+            except OSError as exc:
+                raise RecorderError(f'cannot write to {self.path}: {exc}') from exc
+            self._attachments.append(name)
+
+    def attachments(self) -> list[str]:
+        """Names of the attachments written so far."""
+        with self._lock:
+            return list(self._attachments)
+
     def flush(self) -> None:
         """Write the chunk being built now (a smaller chunk); everything so far then survives a kill."""
         with self._lock:
@@ -629,6 +777,9 @@ class Rosbag2McapWriter:
                 raise RecorderError(f'cannot finish {self.path}: {exc}') from exc
             finally:
                 self._file.close()
+            if self._bag_metadata_file:
+                self.bag_metadata_path, self.bag_metadata_note = write_bag_metadata_file(
+                    self.path, self._bag_metadata())
 
     def _check_open(self) -> None:
         if self._closed:

@@ -17,6 +17,22 @@ Parameters
 ``compression`` ('none' | 'zstd' | 'lz4', default 'none'), ``chunk_size``
 (bytes, default 65536), ``flush_interval`` (s, default 0.5),
 ``discovery_period`` (s, default 0.5), ``overwrite`` (bool, default false),
+``rig_description`` (string, default ''): the run's resolved rig YAML (the
+bringup passes it). When given, the recorder (a) attaches it to the MCAP as
+``rig_description.yaml``, (b) writes it as the first message of the latched
+topic ``/ehas/rig_description`` (std_msgs/String; reliable, keep-last 1,
+transient local, like ``/robot_description``) and flushes that chunk at once,
+and (c) publishes it on the graph with that QoS, so ``ros2 topic echo
+/ehas/rig_description`` shows it during the run. It does not subscribe to its
+own publication; without the parameter, a ``/ehas/rig_description`` another
+node publishes is recorded like any topic (transient local when offered).
+``run_info`` (string, default ''): a YAML mapping of the run information
+(software version, command line; the bringup passes its own); empty: the
+recorder's own (:func:`ehas_bringup.mcap_writer.run_info` of its command
+line). Always attached as ``run_info.yaml``; version and command line also go
+into the rosbag2 metadata's ``custom_data``.
+``bag_metadata`` (bool, default true): at close, write the rosbag2
+``metadata.yaml`` beside the file (the folder is then a rosbag2 bag).
 ``drain`` (int, default 64): after a message, take up to this many more
 already queued on the same subscription in the same callback (0: one
 message per executor wake-up). rclpy's executor costs far more per wake-up
@@ -54,6 +70,8 @@ from __future__ import annotations
 import sys
 import threading
 
+import yaml
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -61,12 +79,16 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from std_msgs.msg import String
 
 from ehas_plant.errors import ConfigError
 from ehas_plant.node_common import run_node, spin_forever
 
 from .mcap_reader import get_message_class
-from .mcap_writer import RecorderError, Rosbag2McapWriter, dump_qos_profiles
+from .mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC, RIG_DESCRIPTION_TYPE,
+                          RUN_INFO_ATTACHMENT, YAML_MEDIA_TYPE, RecorderError, Rosbag2McapWriter,
+                          dump_qos_profiles, rig_description_qos, run_info)
 
 __all__ = ['RecorderNode', 'main', 'DEFAULT_NAMESPACE', 'ALWAYS_RECORDED']
 
@@ -90,6 +112,14 @@ class RecorderNode(Node):
         discovery_period = self.declare_parameter('discovery_period', 0.5).value
         overwrite = self.declare_parameter('overwrite', False).value
         self._drain = int(self.declare_parameter('drain', 64).value)
+        rig_text = self.declare_parameter('rig_description', '', ParameterDescriptor(
+            description='resolved rig YAML: attached, written first on /ehas/rig_description and published '
+                        'latched (empty: none)', read_only=True)).value
+        info_text = self.declare_parameter('run_info', '', ParameterDescriptor(
+            description='YAML mapping: software version, command line (empty: the recorder\'s own)',
+            read_only=True)).value
+        bag_metadata = bool(self.declare_parameter('bag_metadata', True, ParameterDescriptor(
+            description='write the rosbag2 metadata.yaml beside the file at close', read_only=True)).value)
 
         if not output:
             raise ConfigError('recorder.output: required parameter is missing (e.g. -p output:=/tmp/run.mcap)')
@@ -111,11 +141,36 @@ class RecorderNode(Node):
             topics = []
         self._explicit = {t if t.startswith('/') else '/' + t for t in topics if t}
         self._depth = depth
+        if rig_text:
+            try:
+                parsed = yaml.safe_load(rig_text)
+            except yaml.YAMLError as exc:
+                raise ConfigError(f'recorder.rig_description: not YAML: {exc}') from exc
+            if not isinstance(parsed, dict):
+                raise ConfigError(f'recorder.rig_description: must be a YAML mapping (a rig description), '
+                                  f'got {type(parsed).__name__}')
+        if info_text:
+            try:
+                info = yaml.safe_load(info_text)
+            except yaml.YAMLError as exc:
+                raise ConfigError(f'recorder.run_info: not YAML: {exc}') from exc
+            if not isinstance(info, dict):
+                raise ConfigError(f'recorder.run_info: must be a YAML mapping, got {type(info).__name__}')
+        else:
+            info = run_info()
+        custom = {f'ehas_{k}': str(info[k]) for k in ('version', 'commit', 'command_line') if info.get(k)}
         try:
             self._writer = Rosbag2McapWriter(output, compression=None if compression == 'none' else compression,
                                              chunk_size=int(chunk_size), flush_interval_s=float(flush_interval),
-                                             overwrite=bool(overwrite))
+                                             overwrite=bool(overwrite), custom_data=custom,
+                                             bag_metadata_file=bag_metadata)
         except RecorderError as exc:
+            raise ConfigError(f'recorder.output: {exc}') from exc
+        self._description_pub = None
+        try:
+            self._write_run_description(rig_text, info)
+        except RecorderError as exc:
+            self._writer.close()
             raise ConfigError(f'recorder.output: {exc}') from exc
         self._lock = threading.Lock()
         self._closed = False
@@ -136,8 +191,29 @@ class RecorderNode(Node):
         self.get_logger().info(f'recording {mode} to {self._writer.path}')
         self._discover()
 
+    # -- the run's description
+    def _write_run_description(self, rig_text: str, info: dict) -> None:
+        """Attachments (run info, rig YAML), then the rig YAML as the first message of the latched topic
+        (flushed at once, so a killed recording keeps it), then the same message published latched."""
+        self._writer.add_attachment(RUN_INFO_ATTACHMENT, yaml.safe_dump(info, sort_keys=False), YAML_MEDIA_TYPE)
+        if not rig_text:
+            return
+        self._writer.add_attachment(RIG_DESCRIPTION_ATTACHMENT, rig_text, YAML_MEDIA_TYPE)
+        qos = rig_description_qos()
+        self._writer.add_topic(RIG_DESCRIPTION_TOPIC, RIG_DESCRIPTION_TYPE, qos_profiles_yaml=dump_qos_profiles([qos]))
+        msg = String(data=rig_text)
+        now_ns = self.get_clock().now().nanoseconds
+        self._writer.write(RIG_DESCRIPTION_TOPIC, serialize_message(msg), now_ns)
+        self._writer.flush()
+        self._description_pub = self.create_publisher(String, RIG_DESCRIPTION_TOPIC, QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=qos['depth'], reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self._description_pub.publish(msg)
+
     # -- discovery and subscriptions
     def _wanted(self, topic: str) -> bool:
+        if topic == RIG_DESCRIPTION_TOPIC and self._description_pub is not None:
+            return False  # written directly, not recorded back from our own publisher
         if self._explicit:
             return topic in self._explicit
         return topic in ALWAYS_RECORDED or topic == DEFAULT_NAMESPACE or topic.startswith(DEFAULT_NAMESPACE + '/')
@@ -151,7 +227,8 @@ class RecorderNode(Node):
             if len(types) != 1:
                 self.get_logger().warning(f'{topic} has several types {types}; recording it as {types[0]}')
             self._subscribe(topic, types[0])
-        if self._explicit and self._explicit <= set(self._subscriptions_by_topic) | self._skipped:
+        if self._explicit and self._explicit <= set(self._subscriptions_by_topic) | self._skipped | (
+                {RIG_DESCRIPTION_TOPIC} if self._description_pub is not None else set()):
             self._discovery_timer.cancel()
 
     def _subscribe(self, topic: str, type_name: str) -> None:
@@ -275,6 +352,10 @@ class RecorderNode(Node):
         self._writer.close()
         counts = self._writer.topic_counts()
         text = f'wrote {sum(counts.values())} messages on {len(counts)} topics to {self._writer.path}'
+        if self._writer.bag_metadata_path is not None:
+            text += f' (rosbag2 metadata {self._writer.bag_metadata_path})'
+        elif self._writer.bag_metadata_note:
+            text += f'; no metadata.yaml: {self._writer.bag_metadata_note}'
         if self.context.ok():
             self.get_logger().info(text)
         else:  # after SIGINT the context is shut down: the logger could not reach /rosout
