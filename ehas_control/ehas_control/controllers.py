@@ -1,4 +1,4 @@
-"""Valve controllers of the thesis: PI, CFFPI, OSFFPI (ch. 3) and PID, OSFFPID (later rigs).
+"""Valve controllers of the thesis: PI, CFFPI, OSFFPI (ch. 3) and PID, OSFFPID (leg, quadruped).
 
 Every controller maps the demand (y_d, y_d', y_d'', y_d''') and the measured
 position y to a saturated valve voltage (3.1a-d, 3.6a)::
@@ -10,9 +10,23 @@ position y to a saturated valve voltage (3.1a-d, 3.6a)::
     v_b = K_P e + K_I int(e dt) [+ K_D de/dt],  e = y_d - y   (3.1a, 3.1c)
     sat(x) = min(max(x, -V_max), V_max)
 
-The discretisation of v_b is that of :mod:`ehas_control.feedback`. The PI-family
-types ('pi', 'cffpi', 'osffpi') use K_D = 0 whatever ``gains.kd`` says (the thesis
-law 3.1c has no D term); 'pid' and 'osffpid' use it.
+The discretisation of v_b is that of :mod:`ehas_control.feedback`, chosen by
+``settings.feedback_form`` ('plain': spec 2.1; 'filtered': filtered derivative and
+integrator clamp of manipulators spec 3.5). The PI-family types ('pi', 'cffpi',
+'osffpi') use K_D = 0 whatever ``gains.kd`` says (the thesis law 3.1c has no D term);
+'pid' and 'osffpid' use it.
+
+Valve sign (``settings.valve_polarity``, manipulators spec 0.2). Every law is computed
+in the opening u, extension-positive: u = u_ff + PID(e). The voltage is V = s_V u with
+s_V = +1 for 'positive_extends' (the Ch. 3 proportional valve: positive V extends, so
+v_b = +PID(e)) and s_V = -1 for 'negative_extends' (the leg and quadruped wiring:
+negative V extends, v_b = -PID(e), V_ff = -sgn(y_d')(|V_f0| + v_l* + v_f*)). Every
+voltage field of the command carries the factor s_V, so the parts add up to V.
+
+Feedforward family (``settings.feedforward``) of 'osffpi'/'osffpid': 'proportional'
+(:class:`OSFFPI`, :class:`OSFFPID`: the Ch. 3 OSFF with the pump curve) or 'servo'
+(:class:`ServoOSFFPI`, :class:`ServoOSFFPID`: the zero-lap servo-valve OSFF of
+:mod:`ehas_control.osff_servo`, thesis 4.4, 4.7a-o, 5.7a-c). 'cffpi' has no servo form.
 
 Build with :func:`make_controller`. ``update()`` is called once per tick (period
 ``dt``); it raises :class:`~ehas_plant.errors.SimulationError` on a NaN/inf input
@@ -26,11 +40,16 @@ from typing import NamedTuple
 from ehas_plant.errors import ConfigError, SimulationError
 
 from .cff import ConventionalFeedforward
-from .feedback import PIDFeedback, validate_gains, validate_period
+from .feedback import make_feedback, validate_gains, validate_period
 from .osff import OrderSeparatedFeedforward
+from .osff_servo import ServoFeedforward
 
-__all__ = ['VoltageCommand', 'ValveController', 'PI', 'PID', 'CFFPI', 'OSFFPI', 'OSFFPID',
-           'CONTROLLER_CLASSES', 'make_controller']
+__all__ = ['VoltageCommand', 'ValveController', 'PI', 'PID', 'CFFPI', 'OSFFPI', 'OSFFPID', 'ServoOSFFPI',
+           'ServoOSFFPID', 'CONTROLLER_CLASSES', 'SERVO_CONTROLLER_CLASSES', 'VALVE_POLARITIES',
+           'polarity_sign', 'make_controller']
+
+#: ``ControllerSettings.valve_polarity`` -> s_V, V = s_V u (manipulators spec 0.2)
+VALVE_POLARITIES = {'positive_extends': 1.0, 'negative_extends': -1.0}
 
 _INPUT_NAMES = ('demand[0] (y_d)', 'demand[1] (y_d\')', 'demand[2] (y_d\'\')', 'demand[3] (y_d\'\'\')')
 
@@ -47,13 +66,17 @@ class VoltageCommand(NamedTuple):
     v_f0, v_fl, v_fbeta : float
         Feedforward parts [V]: OSFF motive (3.9a,b), leakage (3.10a,b) and
         compressibility (3.11a,b) voltages; CFF puts its whole V_f (3.4a) in
-        v_f0 and zeros in the others; PI/PID give zeros.
+        v_f0 and zeros in the others; PI/PID give zeros. Servo OSFF: motive
+        V_f0 (4.7a), leakage v_l (5.7b,c or the consistent inverse) and, in
+        ``v_fbeta``, the friction-compensating voltage v_f (4.7l-o; the servo
+        law has no compressibility term, spec 3.1).
     v_b : float
-        Feedback voltage (3.1c) [V].
+        Feedback voltage (3.1c, 4.3) [V], s_V PID(e).
     error : float
         e = y_d - y (3.1a) [m].
     p_pump_est, p_cap_est, p_rod_est : float
-        Feedforward estimates P_pf, P_cf, P_rf [Pa] (0 for PI/PID).
+        Feedforward estimates P_pf, P_cf, P_rf [Pa] (0 for PI/PID; servo: P_p = the
+        relief setting and the spec 3.4 P_cf, P_rf).
     """
 
     voltage: float
@@ -91,7 +114,8 @@ class ValveController:
     Parameters
     ----------
     settings : ControllerSettings
-        Gains and, for the feedforward types, sign conventions and guards.
+        Gains, feedback form, valve polarity and, for the feedforward types, sign
+        conventions and guards.
     model : HydraulicModel
         The controller's model (``rig.controller_model(actuator, type)``);
         ``model.valve.max_voltage`` is the saturation limit V_max.
@@ -110,8 +134,10 @@ class ValveController:
         self._dt = validate_period(dt)
         g = settings.gains
         kp, ki, kd = validate_gains(g.kp, g.ki, g.kd)
-        self.feedback = PIDFeedback(kp, ki, kd if self.derivative else 0.0, dt=self._dt)
+        self.feedback = make_feedback(settings, kp, ki, kd if self.derivative else 0.0, self._dt)
         self._fb_step = self.feedback.step
+        self.polarity = polarity_sign(settings.valve_polarity)
+        self._negate = self.polarity < 0.0
         self.max_voltage = float(model.valve.max_voltage)
         self.settings = settings
         self.model = model
@@ -140,8 +166,11 @@ class ValveController:
         raise NotImplementedError
 
     def _finish(self, u, vf0, vfl, vfb, vb, pp, pc, pr) -> VoltageCommand:
+        """Opening-sense parts -> command: V = s_V u, saturated (module docstring)."""
         if u - u != 0.0:
             _raise_output(self.type, u, (vf0, vfl, vfb, vb))
+        if self._negate:
+            u, vf0, vfl, vfb, vb = -u, -vf0, -vfl, -vfb, -vb
         vmax = self.max_voltage
         v = vmax if u > vmax else (-vmax if u < -vmax else u)
         return _new(VoltageCommand, (v, u, vf0, vfl, vfb, vb, self.feedback.error, pp, pc, pr))
@@ -226,13 +255,62 @@ class OSFFPID(OSFFPI):
     derivative = True
 
 
+class ServoOSFFPI(ValveController):
+    """Servo-valve OSFF + PI: V = sat(s_V (u_f0 + u_l + u_f + PI(e))) (4.3, 4.4, spec 3.4, 3.5).
+
+    The feedforward is :class:`~ehas_control.osff_servo.ServoFeedforward`, driven by
+    y_d' only; ``v_fbeta`` carries the friction-compensating voltage.
+    """
+
+    type = 'osffpi'
+
+    def __init__(self, settings, model, dt):
+        super().__init__(settings, model, dt)
+        self.feedforward = ServoFeedforward(model, settings)
+        self._ff_step = self.feedforward.step_raw
+
+    def update(self, demand, y_measured):
+        """One tick; servo OSFF parts, P_p and the spec 3.4 P_cf, P_rf."""
+        yd, yd1, yd2, yd3 = demand
+        s = yd + yd1 + yd2 + yd3 + y_measured
+        if s - s != 0.0:
+            _raise_nonfinite(demand, y_measured)
+        u0, ul, uf, pp, pc, pr = self._ff_step(yd1)
+        ub = self._fb_step(yd, y_measured)
+        return self._finish(u0 + ul + uf + ub, u0, ul, uf, ub, pp, pc, pr)
+
+
+class ServoOSFFPID(ServoOSFFPI):
+    """Servo-valve OSFF + PID (OSFFPID of thesis 4.3, 4.4): as :class:`ServoOSFFPI` with K_D."""
+
+    type = 'osffpid'
+    derivative = True
+
+
 #: controller type name -> class
 CONTROLLER_CLASSES: dict[str, type[ValveController]] = {
     c.type: c for c in (PI, PID, CFFPI, OSFFPI, OSFFPID)}
 
+#: controller type name -> class when ``settings.feedforward == 'servo'`` (PI/PID have no feedforward)
+SERVO_CONTROLLER_CLASSES: dict[str, type[ValveController]] = {
+    c.type: c for c in (PI, PID, ServoOSFFPI, ServoOSFFPID)}
+
+
+def polarity_sign(polarity: str) -> float:
+    """s_V of ``ControllerSettings.valve_polarity`` (V = s_V u, manipulators spec 0.2)."""
+    try:
+        return VALVE_POLARITIES[polarity]
+    except KeyError:
+        raise ConfigError(f'controller.valve_polarity = {polarity!r}; valid choices are '
+                          f'{sorted(VALVE_POLARITIES)}') from None
+
 
 def make_controller(settings, model, dt: float) -> ValveController:
-    """Build the controller named by ``settings.type``.
+    """Build the controller named by ``settings.type`` (and ``settings.feedforward``).
+
+    ``feedforward = 'proportional'``: :data:`CONTROLLER_CLASSES` (the Ch. 3 laws);
+    ``'servo'``: :data:`SERVO_CONTROLLER_CLASSES` ('osffpi'/'osffpid' become
+    :class:`ServoOSFFPI`/:class:`ServoOSFFPID`; 'cffpi' is refused).
 
     Parameters
     ----------
@@ -248,9 +326,16 @@ def make_controller(settings, model, dt: float) -> ValveController:
     ConfigError
         Unknown type, bad gains or period, or a model unfit for the type.
     """
+    family = settings.feedforward
+    if family == 'proportional':
+        classes = CONTROLLER_CLASSES
+    elif family == 'servo':
+        classes = SERVO_CONTROLLER_CLASSES
+    else:
+        raise ConfigError(f"controller.feedforward = {family!r}; valid choices are ['proportional', 'servo']")
     try:
-        cls = CONTROLLER_CLASSES[settings.type]
+        cls = classes[settings.type]
     except KeyError:
-        raise ConfigError(f'controller.type = {settings.type!r}; valid choices are '
-                          f'{sorted(CONTROLLER_CLASSES)}') from None
+        raise ConfigError(f'controller.type = {settings.type!r} with feedforward {family!r}; valid choices are '
+                          f'{sorted(classes)}') from None
     return cls(settings, model, dt)

@@ -11,6 +11,18 @@ Discretisation (the thesis gives the continuous law only), at tick k of period d
     v_b,k      = K_P e_k + K_I integral_k + K_D de_k
 
 No anti-windup (the thesis mentions none, spec 2.1 [A]). SI units: m, s, V.
+
+:class:`FilteredPIDFeedback` is the leg/quadruped form (manipulators spec 3.5 [A],
+``ControllerSettings.feedback_form = 'filtered'``)::
+
+    integral_k = clamp(integral_{k-1} + e_k dt, +-I_max),  I_max = V_I,max / K_I   (backward Euler, clamp)
+    d_k        = (tau d_{k-1} + e_k - e_{k-1}) / (tau + dt)                        (backward Euler of
+                                                             tau d' + d = de/dt; d_0 = 0 on the first tick)
+    v_b,k      = K_P e_k + K_I integral_k + K_D d_k
+
+with tau = ``derivative_filter_time`` (5 ms; tau = 0 gives the plain backward difference) and
+V_I,max = ``integrator_clamp`` (2 V). Both return PID(e); the valve sign (spec 0.2) is applied
+by the controller (``ControllerSettings.valve_polarity``).
 """
 from __future__ import annotations
 
@@ -18,7 +30,7 @@ import math
 
 from ehas_plant.errors import ConfigError
 
-__all__ = ['PIDFeedback', 'validate_gains', 'validate_period']
+__all__ = ['PIDFeedback', 'FilteredPIDFeedback', 'make_feedback', 'validate_gains', 'validate_period']
 
 
 def validate_gains(kp: float, ki: float = 0.0, kd: float = 0.0) -> tuple[float, float, float]:
@@ -109,3 +121,77 @@ class PIDFeedback:
         self.error = e
         self.derivative = de
         return self._kp * e + self._ki * self.integral + self._kd * de
+
+
+class FilteredPIDFeedback(PIDFeedback):
+    """PID feedback of manipulators spec 3.5 [A]: filtered derivative and clamped integrator.
+
+    Parameters
+    ----------
+    kp, ki, kd : float
+        Gains K_P [V/m], K_I [V/(m s)], K_D [V s/m]; finite and >= 0.
+    dt : float
+        Tick period [s] (> 0).
+    filter_time : float
+        Derivative filter time constant tau [s] (>= 0; 0 = unfiltered).
+    integrator_clamp : float
+        Bound V_I,max of |K_I integral| [V] (> 0); no bound while K_I = 0.
+
+    Attributes
+    ----------
+    error, integral, derivative : float
+        e_k, the clamped integral_k and the filtered d_k of the last :meth:`step`.
+    """
+
+    __slots__ = ('_tau', '_clamp')
+
+    def __init__(self, kp: float, ki: float = 0.0, kd: float = 0.0, *, dt: float, filter_time: float,
+                 integrator_clamp: float) -> None:
+        tau, clamp = float(filter_time), float(integrator_clamp)
+        if not math.isfinite(tau) or tau < 0.0:
+            raise ConfigError(f'derivative_filter_time = {filter_time!r} s must be finite and >= 0')
+        if not math.isfinite(clamp) or clamp <= 0.0:
+            raise ConfigError(f'integrator_clamp = {integrator_clamp!r} V must be finite and > 0')
+        self._tau, self._clamp = tau, clamp
+        super().__init__(kp, ki, kd, dt=dt)
+
+    @property
+    def filter_time(self) -> float:
+        """Derivative filter time constant tau [s]."""
+        return self._tau
+
+    @property
+    def integrator_clamp(self) -> float:
+        """Bound of |K_I integral| [V]."""
+        return self._clamp
+
+    def step(self, y_demand: float, y_measured: float) -> float:
+        """Advance one tick; return PID(e_k) [V] (spec 3.5 discrete form). Inputs must be finite (caller checks)."""
+        e = y_demand - y_measured
+        dt = self._dt
+        ki = self._ki
+        integral = self.integral + e * dt
+        if ki > 0.0:
+            bound = self._clamp / ki
+            integral = bound if integral > bound else (-bound if integral < -bound else integral)
+        self.integral = integral
+        if self._first:
+            self._first = False
+            d = 0.0
+        else:
+            d = (self._tau * self.derivative + e - self.error) / (self._tau + dt)
+        self.error = e
+        self.derivative = d
+        return self._kp * e + ki * integral + self._kd * d
+
+
+def make_feedback(settings, kp: float, ki: float, kd: float, dt: float) -> PIDFeedback:
+    """The feedback of ``settings.feedback_form``: 'plain' :class:`PIDFeedback` (spec 2.1) or
+    'filtered' :class:`FilteredPIDFeedback` (manipulators spec 3.5)."""
+    form = settings.feedback_form
+    if form == 'plain':
+        return PIDFeedback(kp, ki, kd, dt=dt)
+    if form == 'filtered':
+        return FilteredPIDFeedback(kp, ki, kd, dt=dt, filter_time=settings.derivative_filter_time,
+                                   integrator_clamp=settings.integrator_clamp)
+    raise ConfigError(f"controller.feedback_form = {form!r}; valid choices are ['filtered', 'plain']")
