@@ -172,6 +172,14 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_repair(args: argparse.Namespace) -> int:
+    """Rebuild the summary and index of a recording whose writer was killed (ehas_bringup.mcap_repair)."""
+    from .mcap_repair import format_result, repair
+    res = repair(args.mcap, args.out, force=args.force)
+    _emit(res.to_json(), args.json, format_result(res))
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     """Thesis Table 3.4 reproduced on the emulated rig, with Fig. 3.10 and 3.17 style plots."""
     from .report import table_3_4
@@ -368,6 +376,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-plots', action='store_true')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser('repair', help='rebuild the summary and index of a recording whose writer was killed')
+    p.add_argument('mcap', help='the .mcap file (or a run folder holding one)')
+    p.add_argument('--out', help='write the repaired file here and leave the original untouched (default: in '
+                                 'place, the original renamed RUN.mcap.orig)')
+    p.add_argument('--force', action='store_true', help='rebuild even a file that has its summary and footer')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_repair)
 
     p = sub.add_parser('sim', help='offline simulation on the same tick sequence as the graph')
     _add_run_options(p)
