@@ -110,7 +110,8 @@ def steady_gain(u, pc, pr, pp, ac, ar, cva, cvb, cla, clb, clc, force_slope):
     Implicit differentiation of the cap and rod balances in (P_c, y') with
     P_r = (A_c P_c - F(y'))/A_r and dF/dy' = ``force_slope`` (the viscous
     coefficient; the Coulomb sign held on its branch). Leak-free with c_lc = 0 it
-    reduces to F_x/(0.5 alpha_v |u| + sum A^2 sqrt(dP)/c_v) of thesis (4.10f,g).
+    reduces to F_x/(0.5 alpha_v |u| + sum A^2 sqrt(dP)/c_v) of thesis (4.10f,g). nan where the
+    linearisation is singular (leak-free at rest).
     """
     spc, sqc = math.sqrt(pp - pc), math.sqrt(pc)
     srr, spr = math.sqrt(pr), math.sqrt(pp - pr)
@@ -128,4 +129,6 @@ def steady_gain(u, pc, pr, pp, ac, ar, cva, cvb, cla, clb, clc, force_slope):
     r2_pc = qb_pr * k - clc * (1.0 - k)
     r2_v = -qb_pr * force_slope / ar - ar - clc * force_slope / ar
     det = r1_pc * r2_v - r1_v * r2_pc
+    if det == 0.0:                       # leak-free at u = 0: the chamber pressures are undetermined
+        return math.nan
     return -(r1_pc * qb_u - r2_pc * qa_u) / det
