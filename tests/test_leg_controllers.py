@@ -397,7 +397,11 @@ def test_clean_reading_coefficients_and_stability():
             assert np.allclose(d.a0, d.gain * ki / (1 + d.gain * kd), rtol=1e-14)
             assert np.allclose(d.kd_threshold, -1 / d.gain, rtol=1e-14)
     # viscous friction enters D_x as 0.5 alpha_v |V_f0|: the feedforward gain falls with speed
-    d = servo_error_dynamics(m, v, 9.5, 3.8, 0.14)
+    d = servo_error_dynamics(leg_model(), v, 9.5, 3.8, 0.14)      # a rig HydraulicModel goes through the adapter
+    assert np.array_equal(d.gain, servo_error_dynamics(m, v, 9.5, 3.8, 0.14).gain)
+    sm = d.summary()
+    assert sm['stable'] and sm['stable_fraction'] == 1.0 and sm['kd_required'] == 0.0
+    assert sm['gain_retraction'][1] < sm['gain_extension'][1]
     ext = v > 0
     assert np.all(np.diff(d.gain[ext][np.argsort(v[ext])]) <= 0)
 

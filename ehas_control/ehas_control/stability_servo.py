@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -119,6 +120,18 @@ class ServoErrorDynamics:
         if not np.all(np.isfinite(t)):
             return math.nan
         return float(max(0.0, np.max(t)))
+
+    def summary(self) -> dict[str, Any]:
+        """Plain-number digest (JSON-ready): verdict, K_D needed, coefficient minima and g per branch."""
+        def rng(x: np.ndarray) -> list[float | None]:
+            x = x[np.isfinite(x)]
+            return [float(x.min()), float(x.max())] if x.size else [None, None]
+        ok = self.stable_samples
+        return {'reading': self.reading, 'gain_source': self.gain_source, 'kp': self.kp, 'ki': self.ki,
+                'kd': self.kd, 'stable': self.stable, 'stable_fraction': float(np.mean(ok)),
+                'kd_required': None if math.isnan(self.kd_required) else self.kd_required,
+                'a2': rng(self.a2), 'a1': rng(self.a1), 'a0': rng(self.a0),
+                'gain_extension': rng(self.gain[self.extension]), 'gain_retraction': rng(self.gain[~self.extension])}
 
 
 def feedforward_loop_terms(model: ServoValveModel, velocity: float,
