@@ -1,1 +1,1 @@
-"""Valve controllers of the thesis (PI, CFFPI, OSFFPI), parameter identification and stability analysis."""
+"""Valve controllers of the thesis (PI, PID, CFFPI, OSFFPI, OSFFPID; proportional and servo-valve OSFF), parameter identification and stability analysis."""

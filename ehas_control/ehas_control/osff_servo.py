@@ -200,8 +200,12 @@ class ServoFeedforward:
         self.pressures = feedforward_pressures(m, load)
         if mode == 'thesis':              # c_lA = c_l,ff, c_lB = c_l,ff c_vB/c_vA (4.6c)
             cla = float(settings.leak_ff_coefficient)
-            self.leak_voltages = thesis_leakage_voltages(
-                m, cla, cla * m.valve_coefficient_b / m.valve_coefficient_a, load)
+            try:
+                self.leak_voltages = thesis_leakage_voltages(
+                    m, cla, cla * m.valve_coefficient_b / m.valve_coefficient_a, load)
+            except ZeroDivisionError:
+                raise ConfigError('leak_ff_mode thesis: (5.7b,c) is singular for this valve (c_vA sqrt(P_p - P_cf) '
+                                  '= c_vB sqrt(P_rf)); use leak_ff_mode consistent or off') from None
         else:
             self.leak_voltages = (0.0, 0.0)
         (pce, pre), (pcr, prr) = self.pressures
