@@ -340,7 +340,7 @@ def _length_derivatives(m: _Ops, ab, psi, big_l, dpsi, ddpsi, dddpsi):
     return d1, d2, d3
 
 
-def _describe(g, x: float, z: float, hf2: float, r: LegIK | None) -> str:
+def _describe(g, hf2: float, r: LegIK | None) -> str:
     """The failing conditions of one point, '; '-joined (empty if feasible); spec 2.6."""
     if not bool(_in_reach(g, hf2)):
         hk, kf = g[K.G_HK], g[K.G_KF]
@@ -383,7 +383,7 @@ def joint_angles(geometry: LegGeometry, x: float, z: float) -> tuple[float, floa
     g = geometry._packed
     ex, ez, hf2 = _hip_foot(g, x, z)
     if not _in_reach(g, hf2):
-        raise SimulationError(f'foot point (x = {x:.6g} m, z = {z:.6g} m): {_describe(g, x, z, hf2, None)}')
+        raise SimulationError(f'foot point (x = {x:.6g} m, z = {z:.6g} m): {_describe(g, hf2, None)}')
     return _angles(_MATH, g, ex, ez, hf2)
 
 
@@ -413,7 +413,7 @@ def ik(geometry: LegGeometry, x: float, z: float, dx: float = 0.0, dz: float = 0
     g = geometry._packed
     ex, ez, hf2 = _hip_foot(g, x, z)
     r = _solve(_MATH, g, ex, ez, hf2, dx, dz, ddx, ddz, dddx, dddz) if _in_reach(g, hf2) else None
-    why = _describe(g, x, z, hf2, r)
+    why = _describe(g, hf2, r)
     if why:
         raise SimulationError(f'foot demand (x = {x:.6g} m, z = {z:.6g} m): {why}')
     return r
@@ -445,7 +445,7 @@ def ik_array(geometry: LegGeometry, x, z, dx=0.0, dz=0.0, ddx=0.0, ddz=0.0, dddx
     x, z = arrays[0], arrays[1]
     ex, ez, hf2 = _hip_foot(g, x, z)
     reach = _in_reach(g, hf2)
-    safe_hf2 = np.where(reach, hf2, (g[K.G_HK] ** 2 + g[K.G_KF] ** 2))  # placeholder only where refused below
+    safe_hf2 = np.where(reach, hf2, g[K.G_HK] ** 2 + g[K.G_KF] ** 2)  # any in-reach value where refused below
     with np.errstate(all='ignore'):
         r = _solve(_NUMPY, g, ex, ez, safe_hf2, *arrays[2:])
     ok = _feasible_mask(g, r, reach)
@@ -453,7 +453,7 @@ def ik_array(geometry: LegGeometry, x, z, dx=0.0, dz=0.0, ddx=0.0, ddz=0.0, dddx
         j = int(np.argmin(ok.ravel()))                       # first failing sample (C order)
         at = np.unravel_index(j, ok.shape)
         point = LegIK(*(float(np.asarray(v)[at]) for v in r)) if bool(reach[at]) else None
-        why = _describe(g, float(x[at]), float(z[at]), float(hf2[at]), point)
+        why = _describe(g, float(hf2[at]), point)
         if t is not None:
             when = f'at t = {float(np.broadcast_to(np.asarray(t, dtype=float), ok.shape)[at]):.3f} s '
         else:
@@ -510,4 +510,4 @@ def infeasibility(geometry: LegGeometry, x: float, z: float) -> str:
     g = geometry._packed
     ex, ez, hf2 = _hip_foot(g, x, z)
     r = _solve(_MATH, g, ex, ez, hf2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0) if _in_reach(g, hf2) else None
-    return _describe(g, x, z, hf2, r)
+    return _describe(g, hf2, r)
