@@ -564,3 +564,30 @@ def test_recorder_node_requires_output(tmp_path):
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0
     assert 'recorder.output' in proc.stderr
+
+
+def test_recorder_node_refuses_a_rig_description_that_is_not_a_mapping(tmp_path):
+    params = tmp_path / 'params.yaml'
+    params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
+        'output': str(tmp_path / 'r.mcap'), 'rig_description': '- just\n- a list\n'}}}))
+    proc = subprocess.run([sys.executable, '-m', 'ehas_bringup.recorder_node', '--ros-args', '--params-file',
+                           str(params)], env=_subprocess_env(_domain_id(4)), capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode != 0
+    assert 'recorder.rig_description' in proc.stderr and 'mapping' in proc.stderr
+
+
+def test_writer_attachments(tmp_path):
+    path = tmp_path / 'att.mcap'
+    with Rosbag2McapWriter(path) as writer:
+        writer.add_attachment('notes.txt', 'héllo', 'text/plain')
+        writer.add_attachment('blob.bin', b'\x00\x01', 'application/octet-stream', log_time_ns=5)
+        with pytest.raises(RecorderError, match='attachment name'):
+            writer.add_attachment('', b'x')
+        assert writer.attachments() == ['notes.txt', 'blob.bin']
+    with pytest.raises(RecorderError, match='closed'):
+        writer.add_attachment('late.txt', 'x')
+    with open(path, 'rb') as f:
+        got = {a.name: a for a in make_reader(f).iter_attachments()}
+    assert got['notes.txt'].data == 'héllo'.encode() and got['notes.txt'].media_type == 'text/plain'
+    assert got['blob.bin'].data == b'\x00\x01' and got['blob.bin'].log_time == 5

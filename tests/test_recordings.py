@@ -174,7 +174,12 @@ def test_description_attachments_and_bag_folder(tmp_path):
     # the latched topic carries the same text, as the file's first message
     first = next(iter(read_raw_messages(path)))
     assert first.topic == RIG_DESCRIPTION_TOPIC and first.type_name == RIG_DESCRIPTION_TYPE
-    assert summary(path)['topics'][RIG_DESCRIPTION_TOPIC]['offered_qos_profiles'][0]['durability'] == 'transient_local'
+    info = summary(path)
+    assert info['topics'][RIG_DESCRIPTION_TOPIC]['offered_qos_profiles'][0]['durability'] == 'transient_local'
+    assert info['attachments'] == [RUN_INFO_ATTACHMENT, RIG_DESCRIPTION_ATTACHMENT]
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(path.read_bytes()[:path.stat().st_size // 2])   # streamed: the same attachments
+    assert summary(cut)['attachments'] == info['attachments'] and rig_description(cut) == RIG_YAML
 
     # the folder is a rosbag2 bag: rosbags reads every message; counts equal the MCAP's
     meta = yaml.safe_load((path.parent / BAG_METADATA_FILE).read_text())['rosbag2_bagfile_information']
@@ -329,6 +334,20 @@ def test_repair_errors_and_the_cli(tmp_path, capsys):
     assert sum(out['messages_per_topic'].values()) == out['message_count'] > 1
     assert main(['repair', str(original)]) == 0
     assert 'already complete' in capsys.readouterr().out
+
+
+def test_repair_refuses_a_file_a_live_writer_holds(tmp_path):
+    w = Rosbag2McapWriter(tmp_path / 'live.mcap', flush_interval_s=None)
+    w.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    w.write('/clock', serialize_message(Clock()), 1)
+    w.flush()
+    with pytest.raises(RecorderError, match='still being written'):
+        repair(w.path)
+    with pytest.raises(RecorderError, match='being written by another process'):
+        Rosbag2McapWriter(w.path, overwrite=True)   # and a second writer neither truncates nor joins it
+    assert [r.log_time_ns for r in read_raw_messages(w.path)] == [1]
+    w.close()
+    assert repair(w.path).already_complete
 
 
 # --------------------------------------------------------------------------- a real recorder, killed

@@ -234,6 +234,7 @@ def summary(path: str | os.PathLike) -> dict[str, Any]:
     start = end = None
     chunk_count = 0
     compressions: set[str] = set()
+    attached: list[str] = []
     with open(p, 'rb') as f:
         if complete:
             reader = SeekingReader(f)
@@ -248,6 +249,7 @@ def summary(path: str | os.PathLike) -> dict[str, Any]:
                     start, end = s.statistics.message_start_time, s.statistics.message_end_time
             chunk_count = len(s.chunk_indexes)
             compressions = {ci.compression for ci in s.chunk_indexes}
+            attached = [ai.name for ai in s.attachment_indexes]
             bag, distro = _rosbag2_metadata(reader.iter_metadata())
         else:
             header = None
@@ -273,6 +275,8 @@ def summary(path: str | os.PathLike) -> dict[str, Any]:
                         channels[r.id] = r
                     elif isinstance(r, Metadata):
                         metadata_records.append(r)
+                    elif isinstance(r, Attachment):
+                        attached.append(r.name)
                     elif isinstance(r, Message):
                         counts[r.channel_id] = counts.get(r.channel_id, 0) + 1
                         start = r.log_time if start is None else min(start, r.log_time)
@@ -302,6 +306,7 @@ def summary(path: str | os.PathLike) -> dict[str, Any]:
         'compression': compressions,
         'topics': topics,
         'rosbag2_metadata': bag,
+        'attachments': attached,
     })
     return out
 
@@ -321,6 +326,8 @@ def format_summary(info: dict[str, Any]) -> str:
         f"End:               {t(info['end_time_ns'])}",
         f"Messages:          {info['message_count']}",
     ]
+    if info.get('attachments'):
+        lines.append(f"Attachments:       {', '.join(info['attachments'])}")
     first = True
     for name, topic in info['topics'].items():
         prefix = 'Topic information: ' if first else ' ' * 19

@@ -463,6 +463,27 @@ def repair(path: str | os.PathLike, output: str | os.PathLike | None = None, *, 
         if len(found) != 1:
             raise RecorderError(f'{src} is a directory with {len(found)} .mcap files; name the file')
         src = found[0]
+    if not src.is_file():
+        raise RecorderError(f'no such file: {src}')
+    with open(src, 'rb') as held:
+        _refuse_if_written(held, src)
+        return _repair(src, output, force, bag_metadata)
+
+
+def _refuse_if_written(f, path: Path) -> None:
+    """A live writer holds an exclusive lock on its file (:class:`Rosbag2McapWriter`): refuse to touch it."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        raise RecorderError(f'{path} is still being written (a live recorder holds it); stop the recorder '
+                            f'first, or repair a copy') from None
+
+
+def _repair(src: Path, output: str | os.PathLike | None, force: bool, bag_metadata: bool) -> RepairResult:
     s = scan(src)
     per_topic: dict[str, int] = {}
     for cid, ch in sorted(s.channels.items()):

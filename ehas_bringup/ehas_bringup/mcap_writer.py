@@ -440,13 +440,25 @@ class _UnbufferedFile:
     """
 
     def __init__(self, path: Path, overwrite: bool):
-        flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if overwrite else os.O_EXCL)
+        flags = os.O_WRONLY | os.O_CREAT | (0 if overwrite else os.O_EXCL)   # truncated once locked
         try:
             self._fd = os.open(path, flags, 0o644)
         except FileExistsError:
             raise RecorderError(f'{path} exists; refusing to overwrite a recording (pass overwrite=True)') from None
         except OSError as exc:
             raise RecorderError(f'cannot create {path}: {exc}') from exc
+        try:
+            # held while the file is written (released by the kernel however the process ends): ``ehas
+            # repair`` refuses a file a live writer holds
+            import fcntl
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except ImportError:  # pragma: no cover - not POSIX
+            pass
+        except OSError:
+            os.close(self._fd)
+            raise RecorderError(f'{path} is being written by another process') from None
+        if overwrite:
+            os.ftruncate(self._fd, 0)
         self._pos = 0
 
     def write(self, data: bytes | bytearray | memoryview) -> int:
