@@ -41,7 +41,8 @@ chunk was written and a message arrives (or :meth:`flush_if_due` /
 process is killed (SIGKILL, os._exit, a crash) the file has no summary and no
 footer but every complete chunk before the kill can be read in streaming
 mode (:func:`ehas_bringup.mcap_reader.read_messages` does this
-automatically). What is lost is at most the chunk being built: at most
+automatically) and ``ehas repair`` (:mod:`ehas_bringup.mcap_repair`) gives
+it its summary and index back. What is lost is at most the chunk being built: at most
 ``chunk_size`` bytes of messages and at most ``flush_interval_s`` seconds of
 them (plus the time to the next message or timer tick). At 6 JointState
 topics x 1 kHz (about 1.9 MB/s) a 64 KiB chunk is about 35 ms of data. No

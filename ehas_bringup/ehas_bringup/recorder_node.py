@@ -63,7 +63,9 @@ topic (level ERROR after a write error).
 Stopping: SIGINT or SIGTERM (rclpy's handlers shut the context down, spin
 raises ExternalShutdownException) or KeyboardInterrupt: the writer is closed,
 so the file is complete and indexed. If the process is killed outright, the
-file still holds every complete chunk (see :mod:`ehas_bringup.mcap_writer`).
+file still holds every complete chunk (see :mod:`ehas_bringup.mcap_writer`), the
+attachments and the rig description; ``ehas repair`` rebuilds its summary, index and
+``metadata.yaml`` (:mod:`ehas_bringup.mcap_repair`).
 """
 from __future__ import annotations
 
