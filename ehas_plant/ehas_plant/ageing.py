@@ -36,7 +36,7 @@ import numpy as np
 
 from .schema import param
 
-__all__ = ['AgeingProfile', 'ageing_factors', 'aged_piston_leakage', 'apply_ageing', 'HEALTHY']
+__all__ = ['AgeingProfile', 'ageing_factors', 'aged_piston_leakage', 'apply_ageing', 'apply_ageing_servo', 'HEALTHY']
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -110,3 +110,18 @@ def apply_ageing(params: np.ndarray, baseline: np.ndarray, profile: AgeingProfil
     params[_CVA] = baseline[_CVA] * cv
     params[_CVB] = baseline[_CVB] * cv
     params[_CLC] = aged_piston_leakage(profile, baseline[_CLC], t)
+
+
+def apply_ageing_servo(row: np.ndarray, baseline: np.ndarray, profile: AgeingProfile, t: float) -> None:
+    """As :func:`apply_ageing` for one zero-lap servo actuator's row of the coupled stepper
+    (:mod:`ehas_plant.physics.actuator`): c_lA, c_lB, F_c (this valve-cylinder pair has no
+    separate breakaway F_s), c_vA, c_vB and the absolute piston-leakage terms of c_lc."""
+    from .physics.actuator import A_CLA, A_CLB, A_CLC, A_CVA, A_CVB, A_FC
+    lk, fr, cv = ageing_factors(profile, t)
+    cv = max(cv, 1e-12)
+    row[A_CLA] = baseline[A_CLA] * lk
+    row[A_CLB] = baseline[A_CLB] * lk
+    row[A_FC] = baseline[A_FC] * fr
+    row[A_CVA] = baseline[A_CVA] * cv
+    row[A_CVB] = baseline[A_CVB] * cv
+    row[A_CLC] = aged_piston_leakage(profile, baseline[A_CLC], t)

@@ -489,6 +489,8 @@ class CylinderPlant:
         #: the healthy parameter vector; ``params`` is rewritten from it each tick when ageing is active
         self.baseline = self.params.copy()
         self.ageing = None if ageing is None or ageing.healthy else ageing
+        #: the valve's coil wiring s_w (``valve.wiring_sign``): the spool follows s_w V; +1 on the bench
+        self.wiring = float(getattr(model.valve, 'wiring_sign', 1))
         self.x = initial_state(model, pump_mode)
         self.aux = np.zeros(3)
         self.time = 0.0
@@ -509,7 +511,7 @@ class CylinderPlant:
         n = int(round(dt / self.substep))
         if n < 0 or abs(n * self.substep - dt) > 1e-9 * max(dt, self.substep):
             raise ValueError(f'dt = {dt} s is not a whole number of plant substeps ({self.substep} s)')
-        u = float(coil_voltage)
+        u = self.wiring * float(coil_voltage)   # exact for the bench's +1
         if not math.isfinite(u):
             raise SimulationError(f'coil voltage is {u!r}')
         if self.ageing is not None:

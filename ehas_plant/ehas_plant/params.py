@@ -15,7 +15,11 @@ from .errors import ConfigError
 from .schema import choice, param
 
 __all__ = ['CylinderParams', 'FrictionParams', 'ValveParams', 'PumpParams', 'HydraulicModel',
-           'RigEffects', 'SensorParams', 'IOParams', 'TimingParams']
+           'RigEffects', 'ServoEffects', 'SupplyParams', 'SensorParams', 'IOParams', 'TimingParams', 'VALVE_KINDS']
+
+#: valve kinds: the bench's overlapped proportional valve with spool lag (thesis Ch. 2/3), and the
+#: zero-lap servo-proportional valve of the leg and the quadruped (spec manipulators 1.3, 3.2)
+VALVE_KINDS = ('proportional', 'zero_lap_servo')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -25,8 +29,11 @@ class CylinderParams:
     bore: float = param(unit='m', doc='piston (bore) diameter d_c', ref='Table 3.1', minimum=0, exclusive_minimum=True)
     rod_diameter: float = param(unit='m', doc='rod diameter d_r', ref='Table 3.1', minimum=0, exclusive_minimum=True)
     stroke: float = param(unit='m', doc='usable stroke (end stops at 0 and stroke)', ref='sec. 2.2', minimum=0, exclusive_minimum=True)
-    mass: float = param(unit='kg', doc='moving mass m', ref='Table 3.1', minimum=0, exclusive_minimum=True)
-    spring_rate: float = param(unit='N/m', doc='load spring stiffness k', ref='Table 3.1', minimum=0)
+    mass: float = param(0.0, unit='kg', doc='moving mass m on the rod (the spring_mass mechanism of the bench, which '
+                        'requires it > 0); 0 where a mechanism carries the inertia (the leg\'s links)',
+                        ref='Table 3.1', minimum=0)
+    spring_rate: float = param(0.0, unit='N/m', doc='load spring stiffness k (spring_mass mechanism; 0: no spring)',
+                               ref='Table 3.1', minimum=0)
     spring_preload: float = param(0.0, unit='N', doc='spring force at y = 0 [A13: not quantified, 0]', minimum=0)
     dead_volume_cap: float = param(unit='m^3', doc='cap-side oil volume at y = 0, V0c', ref='Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
     dead_volume_rod: float = param(unit='m^3', doc='rod-side oil volume at y = 0, V0r', ref='Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
@@ -83,16 +90,45 @@ class ValveParams:
     bell_leak_floor: float = param(0.0, unit='m^3/s', doc='bell leakage floor Q_l1', ref='(2.3a), Table 3.2', minimum=0)
     bell_leak_width: float = param(0.0, unit='1', doc='bell leakage width a_l', ref='(2.3a), Table 3.2', minimum=0)
     max_voltage: float = param(10.0, unit='V', doc='valve command limit V_max', ref='sec. 2.2, (3.17b)', minimum=0, exclusive_minimum=True)
+    kind: str = choice('proportional', choices=VALVE_KINDS,
+                       doc='proportional: overlapped valve with spool lag (bench, RigEffects); zero_lap_servo: '
+                           'critical-lap servo valve, leakage on all four edges, spool dynamics neglected '
+                           '(spec manipulators 3.1 item 7, 3.2; ServoEffects)')
+    wiring_sign: int = param(1, unit='1', doc='coil wiring s_w: the metering opening is u = s_w V in the '
+                             'extension-positive sense. +1: positive voltage opens P->A (the bench\'s 4WREE, '
+                             '(2.4c)); -1: negative voltage extends (the leg\'s SM4, spec manipulators 0.2)',
+                             ref='spec manipulators 0.2', minimum=-1, maximum=1)
+
+    def validate(self, path: str = '') -> None:
+        if self.wiring_sign not in (-1, 1):
+            raise ConfigError(f'parameter {(path + ".") if path else ""}wiring_sign = {self.wiring_sign!r} '
+                              f'must be +1 or -1')
 
 
 @dataclass(frozen=True, kw_only=True)
 class PumpParams:
-    """Pump static characteristic (2.5a) and relief valve (sec. 2.2)."""
+    """Pump static characteristic (2.5a) and relief valve (sec. 2.2).
+
+    ``displacement: variable`` (the bench's A10VSO with its compensator) needs the curve
+    parameters P_ci and Q_c; ``fixed`` (the leg's gear pump, spec manipulators 1.3) has none.
+    """
 
     nominal_flow: float = param(unit='m^3/s', doc='nominal (maximum) pump discharge Q_p0', ref='Table 3.1', minimum=0, exclusive_minimum=True)
-    cutin_pressure: float = param(unit='Pa', doc='pump-curve pressure parameter P_ci (acts as dead-head pressure)', ref='(2.5a), Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
-    characteristic_flow: float = param(unit='m^3/s', doc='pump-curve characteristic flow Q_c', ref='(2.5a), Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
+    cutin_pressure: float = param(None, unit='Pa', doc='pump-curve pressure parameter P_ci (acts as dead-head pressure); variable displacement only', ref='(2.5a), Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
+    characteristic_flow: float = param(None, unit='m^3/s', doc='pump-curve characteristic flow Q_c; variable displacement only', ref='(2.5a), Tables 3.2/3.3', minimum=0, exclusive_minimum=True)
     relief_pressure: float = param(unit='Pa', doc='relief valve setting in fixed-displacement (FD) mode P_rv', ref='(3.17e), sec. 3.10', minimum=0, exclusive_minimum=True)
+    displacement: str = choice('variable', choices=('variable', 'fixed'),
+                               doc='variable: pressure-compensated pump (2.5a); fixed: gear pump at the relief '
+                                   'setting (spec manipulators 1.3, 3.1 item 2)')
+
+    def validate(self, path: str = '') -> None:
+        p = f'{path}.' if path else ''
+        for name in ('cutin_pressure', 'characteristic_flow'):
+            given = getattr(self, name) is not None
+            if self.displacement == 'variable' and not given:
+                raise ConfigError(f'missing parameter {p + name!r} (a variable-displacement pump needs its curve, (2.5a))')
+            if self.displacement == 'fixed' and given:
+                raise ConfigError(f'parameter {p + name!r}: a fixed-displacement pump has no compensator curve')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -131,6 +167,32 @@ class RigEffects:
     relief_pressure_vd: float = param(unit='Pa', doc='relief setting in variable-displacement mode [A: 20.5 MPa, the RV rating]', ref='spec 1.7', minimum=0, exclusive_minimum=True)
     relief_gradient: float = param(unit='m^3/(s Pa)', doc='relief valve flow gain above its setting', minimum=0, exclusive_minimum=True)
     min_pressure: float = param(0.0, unit='Pa', doc='floor of the chamber pressures (no cavitation model)', minimum=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ServoEffects:
+    """Physics of a zero-lap servo valve-cylinder pair the feedforward leaves out [A] (spec manipulators 3.2).
+
+    No spool state: the valve kind ``zero_lap_servo`` neglects spool dynamics (spec 3.1
+    item 7), its opening follows the held coil voltage.
+    """
+
+    orifice_transition_pressure: float = param(unit='Pa', doc='pressure drop below which orifice flow turns laminar (linear in dp)', minimum=0, exclusive_minimum=True)
+    friction_velocity: float = param(unit='m/s', doc='regularisation velocity v_f of the Coulomb term: F_c tanh(v/v_f)', ref='spec manipulators 3.2 (1 mm/s)', minimum=0, exclusive_minimum=True)
+    end_stop_stiffness: float = param(unit='N/m', doc='contact stiffness of the end stops at 0 and stroke', minimum=0, exclusive_minimum=True)
+    end_stop_damping: float = param(unit='N s/m', doc='contact damping of the end stops', minimum=0)
+    min_pressure: float = param(0.0, unit='Pa', doc='floor of the chamber pressures (no cavitation model; spec 3.2 clamps P >= 0)', minimum=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SupplyParams:
+    """One pump and its relief valve feeding every valve of the rig (spec manipulators 1.3, 3.2 'Apply the supply limit')."""
+
+    type: str = choice('fixed_displacement', choices=('fixed_displacement',),
+                       doc='fixed_displacement: gear pump into one line, relief valve at relief_pressure')
+    flow: float = param(unit='m^3/s', doc='pump delivery Q_p', ref='spec manipulators 1.3 (0.98e-3 at 1470 rpm)', minimum=0, exclusive_minimum=True)
+    relief_pressure: float = param(unit='Pa', doc='relief valve setting P_rv', ref='spec manipulators 1.3 (7 MPa serial, 9 MPa quadruped)', minimum=0, exclusive_minimum=True)
+    relief_gradient: float = param(unit='m^3/(s Pa)', doc='relief valve flow gain G_rv above its setting [A]', minimum=0, exclusive_minimum=True)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -30,7 +30,8 @@ import yaml
 
 from .ageing import HEALTHY, AgeingProfile
 from .errors import ConfigError
-from .params import HydraulicModel, IOParams, RigEffects, SensorParams, TimingParams
+from .mechanisms import MECHANISM_TYPES, leg_mechanism_from_dict
+from .params import HydraulicModel, IOParams, RigEffects, SensorParams, ServoEffects, SupplyParams, TimingParams
 from .schema import choice, from_dict, merge, param, to_dict
 
 __all__ = ['Gains', 'ControllerSettings', 'DemandSettings', 'Actuator', 'Rig', 'load_rig', 'rig_from_dict',
@@ -119,6 +120,7 @@ class Actuator:
     sensors: SensorParams
     models: dict[str, HydraulicModel]
     ageing: AgeingProfile = HEALTHY   # rig.ageing: drift / step fault of the true plant (default healthy)
+    valve_set: str = ''               # rig.valve_set: the selected rig.valve_sets entry ('' if the rig has none)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -135,6 +137,12 @@ class Rig:
     controller: ControllerSettings
     demand: DemandSettings
     raw: dict[str, Any]
+    #: section ``mechanism``: 'spring_mass' (the bench, default) or 'leg_links'
+    mechanism_type: str = 'spring_mass'
+    #: the mechanism's description (``ehas_plant.mechanisms.LegMechanism`` for leg_links; None for spring_mass)
+    mechanism: Any = None
+    #: section ``supply``: the pump shared by all actuators (None: each actuator's own pump and pump_mode, the bench)
+    supply: SupplyParams | None = None
 
     def with_options(self, *, controller: str | None = None, frequency: float | None = None,
                      cycles: float | None = None, amplitude: float | None = None,
@@ -185,6 +193,8 @@ class Rig:
             return self
         acts = []
         for a in self.actuators:
+            if not isinstance(a.effects, RigEffects):
+                raise ConfigError(f'with_effects: actuator {a.name!r} has no proportional-valve effects')
             eff = from_dict(RigEffects, {**to_dict(a.effects), **changes}, 'rig.effects')
             if eff.overlap_voltage >= a.plant.valve.max_voltage:
                 raise ConfigError(f"parameter 'rig.effects.overlap_voltage' = {eff.overlap_voltage:g} V must be "
@@ -305,7 +315,7 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     if not isinstance(data, dict):
         raise ConfigError(f'{source}: a rig file must be a mapping, got {type(data).__name__}')
     allowed = {'name', 'description', 'timing', 'io', 'pump_mode', 'known', 'identified', 'rig',
-               'actuators', 'controller', 'demand'}
+               'actuators', 'controller', 'demand', 'mechanism', 'supply'}
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ConfigError(f'{source}: unknown section(s) {unknown}; valid sections are {sorted(allowed)}')
@@ -319,6 +329,12 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     acts_raw = _section(data, 'actuators', source)
     if not isinstance(acts_raw, list) or not acts_raw:
         raise ConfigError(f'{source}: \'actuators\' must be a non-empty list')
+    supply = None
+    if 'supply' in data:
+        supply = from_dict(SupplyParams, data['supply'], 'supply')
+        # the valves' supply as the controllers' models see it: the shared pump (spec manipulators 3.1 item 2)
+        known = merge({'pump': {'displacement': 'fixed', 'nominal_flow': supply.flow,
+                                'relief_pressure': supply.relief_pressure}}, known)
     actuators = []
     names = set()
     for i, a in enumerate(acts_raw):
@@ -334,17 +350,29 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         act_known = merge(known, a.get('known'))
         act_rig = merge(rig_sec, a.get('rig'))
         where = f'actuators.{name}'
-        plant = from_dict(HydraulicModel, merge(act_known, act_rig.get('model')), f'{where}.rig.model')
-        effects = from_dict(RigEffects, act_rig.get('effects', {}), f'{where}.rig.effects')
+        model_data = merge(act_known, act_rig.get('model'))
+        valve_set = ''
+        if 'valve_sets' in act_rig:
+            # spec manipulators 3.3: selectable valve parameter sets (nominal N, calibrated C) over rig.model
+            sets = act_rig['valve_sets']
+            valve_set = act_rig.get('valve_set')
+            if not isinstance(sets, dict) or valve_set not in sets:
+                raise ConfigError(f'parameter {where + ".rig.valve_set"!r} = {valve_set!r}; valid choices are '
+                                  f'{sorted(sets) if isinstance(sets, dict) else []}')
+            model_data = merge(model_data, sets[valve_set])
+        plant = from_dict(HydraulicModel, model_data, f'{where}.rig.model')
+        effects_cls = ServoEffects if plant.valve.kind == 'zero_lap_servo' else RigEffects
+        effects = from_dict(effects_cls, act_rig.get('effects', {}), f'{where}.rig.effects')
         sensors = from_dict(SensorParams, act_rig.get('sensors', {}), f'{where}.rig.sensors')
         ageing = from_dict(AgeingProfile, act_rig.get('ageing') or {}, f'{where}.rig.ageing')
         models = {k: from_dict(HydraulicModel, merge(act_known, v), f'{where}.identified.{k}')
                   for k, v in identified.items()}
         actuators.append(Actuator(name=name, plant=plant, effects=effects, sensors=sensors, models=models,
-                                  ageing=ageing))
+                                  ageing=ageing, valve_set=str(valve_set)))
     pump_mode = data.get('pump_mode', 'vd')
     if pump_mode not in ('vd', 'fd'):
         raise ConfigError(f'{source}: pump_mode {pump_mode!r}; valid choices are [\'vd\', \'fd\']')
+    mechanism_type, mechanism = _mechanism_section(data.get('mechanism') or {}, actuators, supply, source)
     return Rig(
         name=str(data.get('name', Path(source).stem)),
         description=str(data.get('description', '')),
@@ -356,4 +384,44 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         controller=from_dict(ControllerSettings, _section(data, 'controller', source), 'controller'),
         demand=from_dict(DemandSettings, data.get('demand', {}), 'demand'),
         raw=data,
+        mechanism_type=mechanism_type,
+        mechanism=mechanism,
+        supply=supply,
     )
+
+
+def _mechanism_section(sec: Any, actuators: list[Actuator], supply: SupplyParams | None,
+                       source: str) -> tuple[str, Any]:
+    """Validate section ``mechanism`` against the actuators and the supply (ehas_plant.mechanisms)."""
+    if not isinstance(sec, dict):
+        raise ConfigError(f'{source}: section \'mechanism\' must be a mapping')
+    kind = sec.get('type', 'spring_mass')
+    if kind not in MECHANISM_TYPES:
+        raise ConfigError(f'parameter \'mechanism.type\' = {kind!r}; valid choices are {list(MECHANISM_TYPES)}')
+    kinds = {a.plant.valve.kind for a in actuators}
+    if kind == 'spring_mass':
+        extra = sorted(set(sec) - {'type'})
+        if extra:
+            raise ConfigError(f"'mechanism': unknown key(s) {extra} for type spring_mass (its loads are each "
+                              f"actuator's cylinder.mass, spring_rate, spring_preload)")
+        for a in actuators:
+            if a.plant.valve.kind != 'proportional':
+                raise ConfigError(f'actuators.{a.name}: the spring_mass mechanism runs the proportional valve kind')
+            if not a.plant.cylinder.mass > 0.0:
+                raise ConfigError(f"parameter 'actuators.{a.name}.rig.model.cylinder.mass' = "
+                                  f'{a.plant.cylinder.mass!r} kg must be > 0 (the spring_mass mechanism\'s mass)')
+        if supply is not None:
+            raise ConfigError("section 'supply': the spring_mass bench takes each actuator's own pump (pump_mode)")
+        return kind, None
+    # leg_links
+    names = tuple(a.name for a in actuators)
+    if names != ('lower', 'upper'):
+        raise ConfigError(f"actuators {list(names)}: the leg_links mechanism needs ['lower', 'upper'] in this order")
+    if kinds != {'zero_lap_servo'}:
+        raise ConfigError("the leg_links mechanism runs valves of kind 'zero_lap_servo' (rig.model.valve.kind)")
+    if supply is None:
+        raise ConfigError("missing section 'supply' (the pump shared by the leg's valves)")
+    strokes = {a.plant.cylinder.stroke for a in actuators}
+    if len(strokes) != 1:
+        raise ConfigError(f'the leg\'s cylinders must share one stroke (LegGeometry.stroke), got {sorted(strokes)}')
+    return kind, leg_mechanism_from_dict(sec, 'mechanism', stroke=strokes.pop())

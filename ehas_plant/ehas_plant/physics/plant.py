@@ -1,0 +1,267 @@
+"""A plant is actuators + mechanism + supply, stepped as one (architecture: "A layout for three rigs").
+
+:func:`make_plant` builds the plant of any rig (:class:`ehas_plant.rig.Rig`)::
+
+    plant = make_plant(rig)
+    plant.advance(coil, dt)     # coil: one voltage per rig.actuators entry [V], held over dt [s]
+    s = plant.outputs()         # PlantState: per-actuator arrays + pump + mechanism channels
+    plant.reset(); plant.time; plant.names
+
+Instances:
+
+* **spring_mass** (the single-cylinder bench): the proportional valve kind, each actuator's
+  rod carrying its own mass and spring, each actuator fed by its own pump (``pump_mode``
+  vd/fd). Nothing couples the actuators, so the mechanism and the supply live inside
+  each actuator's fused kernel (:mod:`ehas_plant.cylinder_plant`, unchanged): the bench
+  through ``make_plant`` gives bit for bit the numbers of :class:`CylinderPlant`.
+* **leg_links** (the serial leg): zero-lap servo valves, the links' rigid-body dynamics
+  coupling both strokes, one fixed-displacement pump with its relief shared by both
+  valves. One compiled call per tick (:func:`ehas_plant.physics.stepper.advance_servo`)
+  integrates the whole plant.
+
+The quadruped is another mechanism kind of the coupled stepper (its body on its feet,
+12 actuators), not another plant.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..ageing import apply_ageing_servo
+from ..cylinder_plant import CylinderPlant
+from ..errors import ConfigError, SimulationError
+from .actuator import A_AC, A_AR, A_CLC, A_SIGN, N_AP, pack_servo_actuator, servo_opening, servo_port_flows
+from .leg_links import LEG_CHANNELS, leg_accelerations, leg_outputs, pack_leg_mechanism
+from .stepper import MECH_LEG, advance_servo, servo_derivatives
+from .supply import S_FLOW, S_GRADIENT, S_RELIEF, pack_fixed_supply
+
+__all__ = ['PlantState', 'BenchPlant', 'CoupledPlant', 'make_plant']
+
+
+@dataclass
+class PlantState:
+    """True physical outputs of a plant at one instant (SI).
+
+    Per-actuator arrays (order of ``plant.names``): ``position`` [m], ``velocity`` [m/s],
+    ``cap_pressure``, ``rod_pressure`` [Pa], ``spool`` [V] (the spool position in command
+    volts; the zero-lap servo valve's follows the held coil voltage), ``valve_flow``
+    [m^3/s] (each valve's draw from the supply line). ``pump_pressure`` [Pa] and
+    ``pump_flow`` [m^3/s] (what leaves the pump; for a fixed pump its delivery, the
+    relief returns the rest). ``mechanism``: channel name -> value (SI).
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    cap_pressure: np.ndarray
+    rod_pressure: np.ndarray
+    spool: np.ndarray
+    valve_flow: np.ndarray
+    pump_pressure: float
+    pump_flow: float
+    mechanism: dict[str, float] = field(default_factory=dict)
+
+
+def _check_dt(dt: float, substep: float) -> int:
+    n = int(round(dt / substep))
+    if n < 0 or abs(n * substep - dt) > 1e-9 * max(dt, substep):
+        raise ValueError(f'dt = {dt} s is not a whole number of plant substeps ({substep} s)')
+    return n
+
+
+class BenchPlant:
+    """The spring_mass instance: independent proportional valve-cylinder-pump actuators (today's kernel)."""
+
+    mechanism_type = 'spring_mass'
+
+    def __init__(self, rig) -> None:
+        self.rig = rig
+        self.names = tuple(a.name for a in rig.actuators)
+        self.substep = rig.timing.plant_substep
+        #: one :class:`CylinderPlant` per actuator (the fused valve + spring-mass + pump kernel)
+        self.actuators = [CylinderPlant(a.plant, a.effects, pump_mode=rig.pump_mode, substep=self.substep,
+                                        ageing=a.ageing) for a in rig.actuators]
+
+    @property
+    def time(self) -> float:
+        return self.actuators[0].time
+
+    def reset(self) -> None:
+        for a in self.actuators:
+            a.reset()
+
+    def advance(self, coil, dt: float) -> None:
+        if len(coil) != len(self.actuators):
+            raise ValueError(f'{len(coil)} coil voltages for the actuators {list(self.names)}')
+        for a, u in zip(self.actuators, coil):
+            a.advance(u, dt)
+
+    def outputs(self) -> PlantState:
+        o = [a.outputs() for a in self.actuators]
+        arr = lambda f: np.array([getattr(x, f) for x in o])   # noqa: E731
+        # pump: each actuator has its own (one on the bench): report the first one's
+        return PlantState(arr('position'), arr('velocity'), arr('cap_pressure'), arr('rod_pressure'), arr('spool'),
+                          arr('valve_flow'), o[0].pump_pressure, o[0].pump_flow, {})
+
+
+class CoupledPlant:
+    """Zero-lap servo actuators on one mechanism and one shared supply, stepped by one compiled call per tick.
+
+    State layout and equations: :mod:`ehas_plant.physics.stepper`. Rest state: see
+    :meth:`rest_state` (``holding_voltage`` the coil voltages that keep it).
+    """
+
+    def __init__(self, rig) -> None:
+        self.rig = rig
+        self.mechanism_type = rig.mechanism_type
+        self.names = tuple(a.name for a in rig.actuators)
+        self.substep = rig.timing.plant_substep
+        n = len(rig.actuators)
+        self.ap = np.empty((n, N_AP))
+        for i, a in enumerate(rig.actuators):
+            self.ap[i] = pack_servo_actuator(a.plant, a.effects)
+        self.baseline = self.ap.copy()
+        self.ageing = [None if a.ageing.healthy else a.ageing for a in rig.actuators]
+        self.sp = pack_fixed_supply(rig.supply)
+        if rig.mechanism_type != 'leg_links':
+            raise ConfigError(f'mechanism {rig.mechanism_type!r} has no coupled-stepper kind')
+        self.kind = MECH_LEG
+        mech = rig.mechanism
+        # the floor [A] lies floor.clearance below the rest foot z_f0 (spec 8)
+        self.mp = pack_leg_mechanism(mech.geometry.pack(), mech, mech.geometry.rest_foot()[1] - mech.floor.clearance)
+        self.channels = LEG_CHANNELS
+        self._pts = np.empty((11, 2))
+        self._mech = np.empty(len(self.channels))
+        self.x0, self.holding_voltage, self.rest_pump_pressure = self.rest_state()
+        self.x = self.x0.copy()
+        self.aux = np.zeros(2)
+        self.draws = np.zeros(n)
+        self.coil = np.zeros(n)
+        self.time = 0.0
+        self.reset()
+
+    # --- rest ----------------------------------------------------------------------------
+    def rest_forces(self, y: np.ndarray) -> np.ndarray:
+        """Actuator forces [N] that hold the mechanism still at the strokes ``y`` (v = 0).
+
+        At v = 0 the stroke accelerations are affine in the forces, acc = A F + b
+        (:func:`leg_accelerations`): F solves A F = -b (the inverse statics of spec 2.7,
+        taken through the plant's own mechanism).
+        """
+        n = len(y)
+        v = np.zeros(n)
+        acc = np.empty(n)
+        f = np.zeros(n)
+        leg_accelerations(self.mp, y, v, f, acc, self._pts)
+        b = acc.copy()
+        a = np.empty((n, n))
+        for j in range(n):
+            f[:] = 0.0
+            f[j] = 1.0
+            leg_accelerations(self.mp, y, v, f, acc, self._pts)
+            a[:, j] = acc - b
+        return np.linalg.solve(a, -b)
+
+    def rest_state(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """(x0, holding coil voltages, P_p) of the rest at the initial pose (spec 1.1).
+
+        Strokes from the initial angles (``LegGeometry.rest_strokes``), zero velocity, and
+        per actuator the chamber pressures and valve opening u_h for which the leg stays
+        still: both chamber rates vanish at v = 0 (q_A = c_lc (P_c - P_r) = q_B, spec 3.2
+        continuity) and P_c A_c - P_r A_r equals the force that holds the weight
+        (:meth:`rest_forces`), with P_p balancing the supply. Solved by Newton on the
+        3 n + 1 unknowns (scaled) from P_r = P_p/2; raises ConfigError if it does not converge.
+        """
+        from scipy.optimize import root
+        n = len(self.names)
+        y0 = np.array(self.rig.mechanism.geometry.rest_strokes(), dtype=float)
+        force = self.rest_forces(y0)
+        ap, sp = self.ap, self.sp
+
+        def residual(z):
+            pp = z[3 * n] * 1e6
+            res = np.empty(3 * n + 1)
+            draw = 0.0
+            for i in range(n):
+                pc, pr, u = z[3 * i] * 1e6, z[3 * i + 1] * 1e6, z[3 * i + 2]
+                qa, qb, qp = servo_port_flows(u, pp, pc, pr, ap[i])
+                qlc = ap[i, A_CLC] * (pc - pr)
+                res[3 * i] = (qa - qlc) * 1e6
+                res[3 * i + 1] = (qb - qlc) * 1e6
+                res[3 * i + 2] = (pc * ap[i, A_AC] - pr * ap[i, A_AR] - force[i]) / 100.0
+                draw += qp
+            relief = sp[S_GRADIENT] * max(pp - sp[S_RELIEF], 0.0)
+            res[3 * n] = (draw + relief - sp[S_FLOW]) * 1e6
+            return res
+
+        z = np.empty(3 * n + 1)
+        p_guess = sp[S_RELIEF]
+        for i in range(n):
+            pr = 0.5 * p_guess
+            z[3 * i: 3 * i + 3] = ((force[i] + pr * ap[i, A_AR]) / ap[i, A_AC] / 1e6, pr / 1e6, 0.0)
+        z[3 * n] = p_guess / 1e6
+        sol = root(residual, z, method='hybr', options={'xtol': 1e-13})
+        if not sol.success or np.max(np.abs(residual(sol.x))) > 1e-6:
+            raise ConfigError(f'no rest equilibrium of the {self.rig.name} plant at its initial pose: {sol.message}')
+        zs = sol.x
+        x0 = np.empty(4 * n)
+        x0[:n] = y0
+        x0[n:2 * n] = 0.0
+        x0[2 * n:3 * n] = zs[0:3 * n:3] * 1e6
+        x0[3 * n:4 * n] = zs[1:3 * n:3] * 1e6
+        coil = np.array([zs[3 * i + 2] / ap[i, A_SIGN] for i in range(n)])   # V = u / s_w
+        return x0, coil, zs[3 * n] * 1e6
+
+    # --- stepping ------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to the rest state at t = 0 (coil at 0 V until the first advance)."""
+        self.x[:] = self.x0
+        self.time = 0.0
+        self.ap[:] = self.baseline
+        self.coil[:] = 0.0
+        self.aux[0] = self.rest_pump_pressure
+        advance_servo(self.x, self.coil, self.ap, self.sp, self.mp, self.kind, self.substep, 0, self.aux, self.draws)
+
+    def advance(self, coil, dt: float) -> None:
+        """Hold the coil voltages ``coil`` [V] (one per actuator) over ``dt`` [s] (whole substeps)."""
+        nsteps = _check_dt(dt, self.substep)
+        c = self.coil
+        if len(coil) != c.shape[0]:
+            raise ValueError(f'{len(coil)} coil voltages for the actuators {list(self.names)}')
+        c[:] = coil
+        if not np.all(np.isfinite(c)):
+            raise SimulationError(f'coil voltages {list(c)}')
+        for i, prof in enumerate(self.ageing):
+            if prof is not None:
+                apply_ageing_servo(self.ap[i], self.baseline[i], prof, self.time)
+        ok = advance_servo(self.x, c, self.ap, self.sp, self.mp, self.kind, self.substep, nsteps, self.aux,
+                           self.draws)
+        self.time += nsteps * self.substep
+        if not ok:
+            raise SimulationError(f'plant state became non-finite at t = {self.time:.6f} s: {self.x}')
+
+    def derivatives(self, x: np.ndarray, coil) -> tuple[np.ndarray, float]:
+        """(dx/dt, P_p) of the compiled right-hand side at state ``x`` (for checks)."""
+        n = len(self.names)
+        dx = np.empty_like(x)
+        pp = servo_derivatives(np.asarray(x, dtype=float), np.asarray(coil, dtype=float), self.ap, self.sp, self.mp,
+                               self.kind, self.aux[0], dx, np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                               np.empty((11, 2)))
+        return dx, pp
+
+    def outputs(self) -> PlantState:
+        n = len(self.names)
+        x = self.x
+        leg_outputs(self.mp, x[:n], self._pts, self._mech)
+        spool = np.array([servo_opening(self.coil[i], self.ap[i]) * self.ap[i, A_SIGN] for i in range(n)])
+        return PlantState(x[:n].copy(), x[n:2 * n].copy(), x[2 * n:3 * n].copy(), x[3 * n:4 * n].copy(), spool,
+                          self.draws.copy(), float(self.aux[0]), float(self.aux[1]),
+                          {c: float(v) for c, v in zip(self.channels, self._mech)})
+
+
+def make_plant(rig):
+    """The plant of ``rig``: :class:`BenchPlant` (spring_mass) or :class:`CoupledPlant` (leg_links)."""
+    if rig.mechanism_type == 'spring_mass':
+        return BenchPlant(rig)
+    return CoupledPlant(rig)
