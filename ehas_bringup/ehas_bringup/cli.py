@@ -131,6 +131,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                            'clocked_wall_s': res.clocked_wall_s}
     text = [f'run {res.run_dir.name}: {res.ticks} ticks in {res.wall_time_s:.1f} s wall; recording {res.mcap}']
     if res.mcap.exists():
+        from .mcap_reader import is_complete
+        if not is_complete(res.mcap):
+            res.problems.append(f'the recording was not closed (no summary): ./ehas repair {res.mcap}')
         try:
             ana = analyze(res.mcap)
             out['analysis'] = ana
