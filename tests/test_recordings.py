@@ -334,6 +334,11 @@ def test_repair_errors_and_the_cli(tmp_path, capsys):
     assert sum(out['messages_per_topic'].values()) == out['message_count'] > 1
     assert main(['repair', str(original)]) == 0
     assert 'already complete' in capsys.readouterr().out
+    before = _by_topic(_read_mcap(original)[0])
+    assert main(['repair', str(original), '--force', '--json']) == 0      # rebuilt anyway: the same messages
+    forced = json.loads(capsys.readouterr().out)
+    assert forced['backup'] == str(original) + '.orig.1' and forced['message_count'] == out['message_count']
+    assert _by_topic(_read_mcap(original)[0]) == before == _by_topic(_read_bag(original.parent)[0])
 
 
 def test_repair_refuses_a_file_a_live_writer_holds(tmp_path):

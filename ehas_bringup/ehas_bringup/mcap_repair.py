@@ -49,7 +49,7 @@ from typing import Any
 
 import yaml
 from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, DataEnd, Footer, Metadata,
-                          MetadataIndex, MessageIndex, Opcode, Schema, Statistics, SummaryOffset)
+                          MetadataIndex, Opcode, Schema, Statistics, SummaryOffset)
 from mcap.data_stream import ReadDataStream, RecordBuilder
 
 from .mcap_writer import (MESSAGE_ENCODING, ROSBAG2_METADATA_VERSION, RUN_INFO_ATTACHMENT, RecorderError,
@@ -68,20 +68,34 @@ class _Damaged(Exception):
 
 @dataclass
 class _Chunk:
-    raw: bytes                      # the whole record (opcode, length, body), verbatim
-    start: int
+    start: int                      # the record (opcode, length, body) in the source file: [start, end)
     end: int
     compression: str
     compressed_size: int
     uncompressed_size: int
-    messages: list[tuple[int, int, int]]      # (channel id, log time, offset in the uncompressed records)
+    t_min: int
+    t_max: int
+    n_messages: int
+    index: dict[int, bytearray]     # channel id -> packed (log time, offset in the uncompressed records), '<QQ'
+
+
+@dataclass
+class _Record:
+    op: int
+    start: int                      # in the source file: [start, end)
+    end: int
+    name: str = ''                  # attachment / metadata name
+    media_type: str = ''
+    log_time: int = 0
+    create_time: int = 0
+    data_size: int = 0
 
 
 @dataclass
 class _Scan:
     size: int
     header: bytes = b''
-    items: list[tuple[str, Any]] = field(default_factory=list)   # ('chunk', _Chunk) | ('record', (op, raw, obj))
+    items: list[_Chunk | _Record] = field(default_factory=list)
     schemas: dict[int, Schema] = field(default_factory=dict)
     channels: dict[int, Channel] = field(default_factory=dict)
     counts: dict[int, int] = field(default_factory=dict)
@@ -92,7 +106,7 @@ class _Scan:
     complete: bool = False           # a footer and the closing magic were found
     rosbag2_metadata: bool = False
     message_index_records: int = 0
-    attachments: dict[str, bytes] = field(default_factory=dict)
+    run_info: bytes = b''            # the run information attachment (for the rebuilt rosbag2 metadata)
 
     def count(self, channel_id: int, log_time: int) -> None:
         self.counts[channel_id] = self.counts.get(channel_id, 0) + 1
@@ -116,7 +130,7 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
     raise _Damaged(f'unknown chunk compression {compression!r}')
 
 
-def _read_chunk(body: bytes, raw: bytes, start: int, scan: _Scan) -> _Chunk:
+def _read_chunk(body: bytes, start: int, scan: _Scan) -> _Chunk:
     """Parse and check a chunk record; its schemas and channels join ``scan`` only if the whole chunk is sound."""
     try:
         _t0, _t1, usize, crc = struct.unpack_from('<QQQI', body, 0)
@@ -138,7 +152,9 @@ def _read_chunk(body: bytes, raw: bytes, start: int, scan: _Scan) -> _Chunk:
         raise _Damaged('chunk CRC mismatch')
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
-    messages: list[tuple[int, int, int]] = []
+    counted: list[int] = []
+    index: dict[int, bytearray] = {}
+    times: list[int] = []
     off = 0
     try:
         while off < len(data):
@@ -158,7 +174,9 @@ def _read_chunk(body: bytes, raw: bytes, start: int, scan: _Scan) -> _Chunk:
                     raise _Damaged(f'chunk has a message on channel {channel_id}, which is never defined')
                 if length < 22:
                     raise _Damaged('message record too short')
-                messages.append((channel_id, log_time, off))
+                index.setdefault(channel_id, bytearray()).extend(struct.pack('<QQ', log_time, off))
+                times.append(log_time)
+                counted.append(channel_id)
             off += 9 + length
     except _Damaged:
         raise
@@ -166,9 +184,10 @@ def _read_chunk(body: bytes, raw: bytes, start: int, scan: _Scan) -> _Chunk:
         raise _Damaged(f'chunk contents cannot be read: {exc}') from None
     scan.schemas.update(schemas)
     scan.channels.update(channels)
-    for channel_id, log_time, _off in messages:
+    for channel_id, log_time in zip(counted, times):
         scan.count(channel_id, log_time)
-    return _Chunk(raw, start, start + len(raw), compression, len(records), usize, messages)
+    return _Chunk(start, start + 9 + len(body), compression, len(records), usize, min(times, default=0),
+                  max(times, default=0), len(times), index)
 
 
 def scan(path: str | os.PathLike) -> _Scan:
@@ -217,11 +236,11 @@ def scan(path: str | os.PathLike) -> _Scan:
                 break
             elif op == Opcode.CHUNK:
                 try:
-                    chunk = _read_chunk(body, raw, pos, result)
+                    chunk = _read_chunk(body, pos, result)
                 except _Damaged as exc:
                     result.stop_reason = f'a damaged chunk at byte {pos}: {exc}'
                     break
-                result.items.append(('chunk', chunk))
+                result.items.append(chunk)
             elif op == Opcode.MESSAGE_INDEX:
                 result.message_index_records += 1      # regenerated after each chunk
             else:
@@ -241,9 +260,15 @@ def scan(path: str | os.PathLike) -> _Scan:
                     result.count(obj.channel_id, obj.log_time)
                 elif op == Opcode.METADATA and obj.name == 'rosbag2':
                     result.rosbag2_metadata = True
-                elif op == Opcode.ATTACHMENT:
-                    result.attachments.setdefault(obj.name, bytes(obj.data))
-                result.items.append(('record', (op, raw, obj)))
+                rec = _Record(op, pos, pos + len(raw))
+                if op == Opcode.ATTACHMENT:
+                    if obj.name == RUN_INFO_ATTACHMENT and not result.run_info:
+                        result.run_info = bytes(obj.data)
+                    rec.name, rec.media_type, rec.log_time, rec.create_time, rec.data_size = (
+                        obj.name, obj.media_type, obj.log_time, obj.create_time, len(obj.data))
+                elif op == Opcode.METADATA:
+                    rec.name = obj.name
+                result.items.append(rec)
             pos += len(raw)
             result.valid_end = pos
     if first:
@@ -308,7 +333,7 @@ class RepairResult:
 def _bag_metadata(s: _Scan, file_name: str) -> dict[str, Any]:
     """The rosbag2 bag metadata (version 9) of the kept messages, as :class:`Rosbag2McapWriter` writes it."""
     info: dict[str, Any] = {}
-    text = s.attachments.get(RUN_INFO_ATTACHMENT)
+    text = s.run_info
     if text:
         try:
             loaded = yaml.safe_load(text.decode('utf-8'))
@@ -363,7 +388,25 @@ def _built(record: Any) -> bytes:
     return bytes(b.end())
 
 
-def _write_repaired(s: _Scan, out_path: Path, final_name: str) -> dict[str, Any]:
+def _copy(src, start: int, end: int, out: _Out) -> int:
+    """Copy the source's bytes [start, end) to ``out``; returns where they start in the output."""
+    at = out.pos
+    src.seek(start)
+    left = end - start
+    while left:
+        block = src.read(min(left, 1 << 20))
+        if not block:
+            raise RecorderError('the file changed while it was being repaired')
+        out.write(block)
+        left -= len(block)
+    return at
+
+
+def _message_index(channel_id: int, entries: bytes) -> bytes:
+    return struct.pack('<BQHI', Opcode.MESSAGE_INDEX, 2 + 4 + len(entries), channel_id, len(entries)) + entries
+
+
+def _write_repaired(s: _Scan, src, out_path: Path, final_name: str) -> dict[str, Any]:
     chunk_indexes: list[ChunkIndex] = []
     attachment_indexes: list[AttachmentIndex] = []
     metadata_indexes: list[MetadataIndex] = []
@@ -372,40 +415,32 @@ def _write_repaired(s: _Scan, out_path: Path, final_name: str) -> dict[str, Any]
         out = _Out(f)
         out.write(_MAGIC)
         out.write(s.header)
-        for kind, item in s.items:
-            if kind == 'chunk':
-                start = out.write(item.raw)
-                per_channel: dict[int, list[tuple[int, int]]] = {}
-                for channel_id, log_time, off in item.messages:
-                    per_channel.setdefault(channel_id, []).append((log_time, off))
+        for item in s.items:
+            start = _copy(src, item.start, item.end, out)
+            if isinstance(item, _Chunk):
                 offsets: dict[int, int] = {}
                 index_start = out.pos
-                for channel_id, entries in per_channel.items():
-                    offsets[channel_id] = out.write(_built(MessageIndex(channel_id, entries)))
-                times = [t for _c, t, _o in item.messages]
+                for channel_id, entries in item.index.items():
+                    offsets[channel_id] = out.write(_message_index(channel_id, bytes(entries)))
                 chunk_indexes.append(ChunkIndex(
-                    chunk_length=len(item.raw), chunk_start_offset=start, compression=item.compression,
-                    compressed_size=item.compressed_size, message_end_time=max(times, default=0),
+                    chunk_length=item.end - item.start, chunk_start_offset=start, compression=item.compression,
+                    compressed_size=item.compressed_size, message_end_time=item.t_max,
                     message_index_length=out.pos - index_start, message_index_offsets=offsets,
-                    message_start_time=min(times, default=0), uncompressed_size=item.uncompressed_size))
-            else:
-                op, raw, obj = item
-                start = out.write(raw)
-                if op == Opcode.ATTACHMENT:
-                    attachment_indexes.append(AttachmentIndex(
-                        offset=start, length=len(raw), create_time=obj.create_time, log_time=obj.log_time,
-                        data_size=len(obj.data), name=obj.name, media_type=obj.media_type))
-                elif op == Opcode.METADATA:
-                    metadata_indexes.append(MetadataIndex(offset=start, length=len(raw), name=obj.name))
+                    message_start_time=item.t_min, uncompressed_size=item.uncompressed_size))
+            elif item.op == Opcode.ATTACHMENT:
+                attachment_indexes.append(AttachmentIndex(
+                    offset=start, length=item.end - item.start, create_time=item.create_time,
+                    log_time=item.log_time, data_size=item.data_size, name=item.name, media_type=item.media_type))
+            elif item.op == Opcode.METADATA:
+                metadata_indexes.append(MetadataIndex(offset=start, length=item.end - item.start, name=item.name))
         if not s.rosbag2_metadata:
             record = Metadata(name='rosbag2', metadata={
                 'serialized_metadata': yaml.safe_dump(bag, sort_keys=False, default_flow_style=False),
                 'ROS_DISTRO': bag['ros_distro']})
             raw = _built(record)
             metadata_indexes.append(MetadataIndex(offset=out.write(raw), length=len(raw), name='rosbag2'))
-        n_att = sum(1 for k, it in s.items if k == 'record' and it[0] == Opcode.ATTACHMENT)
-        n_meta = sum(1 for k, it in s.items if k == 'record' and it[0] == Opcode.METADATA) + (
-            0 if s.rosbag2_metadata else 1)
+        n_att = len(attachment_indexes)
+        n_meta = len(metadata_indexes)
         out.write(_built(DataEnd(out.crc)))
 
         summary_start = out.pos
@@ -467,7 +502,7 @@ def repair(path: str | os.PathLike, output: str | os.PathLike | None = None, *, 
         raise RecorderError(f'no such file: {src}')
     with open(src, 'rb') as held:
         _refuse_if_written(held, src)
-        return _repair(src, output, force, bag_metadata)
+        return _repair(src, held, output, force, bag_metadata)
 
 
 def _refuse_if_written(f, path: Path) -> None:
@@ -483,14 +518,14 @@ def _refuse_if_written(f, path: Path) -> None:
                             f'first, or repair a copy') from None
 
 
-def _repair(src: Path, output: str | os.PathLike | None, force: bool, bag_metadata: bool) -> RepairResult:
+def _repair(src: Path, held, output: str | os.PathLike | None, force: bool, bag_metadata: bool) -> RepairResult:
     s = scan(src)
     per_topic: dict[str, int] = {}
     for cid, ch in sorted(s.channels.items()):
         per_topic[ch.topic] = per_topic.get(ch.topic, 0) + s.counts.get(cid, 0)
     common = dict(source=src, topics=per_topic, message_count=sum(s.counts.values()),
-                  chunks_kept=sum(1 for k, _ in s.items if k == 'chunk'),
-                  attachments_kept=[it[2].name for k, it in s.items if k == 'record' and it[0] == Opcode.ATTACHMENT],
+                  chunks_kept=sum(1 for it in s.items if isinstance(it, _Chunk)),
+                  attachments_kept=[it.name for it in s.items if isinstance(it, _Record) and it.op == Opcode.ATTACHMENT],
                   bytes_in=s.size, bytes_kept=s.valid_end, bytes_dropped=s.size - s.valid_end,
                   stop_reason=s.stop_reason)
     if s.complete and not force:
@@ -507,7 +542,7 @@ def _repair(src: Path, output: str | os.PathLike | None, force: bool, bag_metada
             raise RecorderError(f'{out} exists; refusing to overwrite it')
     if output is None:
         tmp = src.with_name(src.name + '.repair-tmp')
-        bag = _write_repaired(s, tmp, src.name)
+        bag = _write_repaired(s, held, tmp, src.name)
         backup = _backup_name(src)
         os.replace(src, backup)
         os.replace(tmp, src)
@@ -517,7 +552,7 @@ def _repair(src: Path, output: str | os.PathLike | None, force: bool, bag_metada
         final = Path(output)
         final.parent.mkdir(parents=True, exist_ok=True)
         tmp = final.with_name(final.name + '.repair-tmp')
-        bag = _write_repaired(s, tmp, final.name)
+        bag = _write_repaired(s, held, tmp, final.name)
         os.replace(tmp, final)
     meta_path, note = (write_bag_metadata_file(final, bag) if bag_metadata else (None, 'not asked for'))
     return RepairResult(output=final, backup=backup, already_complete=False, bag_metadata=meta_path,
