@@ -495,3 +495,17 @@ def test_analyze_and_identify_work_from_the_mcap_alone(graph_run, tmp_path, caps
         analyze(old)
     shutil.copy(res.run_dir / 'params.yaml', old.parent / 'params.yaml')
     assert analyze(old)['indices'] == want['indices']
+
+
+def test_software_version_without_git_is_the_package_version(tmp_path, monkeypatch):
+    from ehas_bringup.mcap_writer import software_version
+    software_version.cache_clear()
+    try:
+        with_git = software_version()
+        assert with_git['source'] == 'git' and len(with_git['commit']) == 40
+        software_version.cache_clear()
+        monkeypatch.setenv('EHAS_ROOT', str(tmp_path))            # no checkout there
+        plain = software_version()
+        assert plain['source'] in ('package', 'package.xml') and plain['version'] == '0.1.0' and not plain['commit']
+    finally:
+        software_version.cache_clear()

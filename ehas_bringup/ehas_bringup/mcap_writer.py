@@ -361,8 +361,9 @@ def software_version() -> dict[str, str]:
     root = _source_root()
     try:
         def git(*args: str) -> str:
-            return subprocess.run(['git', '-C', str(root), *args], capture_output=True, text=True, timeout=5,
-                                  check=True).stdout.strip()
+            # --no-optional-locks: --dirty must not refresh (lock) the index of a checkout others commit in
+            return subprocess.run(['git', '--no-optional-locks', '-C', str(root), *args], capture_output=True,
+                                  text=True, timeout=5, check=True).stdout.strip()
         out['version'] = git('describe', '--always', '--dirty', '--tags')
         out['commit'] = git('rev-parse', 'HEAD')
         out['source'] = 'git'
@@ -372,8 +373,11 @@ def software_version() -> dict[str, str]:
         try:
             from importlib.metadata import version
             out = {'version': version('ehas_bringup'), 'commit': '', 'source': 'package'}
-        except Exception:  # noqa: BLE001 - not installed as a distribution
-            out = {'version': 'unknown', 'commit': '', 'source': 'none'}
+        except Exception:  # noqa: BLE001 - not installed as a distribution: the ament index's package.xml
+            xml = _find_file(_ament_prefixes(), 'ehas_bringup', '', 'package', '.xml')
+            found = re.search(r'<version>\s*([^<\s]+)\s*</version>', xml.read_text()) if xml else None
+            out = {'version': found.group(1) if found else 'unknown', 'commit': '',
+                   'source': 'package.xml' if found else 'none'}
     return out
 
 
