@@ -501,8 +501,9 @@ def test_software_version_without_git_is_the_package_version(tmp_path, monkeypat
     from ehas_bringup.mcap_writer import software_version
     software_version.cache_clear()
     try:
-        with_git = software_version()
-        assert with_git['source'] == 'git' and len(with_git['commit']) == 40
+        if (REPO / '.git').exists() and shutil.which('git'):
+            with_git = software_version()
+            assert with_git['source'] == 'git' and len(with_git['commit']) == 40
         software_version.cache_clear()
         monkeypatch.setenv('EHAS_ROOT', str(tmp_path))            # no checkout there
         plain = software_version()
