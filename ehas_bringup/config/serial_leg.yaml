@@ -8,7 +8,8 @@ description: serial leg with two servo valves on one gear pump at 7 MPa (thesis 
 
 timing:
   tick: 1.0e-3          # s, cRIO / control loop period [A, spec 7 V8: not stated]
-  plant_substep: 5.0e-5 # s, fixed RK4 step of the coupled plant (20 per tick; docs/plant.md "Serial leg")
+  plant_substep: 1.0e-4 # s, largest RK4 step of the coupled plant (10 per tick; docs/plant.md "Serial leg")
+  stiffness_step_limit: 2.0  # [A] a tick is split further while the chambers' stiffness bound x step > 2 (RK4: 2.78)
 
 io:                     # NI 9215 in / NI 9263 out [T, spec 1.3]
   adc_bits: 16

@@ -231,6 +231,9 @@ class TimingParams:
 
     tick: float = param(1e-3, unit='s', doc='control / cRIO loop period [A14: 1 ms]', minimum=0, exclusive_minimum=True)
     plant_substep: float = param(1e-5, unit='s', doc='fixed integration step of the plant', ref='sec. 3.5 (ODE1, 1e-5 s)', minimum=0, exclusive_minimum=True)
+    stiffness_step_limit: float = param(1.0, unit='1', doc='coupled (servo-valve) plant only: largest |lambda| h of '
+                                        'the chambers\' stiffness bound before a tick is split into more RK4 steps '
+                                        '[A numerics, docs/plant.md]', minimum=0, exclusive_minimum=True, maximum=2.5)
 
     @property
     def substeps(self) -> int:

@@ -117,6 +117,7 @@ class CoupledPlant:
         self.mechanism_type = rig.mechanism_type
         self.names = tuple(a.name for a in rig.actuators)
         self.substep = rig.timing.plant_substep
+        self.step_limit = rig.timing.stiffness_step_limit
         n = len(rig.actuators)
         self.ap = np.empty((n, N_AP))
         for i, a in enumerate(rig.actuators):
@@ -135,7 +136,7 @@ class CoupledPlant:
         self._mech = np.empty(len(self.channels))
         self.x0, self.holding_voltage, self.rest_pump_pressure = self.rest_state()
         self.x = self.x0.copy()
-        self.aux = np.zeros(2)
+        self.aux = np.zeros(3)
         self.draws = np.zeros(n)
         self.coil = np.zeros(n)
         self.time = 0.0
@@ -221,7 +222,8 @@ class CoupledPlant:
         self.ap[:] = self.baseline
         self.coil[:] = 0.0
         self.aux[0] = self.rest_pump_pressure
-        advance_servo(self.x, self.coil, self.ap, self.sp, self.mp, self.kind, self.substep, 0, self.aux, self.draws)
+        advance_servo(self.x, self.coil, self.ap, self.sp, self.mp, self.kind, self.substep, 0, self.step_limit, self.aux,
+                      self.draws)
 
     def advance(self, coil, dt: float) -> None:
         """Hold the coil voltages ``coil`` [V] (one per actuator) over ``dt`` [s] (whole substeps)."""
@@ -235,8 +237,8 @@ class CoupledPlant:
         for i, prof in enumerate(self.ageing):
             if prof is not None:
                 apply_ageing_servo(self.ap[i], self.baseline[i], prof, self.time)
-        ok = advance_servo(self.x, c, self.ap, self.sp, self.mp, self.kind, self.substep, nsteps, self.aux,
-                           self.draws)
+        ok = advance_servo(self.x, c, self.ap, self.sp, self.mp, self.kind, self.substep, nsteps, self.step_limit,
+                           self.aux, self.draws)
         self.time += nsteps * self.substep
         if not ok:
             raise SimulationError(f'plant state became non-finite at t = {self.time:.6f} s: {self.x}')
@@ -249,6 +251,11 @@ class CoupledPlant:
                                self.kind, self.aux[0], dx, np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                                np.empty((11, 2)))
         return dx, pp
+
+    @property
+    def last_substeps(self) -> int:
+        """RK4 steps the last advance took (more than dt / plant_substep when the stiffness bound asked)."""
+        return int(self.aux[2])
 
     def outputs(self) -> PlantState:
         n = len(self.names)

@@ -17,8 +17,15 @@ One evaluation (:func:`servo_derivatives`):
 4. the mechanism turns the strokes, their rates and the forces into the stroke
    accelerations (``MECH_LEG``: :func:`.leg_links.leg_accelerations`).
 
-Integration: classical RK4 with the fixed step ``h`` (``timing.plant_substep``), the
-chamber pressure floor applied after each step (as the bench's kernel). The leg's
+Integration: classical RK4, the chamber pressure floor applied after each step (as the
+bench's kernel). The step is ``timing.plant_substep`` or, when the held openings make
+the chambers stiffer, the tick divided into more equal steps (:func:`stiffness_bound`):
+the leg's chambers are small (V ~ 2e-5 m^3) and a wide-open valve's laminar orifice core
+makes a chamber's pressure relax at up to beta/V (c_v |u| + 2 c_l)/sqrt(dp_t) ~ 3e5 1/s
+at 10 V, which an explicit step of 100 us would not survive; the tick is split so that
+|lambda| h <= ``timing.stiffness_step_limit`` for that bound (RK4 is stable for
+|lambda h| < 2.78 on the real axis). The bound depends only on the held voltages and the
+parameters, so a run splits its ticks the same way in the node and offline. The leg's
 right-hand side has no discontinuity inside a tick: the valve's kink at u = 0 is
 crossed only between ticks (u is held), friction is tanh-regularised (spec 3.2), the
 laminar core and the relief are continuous; only end-stop contact is a kink (not
@@ -32,11 +39,12 @@ import numpy as np
 from numba import njit
 
 from ..hydraulics import JIT_OPTIONS
-from .actuator import A_PMIN, chamber_rates, cylinder_force, servo_opening, servo_port_flows
+from .actuator import (A_AR, A_BETA, A_CLA, A_CLB, A_CLC, A_CVA, A_CVB, A_DPT, A_PMIN, A_STROKE, A_V0C, A_V0R,
+                       chamber_rates, cylinder_force, servo_opening, servo_port_flows)
 from .leg_links import leg_accelerations
 from .supply import S_FLOW, fixed_supply_pressure
 
-__all__ = ['MECH_LEG', 'servo_derivatives', 'advance_servo']
+__all__ = ['MECH_LEG', 'servo_derivatives', 'advance_servo', 'stiffness_bound']
 
 #: mechanism kinds of the coupled stepper
 MECH_LEG = 1
@@ -74,14 +82,40 @@ def servo_derivatives(x: np.ndarray, coil: np.ndarray, ap: np.ndarray, sp: np.nd
 
 
 @njit(**JIT_OPTIONS)
-def advance_servo(x: np.ndarray, coil: np.ndarray, ap: np.ndarray, sp: np.ndarray, mp: np.ndarray, kind: int,
-                  h: float, nsteps: int, aux: np.ndarray, draws: np.ndarray) -> bool:
-    """Integrate ``nsteps`` RK4 steps of size ``h`` with the coil voltages held; in place.
+def stiffness_bound(coil: np.ndarray, ap: np.ndarray) -> float:
+    """Upper bound [1/s] of a chamber pressure's own relaxation rate under the held coil voltages.
 
-    ``aux`` = [P_p, pump delivery] at the final state (P_p also the solver's warm start),
-    ``draws`` each valve's draw from the supply there. Returns False if anything became
-    non-finite.
+    A chamber's pressure rate depends on its own pressure through the two metering edges
+    it sees and the piston leak; the orifice root's slope is largest in its laminar core,
+    1/sqrt(dp_t), so |d P'/d P| <= beta/V_min ((g_1 + g_2)/sqrt(dp_t) + c_lc), with V_min
+    the chamber's smallest volume within the stroke (spec 3.2 compressible variant).
     """
+    lam = 0.0
+    for i in range(ap.shape[0]):
+        a = ap[i]
+        u = abs(servo_opening(coil[i], a))
+        s = 1.0 / math.sqrt(a[A_DPT])
+        cap = a[A_BETA] / a[A_V0C] * ((a[A_CVA] * u + 2.0 * a[A_CLA]) * s + a[A_CLC])
+        rod = a[A_BETA] / (a[A_V0R] - a[A_AR] * a[A_STROKE]) * ((a[A_CVB] * u + 2.0 * a[A_CLB]) * s + a[A_CLC])
+        lam = max(lam, cap, rod)
+    return lam
+
+
+@njit(**JIT_OPTIONS)
+def advance_servo(x: np.ndarray, coil: np.ndarray, ap: np.ndarray, sp: np.ndarray, mp: np.ndarray, kind: int,
+                  h: float, nsteps: int, step_limit: float, aux: np.ndarray, draws: np.ndarray) -> bool:
+    """Integrate ``nsteps * h`` with the coil voltages held, in at least ``nsteps`` equal RK4 steps; in place.
+
+    More steps when :func:`stiffness_bound` times the step exceeds ``step_limit``.
+    ``aux`` = [P_p, pump delivery, steps taken] at the final state (P_p also the solver's
+    warm start), ``draws`` each valve's draw from the supply there. Returns False if
+    anything became non-finite.
+    """
+    span = h * nsteps
+    need = int(math.ceil(stiffness_bound(coil, ap) * span / step_limit))
+    if need > nsteps:
+        nsteps = need
+        h = span / nsteps
     n = ap.shape[0]
     m = x.shape[0]
     k = np.empty((4, m))
@@ -113,6 +147,7 @@ def advance_servo(x: np.ndarray, coil: np.ndarray, ap: np.ndarray, sp: np.ndarra
     pp = servo_derivatives(x, coil, ap, sp, mp, kind, guess, k[0], u, force, acc, draws, pts)
     aux[0] = pp
     aux[1] = sp[S_FLOW]
+    aux[2] = nsteps
     finite = math.isfinite(pp)
     for i in range(m):
         finite = finite and math.isfinite(x[i])
