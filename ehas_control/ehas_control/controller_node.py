@@ -59,6 +59,8 @@ class ValveControllerNode(RigNode):
         self.meas: dict[int, float] = {}
         self.dem: dict[int, tuple[float, float, float, float]] = {}
         self.latest_demand: tuple[float, float, float, float] | None = None
+        self.last_answered = 0       # lockstep: the newest tick answered
+        self.last_stamp_ns = 0       # the newest sample's stamp
         # condition monitoring (thesis 4.6): per-cycle feedback deviation from a baseline, /diagnostics
         self.monitor = ConditionMonitor() if param_or(self, 'condition_monitor', True) else None
         self.get_logger().info(f'{self.rig.controller.type} on {self.actuator!r}, mode {self.mode}')
@@ -97,6 +99,8 @@ class ValveControllerNode(RigNode):
             self._answer(k * self.tick_ns, self.dem.pop(k), self.meas.pop(k))
 
     def _answer(self, stamp_ns: int, demand: tuple[float, float, float, float], y: float) -> None:
+        self.last_stamp_ns = stamp_ns
+        self.last_answered = stamp_ns // self.tick_ns
         try:
             cmd = self.controller.update(demand, y)
         except RigError as exc:
@@ -124,6 +128,13 @@ class ValveControllerNode(RigNode):
             offset_share=f'{st.offset_share:.3f}', pressure_difference=f'{st.pressure_difference:.4g}',
             velocity_corr=f'{st.velocity_corr:.3f}',
             likely_cause=st.likely_cause))
+
+    def safe_state(self, reason: str) -> None:
+        """Fatal error: command 0 V for the newest sample taken; :func:`run_node` calls it before exiting."""
+        stamp = max(self.meas, default=self.last_answered) * self.tick_ns if self.mode == 'lockstep' \
+            else self.last_stamp_ns
+        safe_publish(self.pub, channels_msg(self.ch_cmd, [0.0] * len(self.ch_cmd), stamp))
+        self.get_logger().error(f'{reason}: commanding 0 V')
 
     def _diag(self, level: int, message: str) -> None:
         safe_publish(self.pub_diag, diagnostic_array(self, level, f'valve_controller/{self.actuator}', message,

@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import time
 
-import rclpy
 from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, Deadlines,
-                                    FastSpin, RigNode, channels_msg, demand_channels, enter_loop, ns_of, run_node,
+                                    FastSpin, RigNode, channels_msg, demand_channels, enter_loop, ns_of, run_node, running,
                                     safe_publish, spin_by_mode)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -66,14 +65,14 @@ class PlannerNode(RigNode):
 
     def run_realtime(self) -> None:
         spinner = FastSpin(self)
-        while rclpy.ok() and not self.live:
+        while running() and not self.live:
             spinner.spin_once(0.05)
         self.destroy_subscription(self.first_sub)   # one reader less for the io_module to serve each tick
         spinner.refresh()
         enter_loop(self, 'realtime loop')
         deadlines = Deadlines(self.tick)
         k = 0
-        while rclpy.ok():
+        while running():
             spinner.spin_once(0.0)
             safe_publish(self.pub, channels_msg(self.channels, self.sample(k), time.time_ns()))
             k += 1

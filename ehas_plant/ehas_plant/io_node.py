@@ -17,7 +17,6 @@ import math
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
@@ -25,7 +24,7 @@ from .errors import RigError
 from .io_module import IOModule
 from .node_common import (COMMAND_FIELDS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, Deadlines, FastSpin,
                           RigNode, channel_values, channels_msg, coil_channels, command_channels, command_topic,
-                          diagnostic_array, enter_loop, measurement_channels, ns_of, run_node, safe_publish,
+                          diagnostic_array, enter_loop, measurement_channels, ns_of, run_node, running, safe_publish,
                           sensor_channels, spin_by_mode)
 from .sensors import SensorVoltages
 
@@ -89,9 +88,10 @@ class IONode(RigNode):
         if self.mode == 'realtime':
             self.latest_sensors = msg
             return
+        self.last_sample_ns = ns_of(msg.header.stamp)
         vals = self._measure(msg)
         if vals is not None:
-            safe_publish(self.pub_meas, channels_msg(self.ch_meas, vals, ns_of(msg.header.stamp)))
+            safe_publish(self.pub_meas, channels_msg(self.ch_meas, vals, self.last_sample_ns))
 
     def _on_command(self, i: int, name: str, msg: JointState, info: object = None) -> None:
         try:
@@ -120,6 +120,13 @@ class IONode(RigNode):
                 self.saturations += int(io.saturated)
             safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil + [0.0] * len(coil), k * self.tick_ns))
 
+    def safe_state(self, reason: str) -> None:
+        """Fatal error: every coil to 0 V (the cRIO's safe output), stamped with the newest sample (lockstep)
+        or now (realtime); :func:`run_node` calls it before the process exits non-zero."""
+        stamp = time.time_ns() if self.mode == 'realtime' else self.last_sample_ns
+        safe_publish(self.pub_coil, channels_msg(self.ch_coil, [0.0] * len(self.ch_coil), stamp))
+        self.get_logger().error(f'{reason}: every coil commanded 0 V')
+
     def diagnostics(self, level: int, message: str, **values: object) -> None:
         safe_publish(self.pub_diag, diagnostic_array(self, level, 'io_module', message, self.rig.name, **values))
 
@@ -129,7 +136,7 @@ class IONode(RigNode):
         enter_loop(self, 'cRIO loop')
         deadlines = Deadlines(period)
         spinner = FastSpin(self)
-        while rclpy.ok():
+        while running():
             spinner.spin_once(0.0)
             now_ns = time.time_ns()
             if self.latest_sensors is not None:

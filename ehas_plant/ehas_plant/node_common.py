@@ -31,7 +31,7 @@ from .topics import parameters_to_raw
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
            'enter_realtime', 'param_or', 'node_mode', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode',
-           'RigNode']
+           'RigNode', 'running', 'request_stop', 'stop_reason']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample, and transient-local
@@ -104,34 +104,106 @@ def safe_publish(pub: Any, msg: Any) -> bool:
         return False
 
 
+# --- stopping -------------------------------------------------------------------------------------
+# A signal only sets this flag; the loops poll :func:`running`. Raising from the signal handler (as this
+# module did before) lands the exception wherever the main thread happens to be executing Python code,
+# and that includes the message conversion inside rclpy's ``take_message``: the C++ side then reports
+# "Unable to convert call argument '0' to Python object" (a RuntimeError), which killed the io_module at
+# the end of realtime runs (issue 11). Every wait in the loops is bounded (<= 0.5 s), so the flag is seen.
+_STOP: list[str] = []
+STOP_SIGNALS = ('SIGINT', 'SIGTERM', 'SIGHUP')
+
+
+def request_stop(reason: str) -> None:
+    """Ask every loop of this process to end at its next check (signal handlers, watchdogs)."""
+    if not _STOP:
+        _STOP.append(reason)
+
+
+def stop_reason() -> str | None:
+    """Why the process is stopping (a signal's name, or a reason given to :func:`request_stop`), else None."""
+    return _STOP[0] if _STOP else None
+
+
+def running() -> bool:
+    """True while the context is valid and no stop was requested: the condition of every node loop."""
+    return not _STOP and rclpy.ok()
+
+
+def _install_stop_handlers() -> None:
+    """SIGINT/SIGTERM/SIGHUP set the stop flag; the parent's death sends SIGTERM (Linux PR_SET_PDEATHSIG).
+
+    With ``ros2 run`` between the bringup and the node, the bringup's own death signal reaches the
+    ``ros2 run`` wrapper, and the wrapper's death now reaches the node, so no node outlives its bringup.
+    """
+    import os
+    import signal
+
+    def _handler(signum: int, _frame: object) -> None:
+        request_stop(signal.Signals(signum).name)
+
+    for name in STOP_SIGNALS:
+        signal.signal(getattr(signal, name), _handler)
+    if sys.platform.startswith('linux'):
+        try:
+            import ctypes
+            libc = ctypes.CDLL(None, use_errno=True)
+            pr_set_pdeathsig = 1
+            parent = os.getppid()
+            libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
+            if os.getppid() != parent:     # the parent died before the request took effect
+                request_stop('parent exited')
+        except (OSError, AttributeError):  # pragma: no cover - no prctl
+            pass
+
+
+def _safe_state(node: Node | None, reason: str) -> None:
+    """On a fatal error: the node's outputs to their safe state (``node.safe_state()``), said on /diagnostics."""
+    if node is None:
+        return
+    hook = getattr(node, 'safe_state', None)
+    try:
+        if hook is not None:
+            hook(reason)
+        pub = getattr(node, 'pub_diag', None)
+        if pub is not None:
+            safe_publish(pub, diagnostic_array(node, 2, node.get_name(), f'fatal: {reason}; outputs safe'))
+    except Exception as exc:  # noqa: BLE001 - already failing; report and go on shutting down
+        sys.stderr.write(f'[error] while putting {node.get_name()} in its safe state: {exc}\n')
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
              spin: Callable[[Node], None] | None = None) -> int:
-    """Jazzy-safe main: init, build, spin (or a custom loop), destroy, shut down. Returns the exit code."""
-    # Our own signal handling: SIGINT (and SIGTERM) raise KeyboardInterrupt in the main thread between
-    # bytecodes, so a loop never calls into a subscription that rclpy's handler already shut down
-    # (which segfaults), and the node's close() still runs.
-    import signal
+    """Jazzy-safe main: init, build, spin (or a custom loop), destroy, shut down. Returns the exit code.
+
+    0 after a normal end or a stop signal; 2 for a rig/configuration error; 1 for any other exception,
+    after the node's outputs were put in their safe state and the error was logged and put on /diagnostics.
+    """
+    import traceback
+
     from rclpy.signals import SignalHandlerOptions
 
-    def _interrupt(signum: int, _frame: object) -> None:
-        raise KeyboardInterrupt(f'signal {signum}')
-
     rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
+    _install_stop_handlers()
     node = None
     code = 0
     try:
         node = factory()
         if spin is None:
-            rclpy.spin(node)
+            spin_forever(node)
         else:
             spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RigError as exc:
         sys.stderr.write(f'[fatal] {exc}\n')
+        if node is not None:
+            _safe_state(node, str(exc))
         code = 2
+    except Exception as exc:  # noqa: BLE001 - the node's last line of defence
+        sys.stderr.write(f'[fatal] unhandled {type(exc).__name__}: {exc}\n{traceback.format_exc()}')
+        _safe_state(node, f'unhandled {type(exc).__name__}: {exc}')
+        code = 1
     finally:
         if node is not None:
             close = getattr(node, 'close', None)
@@ -243,7 +315,7 @@ def spin_forever(node: Node, stop: Callable[[], bool] | None = None, service_per
     """Spin ``node`` with :class:`FastSpin` until shutdown (or ``stop()``)."""
     spinner = FastSpin(node, service_period=service_period)
     try:
-        while rclpy.ok() and not (stop is not None and stop()):
+        while running() and not (stop is not None and stop()):
             spinner.spin_once(0.1)
     finally:
         spinner.close()
@@ -373,7 +445,7 @@ def spin_by_mode(node: Node) -> None:
 def wait_until(predicate: Callable[[], bool], node: Node, timeout: float, period: float = 0.02) -> bool:
     """Spin ``node`` until ``predicate()`` or ``timeout`` seconds (wall) pass."""
     end = time.monotonic() + timeout
-    while rclpy.ok() and time.monotonic() < end:
+    while running() and time.monotonic() < end:
         if predicate():
             return True
         rclpy.spin_once(node, timeout_sec=period)

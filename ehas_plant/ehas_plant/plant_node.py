@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import time
 
-import rclpy
 from rclpy.duration import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
@@ -29,7 +28,7 @@ from .cylinder_plant import CylinderPlant
 from .errors import ConfigError, RigError
 from .node_common import (LOCKSTEP_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, Deadlines, FastSpin, RigNode,
                           channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of,
-                          param_or, plant_state_channels, run_node, safe_publish, sensor_channels, stamp_of)
+                          param_or, plant_state_channels, run_node, running, safe_publish, sensor_channels, stamp_of)
 from .sensors import SensorBank
 
 __all__ = ['PlantNode', 'main']
@@ -108,7 +107,7 @@ class PlantNode(RigNode):
         started = time.monotonic()
         stall = float(self._param('stall_timeout', 30.0))
         last_progress = time.monotonic()
-        while rclpy.ok() and not self.done:
+        while running() and not self.done:
             self.spinner.spin_once(0.5)
             if self.k in self.pending:
                 last_progress = time.monotonic()
@@ -145,7 +144,7 @@ class PlantNode(RigNode):
                 raise ConfigError(f"parameter 'wait_topics': {item!r} is not 'topic=count'") from None
         start = time.monotonic()
         timeout = float(self._param('graph_timeout', 60.0))
-        while rclpy.ok():
+        while running():
             self.spinner.spin_once(0.05)
             missing = {t: (self.count_subscribers(t), n) for t, n in need.items() if self.count_subscribers(t) < n}
             if not missing and self.sub_coil.get_publisher_count() >= 1:
@@ -153,7 +152,7 @@ class PlantNode(RigNode):
             if time.monotonic() - start > timeout:
                 raise RigError(f'graph not up after {timeout:g} s: subscribers (have, need) {missing}')
         settle = time.monotonic() + float(self._param('settle_time', 0.5))
-        while rclpy.ok() and time.monotonic() < settle:
+        while running() and time.monotonic() < settle:
             self.spinner.spin_once(0.05)
         self.get_logger().info(f'graph up after {time.monotonic() - start:.2f} s; starting the clock')
 
@@ -163,7 +162,7 @@ class PlantNode(RigNode):
         enter_loop(self, 'realtime loop')
         period = self.tick
         deadlines = Deadlines(period)
-        while rclpy.ok() and not self.done:
+        while running() and not self.done:
             self.spinner.spin_once(0.0)
             self.plant.advance(self.coil[0], period)
             self.k += 1
