@@ -45,7 +45,8 @@ known:                  # common to the rig and to the controllers' models (spec
     max_voltage: 10.0               # V [T] NI 9263 / ICE input range
 
 identified:             # the controllers' models
-  osff: {}              # the catalogue values of 'known' (spec 3.3 set N), as the thesis' OSFFPID used them
+  osff:                 # the catalogue values of 'known' (spec 3.3 set N), as the thesis' OSFFPID used them
+    friction_model: coulomb   # F_c sgn + alpha_v (4.5d)
 
 rig:                    # the emulated real leg
   valve_set: C          # spec 3.3: C (calibrated: the Table 4.1 voltage levels, spec 5.3) or N (nominal)
@@ -55,7 +56,9 @@ rig:                    # the emulated real leg
     C:                  # calibrated [A] (spec 3.3, 5.3): effective valve gain ~1.5 V s/m
       valve: {valve_coefficient_a: 1.5e-7, valve_coefficient_b: 1.5e-7}
       cylinder: {piston_leakage_coefficient: 3.3e-11}
-  model: {}             # true friction, areas, volumes: as 'known'
+  model:                # true friction, areas, volumes: as 'known'
+    friction_model: coulomb   # (4.5d), tanh-regularised in the plant (effects.friction_velocity)
+    leakage_model: orifice    # spec 3.2 edge leakage
   effects:
     orifice_transition_pressure: 1.0e5   # Pa [A] laminar core of the orifice root (as the bench)
     friction_velocity: 1.0e-3            # m/s [A] spec 3.2: F_c tanh(v / 1 mm/s)
@@ -118,3 +121,11 @@ controller:
   gains: {kp: 27.0, ki: 10.5, kd: 0.22}  # [T] spec 3.5: RCGA, 70 mm vertical at 0.5 Hz
   valve_polarity: negative_extends        # spec 0.2: v_b = -PID(e)
   feedforward: servo
+
+plan:                   # the foot plan (spec 4.1): vertical reciprocation (4.9a) or circle (4.9b), from the rest pose
+  type: circle
+  frequency: 0.5        # Hz [T] 0.1, 0.2, 0.5, 1.0
+  cycles: 2             # [R] n = 2 (spec 7 M2)
+  vertical_stroke: 0.070  # m [T] L_s (a = 35 mm)
+  circle_radius: 0.040    # m [T] rho
+  circle_centre: rest     # [R] spec 7 K1: centre z_f0 + rho (the printed z_f0 reading: 'printed')

@@ -143,12 +143,50 @@ class Rig:
     mechanism: Any = None
     #: section ``supply``: the pump shared by all actuators (None: each actuator's own pump and pump_mode, the bench)
     supply: SupplyParams | None = None
+    #: section ``plan``: the task-space motion plan (``ehas_kinematics.plans.FootPlanSettings`` on the leg);
+    #: None on the bench, whose actuator demand is section ``demand``
+    plan: Any = None
+
+    @property
+    def duration(self) -> float:
+        """Run length [s]: the plan's n T, or the bench demand's."""
+        return self.plan.duration if self.plan is not None else self.demand.duration
+
+    @property
+    def frequency(self) -> float:
+        """The demand frequency f [Hz] (plan or bench demand)."""
+        return self.plan.frequency if self.plan is not None else self.demand.frequency
+
+    @property
+    def cycles(self) -> float:
+        """The number of demand cycles n run and scored."""
+        return self.plan.cycles if self.plan is not None else self.demand.cycles
 
     def with_options(self, *, controller: str | None = None, frequency: float | None = None,
                      cycles: float | None = None, amplitude: float | None = None,
                      pump_mode: str | None = None, kp: float | None = None,
-                     ki: float | None = None) -> Rig:
-        """Copy with command-line overrides applied (validated like the file)."""
+                     ki: float | None = None, plan: str | None = None) -> Rig:
+        """Copy with command-line overrides applied (validated like the file).
+
+        On a rig with a ``plan`` section, ``frequency``, ``cycles`` and ``plan`` (its type) change the
+        plan; ``amplitude`` is the bench demand's only."""
+        base = self
+        if self.plan is not None:
+            changes = {k: v for k, v in (('type', plan), ('frequency', frequency), ('cycles', cycles))
+                       if v is not None}
+            if amplitude is not None:
+                raise ConfigError(f'rig {self.name!r} runs a task-space plan: set its size with '
+                                  f'--set plan.vertical_stroke=... or plan.circle_radius=..., not --amplitude')
+            if changes:
+                base = self.with_overrides({f'plan.{k}': v for k, v in changes.items()})
+            frequency = cycles = None
+        elif plan is not None:
+            raise ConfigError(f'rig {self.name!r} has no task-space plan (section \'plan\'); '
+                              f'--plan applies to the leg rigs')
+        return base._with_common_options(controller=controller, frequency=frequency, cycles=cycles,
+                                         amplitude=amplitude, pump_mode=pump_mode, kp=kp, ki=ki)
+
+    def _with_common_options(self, *, controller, frequency, cycles, amplitude, pump_mode, kp, ki) -> Rig:
         ctl = self.controller
         if controller is not None:
             if controller not in CONTROLLER_TYPES:
@@ -315,7 +353,7 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     if not isinstance(data, dict):
         raise ConfigError(f'{source}: a rig file must be a mapping, got {type(data).__name__}')
     allowed = {'name', 'description', 'timing', 'io', 'pump_mode', 'known', 'identified', 'rig',
-               'actuators', 'controller', 'demand', 'mechanism', 'supply'}
+               'actuators', 'controller', 'demand', 'mechanism', 'supply', 'plan'}
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ConfigError(f'{source}: unknown section(s) {unknown}; valid sections are {sorted(allowed)}')
@@ -373,6 +411,7 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     if pump_mode not in ('vd', 'fd'):
         raise ConfigError(f'{source}: pump_mode {pump_mode!r}; valid choices are [\'vd\', \'fd\']')
     mechanism_type, mechanism = _mechanism_section(data.get('mechanism') or {}, actuators, supply, source)
+    plan = _plan_section(data.get('plan'), mechanism_type, mechanism, source)
     return Rig(
         name=str(data.get('name', Path(source).stem)),
         description=str(data.get('description', '')),
@@ -387,7 +426,21 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         mechanism_type=mechanism_type,
         mechanism=mechanism,
         supply=supply,
+        plan=plan,
     )
+
+
+def _plan_section(sec: Any, mechanism_type: str, mechanism: Any, source: str) -> Any:
+    """Section ``plan``: the leg's foot plan (ehas_kinematics.plans), checked at every tick before start."""
+    if sec is None:
+        if mechanism_type == 'leg_links':
+            raise ConfigError(f'{source}: a leg_links rig needs a section \'plan\' (the foot plan)')
+        return None
+    if mechanism_type != 'leg_links':
+        raise ConfigError(f'{source}: section \'plan\' needs a task-space mechanism (leg_links); '
+                          f'this rig\'s demand is section \'demand\'')
+    from ehas_kinematics.plans import FootPlanSettings
+    return from_dict(FootPlanSettings, sec, 'plan')
 
 
 def _mechanism_section(sec: Any, actuators: list[Actuator], supply: SupplyParams | None,
@@ -419,6 +472,10 @@ def _mechanism_section(sec: Any, actuators: list[Actuator], supply: SupplyParams
         raise ConfigError(f"actuators {list(names)}: the leg_links mechanism needs ['lower', 'upper'] in this order")
     if kinds != {'zero_lap_servo'}:
         raise ConfigError("the leg_links mechanism runs valves of kind 'zero_lap_servo' (rig.model.valve.kind)")
+    for a in actuators:
+        if a.plant.friction_model != 'coulomb' or a.plant.leakage_model != 'orifice':
+            raise ConfigError(f'actuators.{a.name}: the zero_lap_servo plant runs friction_model coulomb (4.5d, '
+                              f'tanh-regularised) and leakage_model orifice (spec 3.2)')
     if supply is None:
         raise ConfigError("missing section 'supply' (the pump shared by the leg's valves)")
     strokes = {a.plant.cylinder.stroke for a in actuators}

@@ -32,7 +32,7 @@ import numpy as np
 from ..ageing import apply_ageing_servo
 from ..cylinder_plant import CylinderPlant
 from ..errors import ConfigError, SimulationError
-from .actuator import A_AC, A_AR, A_CLC, A_SIGN, N_AP, pack_servo_actuator, servo_opening, servo_port_flows
+from .actuator import A_AC, A_AR, A_CLC, A_SIGN, A_VMAX, N_AP, pack_servo_actuator, servo_port_flows
 from .leg_links import LEG_CHANNELS, leg_accelerations, leg_outputs, pack_leg_mechanism
 from .stepper import MECH_LEG, advance_servo, servo_derivatives
 from .supply import S_FLOW, S_GRADIENT, S_RELIEF, pack_fixed_supply
@@ -99,10 +99,10 @@ class BenchPlant:
 
     def outputs(self) -> PlantState:
         o = [a.outputs() for a in self.actuators]
-        arr = lambda f: np.array([getattr(x, f) for x in o])   # noqa: E731
+        # one allocation: rows position, velocity, P_c, P_r, spool, valve flow (fresh views per call)
+        m = np.array([(x.position, x.velocity, x.cap_pressure, x.rod_pressure, x.spool, x.valve_flow) for x in o]).T
         # pump: each actuator has its own (one on the bench): report the first one's
-        return PlantState(arr('position'), arr('velocity'), arr('cap_pressure'), arr('rod_pressure'), arr('spool'),
-                          arr('valve_flow'), o[0].pump_pressure, o[0].pump_flow, {})
+        return PlantState(m[0], m[1], m[2], m[3], m[4], m[5], o[0].pump_pressure, o[0].pump_flow, {})
 
 
 class CoupledPlant:
@@ -134,6 +134,7 @@ class CoupledPlant:
         self.channels = LEG_CHANNELS
         self._pts = np.empty((11, 2))
         self._mech = np.empty(len(self.channels))
+        self._vmax = self.ap[:, A_VMAX].tolist()
         self.x0, self.holding_voltage, self.rest_pump_pressure = self.rest_state()
         self.x = self.x0.copy()
         self.aux = np.zeros(3)
@@ -261,10 +262,15 @@ class CoupledPlant:
         n = len(self.names)
         x = self.x
         leg_outputs(self.mp, x[:n], self._pts, self._mech)
-        spool = np.array([servo_opening(self.coil[i], self.ap[i]) * self.ap[i, A_SIGN] for i in range(n)])
-        return PlantState(x[:n].copy(), x[n:2 * n].copy(), x[2 * n:3 * n].copy(), x[3 * n:4 * n].copy(), spool,
-                          self.draws.copy(), float(self.aux[0]), float(self.aux[1]),
-                          {c: float(v) for c, v in zip(self.channels, self._mech)})
+        m = np.empty(6 * n)          # one allocation, fresh views per call
+        m[:4 * n] = x[:4 * n]
+        # the spool position in command volts: the opening u = s_w V limited to V_max, back in volts
+        for i in range(n):
+            c, vmax = self.coil[i], self._vmax[i]
+            m[4 * n + i] = vmax if c > vmax else (-vmax if c < -vmax else c)
+        m[5 * n:] = self.draws
+        return PlantState(m[:n], m[n:2 * n], m[2 * n:3 * n], m[3 * n:4 * n], m[4 * n:5 * n], m[5 * n:],
+                          float(self.aux[0]), float(self.aux[1]), dict(zip(self.channels, self._mech.tolist())))
 
 
 def make_plant(rig):
