@@ -13,6 +13,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/ehas_bringup']),
         ('share/ehas_bringup', ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
+        # the environment hook listed in colcon.pkg: setup.bash chains the project's Python environment
+        ('share/' + package_name + '/hook', ['hook/ehas_environment.sh']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
