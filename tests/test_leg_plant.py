@@ -8,7 +8,7 @@ extending, A_r retracting; y'_d from the leg's inverse kinematics of the circle)
 sampled at each tick's start and held over it like a D/A output. The compiled plant
 at the rig file's substep must stay within 1 um (strokes), 0.1 MPa (chamber
 pressures) and 2 um (foot) of the independent Radau solution (reference_leg.py,
-rtol 1e-10), at every tick.
+rtol 1e-10), at every tick. The reference takes about 5 minutes (Radau on 2000 held ticks).
 """
 from __future__ import annotations
 
@@ -123,9 +123,9 @@ def test_leg_kernel_matches_radau_reference_on_the_circle():
     assert np.all(ref[:, 0:2] > 0.0) and np.all(ref[:, 0:2] < 0.060), 'no end-stop contact'
     assert np.all(ref[:, 2:6] > 0.2e6), 'the chambers stay clear of the floor'
     e = errors(rig.timing.plant_substep)
-    print(f'\n[leg circle 1 Hz] substep {rig.timing.plant_substep:g} s: max |dy| = {e["stroke"] * 1e6:.4f} um '
-          f'(tick {e["worst_tick"]}), max |dP| = {e["pressure"] / 1e6:.5f} MPa, |dP_p| = {e["pump"] / 1e6:.6f} MPa, '
-          f'|d foot| = {e["foot"] * 1e6:.4f} um; foot span {span_x * 1e3:.1f} x {span_z * 1e3:.1f} mm; '
+    print(f'\n[leg circle 1 Hz] substep {rig.timing.plant_substep:g} s: max |dy| = {e["stroke"]:.3g} m '
+          f'(tick {e["worst_tick"]}), max |dP_c|, |dP_r| = {e["pressure"]:.3g} Pa, |dP_p| = {e["pump"]:.3g} Pa, '
+          f'|d foot| = {e["foot"]:.3g} m; foot span {span_x * 1e3:.1f} x {span_z * 1e3:.1f} mm; '
           f'reference {seconds:.1f} s')
     assert e['stroke'] <= STROKE_BOUND, e
     assert e['pressure'] <= PRESSURE_BOUND, e
