@@ -226,6 +226,18 @@ def test_zero_voltage_creeps_out_and_holding_voltages():
         assert 0.12 < hold[0] < 0.16 and 0.13 < hold[1] < 0.19, (vs, hold)
 
 
+def test_unloaded_creep_speed_at_zero_volts():
+    """Spec 3.2 [D]: with set N, c_lc = 0 and no load (no gravity, no friction), the pistons creep out at ~4.9 mm/s
+    at u = 0 (equal null pressures on unequal areas)."""
+    rig = _rig().with_overrides({'rig.valve_set': 'N', 'rig.valve_sets.N.cylinder.piston_leakage_coefficient': 0.0,
+                                 'mechanism.gravity': 0.0, 'known.friction.coulomb': 0.0,
+                                 'known.friction.viscous': 0.0})
+    plant = make_plant(rig)
+    for _ in range(200):
+        plant.advance([0.0, 0.0], TICK)
+    assert np.allclose(plant.outputs().velocity, 4.9e-3, atol=0.1e-3), plant.outputs().velocity
+
+
 def test_one_pump_couples_the_valves():
     """Spec 3.2 'Apply the supply limit': both valves wide open draw more than the pump delivers, so P_p falls below
     the relief setting for both, the relief closes and the draws add up to Q_p; one valve alone keeps more pressure."""
