@@ -129,3 +129,4 @@ plan:                   # the foot plan (spec 4.1): vertical reciprocation (4.9a
   vertical_stroke: 0.070  # m [T] L_s (a = 35 mm)
   circle_radius: 0.040    # m [T] rho
   circle_centre: rest     # [R] spec 7 K1: centre z_f0 + rho (the printed z_f0 reading: 'printed')
+  settle_time: 10.0       # s [A] the rest pose held under control first; scored over the plan only

@@ -46,3 +46,39 @@ def power_saved(pump_pressure: np.ndarray, pump_flow: np.ndarray, nominal_flow: 
     drawn = float(np.mean(p * q))
     ref = fd_reference_power(nominal_flow, relief_pressure)
     return {'power_saved_w': ref - drawn, 'pump_power_w': drawn, 'fd_power_w': ref}
+
+
+#: V_max of the manipulators' control-effort index CE (4.12f; spec manipulators 5.1: 2 V)
+CE_REFERENCE_VOLTAGE = 2.0
+
+
+def leg_indices(err: dict[str, np.ndarray], volts: dict[str, np.ndarray], foot_error: np.ndarray, dt: float,
+                amplitude: float, radius_error: np.ndarray | None = None) -> dict[str, float]:
+    """Table 4.1's indices (4.12a-g; spec manipulators 5.1) over the scored n T.
+
+    ``err``/``volts``: per actuator suffix (``'l'``, ``'u'``) its tracking error e_i = y_di - y_i [m] and
+    its valve voltage [V]; ``foot_error``: e_f = |f_d - f| [m] (always >= 0); ``amplitude``: the plan's
+    a (35 mm vertical, 40 mm circle).
+
+    IAE_i  = int |e_i| dt / (a n T)          RMSE_i = sqrt(int e_i^2 dt / (n T))     (4.12a-d)
+    CE_i   = int V_i^2 dt / (V_max^2 n T), V_max = 2 V                               (4.12f)
+    TV_i   = int |V_i| dt  [V s]                                                     (4.12g)
+    and, for the circle, the radius error e_frho = |f_d - c| - |f - c| (IAE_rho, RMSE_rho, max).
+    """
+    duration = foot_error.size * dt
+    out: dict[str, float] = {}
+
+    def track(key: str, e: np.ndarray) -> None:
+        out[f'IAE_{key}'] = float(np.sum(np.abs(e)) * dt / (amplitude * duration))
+        out[f'RMSE_{key}'] = float(np.sqrt(np.mean(e * e)))
+
+    track('f', foot_error)
+    for key in err:
+        track(key, err[key])
+    for key, v in volts.items():
+        out[f'CE_{key}'] = float(np.sum(v * v) * dt / (CE_REFERENCE_VOLTAGE ** 2 * duration))
+        out[f'TV_{key}'] = float(np.sum(np.abs(v)) * dt)
+    if radius_error is not None:
+        track('rho', radius_error)
+        out['max_abs_rho'] = float(np.max(np.abs(radius_error)))
+    return out

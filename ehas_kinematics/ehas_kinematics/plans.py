@@ -51,11 +51,20 @@ class FootPlanSettings:
     circle_centre: str = choice('rest', choices=('rest', 'printed'),
                                 doc="circle centre z_c: 'rest' = z_f0 + rho (starts at the rest point) [R], "
                                     "'printed' = z_f0 as the OCR prints (4.9b)", ref='spec 4.1, 7 K1')
+    settle_time: float = param(10.0, unit='s', doc='the loop holds the rest pose this long before the plan starts '
+                               '[A]: the thesis records start from a leg already held by its controller (its '
+                               'integral carrying the weight-holding voltage, spec 5.3); the indices are scored '
+                               'over the plan only', minimum=0)
 
     @property
     def duration(self) -> float:
-        """Plan length n / f [s]."""
+        """Plan length n / f [s] (the scored part; the run is settle_time longer)."""
         return self.cycles / self.frequency
+
+    @property
+    def run_duration(self) -> float:
+        """Run length: the settling hold, then the plan [s]."""
+        return self.settle_time + self.duration
 
 
 class PlanCheck(NamedTuple):

@@ -86,3 +86,26 @@ class IOModule:
             self.watchdog_tripped = True
             return 0.0
         return None
+
+
+class RigIO:
+    """The I/O module of a whole rig: one :class:`IOModule` per actuator (its LVDT scaling and its valve's
+    output stage), and the pump channels scaled by the last actuator's sensor parameters (as the
+    io_module node has always done). Order of the measurement vector: ``topics.measurement_channels``."""
+
+    def __init__(self, io: IOParams, actuators) -> None:
+        self.modules = [IOModule(io, a.sensors, a.plant.valve.max_voltage) for a in actuators]
+
+    def reset(self) -> None:
+        for m in self.modules:
+            m.reset()
+
+    def measure(self, volts) -> list[float]:
+        """A/D and scaling of a sensor vector (LVDTs, pump pressure, pump flow) -> positions, P_p, Q_p (SI)."""
+        pump = (volts[-2], volts[-1])
+        out: list[float] = []
+        m = None
+        for i, mod in enumerate(self.modules):
+            m = mod.measure(SensorVoltages(volts[i], *pump))
+            out.append(m.position)
+        return out + [m.pump_pressure, m.pump_flow]

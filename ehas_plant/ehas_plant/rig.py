@@ -149,8 +149,13 @@ class Rig:
 
     @property
     def duration(self) -> float:
-        """Run length [s]: the plan's n T, or the bench demand's."""
-        return self.plan.duration if self.plan is not None else self.demand.duration
+        """Run length [s]: the plan's settling hold and n T, or the bench demand's n T."""
+        return self.plan.run_duration if self.plan is not None else self.demand.duration
+
+    @property
+    def score_start(self) -> float:
+        """Time [s] from which a run is scored: after the plan's settling hold (0 on the bench)."""
+        return self.plan.settle_time if self.plan is not None else 0.0
 
     @property
     def frequency(self) -> float:

@@ -56,3 +56,31 @@ class SensorBank:
             FULL_SCALE * (pump_pressure + s.pressure_noise * float(n[1])) / s.pressure_range,
             FULL_SCALE * (pump_flow + s.flow_noise * float(n[2])) / s.flow_range,
         )
+
+
+class RigSensors:
+    """Every analog sensor of a rig: one LVDT per actuator, the pump's pressure transducer and flowmeter.
+
+    Actuator i's :class:`SensorBank` (seed offset i) gives its LVDT voltage; the pump channels come
+    from actuator 0's bank (the rig has one pump). The voltages are in the order of
+    ``topics.sensor_channels`` (LVDTs, then pump pressure, pump flow). The plant node and the
+    offline simulator both use it, so both draw the same noise in the same order.
+    """
+
+    def __init__(self, actuators) -> None:
+        self.banks = [SensorBank(a.sensors, seed_offset=i) for i, a in enumerate(actuators)]
+
+    def reset(self) -> None:
+        for b in self.banks:
+            b.reset()
+
+    def sample(self, position, pump_pressure: float, pump_flow: float) -> list[float]:
+        """Voltages for the true positions [m] (one per actuator), pump pressure [Pa] and flow [m^3/s]."""
+        out: list[float] = []
+        pump: tuple[float, float] = (0.0, 0.0)
+        for i, bank in enumerate(self.banks):
+            v = bank.sample(float(position[i]), pump_pressure, pump_flow)
+            out.append(v.lvdt)
+            if i == 0:
+                pump = (v.pump_pressure, v.pump_flow)
+        return out + list(pump)
