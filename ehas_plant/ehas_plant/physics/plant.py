@@ -25,7 +25,7 @@ The quadruped is another mechanism kind of the coupled stepper (its body on its 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -40,8 +40,7 @@ from .supply import S_FLOW, S_GRADIENT, S_RELIEF, pack_fixed_supply
 __all__ = ['PlantState', 'BenchPlant', 'CoupledPlant', 'make_plant']
 
 
-@dataclass
-class PlantState:
+class PlantState(NamedTuple):
     """True physical outputs of a plant at one instant (SI).
 
     Per-actuator arrays (order of ``plant.names``): ``position`` [m], ``velocity`` [m/s],
@@ -60,7 +59,7 @@ class PlantState:
     valve_flow: np.ndarray
     pump_pressure: float
     pump_flow: float
-    mechanism: dict[str, float] = field(default_factory=dict)
+    mechanism: dict[str, float]
 
 
 def _check_dt(dt: float, substep: float) -> int:
@@ -98,11 +97,16 @@ class BenchPlant:
             a.advance(u, dt)
 
     def outputs(self) -> PlantState:
-        o = [a.outputs() for a in self.actuators]
-        # one allocation: rows position, velocity, P_c, P_r, spool, valve flow (fresh views per call)
-        m = np.array([(x.position, x.velocity, x.cap_pressure, x.rod_pressure, x.spool, x.valve_flow) for x in o]).T
+        acts = self.actuators
+        # one allocation: rows position, velocity, P_c, P_r, spool, valve flow (fresh arrays per call); the
+        # same numbers as CylinderPlant.outputs(): state x = [y, v, P_c, P_r, x_s, x_s'], aux = [P_p, Q_draw, Q]
+        m = np.empty((6, len(acts)))
+        for i, a in enumerate(acts):
+            m[0:5, i] = a.x[0:5]
+            m[5, i] = a.aux[1]
+        aux = acts[0].aux
         # pump: each actuator has its own (one on the bench): report the first one's
-        return PlantState(m[0], m[1], m[2], m[3], m[4], m[5], o[0].pump_pressure, o[0].pump_flow, {})
+        return PlantState(m[0], m[1], m[2], m[3], m[4], m[5], float(aux[0]), float(aux[2]), {})
 
 
 class CoupledPlant:
