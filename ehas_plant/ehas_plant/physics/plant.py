@@ -128,6 +128,7 @@ class CoupledPlant:
             self.ap[i] = pack_servo_actuator(a.plant, a.effects)
         self.baseline = self.ap.copy()
         self.ageing = [None if a.ageing.healthy else a.ageing for a in rig.actuators]
+        self._ageing_active = any(a is not None for a in self.ageing)
         self.sp = pack_fixed_supply(rig.supply)
         if rig.mechanism_type != 'leg_links':
             raise ConfigError(f'mechanism {rig.mechanism_type!r} has no coupled-stepper kind')
@@ -237,16 +238,17 @@ class CoupledPlant:
         if len(coil) != c.shape[0]:
             raise ValueError(f'{len(coil)} coil voltages for the actuators {list(self.names)}')
         c[:] = coil
-        if not np.all(np.isfinite(c)):
-            raise SimulationError(f'coil voltages {list(c)}')
-        for i, prof in enumerate(self.ageing):
-            if prof is not None:
-                apply_ageing_servo(self.ap[i], self.baseline[i], prof, self.time)
+        if self._ageing_active:
+            for i, prof in enumerate(self.ageing):
+                if prof is not None:
+                    apply_ageing_servo(self.ap[i], self.baseline[i], prof, self.time)
         ok = advance_servo(self.x, c, self.ap, self.sp, self.mp, self.kind, self.substep, nsteps, self.step_limit,
                            self.aux, self.draws)
-        self.time += nsteps * self.substep
         if not ok:
+            if not np.all(np.isfinite(c)):
+                raise SimulationError(f'coil voltages {list(c)}')
             raise SimulationError(f'plant state became non-finite at t = {self.time:.6f} s: {self.x}')
+        self.time += nsteps * self.substep
 
     def derivatives(self, x: np.ndarray, coil) -> tuple[np.ndarray, float]:
         """(dx/dt, P_p) of the compiled right-hand side at state ``x`` (for checks)."""

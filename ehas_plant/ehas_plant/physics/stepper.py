@@ -109,8 +109,11 @@ def advance_servo(x: np.ndarray, coil: np.ndarray, ap: np.ndarray, sp: np.ndarra
     More steps when :func:`stiffness_bound` times the step exceeds ``step_limit``.
     ``aux`` = [P_p, pump delivery, steps taken] at the final state (P_p also the solver's
     warm start), ``draws`` each valve's draw from the supply there. Returns False if
-    anything became non-finite.
+    anything became non-finite (the coil voltages: before any step).
     """
+    for i in range(coil.shape[0]):
+        if not math.isfinite(coil[i]):
+            return False          # nothing integrated: the caller reports the coil voltages
     span = h * nsteps
     need = int(math.ceil(stiffness_bound(coil, ap) * span / step_limit))
     if need > nsteps:
