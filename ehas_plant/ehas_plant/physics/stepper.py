@@ -44,7 +44,7 @@ from .actuator import (A_AR, A_BETA, A_CLA, A_CLB, A_CLC, A_CVA, A_CVB, A_DPT, A
 from .leg_links import leg_accelerations
 from .supply import S_FLOW, fixed_supply_pressure
 
-__all__ = ['MECH_LEG', 'servo_derivatives', 'advance_servo', 'stiffness_bound']
+__all__ = ['MECH_LEG', 'servo_derivatives', 'mechanism_rates', 'advance_servo', 'stiffness_bound']
 
 #: mechanism kinds of the coupled stepper
 MECH_LEG = 1
@@ -71,14 +71,28 @@ def servo_derivatives(x: np.ndarray, coil: np.ndarray, ap: np.ndarray, sp: np.nd
         dpc, dpr = chamber_rates(y[i], v[i], pc[i], pr[i], qa, qb, a)
         dx[2 * n + i] = dpc
         dx[3 * n + i] = dpr
-    if kind == MECH_LEG:
-        leg_accelerations(mp, y, v, force, acc, pts)
-    else:
-        raise ValueError('unknown mechanism kind')
     for i in range(n):
         dx[i] = v[i]
-        dx[n + i] = acc[i]
+    mechanism_rates(kind, mp, x, n, force, dx, acc, pts)
     return pp
+
+
+@njit(**JIT_OPTIONS)
+def mechanism_rates(kind: int, mp: np.ndarray, x: np.ndarray, n: int, force: np.ndarray, dx: np.ndarray,
+                    acc: np.ndarray, pts: np.ndarray) -> None:
+    """The mechanism's rows of dx/dt: the stroke accelerations dx[n:2n] under the actuator forces ``force``.
+
+    The interface every mechanism kind fills: it reads the strokes x[0:n] and their rates
+    x[n:2n] (and, for a mechanism with coordinates of its own, such as a quadruped's body
+    pose and rates, x[4n:]) and writes dx[n:2n] (and dx[4n:]); ``mp`` is its packed row,
+    ``acc`` (n) and ``pts`` scratch. ``MECH_LEG`` has no coordinates of its own.
+    """
+    if kind == MECH_LEG:
+        leg_accelerations(mp, x[0:n], x[n:2 * n], force, acc, pts)
+        for i in range(n):
+            dx[n + i] = acc[i]
+    else:
+        raise ValueError('unknown mechanism kind')
 
 
 @njit(**JIT_OPTIONS)
