@@ -44,7 +44,8 @@ class ValveControllerNode(RigNode):
             raise ConfigError(f"parameter 'actuator' = {self.actuator!r}; the rig's actuators are {names}")
         self.index = names.index(self.actuator)
         act = self.rig.actuators[self.index]
-        self.controller = make_controller(self.rig.controller, self.rig.controller_model(act), self.rig.timing.tick)
+        self.controller = make_controller(self.rig.controller_for(act), self.rig.controller_model(act),
+                                          self.rig.timing.tick)
         # load the compiled kernels now (numba loads a cached function on its first call, ~0.1 s),
         # not on the first tick; reset() then restores the initial state exactly
         self.controller.update((0.0, 0.0, 0.0, 0.0), 0.0)

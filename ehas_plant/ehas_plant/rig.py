@@ -10,7 +10,8 @@ A rig file (``ehas_bringup/config/<rig>.yaml``) has these sections::
     rig         model: the emulated rig's true values (over ``known``),
                 effects: RigEffects, sensors: SensorParams,
                 ageing: AgeingProfile (optional; drift / fault injection, default healthy)
-    actuators   [{name: ..., (optional) rig/identified overrides}]
+    actuators   [{name: ..., (optional) known/rig overrides, (optional) controller: {gains: {...}}}]
+                (a per-valve gain override over section controller's gains: Rig.controller_for)
     controller  type, gains, model set, sign conventions (ControllerSettings)
     demand      amplitude, frequency, cycles (DemandSettings)
 
@@ -121,6 +122,9 @@ class Actuator:
     models: dict[str, HydraulicModel]
     ageing: AgeingProfile = HEALTHY   # rig.ageing: drift / step fault of the true plant (default healthy)
     valve_set: str = ''               # rig.valve_set: the selected rig.valve_sets entry ('' if the rig has none)
+    #: actuators[i].controller.gains: this valve's gains over section controller's (validated partial
+    #: mapping of Gains fields, e.g. {'kp': 67.5}; empty: the rig's gains). Read through Rig.controller_for.
+    gains_override: tuple[tuple[str, float], ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -244,6 +248,16 @@ class Rig:
                                   f'below max_voltage = {a.plant.valve.max_voltage:g} V')
             acts.append(replace(a, effects=eff))
         return replace(self, actuators=tuple(acts))
+
+    def controller_for(self, actuator: Actuator) -> ControllerSettings:
+        """The controller settings of one valve: section ``controller`` (with the command-line options) and
+        the actuator's own ``controller.gains`` override on top (e.g. thesis 4.7.6: the upper valve's K_P
+        only); the rig's settings unchanged when the actuator has none."""
+        if not actuator.gains_override:
+            return self.controller
+        g = from_dict(Gains, {**to_dict(self.controller.gains), **dict(actuator.gains_override)},
+                      f'actuators.{actuator.name}.controller.gains')
+        return replace(self.controller, gains=g)
 
     def controller_model(self, actuator: Actuator, controller_type: str | None = None) -> HydraulicModel:
         """The identified model a controller type uses: 'cff' for CFFPI, 'osff' otherwise."""
@@ -387,9 +401,10 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         if name in names:
             raise ConfigError(f'{source}: duplicate actuator name {name!r}')
         names.add(name)
-        extra = sorted(set(a) - {'name', 'known', 'rig'})
+        extra = sorted(set(a) - {'name', 'known', 'rig', 'controller'})
         if extra:
             raise ConfigError(f'{source}: actuators[{i}] ({name!r}) unknown key(s) {extra}')
+        gains_override = _gains_override(a.get('controller'), f'actuators.{name}.controller')
         act_known = merge(known, a.get('known'))
         act_rig = merge(rig_sec, a.get('rig'))
         where = f'actuators.{name}'
@@ -411,7 +426,7 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         models = {k: from_dict(HydraulicModel, merge(act_known, v), f'{where}.identified.{k}')
                   for k, v in identified.items()}
         actuators.append(Actuator(name=name, plant=plant, effects=effects, sensors=sensors, models=models,
-                                  ageing=ageing, valve_set=str(valve_set)))
+                                  ageing=ageing, valve_set=str(valve_set), gains_override=gains_override))
     pump_mode = data.get('pump_mode', 'vd')
     if pump_mode not in ('vd', 'fd'):
         raise ConfigError(f'{source}: pump_mode {pump_mode!r}; valid choices are [\'vd\', \'fd\']')
@@ -433,6 +448,25 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         supply=supply,
         plan=plan,
     )
+
+
+def _gains_override(sec: Any, where: str) -> tuple[tuple[str, float], ...]:
+    """``actuators[i].controller``: only ``gains``, a partial mapping of :class:`Gains` fields (each
+    validated like section controller's; the control law and its conventions are the rig's)."""
+    if sec is None:
+        return ()
+    if not isinstance(sec, dict) or set(sec) - {'gains'}:
+        raise ConfigError(f'{where}: only \'gains\' may be set per actuator (the control law and its conventions '
+                          f'are section controller\'s), got {sorted(sec) if isinstance(sec, dict) else sec!r}')
+    gains = sec.get('gains')
+    if not isinstance(gains, dict) or not gains:
+        raise ConfigError(f'{where}.gains: a mapping of kp, ki, kd, got {gains!r}')
+    fields = ('kp', 'ki', 'kd')
+    unknown = sorted(set(gains) - set(fields))
+    if unknown:
+        raise ConfigError(f'{where}.gains: unknown parameter(s) {unknown}; valid are {list(fields)}')
+    full = from_dict(Gains, {'kp': 0.0, **gains}, f'{where}.gains')   # ranges and types as section controller's
+    return tuple((k, float(getattr(full, k))) for k in fields if k in gains)
 
 
 def _plan_section(sec: Any, mechanism_type: str, mechanism: Any, source: str) -> Any:
