@@ -37,7 +37,10 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from numba import njit
+
 from ehas_plant.errors import ConfigError, SimulationError
+from ehas_plant.hydraulics import JIT_OPTIONS
 
 from .cff import ConventionalFeedforward
 from .feedback import make_feedback, validate_gains, validate_period
@@ -46,7 +49,7 @@ from .osff_servo import ServoFeedforward
 
 __all__ = ['VoltageCommand', 'ValveController', 'PI', 'PID', 'CFFPI', 'OSFFPI', 'OSFFPID', 'ServoOSFFPI',
            'ServoOSFFPID', 'CONTROLLER_CLASSES', 'SERVO_CONTROLLER_CLASSES', 'VALVE_POLARITIES',
-           'polarity_sign', 'make_controller']
+           'polarity_sign', 'make_controller', 'finish_kernel']
 
 #: ``ControllerSettings.valve_polarity`` -> s_V, V = s_V u (manipulators spec 0.2)
 VALVE_POLARITIES = {'positive_extends': 1.0, 'negative_extends': -1.0}
@@ -92,6 +95,24 @@ class VoltageCommand(NamedTuple):
 
 
 _new = tuple.__new__
+
+
+@njit(**JIT_OPTIONS)
+def finish_kernel(u, vf0, vfl, vfb, vb, negate, vmax):
+    """Opening-sense parts -> voltage parts: V = s_V u, then sat(V) = min(max(V, -V_max), V_max) (3.1b,d).
+
+    The one copy of the output stage of every law: :meth:`ValveController._finish` and the compiled
+    offline loop (``ehas_bringup.compiled_loop``) call it. ``negate``: s_V = -1.
+
+    Returns
+    -------
+    tuple of float
+        (V, unsaturated s_V u, s_V v_f0, s_V v_fl, s_V v_fbeta, s_V v_b) [V].
+    """
+    if negate:
+        u, vf0, vfl, vfb, vb = -u, -vf0, -vfl, -vfb, -vb
+    v = vmax if u > vmax else (-vmax if u < -vmax else u)
+    return v, u, vf0, vfl, vfb, vb
 
 
 def _raise_nonfinite(demand, y_measured) -> None:
@@ -169,11 +190,8 @@ class ValveController:
         """Opening-sense parts -> command: V = s_V u, saturated (module docstring)."""
         if u - u != 0.0:
             _raise_output(self.type, u, (vf0, vfl, vfb, vb))
-        if self._negate:
-            u, vf0, vfl, vfb, vb = -u, -vf0, -vfl, -vfb, -vb
-        vmax = self.max_voltage
-        v = vmax if u > vmax else (-vmax if u < -vmax else u)
-        return _new(VoltageCommand, (v, u, vf0, vfl, vfb, vb, self.feedback.error, pp, pc, pr))
+        return _new(VoltageCommand, finish_kernel(u, vf0, vfl, vfb, vb, self._negate, self.max_voltage)
+                    + (self.feedback.error, pp, pc, pr))
 
 
 class PI(ValveController):

@@ -28,9 +28,13 @@ from __future__ import annotations
 
 import math
 
-from ehas_plant.errors import ConfigError
+from numba import njit
 
-__all__ = ['PIDFeedback', 'FilteredPIDFeedback', 'make_feedback', 'validate_gains', 'validate_period']
+from ehas_plant.errors import ConfigError
+from ehas_plant.hydraulics import JIT_OPTIONS
+
+__all__ = ['PIDFeedback', 'FilteredPIDFeedback', 'make_feedback', 'validate_gains', 'validate_period',
+           'pid_kernel']
 
 
 def validate_gains(kp: float, ki: float = 0.0, kd: float = 0.0) -> tuple[float, float, float]:
@@ -62,6 +66,47 @@ def validate_period(dt: float) -> float:
     if not math.isfinite(x) or x <= 0.0:
         raise ConfigError(f'controller period dt = {dt!r} s must be finite and > 0')
     return x
+
+
+@njit(**JIT_OPTIONS)
+def pid_kernel(y_demand, y_measured, error, integral, derivative, first, kp, ki, kd, dt, filtered, tau, clamp):
+    """One tick of v_b (3.1a, 3.1c) in either discrete form of the module docstring.
+
+    The one copy of the feedback law: :class:`PIDFeedback`, :class:`FilteredPIDFeedback` and the
+    compiled offline loop (``ehas_bringup.compiled_loop``) all call it.
+
+    Parameters
+    ----------
+    error, integral, derivative : float
+        e_{k-1}, integral_{k-1}, de_{k-1} (or d_{k-1}) of the previous tick.
+    first : bool
+        True on the first tick after a reset (de_0 = d_0 = 0).
+    filtered : bool
+        False: 'plain' (spec 2.1, backward difference, no clamp); True: 'filtered' (spec 3.5,
+        derivative filter ``tau`` [s], integrator clamp |K_I integral| <= ``clamp`` [V]).
+
+    Returns
+    -------
+    tuple of float
+        (v_b,k = PID(e_k) [V], e_k, integral_k, de_k or d_k); the last three are the next tick's state.
+    """
+    e = y_demand - y_measured
+    if filtered:
+        integral = integral + e * dt
+        if ki > 0.0:
+            bound = clamp / ki
+            integral = bound if integral > bound else (-bound if integral < -bound else integral)
+        if first:
+            d = 0.0
+        else:
+            d = (tau * derivative + e - error) / (tau + dt)
+    else:
+        integral += e * dt
+        if first:
+            d = 0.0
+        else:
+            d = (e - error) / dt
+    return kp * e + ki * integral + kd * d, e, integral, d
 
 
 class PIDFeedback:
@@ -110,17 +155,15 @@ class PIDFeedback:
 
     def step(self, y_demand: float, y_measured: float) -> float:
         """Advance one tick; return v_b,k [V] (3.1a, 3.1c). Inputs must be finite (caller checks)."""
-        e = y_demand - y_measured
-        dt = self._dt
-        self.integral += e * dt
-        if self._first:
-            self._first = False
-            de = 0.0
-        else:
-            de = (e - self.error) / dt
-        self.error = e
-        self.derivative = de
-        return self._kp * e + self._ki * self.integral + self._kd * de
+        vb, self.error, self.integral, self.derivative = pid_kernel(
+            y_demand, y_measured, self.error, self.integral, self.derivative, self._first, self._kp, self._ki,
+            self._kd, self._dt, False, 0.0, 1.0)
+        self._first = False
+        return vb
+
+    def packed(self) -> tuple[float, ...]:
+        """(K_P, K_I, K_D, dt, filtered, tau, clamp) as :func:`pid_kernel` takes them (filtered 0/1)."""
+        return self._kp, self._ki, self._kd, self._dt, 0.0, 0.0, 1.0
 
 
 class FilteredPIDFeedback(PIDFeedback):
@@ -167,22 +210,15 @@ class FilteredPIDFeedback(PIDFeedback):
 
     def step(self, y_demand: float, y_measured: float) -> float:
         """Advance one tick; return PID(e_k) [V] (spec 3.5 discrete form). Inputs must be finite (caller checks)."""
-        e = y_demand - y_measured
-        dt = self._dt
-        ki = self._ki
-        integral = self.integral + e * dt
-        if ki > 0.0:
-            bound = self._clamp / ki
-            integral = bound if integral > bound else (-bound if integral < -bound else integral)
-        self.integral = integral
-        if self._first:
-            self._first = False
-            d = 0.0
-        else:
-            d = (self._tau * self.derivative + e - self.error) / (self._tau + dt)
-        self.error = e
-        self.derivative = d
-        return self._kp * e + ki * integral + self._kd * d
+        vb, self.error, self.integral, self.derivative = pid_kernel(
+            y_demand, y_measured, self.error, self.integral, self.derivative, self._first, self._kp, self._ki,
+            self._kd, self._dt, True, self._tau, self._clamp)
+        self._first = False
+        return vb
+
+    def packed(self) -> tuple[float, ...]:
+        """(K_P, K_I, K_D, dt, filtered, tau, clamp) as :func:`pid_kernel` takes them (filtered 0/1)."""
+        return self._kp, self._ki, self._kd, self._dt, 1.0, self._tau, self._clamp
 
 
 def make_feedback(settings, kp: float, ki: float, kd: float, dt: float) -> PIDFeedback:
