@@ -137,12 +137,19 @@ def tick_count(rig: Rig) -> int:
     return int(round(rig.duration / rig.timing.tick))
 
 
-def simulate(rig: Rig, *, progress: bool = False, monitor: ConditionMonitor | None = None) -> RunData:
+def simulate(rig: Rig, *, progress: bool = False, monitor: ConditionMonitor | None = None,
+             compiled: bool = True) -> RunData:
     """Run the rig's loop offline for its cycles from rest.
 
     ``monitor``: a :class:`~ehas_control.monitoring.ConditionMonitor` fed every tick as the
     controller node feeds it (one-actuator rigs); its per-cycle statuses land in ``meta['condition']``.
+    ``compiled``: run the ticks in one compiled loop (:mod:`ehas_bringup.compiled_loop`, the same columns
+    bit for bit) where it supports the rig and no monitor is given; ``False``: the Python loop (the reference).
     """
+    if compiled:
+        from .compiled_loop import compiled_support, simulate_compiled
+        if compiled_support(rig, monitor) is None:
+            return simulate_compiled(rig, progress=progress)
     if len(rig.actuators) == 1 and rig.plan is None:
         return _simulate_bench(rig, progress=progress, monitor=monitor)
     if monitor is not None:
