@@ -11,6 +11,21 @@ clock. A lockstep run ends when the plant has run its ticks; a realtime run afte
 its duration. Then every node gets SIGINT (to its process group; ``ros2 run``
 does not forward SIGTERM), then SIGTERM and SIGKILL after bounded waits; the
 recorder is stopped last so that it writes out everything.
+
+However the bringup itself ends, no node outlives it:
+
+* SIGINT, SIGTERM or SIGHUP to the bringup (Ctrl-C, ``kill``, a closed terminal)
+  only set a flag while the graph is up; the supervising loop sees it within
+  50 ms and stops the graph in the order above (a second signal skips the
+  remaining waits: SIGKILL at once, the recorder still last). The run then
+  reports ``stopped by SIGTERM`` (etc.) as a problem.
+* SIGKILL of the bringup: each process it started has PR_SET_PDEATHSIG(SIGTERM)
+  (``_child_setup``), and every node sets it again for its own parent in
+  ``run_node``. Without ``ros2`` the node is the bringup's child; with it the
+  ``ros2 run`` wrapper is, and the wrapper's death signals the node.
+
+CPU per node is measured on the node's own process: under ``ros2 run`` the
+wrapper's child (found by scanning ``/proc``; the wrapper itself only waits).
 """
 from __future__ import annotations
 
@@ -19,6 +34,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -97,6 +113,8 @@ class RunResult:
     domain_id: int
     cpu_per_node: dict[str, float] = field(default_factory=dict)   # cores, from the clock start to the end
     clocked_wall_s: float | None = None                               # wall time from the clock start to the end
+    node_pids: dict[str, int] = field(default_factory=dict)          # each node's own process (not ros2 run's)
+    stop_signal: str | None = None                                    # the signal that stopped the bringup, if any
 
     @property
     def ok(self) -> bool:
@@ -186,8 +204,80 @@ def _cpu_seconds(pid: int) -> float | None:
         return None
 
 
-def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float = 5.0) -> None:
-    """SIGINT each node's process group, then SIGTERM, then SIGKILL, each wait bounded."""
+def _children_of(pids: set[int]) -> dict[int, list[int]]:
+    """Direct children of each of ``pids``, from the ppid field of every ``/proc/<pid>/stat`` (Linux; this
+    kernel has no ``/proc/<pid>/task/<tid>/children``)."""
+    out: dict[int, list[int]] = {p: [] for p in pids}
+    try:
+        entries = os.listdir('/proc')
+    except OSError:
+        return out
+    for e in entries:
+        if not e.isdigit():
+            continue
+        try:
+            ppid = int(Path(f'/proc/{e}/stat').read_text().rsplit(')', 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid in out:
+            out[ppid].append(int(e))
+    return out
+
+
+class _NodePids:
+    """Each node's own process: the started one, or under ``ros2 run`` the wrapper's child (once it exists)."""
+
+    def __init__(self, procs: dict[str, subprocess.Popen], wrapped: bool) -> None:
+        self.procs = procs
+        self.wrapped = wrapped
+        self.pids: dict[str, int] = {}
+
+    def update(self) -> dict[str, int]:
+        missing = {p.pid: n for n, p in self.procs.items() if n not in self.pids and p.poll() is None}
+        if missing and not self.wrapped:
+            self.pids.update({n: pid for pid, n in missing.items()})
+        elif missing:
+            for wrapper, kids in _children_of(set(missing)).items():
+                if len(kids) == 1:
+                    self.pids[missing[wrapper]] = kids[0]
+        return self.pids
+
+
+class _StopSignals:
+    """While the graph is up, SIGINT/SIGTERM/SIGHUP to the bringup only record the signal (restored after).
+
+    Raising from the handler instead (Python's KeyboardInterrupt) could land inside the stop sequence
+    and leave it half done. Only the main thread may set handlers; elsewhere nothing is changed."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self) -> None:
+        self.received: list[int] = []
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> '_StopSignals':
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def _handler(self, signum: int, _frame: object) -> None:
+        self.received.append(signum)
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+    @property
+    def first(self) -> str | None:
+        return signal.Signals(self.received[0]).name if self.received else None
+
+
+def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float = 5.0,
+          hurry: Any = None) -> None:
+    """SIGINT each node's process group, then SIGTERM, then SIGKILL, each wait bounded.
+
+    ``hurry()`` true (a second stop signal to the bringup) ends the current wait at once."""
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
         alive = [n for n in order if procs[n].poll() is None]
         if not alive:
@@ -198,11 +288,10 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
             except ProcessLookupError:
                 pass
         end = time.monotonic() + wait
-        for n in alive:
-            try:
-                procs[n].wait(timeout=max(0.0, end - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
+        while time.monotonic() < end and any(procs[n].poll() is None for n in alive):
+            if hurry is not None and hurry() and sig != signal.SIGKILL:
+                break
+            time.sleep(0.02)
 
 
 def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
@@ -243,8 +332,13 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     clocked: float | None = None
     started = time.monotonic()
     order = [s.name for s in specs]
+    wrapped = find_executable(specs[0].package, specs[0].executable)[0] == 'ros2'
+    node_pids = _NodePids(procs, wrapped)
+    stops = _StopSignals().__enter__()
     try:
         for s in specs:
+            if stops.received:
+                break
             cmd = find_executable(s.package, s.executable) + ['--ros-args', '--params-file', str(params)]
             if mode == 'lockstep':
                 cmd += ['-p', 'use_sim_time:=true']
@@ -253,7 +347,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             logs[s.name] = open(run_dir / 'logs' / f'{s.name}.log', 'wb')
             procs[s.name] = subprocess.Popen(cmd, stdout=logs[s.name], stderr=subprocess.STDOUT, env=env,
                                              preexec_fn=_child_setup, cwd=run_dir)
-        if progress:
+        if progress and not stops.received:
             sys.stderr.write(f'run: {len(specs)} nodes started ({mode}, ROS_DOMAIN_ID={domain}), '
                              f'{ticks} ticks; logs in {run_dir / "logs"}\n')
         limit = ticks * rig.timing.tick * (1.0 if mode == 'realtime' else 60.0) + 120.0
@@ -261,15 +355,16 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         cpu0: dict[str, float | None] = {}
         t_clock: float | None = None
         cpu_last: dict[str, tuple[float, float]] = {}   # node -> (time, cpu s) of its newest reading
-        while True:
+        while not stops.received:
             time.sleep(0.05)
+            pids = node_pids.update()
             if t_clock is None and b'starting the clock' in plant_log.read_bytes():
                 t_clock = time.monotonic()
-                cpu0 = {n: _cpu_seconds(p.pid) for n, p in procs.items()}
+                cpu0 = {n: _cpu_seconds(pids[n]) if n in pids else None for n in procs}
             if t_clock is not None:
                 now = time.monotonic()
                 for n, p in procs.items():
-                    c = _cpu_seconds(p.pid) if p.poll() is None else None
+                    c = _cpu_seconds(pids[n]) if n in pids and p.poll() is None else None
                     if c is not None:
                         cpu_last[n] = (now, c)
             plant = procs['plant'].poll()
@@ -291,16 +386,27 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
                 if cpu0.get(n) is not None and t1 > t_clock:
                     cpu[n] = (c1 - cpu0[n]) / (t1 - t_clock)
         # let the recorder take in the last tick's messages, then stop everyone (recorder last)
-        time.sleep(0.5)
-    except KeyboardInterrupt:
-        problems.append('interrupted')
+        if not stops.received:
+            time.sleep(0.5)
     finally:
-        _stop(procs, [n for n in order if n != 'recorder'])
-        _stop(procs, ['recorder'])
-        for f in logs.values():
-            f.close()
+        try:
+            if stops.received:
+                problems.append(f'stopped by {stops.first}')
+                if progress:
+                    sys.stderr.write(f'run: {stops.first}: stopping the graph (recorder last)\n')
+            n_signals = len(stops.received)
+
+            def hurry() -> bool:
+                return len(stops.received) > max(n_signals, 1)
+            _stop(procs, [n for n in order if n != 'recorder' and n in procs], hurry=hurry)
+            _stop(procs, [n for n in order if n == 'recorder' and n in procs], hurry=hurry)
+        finally:
+            stops.__exit__()
+            for f in logs.values():
+                f.close()
     codes = {n: p.returncode for n, p in procs.items()}
     for n, c in codes.items():
         if c not in (0, None) and c != -signal.SIGINT and not any(n in p for p in problems):
             problems.append(f'node {n!r} exited with code {c} (see {run_dir / "logs" / (n + ".log")})')
-    return RunResult(run_dir, mcap, codes, problems, time.monotonic() - started, ticks, domain, cpu, clocked)
+    return RunResult(run_dir, mcap, codes, problems, time.monotonic() - started, ticks, domain, cpu, clocked,
+                     dict(node_pids.pids), stops.first)

@@ -349,6 +349,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_topics(args: argparse.Namespace) -> int:
+    """``ros2 topic list|echo|hz`` on rclpy's graph API, for machines without the ROS 2 command line."""
+    from .topics_cli import run
+    return run(args)
+
+
 def cmd_test(args: argparse.Namespace) -> int:
     """Run the test suite (pytest) with the bootstrapped environment."""
     extra = list(args.pytest_args)
@@ -472,6 +478,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-plots', action='store_true')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_identify)
+
+    p = sub.add_parser('topics', help="the graph's topics: list, echo TOPIC, hz TOPIC (ros2 topic's answers)")
+    from .topics_cli import add_arguments as add_topics_arguments
+    add_topics_arguments(p)
+    p.set_defaults(func=cmd_topics)
 
     p = sub.add_parser('test', help='run the test suite')
     p.add_argument('pytest_args', nargs=argparse.REMAINDER, help='extra pytest arguments')
