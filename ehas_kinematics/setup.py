@@ -22,6 +22,7 @@ setup(
     entry_points={
         'console_scripts': [
             'motion_planner = ehas_kinematics.planner_node:main',
+            'forward_kinematics = ehas_kinematics.fk_node:main',
         ],
     },
 )

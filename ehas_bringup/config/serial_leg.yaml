@@ -45,8 +45,12 @@ known:                  # common to the rig and to the controllers' models (spec
     max_voltage: 10.0               # V [T] NI 9263 / ICE input range
 
 identified:             # the controllers' models
-  osff:                 # the catalogue values of 'known' (spec 3.3 set N), as the thesis' OSFFPID used them
+  osff:                 # the OSFFPID's model: catalogue areas, leakage and friction, with the valve gain of the
+                        # calibrated set C [A] (spec 3.3, 5.3): the voltages of Table 4.1 imply an effective valve
+                        # gain of ~1.5 V s/m in the experiments, so the feedforward that produced them used it (the
+                        # catalogue c_v of set N, 3.74 V s/m, over-drives the valve 2.5x; docs/assumptions.md)
     friction_model: coulomb   # F_c sgn + alpha_v (4.5d)
+    valve: {valve_coefficient_a: 1.5e-7, valve_coefficient_b: 1.5e-7}
 
 rig:                    # the emulated real leg
   valve_set: C          # spec 3.3: C (calibrated: the Table 4.1 voltage levels, spec 5.3) or N (nominal)

@@ -12,13 +12,14 @@ from typing import Any
 import numpy as np
 from ehas_plant.errors import RigError
 from ehas_plant.rig import rig_from_dict
-from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, command_topic,
+from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_TASK_DEMAND,
+                               TOPIC_TASK_MEASURED, command_topic,
                                parameters_to_raw)
 
 from ehas_control.monitoring import ConditionMonitor, ConditionStatus, demand_phase
 
 from .mcap_reader import read_messages
-from .simulator import COLUMNS, RunData, evaluate
+from .simulator import RunData, column_names, evaluate
 
 __all__ = ['AnalysisError', 'load_run', 'timing_figures', 'analyze', 'plot_run', 'condition_trend']
 
@@ -49,24 +50,33 @@ def _rig_of_run(mcap: Path):
 
 
 def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
-    """Read a recording into per-tick columns (keyed by header stamp) plus raw timing data."""
+    """Read a recording into per-tick columns (keyed by header stamp) plus raw timing data.
+
+    The columns are the simulator's (:func:`~ehas_bringup.simulator.column_names`) for any rig: one
+    actuator's plain names, or ``<actuator>/<column>`` with the task space and the true mechanism."""
     mcap = Path(mcap)
     rig = _rig_of_run(mcap)
-    act = rig.actuators[0].name
-    topics = {TOPIC_DEMAND: 'demand', TOPIC_MEASUREMENTS: 'meas', command_topic(act): 'cmd', TOPIC_COIL: 'coil',
-              TOPIC_PLANT_STATE: 'state'}
+    names = [a.name for a in rig.actuators]
+    topics = {TOPIC_DEMAND: 'demand', TOPIC_MEASUREMENTS: 'meas', TOPIC_COIL: 'coil', TOPIC_PLANT_STATE: 'state'}
+    topics.update({command_topic(a): f'cmd:{a}' for a in names})
+    if rig.plan is not None:
+        topics.update({TOPIC_TASK_DEMAND: 'task_demand', TOPIC_TASK_MEASURED: 'task_meas'})
     rows: dict[str, dict[int, list[float]]] = {v: {} for v in topics.values()}
     log_times: dict[str, dict[int, int]] = {v: {} for v in topics.values()}
     counts = {v: 0 for v in topics.values()}
+    channel_names: dict[str, list[str]] = {}
     for topic, _type, log_ns, msg in read_messages(mcap, topics=list(topics)):
         key = topics[topic]
         st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         rows[key][st] = list(msg.position)
         log_times[key][st] = log_ns
         counts[key] += 1
+        if key not in channel_names:
+            channel_names[key] = list(msg.name)
     missing = [t for t, k in topics.items() if not rows[k]]
     if missing:
         raise AnalysisError(f'{str(mcap)!r}: no messages on {missing}')
+    cmd0 = f'cmd:{names[0]}'
     common = sorted(set.intersection(*(set(r) for r in rows.values())))
     if common and len(common) >= 0.99 * len(rows['meas']):
         # lockstep: every topic carries every tick's stamp
@@ -78,27 +88,49 @@ def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
         # time, over the span the plant ran: after its last tick the io_module still samples the frozen
         # rig and the controller still answers, but those commands never reach a plant
         state = sorted(rows['state'])
-        common = [st for st in sorted(rows['cmd']) if state[0] <= st <= state[-1]]
+        common = [st for st in sorted(rows[cmd0]) if state[0] <= st <= state[-1]]
         series = {k: _hold(r, common) for k, r in rows.items()}
         join = 'zero-order hold on the command samples'
     n = len(common)
     if n == 0:
         raise AnalysisError(f'{str(mcap)!r}: no controller command recorded')
-    cols = {c: np.empty(n) for c in COLUMNS}
+    na = len(names)
+    mech = channel_names['state'][5 * na + 3:]
+    task_dem = channel_names.get('task_demand', [])
+    task_meas = channel_names.get('task_meas', [])
+    out_cols = column_names(rig, tuple(task_dem), tuple(mech), tuple(task_meas))
+    single = out_cols[0] == 't' and 'y' in out_cols
+
+    def key(a: str, c: str) -> str:
+        return c if single else f'{a}/{c}'
+    cols = {c: np.empty(n) for c in out_cols}
     t0 = common[0]
     for i, st in enumerate(common):
-        d, m, c, o = series['demand'][i], series['meas'][i], series['cmd'][i], series['coil'][i]
-        s = series['state'][i]
-        vals = {'t': (st - t0) * 1e-9, 'yd': d[0], 'yd1': d[1], 'yd2': d[2], 'yd3': d[3], 'y': m[0],
-                'p_pump': m[-2], 'q_pump': m[-1], 'voltage': c[0], 'coil': o[0], 'v_f0': c[2], 'v_fl': c[3],
-                'v_fbeta': c[4], 'v_b': c[5], 'error': c[6], 'p_pump_est': c[7], 'p_cap_est': c[8],
-                'p_rod_est': c[9], 'true_y': s[0], 'true_v': s[1], 'true_pc': s[2],
-                'true_pr': s[3], 'spool': s[4], 'true_pp': s[5], 'true_qp': s[6]}
-        for k, v in vals.items():
-            cols[k][i] = v
-    n_act = len(rig.actuators)
+        m, o, s = series['meas'][i], series['coil'][i], series['state'][i]
+        d = series['demand'][i]
+        cols['t'][i] = (st - t0) * 1e-9
+        cols['p_pump'][i], cols['q_pump'][i] = m[na], m[na + 1]
+        cols['true_pp'][i], cols['true_qp'][i] = s[5 * na], s[5 * na + 1]
+        for j, a in enumerate(names):
+            c = series[f'cmd:{a}'][i]
+            vals = {'yd': d[4 * j], 'yd1': d[4 * j + 1], 'yd2': d[4 * j + 2], 'yd3': d[4 * j + 3], 'y': m[j],
+                    'voltage': c[0], 'coil': o[j], 'v_f0': c[2], 'v_fl': c[3], 'v_fbeta': c[4], 'v_b': c[5],
+                    'error': c[6], 'p_pump_est': c[7], 'p_cap_est': c[8], 'p_rod_est': c[9],
+                    'true_y': s[5 * j], 'true_v': s[5 * j + 1], 'true_pc': s[5 * j + 2], 'true_pr': s[5 * j + 3],
+                    'spool': s[5 * j + 4]}
+            for k, v in vals.items():
+                cols[key(a, k)][i] = v
+        if task_dem:
+            for ch, v in zip(task_dem, series['task_demand'][i]):
+                cols[f'{ch}_d'][i] = v
+            for ch, v in zip(task_meas, series['task_meas'][i]):
+                cols[ch][i] = v
+        for jm, ch in enumerate(mech):
+            cols[f'true/{ch}'][i] = s[5 * na + 3 + jm]
+    rows['cmd'] = rows[cmd0]          # the first valve's commands: the timing figures' samples
+    counts['cmd'] = counts[cmd0]
     raw = {'stamps': np.array(common, dtype=np.int64), 'counts': counts, 'log_times': log_times, 'join': join,
-           'latencies': [v[n_act] for v in rows['coil'].values() if len(v) > n_act],
+           'latencies': [v[na] for v in rows['coil'].values() if len(v) > na],
            'all_stamps': {k: np.array(sorted(r), dtype=np.int64) for k, r in rows.items()}}
     return RunData(cols, rig, {'source': str(mcap)}), raw
 
@@ -192,8 +224,9 @@ def analyze(mcap: str | Path) -> dict[str, Any]:
     """Indices (the ``ehas sim`` JSON shape), timing figures and condition trend of a recording."""
     run, raw = load_run(mcap)
     res = evaluate(run)
-    res['condition'] = condition_summary(condition_trend(run))
-    res['amplitude_m'] = run.rig.demand.amplitude
+    if run.rig.plan is None:       # the bench: its condition monitor and its sinusoid's amplitude
+        res['condition'] = condition_summary(condition_trend(run))
+        res['amplitude_m'] = run.rig.demand.amplitude
     res['timing'] = timing_figures(raw, run.rig.timing.tick)
     res['message_counts'] = raw['counts']
     res['source'] = str(mcap)
@@ -215,6 +248,8 @@ def plot_run(run: RunData, out: Path) -> list[str]:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     out.mkdir(parents=True, exist_ok=True)
+    if run.rig.plan is not None:
+        return [plot_task_run(run, out)]
     t = run['t']
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
     ax[0].plot(t, run['yd'] * 1e3, label='demand $y_d$')
@@ -256,3 +291,38 @@ def plot_run(run: RunData, out: Path) -> list[str]:
                      fontsize=8)
         paths.append(save_png(fig, out / 'condition.png'))
     return paths
+
+
+def plot_task_run(run: RunData, out: Path) -> str:
+    """PNG of a leg run: the foot path in x-z (demand, measured), each actuator's demand, error and voltage."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    names = [a.name for a in run.rig.actuators]
+    t = run['t']
+    fig = plt.figure(figsize=(11, 8))
+    grid = fig.add_gridspec(3, 2, width_ratios=(1, 1.6))
+    ax = fig.add_subplot(grid[:, 0])
+    ax.plot(run['foot/x_d'] * 1e3, run['foot/z_d'] * 1e3, label='demand', lw=1.5)
+    ax.plot(run['foot/x'] * 1e3, run['foot/z'] * 1e3, label='measured (FK of the LVDTs)', lw=0.9)
+    ax.set_xlabel('foot x [mm]')
+    ax.set_ylabel('foot z [mm]')
+    ax.set_aspect('equal', adjustable='datalim')
+    ax.legend(fontsize=8)
+    ax.grid(True, alpha=0.3)
+    rows = [fig.add_subplot(grid[i, 1]) for i in range(3)]
+    for a in names:
+        c = run.actuator(a)
+        rows[0].plot(t, c['yd'] * 1e3, lw=1.2, label=f'{a} demand')
+        rows[0].plot(t, c['y'] * 1e3, lw=0.8, ls='--', label=f'{a} measured')
+        rows[1].plot(t, c['error'] * 1e3, lw=0.9, label=a)
+        rows[2].plot(t, c['coil'], lw=0.9, label=a)
+    for r, lab in zip(rows, ('stroke [mm]', 'error [mm]', 'coil voltage [V]')):
+        r.set_ylabel(lab)
+        r.grid(True, alpha=0.3)
+        r.legend(fontsize=7, ncol=2)
+        r.axvline(run.rig.score_start, color='0.5', ls=':', lw=0.8)
+    rows[2].set_xlabel('t [s] (dotted: end of the settling hold, start of the scored plan)')
+    rg = run.rig
+    fig.suptitle(f'{rg.name} {rg.controller.type.upper()} {rg.plan.type} {rg.plan.frequency:g} Hz')
+    return save_png(fig, out / 'run.png')

@@ -43,7 +43,7 @@ from typing import Any
 import yaml
 from ehas_plant.errors import RigError
 from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
-                               command_topic)
+                               TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED, command_topic)
 from ehas_plant.rig import Rig, rig_from_dict
 from ehas_plant.schema import unflatten
 
@@ -70,7 +70,8 @@ def effective_raw(rig: Rig) -> dict[str, Any]:
 def rig_topics(rig: Rig) -> list[str]:
     """Every topic of the rig's graph (the recorder's list)."""
     names = [a.name for a in rig.actuators]
-    return ['/clock', TOPIC_SENSORS, TOPIC_MEASUREMENTS, TOPIC_DEMAND, *[command_topic(n) for n in names],
+    task = [TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED] if rig.plan is not None else []
+    return ['/clock', TOPIC_SENSORS, TOPIC_MEASUREMENTS, TOPIC_DEMAND, *task, *[command_topic(n) for n in names],
             TOPIC_COIL, TOPIC_PLANT_STATE, '/diagnostics']
 
 
@@ -151,13 +152,18 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
                               {'mode': mode, 'actuator': n, 'rt_priority': prio(10), 'rt_threads': 'all'},
                               [f'__node:={nm}']))
     specs.append(NodeSpec('motion_planner', 'ehas_kinematics', 'motion_planner', dict(common)))
+    task = rig.plan is not None       # a task-space rig (the leg): its forward kinematics node
+    if task:
+        specs.append(NodeSpec('forward_kinematics', 'ehas_kinematics', 'forward_kinematics', {'mode': mode}))
     # readers each topic must have before the clock starts (recorder included)
-    n_ctl = len(names)
+    n_ctl = len(names) + (1 if task else 0)
     wait = {TOPIC_SENSORS: 2, TOPIC_MEASUREMENTS: n_ctl + 1 + (1 if mode == 'realtime' else 0),
-            TOPIC_DEMAND: n_ctl + 1, TOPIC_COIL: 2, TOPIC_PLANT_STATE: 1}
+            TOPIC_DEMAND: len(names) + 1, TOPIC_COIL: 2, TOPIC_PLANT_STATE: 1}
     wait.update({command_topic(n): 2 for n in names})
+    if task:
+        wait.update({TOPIC_TASK_DEMAND: 1, TOPIC_TASK_MEASURED: 1})
     if mode == 'lockstep':
-        wait['/clock'] = 1 + 2 + n_ctl  # recorder, planner, io, controllers (each node's time source too)
+        wait['/clock'] = 1 + 2 + n_ctl  # recorder, planner, io, controllers, fk (each node's time source too)
     specs.append(NodeSpec('plant', 'ehas_plant', 'plant',
                           dict(common, ticks=ticks, wait_topics=[f'{t}={n}' for t, n in wait.items()])))
     return specs
@@ -300,12 +306,12 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return."""
     if mode not in ('lockstep', 'realtime'):
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
-    ticks = int(round((duration if duration is not None else rig.demand.duration) / rig.timing.tick))
+    ticks = int(round((duration if duration is not None else rig.duration) / rig.timing.tick))
     stamp = time.strftime('%Y%m%d-%H%M%S')
-    run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{rig.demand.frequency:g}Hz_{mode}'
+    run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{rig.frequency:g}Hz_{mode}'
     k = 1
     while run_dir.exists():
-        run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{rig.demand.frequency:g}Hz_{mode}_{k}'
+        run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{rig.frequency:g}Hz_{mode}_{k}'
         k += 1
     (run_dir / 'logs').mkdir(parents=True)
     mcap = Path(record) if record is not None else run_dir / 'run.mcap'

@@ -63,7 +63,9 @@ class ValveControllerNode(RigNode):
         self.last_answered = 0       # lockstep: the newest tick answered
         self.last_stamp_ns = 0       # the newest sample's stamp
         # condition monitoring (thesis 4.6): per-cycle feedback deviation from a baseline, /diagnostics
-        self.monitor = ConditionMonitor() if param_or(self, 'condition_monitor', True) else None
+        # (bench rigs: its phases follow the bench's sinusoid; the leg's monitor is not built, issue 8)
+        self.monitor = ConditionMonitor() if param_or(self, 'condition_monitor', True) and self.rig.plan is None \
+            else None
         self.get_logger().info(f'{self.rig.controller.type} on {self.actuator!r}, mode {self.mode}')
 
     def _on_measurement(self, msg: JointState) -> None:

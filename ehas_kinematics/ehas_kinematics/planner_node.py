@@ -11,25 +11,30 @@ from __future__ import annotations
 
 import time
 
-from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, Deadlines,
+from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_TASK_DEMAND,
+                                    Deadlines,
                                     FastSpin, RigNode, channels_msg, demand_channels, enter_loop, ns_of, run_node, running,
                                     safe_publish, spin_by_mode)
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .demand import SinusoidDemand
+from .motion import make_motion_plan
 
 __all__ = ['PlannerNode', 'main']
 
 
 class PlannerNode(RigNode):
-    """Thin shell over :class:`SinusoidDemand` (one per actuator)."""
+    """Thin shell over the rig's motion plan (:func:`~ehas_kinematics.motion.make_motion_plan`): the actuators'
+    demands on ``/ehas/demand`` and, on a rig with a task space (the leg), its demand on ``/ehas/task/demand``.
+    A plan the leg cannot follow (reach, knee branch, stroke) is refused at start, naming its first tick."""
 
     def __init__(self) -> None:
         super().__init__('motion_planner')
-        self.demands = [SinusoidDemand.from_settings(self.rig.demand) for _ in self.names]
+        self.motion = make_motion_plan(self.rig)
         self.channels = demand_channels(self.names)
         self.pub = self.create_publisher(JointState, TOPIC_DEMAND, self.qos)
+        self.task_channels = list(self.motion.task_channels)
+        self.pub_task = self.create_publisher(JointState, TOPIC_TASK_DEMAND, self.qos) if self.task_channels else None
         self.live = False
         self.next_k: int | None = None   # lockstep: the next tick whose demand is still to publish
         if self.mode == 'lockstep':
@@ -39,13 +44,12 @@ class PlannerNode(RigNode):
             self.first_sub = self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_first_measurement,
                                                       REALTIME_QOS)
 
-    def sample(self, k: int) -> list[float]:
-        """Demand of every actuator at t_k = k * tick (the simulator's t)."""
-        t = k * self.tick
-        out: list[float] = []
-        for d in self.demands:
-            out.extend(d.sample(t))
-        return out
+    def publish(self, k: int, stamp_ns: int) -> None:
+        """Publish the demands of t_k = k * tick (the simulator's t), stamped ``stamp_ns``."""
+        dem, task = self.motion.sample(k * self.tick)
+        safe_publish(self.pub, channels_msg(self.channels, dem, stamp_ns))
+        if self.pub_task is not None:
+            safe_publish(self.pub_task, channels_msg(self.task_channels, task, stamp_ns))
 
     def _on_clock(self, msg: Clock) -> None:
         """Tick t_k: publish the demand of t_{k+1} (and, on the first tick, of t_k too).
@@ -57,7 +61,7 @@ class PlannerNode(RigNode):
         if self.next_k is None or k >= self.next_k:
             self.next_k = k
         while self.next_k <= k + 1 and not (self.ticks and self.next_k >= self.ticks):
-            safe_publish(self.pub, channels_msg(self.channels, self.sample(self.next_k), self.next_k * self.tick_ns))
+            self.publish(self.next_k, self.next_k * self.tick_ns)
             self.next_k += 1
 
     def _on_first_measurement(self, _msg: JointState) -> None:
@@ -74,7 +78,7 @@ class PlannerNode(RigNode):
         k = 0
         while running():
             spinner.spin_once(0.0)
-            safe_publish(self.pub, channels_msg(self.channels, self.sample(k), time.time_ns()))
+            self.publish(k, time.time_ns())
             k += 1
             if self.ticks and k >= self.ticks:
                 break

@@ -21,12 +21,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from .errors import RigError
-from .io_module import IOModule
+from .io_module import RigIO
 from .node_common import (COMMAND_FIELDS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, Deadlines, FastSpin,
                           RigNode, channel_values, channels_msg, coil_channels, command_channels, command_topic,
                           diagnostic_array, enter_loop, measurement_channels, ns_of, run_node, running, safe_publish,
                           sensor_channels, spin_by_mode)
-from .sensors import SensorVoltages
 
 __all__ = ['IONode', 'main']
 
@@ -45,7 +44,8 @@ class IONode(RigNode):
 
     def __init__(self) -> None:
         super().__init__('io_module')
-        self.io = [IOModule(self.rig.io, a.sensors, a.plant.valve.max_voltage) for a in self.rig.actuators]
+        self.rig_io = RigIO(self.rig.io, self.rig.actuators)   # the simulator's object: the same arithmetic
+        self.io = self.rig_io.modules
         self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENTS, self.qos)
         self.pub_coil = self.create_publisher(JointState, TOPIC_COIL, self.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -71,15 +71,7 @@ class IONode(RigNode):
     # --- conversion -----------------------------------------------------------------------
     def _measure(self, msg: JointState) -> list[float] | None:
         try:
-            v = channel_values(msg, self.ch_sensors, TOPIC_SENSORS)
-            pump = (v[-2], v[-1])
-            out: list[float] = []
-            pump_vals = None
-            for i, io in enumerate(self.io):
-                m = io.measure(SensorVoltages(v[i], *pump))
-                out.append(m.position)
-                pump_vals = (m.pump_pressure, m.pump_flow)
-            return out + list(pump_vals)
+            return self.rig_io.measure(channel_values(msg, self.ch_sensors, TOPIC_SENSORS))
         except RigError as exc:
             self.diagnostics(2, f'bad sensor sample: {exc}')
             return None

@@ -24,40 +24,38 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .cylinder_plant import CylinderPlant
 from .errors import ConfigError, RigError
 from .node_common import (LOCKSTEP_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, Deadlines, FastSpin, RigNode,
                           channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of,
                           param_or, plant_state_channels, run_node, running, safe_publish, sensor_channels, stamp_of)
-from .sensors import SensorBank
+from .physics.plant import make_plant
+from .sensors import RigSensors
 
 __all__ = ['PlantNode', 'main']
 
 
 class PlantNode(RigNode):
-    """Thin shell over :class:`CylinderPlant` and :class:`SensorBank`, one per actuator."""
+    """Thin shell over the rig's plant (:func:`~ehas_plant.physics.plant.make_plant`: actuators + mechanism +
+    supply) and its sensors (:class:`~ehas_plant.sensors.RigSensors`)."""
 
     def __init__(self) -> None:
         super().__init__('plant')
-        if len(self.names) != 1:
-            raise ConfigError(f'the plant node emulates one actuator per rig for now, got {self.names}')
-        act = self.rig.actuators[0]
-        self.plant = CylinderPlant(act.plant, act.effects, pump_mode=self.rig.pump_mode,
-                                   substep=self.rig.timing.plant_substep, ageing=act.ageing)
-        self.sensors = SensorBank(act.sensors, seed_offset=0)
+        self.plant = make_plant(self.rig)
+        self.sensors = RigSensors(self.rig.actuators)
+        self.mechanism_channels = tuple(self.plant.outputs().mechanism)
         self.pub_sensors = self.create_publisher(JointState, TOPIC_SENSORS, self.qos)
         self.pub_state = self.create_publisher(JointState, TOPIC_PLANT_STATE, self.qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_clock = self.create_publisher(Clock, '/clock', LOCKSTEP_QOS) if self.mode == 'lockstep' else None
         self.sub_coil = self.create_subscription(JointState, TOPIC_COIL, self._on_coil, self.qos)
         self.k = 0
-        self.coil = [0.0]
+        self.coil = [0.0] * len(self.names)
         self.pending: dict[int, list[float]] = {}
         self.done = False
         self.overruns = 0
         self.ch_sensors = sensor_channels(self.names)
         self.ch_coil = coil_channels(self.names)
-        self.ch_state = plant_state_channels(self.names)
+        self.ch_state = plant_state_channels(self.names, self.mechanism_channels)
         self.spinner = FastSpin(self)
 
     def _param(self, name: str, default):
@@ -91,9 +89,12 @@ class PlantNode(RigNode):
         safe_publish(self.pub_sensors, channels_msg(self.ch_sensors, v, t_ns))
         if self.pub_clock is not None:
             safe_publish(self.pub_clock, Clock(clock=stamp_of(t_ns)))
-        safe_publish(self.pub_state, channels_msg(
-            self.ch_state, (out.position, out.velocity, out.cap_pressure, out.rod_pressure, out.spool,
-                            out.pump_pressure, out.pump_flow, out.valve_flow), t_ns))
+        state = []
+        for i in range(len(self.names)):
+            state += [out.position[i], out.velocity[i], out.cap_pressure[i], out.rod_pressure[i], out.spool[i]]
+        state += [out.pump_pressure, out.pump_flow, float(sum(out.valve_flow))]
+        state += [out.mechanism[c] for c in self.mechanism_channels]
+        safe_publish(self.pub_state, channels_msg(self.ch_state, state, t_ns))
 
     def diagnostics(self, level: int, message: str, **values: object) -> None:
         safe_publish(self.pub_diag, diagnostic_array(self, level, 'plant', message, self.rig.name, **values))
@@ -116,7 +117,7 @@ class PlantNode(RigNode):
                                f'(a node stopped answering or a message was lost)')
             while self.k in self.pending:
                 coil = self.pending.pop(self.k)
-                self.plant.advance(coil[0], self.tick)
+                self.plant.advance(coil, self.tick)
                 self.k += 1
                 if self.ticks and self.k >= self.ticks:
                     self.done = True
@@ -164,7 +165,7 @@ class PlantNode(RigNode):
         deadlines = Deadlines(period)
         while running() and not self.done:
             self.spinner.spin_once(0.0)
-            self.plant.advance(self.coil[0], period)
+            self.plant.advance(self.coil, period)
             self.k += 1
             self._publish_tick(time.time_ns())
             if self.ticks and self.k >= self.ticks:

@@ -13,6 +13,7 @@ from .errors import ConfigError
 from .schema import flatten, unflatten
 
 __all__ = ['TOPIC_SENSORS', 'TOPIC_MEASUREMENTS', 'TOPIC_DEMAND', 'TOPIC_COIL', 'TOPIC_PLANT_STATE',
+           'TOPIC_TASK_DEMAND', 'TOPIC_TASK_MEASURED',
            'command_topic', 'COMMAND_FIELDS', 'sensor_channels', 'measurement_channels', 'demand_channels',
            'command_channels', 'coil_channels', 'plant_state_channels', 'rig_to_parameters', 'parameters_to_raw']
 
@@ -21,6 +22,8 @@ TOPIC_MEASUREMENTS = '/ehas/measurements'   # io_module -> controllers, SI after
 TOPIC_DEMAND = '/ehas/demand'               # motion_planner -> controllers
 TOPIC_COIL = '/ehas/coil'                   # io_module -> plant, coil voltages after D/A [V]
 TOPIC_PLANT_STATE = '/ehas/plant/state'    # plant: the true state, for analysis (one topic: one publish per tick)
+TOPIC_TASK_DEMAND = '/ehas/task/demand'     # motion_planner: the task-space demand (the leg's foot), SI
+TOPIC_TASK_MEASURED = '/ehas/task/measured' # forward_kinematics: the task space of the measured strokes, SI
 
 
 def command_topic(actuator: str) -> str:
@@ -55,10 +58,12 @@ def coil_channels(actuators: Sequence[str]) -> list[str]:
 
 
 
-def plant_state_channels(actuators: Sequence[str]) -> list[str]:
-    """True state: y [m], v [m/s], P_c, P_r [Pa], spool [V] per actuator; pump P_p [Pa], Q_p, valve draw [m^3/s]."""
+def plant_state_channels(actuators: Sequence[str], mechanism: Sequence[str] = ()) -> list[str]:
+    """True state: y [m], v [m/s], P_c, P_r [Pa], spool [V] per actuator; pump P_p [Pa], Q_p, valve draw [m^3/s];
+    then the mechanism's outputs (the leg: ``foot/x``, ``foot/z`` [m], ``joint/alpha``, ``joint/beta`` [rad])."""
     return [f'{a}/{q}' for a in actuators for q in ('position', 'velocity', 'cap_pressure', 'rod_pressure',
-                                                    'spool')] + ['pump/pressure', 'pump/flow', 'pump/valve_flow']
+                                                    'spool')] + ['pump/pressure', 'pump/flow', 'pump/valve_flow'] \
+        + list(mechanism)
 
 
 # --- rig description <-> ROS parameters -------------------------------------------------------

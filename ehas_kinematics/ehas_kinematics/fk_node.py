@@ -1,0 +1,52 @@
+"""``forward_kinematics``: the measured strokes to the measured task space, at the rate of the measurements.
+
+In: ``/ehas/measurements`` (the io_module's SI strokes). Out: ``/ehas/task/measured`` (the leg: foot
+``foot/x``, ``foot/z`` [m] in the leg frame, spec 2.2, thesis 4.8a-f), stamped with the sample it
+comes from, one message per measurement (1 kHz). It is off the control path: nothing waits for it.
+Core: :func:`ehas_kinematics.motion.make_task_kinematics`.
+"""
+from __future__ import annotations
+
+from diagnostic_msgs.msg import DiagnosticArray
+from ehas_plant.errors import ConfigError, RigError
+from ehas_plant.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, channel_values, channels_msg,
+                                    diagnostic_array, measurement_channels, ns_of, run_node, safe_publish,
+                                    spin_forever)
+from sensor_msgs.msg import JointState
+
+from .motion import make_task_kinematics
+
+__all__ = ['ForwardKinematicsNode', 'main']
+
+
+class ForwardKinematicsNode(RigNode):
+    """Thin shell over the rig's task kinematics."""
+
+    def __init__(self) -> None:
+        super().__init__('forward_kinematics')
+        self.fk = make_task_kinematics(self.rig)
+        if self.fk is None:
+            raise ConfigError(f'rig {self.rig.name!r} (mechanism {self.rig.mechanism_type!r}) has no task space')
+        self.ch_meas = measurement_channels(self.names)
+        self.channels = list(self.fk.channels)
+        self.n = len(self.names)
+        self.pub = self.create_publisher(JointState, TOPIC_TASK_MEASURED, self.qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_measurement, self.qos)
+
+    def _on_measurement(self, msg: JointState) -> None:
+        try:
+            y = channel_values(msg, self.ch_meas, TOPIC_MEASUREMENTS)[:self.n]
+            foot = self.fk.forward(y)
+        except RigError as exc:
+            safe_publish(self.pub_diag, diagnostic_array(self, 2, 'forward_kinematics', str(exc), self.rig.name))
+            return
+        safe_publish(self.pub, channels_msg(self.channels, foot, ns_of(msg.header.stamp)))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(ForwardKinematicsNode, args, spin=spin_forever)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
