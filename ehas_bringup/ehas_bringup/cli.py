@@ -1,0 +1,530 @@
+"""The ``ehas`` command line: argparse front end, one typed ``cmd_*`` function per verb.
+
+Results go to stdout (``--json`` for machines), progress to stderr. Domain errors
+(:class:`ehas_plant.errors.RigError`) become a one-line message and exit code 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from ehas_plant.errors import RigError
+
+CONTROLLERS = ('pi', 'pid', 'cffpi', 'osffpi', 'osffpid')
+
+
+def repo_root() -> Path:
+    """The checkout's root (EHAS_ROOT from the ./ehas launcher, else derived from this file)."""
+    env = os.environ.get('EHAS_ROOT')
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[2]
+
+
+def _emit(obj: Any, as_json: bool, text: str) -> None:
+    if as_json:
+        json.dump(obj, sys.stdout, indent=2, sort_keys=False)
+        sys.stdout.write('\n')
+    else:
+        sys.stdout.write(text.rstrip('\n') + '\n')
+
+
+def _add_run_options(p: argparse.ArgumentParser, *, cycles_default: float | None = None) -> None:
+    p.add_argument('--rig', default='single_cylinder', help='rig name or YAML path (default single_cylinder)')
+    p.add_argument('--controller', choices=CONTROLLERS, help='control law (default: the rig file\'s)')
+    p.add_argument('--freq', type=float, help='demand frequency [Hz] (default: the rig file\'s)')
+    p.add_argument('--cycles', type=float, default=cycles_default, help='cycles to run and score')
+    p.add_argument('--amplitude', type=float, help='demand amplitude a [m] (default 0.02)')
+    p.add_argument('--pump', choices=('vd', 'fd'), help='pump mode (default: the rig file\'s)')
+    p.add_argument('--kp', type=float, help='proportional gain [V/m]')
+    p.add_argument('--ki', type=float, help='integral gain [V/(m s)]')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE', dest='overrides',
+                   help='override one value of the rig description (YAML value, dotted key), e.g. '
+                        'rig.ageing.fault_leakage_factor=10; repeatable')
+    p.add_argument('--json', action='store_true', help='machine-readable result on stdout')
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """['a.b=1', ...] -> {'a.b': 1, ...}; the value is parsed as YAML (numbers, booleans, lists)."""
+    from ehas_plant.errors import ConfigError
+    from ehas_plant.rig import parse_yaml_value
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition('=')
+        if not sep or not key.strip():
+            raise ConfigError(f'--set {item!r}: expected KEY=VALUE, e.g. rig.ageing.fault_time=4.0')
+        out[key.strip()] = parse_yaml_value(value)
+    return out
+
+
+def _rig_from_args(args: argparse.Namespace):
+    from ehas_plant.rig import load_rig
+    rig = load_rig(args.rig).with_overrides(parse_overrides(getattr(args, 'overrides', [])))
+    return rig.with_options(controller=args.controller, frequency=args.freq, cycles=args.cycles,
+                            amplitude=args.amplitude, pump_mode=args.pump, kp=args.kp, ki=args.ki)
+
+
+def format_leg_result(res: dict[str, Any]) -> str:
+    """Human-readable Table 4.1 indices of one leg run, in the thesis' units (mm, x10^3)."""
+    i, f = res['indices'], res['foot']
+    text = (f"{res['rig']} {res['controller']} {res['plan']} {res['frequency_hz']:g} Hz x {res['cycles']:g} cycles "
+            f"(after a {res['settle_time_s']:g} s hold)\n"
+            f"  IAE_f {i['IAE_f']:.3f}  RMSE_f {i['RMSE_f'] * 1e3:.3f} mm  (x {f['RMSE_fx'] * 1e3:.3f}, "
+            f"z {f['RMSE_fz'] * 1e3:.3f} mm)\n")
+    for k in ('l', 'u'):
+        text += (f"  IAE_{k} x10^3 {i[f'IAE_{k}'] * 1e3:.2f}  RMSE_{k} {i[f'RMSE_{k}'] * 1e3:.3f} mm  "
+                 f"CE_{k} x10^3 {i[f'CE_{k}'] * 1e3:.2f}  TV_{k} {i[f'TV_{k}']:.3f} V s\n")
+    if 'RMSE_rho' in f:
+        text += f"  radius error: RMSE {f['RMSE_rho'] * 1e3:.3f} mm, max {f['max_abs_rho'] * 1e3:.3f} mm\n"
+    return text.rstrip('\n')
+
+
+def format_result(res: dict[str, Any]) -> str:
+    """Human-readable lines of one run's indices (mm, kW only here)."""
+    if 'plan' in res:
+        return format_leg_result(res)
+    i = res['indices']
+    return (f"{res['rig']} {res['controller']} {res['frequency_hz']:g} Hz x {res['cycles']:g} cycles, "
+            f"pump {res['pump_mode']}\n"
+            f"  IAE {i['IAE']:.4f}  ISCE {i['ISCE']:.4f}  IADE {i['IADE']:.3f}  IADCE {i['IADCE']:.3f}\n"
+            f"  mean |e| {i['IAE'] * 1000 * res.get('amplitude_m', 0.02):.3f} mm, max |e| "
+            f"{res['max_abs_error_m'] * 1000:.3f} mm\n"
+            f"  pump power {res['pump_power_w'] / 1000:.2f} kW (FD reference {res['fd_power_w'] / 1000:.2f} kW), "
+            f"power saved {res['power_saved_w'] / 1000:.2f} kW")
+
+
+def format_condition(cond: dict[str, Any], too_few: bool = False) -> str:
+    """Lines of a condition trend (``analysis.condition_summary``); '' when no cycle was monitored
+    (unless ``too_few``: then say so)."""
+    if cond.get('cycles'):
+        text = f"\n  condition: {cond['worst_level']} (worst); per cycle score " + ', '.join(
+            f"{c['cycle']}:{c['score']:.3f}{'' if c['level'] == 'OK' else ' ' + c['level']}" for c in cond['cycles'])
+        causes = {c['likely_cause'] for c in cond['cycles'] if c['likely_cause']}
+        if causes:
+            text += '\n  likely cause: ' + '; '.join(sorted(causes))
+        return text
+    if cond and too_few:
+        return f"\n  condition: too few cycles to monitor ({cond['baseline_cycles']} baseline)"
+    return ''
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """Offline simulation of one run; prints the thesis indices (3.17a-e)."""
+    from .analysis import condition_summary, condition_trend
+    from .simulator import evaluate, simulate
+    rig = _rig_from_args(args)
+    run = simulate(rig, progress=not args.json)
+    res = evaluate(run)
+    res['realtime_factor'] = run.meta['realtime_factor']
+    if rig.plan is None:     # the bench: its sinusoid's amplitude and condition monitor
+        res['amplitude_m'] = rig.demand.amplitude
+        res['condition'] = condition_summary(condition_trend(run))
+    _emit(res, args.json, format_result(res) + f"\n  simulated {len(run) * rig.timing.tick:.2f} s at "
+                                               f"{run.meta['realtime_factor']:.0f}x real time"
+          + format_condition(res.get('condition', {})))
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Bring up the rig's node graph (ros2 run), record it to MCAP, then analyse the recording."""
+    from .analysis import analyze
+    from .bringup import run_graph
+    rig = _rig_from_args(args)
+    record = Path(args.record).resolve() if args.record else None
+    res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
+                    duration=args.duration, progress=not args.json)
+    if record is not None:
+        import shutil
+        shutil.copy(res.run_dir / 'params.yaml', res.mcap.with_suffix('.params.yaml'))
+    out: dict[str, Any] = {'run_dir': str(res.run_dir), 'mcap': str(res.mcap), 'mode': args.mode,
+                           'ros_domain_id': res.domain_id, 'exit_codes': res.exit_codes, 'problems': res.problems,
+                           'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks,
+                           'cpu_cores_per_node': res.cpu_per_node,
+                           'cpu_cores_total': sum(res.cpu_per_node.values()) if res.cpu_per_node else None,
+                           'clocked_wall_s': res.clocked_wall_s}
+    text = [f'run {res.run_dir.name}: {res.ticks} ticks in {res.wall_time_s:.1f} s wall; recording {res.mcap}']
+    if res.mcap.exists():
+        from .mcap_reader import is_complete
+        if not is_complete(res.mcap):
+            res.problems.append(f'the recording was not closed (no summary): ./ehas repair {res.mcap}')
+        try:
+            ana = analyze(res.mcap)
+            out['analysis'] = ana
+            text.append(format_result(ana) + format_condition(ana.get('condition', {})))
+            tm = ana['timing']
+            text.append(f"  recorded {ana['ticks']} ticks; " + ', '.join(
+                f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in tm.items()))
+            if args.mode == 'lockstep' and res.clocked_wall_s:
+                out['lockstep_realtime_factor'] = ana['ticks'] * rig.timing.tick / res.clocked_wall_s
+                text.append(f"  lockstep: {ana['ticks'] / res.clocked_wall_s:.0f} ticks/s "
+                            f"({out['lockstep_realtime_factor']:.2f}x real time)")
+            if res.cpu_per_node:
+                text.append('  CPU [cores]: ' + ', '.join(f'{n} {c:.2f}' for n, c in res.cpu_per_node.items())
+                            + f' (total {sum(res.cpu_per_node.values()):.2f})')
+            if not args.no_plots:
+                from .analysis import load_run, plot_run
+                out['plots'] = plot_run(load_run(res.mcap)[0], res.run_dir)
+                text.append('  plots: ' + ', '.join(out['plots']))
+        except RigError as exc:
+            res.problems.append(f'analysis failed: {exc}')
+    for p in res.problems:
+        text.append(f'PROBLEM: {p}')
+    _emit(out, args.json, '\n'.join(text))
+    return 1 if res.problems else 0
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    """Indices, timing figures and plots from a recorded run."""
+    from .analysis import analyze, load_run, plot_run
+    res = analyze(args.mcap)
+    text = format_result(res) + '\n  timing: ' + ', '.join(
+        f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in res['timing'].items())
+    text += format_condition(res.get('condition', {}), too_few=True)
+    if not args.no_plots:
+        out = Path(args.out) if args.out else Path(args.mcap).resolve().parent
+        res['plots'] = plot_run(load_run(args.mcap)[0], out)
+        text += '\n  plots: ' + ', '.join(res['plots'])
+    _emit(res, args.json, text)
+    return 0
+
+
+def cmd_repair(args: argparse.Namespace) -> int:
+    """Rebuild the summary and index of a recording whose writer was killed (ehas_bringup.mcap_repair)."""
+    from .mcap_repair import format_result, repair
+    res = repair(args.mcap, args.out, force=args.force)
+    _emit(res.to_json(), args.json, format_result(res))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Thesis Table 3.4 reproduced on the emulated rig, with Fig. 3.10 and 3.17 style plots."""
+    from .report import table_3_4
+    out = Path(args.out)
+    res = table_3_4(args.rig, out, freqs=args.freqs, progress=True, plots=not args.no_plots)
+    _emit(res, args.json, res['text'])
+    return 0
+
+
+def cmd_condition(args: argparse.Namespace) -> int:
+    """The condition monitor's verdicts for injected faults, per controller and frequency (thesis sec. 4.6)."""
+    from .condition_report import condition_table
+    res = condition_table(args.rig, tuple(args.controllers), tuple(args.freqs), progress=not args.json)
+    _emit(res, args.json, res['text'])
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Speed figures of this machine (offline simulation; later the ROS graph)."""
+    from .bench import run_bench
+    res = run_bench(args)
+    _emit(res, args.json, res['text'])
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Sweep the rig's uncalibrated effects (spool bandwidth, overlap) against thesis Table 3.4 IAE."""
+    from .calibration import sweep
+    res = sweep(args.rig, args.bandwidths, args.overlaps)
+    _emit(res, args.json, res['text'])
+    return 0
+
+
+def _freq_range(text: str) -> list[float]:
+    """'0.1..3' -> the thesis' frequencies in that range (0.1, 0.5, 1, 2, 3); '1,2' -> [1, 2]; '2' -> [2]."""
+    if '..' in text:
+        lo, hi = (float(x) for x in text.split('..'))
+        grid = [0.1, 0.2, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 7.0, 9.0]
+        return [f for f in grid if lo - 1e-9 <= f <= hi + 1e-9] or [lo, hi]
+    return [float(x) for x in text.split(',')]
+
+
+def _effect_overrides(items: list[str] | None) -> dict[str, float]:
+    """['spool_bandwidth=200', 'overlap_voltage=0'] -> {'spool_bandwidth': 200.0, 'overlap_voltage': 0.0}."""
+    from ehas_plant.errors import ConfigError
+    out: dict[str, float] = {}
+    for item in items or []:
+        name, sep, value = item.partition('=')
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            sep = ''
+        if not sep or not name.strip():
+            raise ConfigError(f'--effect {item!r}: expected NAME=NUMBER, e.g. spool_bandwidth=200')
+    return out
+
+
+def cmd_stability(args: argparse.Namespace) -> int:
+    """Extended Routh criterion (3.15f) of the linearised error dynamics (3.14a) along demand cycles,
+    set beside closed-loop simulations of the same gains on the emulated rig (unless --no-closed-loop)."""
+    from ehas_control.stability import plot_coefficients, plot_routh, sweep, to_json
+    from ehas_plant.rig import load_rig
+    rig = load_rig(args.rig)
+    act = rig.actuators[0]
+    model = rig.controller_model(act, args.controller)
+    freqs = _freq_range(args.freq)
+    effects = _effect_overrides(args.effect)
+    if effects:
+        from .stability_check import with_effects
+        with_effects(rig, effects)          # reject bad overrides before any work
+    results = sweep(model, rig.controller, args.controller, args.kp, args.ki, rig.demand.amplitude, freqs,
+                    points=args.points)
+    rows = [to_json(r) for r in results]
+    stable = all(r['stable'] for r in rows)
+    out = {'controller': args.controller, 'kp': args.kp, 'ki': args.ki, 'frequencies_hz': freqs,
+           'stable': stable, 'per_frequency': rows}
+    closed = []
+    if not args.no_closed_loop:
+        from dataclasses import asdict
+        from .stability_check import DEFAULT_THRESHOLDS, agreement, closed_loop_check, overall_agreement
+        for f, r in zip(freqs, rows):
+            if not args.json:
+                sys.stderr.write(f'\rstability: closed-loop simulation at {f:g} Hz ({args.sim_cycles:g} cycles)   ')
+                sys.stderr.flush()
+            cl = closed_loop_check(rig, args.controller, args.kp, args.ki, f, args.sim_cycles, effects=effects)
+            closed.append(cl)
+            r['closed_loop'] = dict(cl.to_json(), agreement=agreement(r['stable'], cl))
+        if not args.json:
+            sys.stderr.write('\n')
+        out['agreement'] = overall_agreement(freqs, [r['closed_loop']['agreement'] for r in rows])
+        out['closed_loop_settings'] = {'cycles': args.sim_cycles, 'rig_effects': effects,
+                                       'thresholds': asdict(DEFAULT_THRESHOLDS)}
+    lines = [f'{args.controller.upper()} K_P {args.kp:g} V/m, K_I {args.ki:g} V/(m s), a = '
+             f'{rig.demand.amplitude * 1e3:g} mm: criterion (3.15f) {"HOLDS" if stable else "FAILS"}']
+    for i, r in enumerate(rows):
+        s = r['summary']
+        lines.append(f"  {r['frequency']:4g} Hz {'stable  ' if r['stable'] else 'UNSTABLE'} "
+                     f"a2 {s['a2']['min']:.3g}..{s['a2']['max']:.3g}  a0 {s['a0']['min']:.3g}..{s['a0']['max']:.3g}  "
+                     f"r31 min {s['r31']['min']:.3g}  r41 min {s['r41']['min']:.3g}"
+                     + ''.join(f"\n      {f['text']}" for f in r['failures']))
+        if closed:
+            lines.append(f"      closed loop: {closed[i].describe()}\n"
+                         f"      -> {r['closed_loop']['agreement']['verdict']}")
+    if closed:
+        ag = out['agreement']
+        eff = (' with rig effects ' + ', '.join(f'{k}={v:g}' for k, v in effects.items())) if effects else ''
+        lines.append(f'  closed loop{eff} ({args.sim_cycles:g} cycles, first skipped): '
+                     + ('criterion and simulation agree at every frequency' if ag['agree'] else
+                        'criterion conservative at ' + (', '.join(f'{f:g}' for f in ag['conservative_at_hz']) or '-')
+                        + ' Hz; optimistic at ' + (', '.join(f'{f:g}' for f in ag['optimistic_at_hz']) or '-')
+                        + ' Hz'))
+    if not args.no_plots:
+        outdir = Path(args.out)
+        outdir.mkdir(parents=True, exist_ok=True)
+        tag = f'{args.controller}_kp{args.kp:g}_ki{args.ki:g}'
+        out['plots'] = [plot_coefficients(results, outdir / f'coefficients_{tag}.png'),
+                        plot_routh(results, outdir / f'routh_{tag}.png')]
+        if closed:
+            from .stability_check import plot_closed_loop
+            out['plots'].append(plot_closed_loop(closed, outdir / f'closed_loop_{tag}.png'))
+        lines.append('  plots: ' + ', '.join(out['plots']))
+    _emit(out, args.json, '\n'.join(lines))
+    return 0
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    """RCGA (or DE) identification (thesis sec. 3.5) of the OSFF or CFF model from a recorded PI run: the
+    mean/SD table (3.12f,g), the bias vs the rig's true values with the bounds the estimates sit at, and
+    with ``--validate`` the identified model's open-loop prediction (Is (3.12d), IAE (3.17a)) of the
+    identification recording (in-sample) and of held-out recordings, beside the catalogue model's.
+
+    ``--condition`` (thesis sec. 4.6 step 2): the condition set (c_v, c_l, c_lc, F_c, sigma_v) on RUN.mcap
+    and, with ``--baseline``, on the baseline recording with the same seeds and settings: per parameter the
+    two estimates, the change, whether it exceeds the runs' spread and the thesis' reading.
+    The results and their text are built in :mod:`ehas_bringup.identify_report`."""
+    from ehas_plant.errors import ConfigError
+
+    from . import identify_report as report
+
+    method = args.method or ('de' if args.condition else 'ga')
+    runs = args.runs if args.runs is not None else (5 if args.condition and method == 'de' else 50)
+    if runs < 1:
+        raise ConfigError(f'--runs {runs}: at least 1')
+    if args.generations is not None and args.generations < 1:
+        raise ConfigError(f'--generations {args.generations}: at least 1')
+    if not args.condition and (args.baseline or args.fixed):
+        raise ConfigError('--baseline and --fixed belong to --condition')
+    if args.condition:
+        if args.model != 'osff':
+            raise ConfigError('--condition re-identifies the OSFF model (orifice leakage c_lA, 2.3c,d), '
+                              'not --model cff')
+        if args.validate:
+            raise ConfigError('--validate is not available with --condition')
+        out, text = report.condition_report(args, method, runs)
+        _emit(out, args.json, '\n'.join(text))
+        return 0
+
+    rig, problem = report.problem_of(args.mcap, args.model)
+    out, text, identified = report.fit_report(args, method, runs, rig, problem)
+    if args.validate:
+        out['validation'], more = report.validation_report(args, rig, problem, identified)
+        text += more
+    _emit(out, args.json, '\n'.join(text))
+    return 0
+
+
+def cmd_topics(args: argparse.Namespace) -> int:
+    """``ros2 topic list|echo|hz`` on rclpy's graph API, for machines without the ROS 2 command line."""
+    from .topics_cli import run
+    return run(args)
+
+
+def cmd_test(args: argparse.Namespace) -> int:
+    """Run the test suite (pytest) with the bootstrapped environment."""
+    extra = list(args.pytest_args)
+    # the suite unless a test path is named (an option's value such as '-k name' is not a path)
+    named = any(not a.startswith('-') and (repo_root() / a.split('::')[0]).exists() for a in extra)
+    targets = [] if named else [str(repo_root() / 'tests')]
+    quiet = [] if any(a.startswith(('-q', '-v')) for a in extra) else ['-q']
+    cmd = [sys.executable, '-m', 'pytest', *quiet, *targets, *extra]
+    return subprocess.call(cmd, cwd=repo_root())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='ehas', description='Emulated electrohydraulic rigs of the OSFF thesis.')
+    sub = ap.add_subparsers(dest='verb', required=True, metavar='VERB')
+
+    p = sub.add_parser('run', help='bring up the ROS 2 graph of a rig (ros2 run), record MCAP, analyse')
+    _add_run_options(p)
+    p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    p.add_argument('--record', help='MCAP path (default RUNS_DIR/<run>/run.mcap)')
+    p.add_argument('--duration', type=float, help='run length [s] (default: cycles / freq)')
+    p.add_argument('--runs-dir', default=str(repo_root() / 'runs'), help='where run directories go')
+    p.add_argument('--no-plots', action='store_true')
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser('analyze', help='indices, timing and plots from a recorded MCAP')
+    p.add_argument('mcap')
+    p.add_argument('--out', help='plot directory (default: beside the MCAP)')
+    p.add_argument('--no-plots', action='store_true')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser('repair', help='rebuild the summary and index of a recording whose writer was killed')
+    p.add_argument('mcap', help='the .mcap file (or a run folder holding one)')
+    p.add_argument('--out', help='write the repaired file here and leave the original untouched (default: in '
+                                 'place, the original renamed RUN.mcap.orig)')
+    p.add_argument('--force', action='store_true', help='rebuild even a file that has its summary and footer')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_repair)
+
+    p = sub.add_parser('sim', help='offline simulation on the same tick sequence as the graph')
+    _add_run_options(p)
+    p.set_defaults(func=cmd_sim)
+
+    p = sub.add_parser('report', help='thesis Table 3.4 on the emulated rig, with plots')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--out', default=str(repo_root() / 'reports' / 'table_3_4'), help='output directory')
+    p.add_argument('--freqs', type=float, nargs='+', default=[0.1, 0.5, 1, 2, 3, 4, 5, 7])
+    p.add_argument('--no-plots', action='store_true')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser('condition', help='condition monitor verdicts for injected faults (thesis sec. 4.6)')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--controllers', nargs='+', choices=('pi', 'cffpi', 'osffpi'), default=['osffpi', 'cffpi', 'pi'])
+    p.add_argument('--freqs', type=float, nargs='+', default=[0.5, 1.0, 2.0])
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_condition)
+
+    p = sub.add_parser('bench', help='speed benchmarks with same-run baselines')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--seconds', type=float, default=3.0, help='simulated seconds per offline measurement')
+    p.add_argument('--graph-seconds', type=float, default=10.0, help='wall seconds of the graph measurements')
+    p.add_argument('--offline-only', action='store_true', help='skip the ROS graph measurements')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_bench)
+
+    p = sub.add_parser('calibrate', help='sweep spool bandwidth and overlap against thesis Table 3.4 IAE')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--bandwidths', type=float, nargs='+', default=[15, 20, 25, 30, 40])
+    p.add_argument('--overlaps', type=float, nargs='+', default=[0.0, 0.4, 0.8, 1.2])
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser('stability', help='extended Routh criterion along the demand cycle (thesis sec. 3.6)')
+    p.add_argument('--rig', default='single_cylinder')
+    p.add_argument('--controller', choices=('osffpi', 'cffpi'), default='osffpi')
+    p.add_argument('--kp', type=float, default=180.0)
+    p.add_argument('--ki', type=float, default=100.0)
+    p.add_argument('--freq', default='0.1..3', help="frequencies: '0.1..3', '1,2' or '2' [Hz]")
+    p.add_argument('--points', type=int, default=400)
+    p.add_argument('--no-closed-loop', action='store_true',
+                   help='skip the closed-loop simulations of the same gains (docs/stability.md)')
+    p.add_argument('--sim-cycles', type=float, default=3.0,
+                   help='demand cycles per closed-loop simulation; the first is skipped as start-up (default 3)')
+    p.add_argument('--effect', action='append', metavar='NAME=VALUE',
+                   help='override a rig effect for the simulations only (SI units, repeatable), '
+                        'e.g. --effect spool_bandwidth=200 --effect overlap_voltage=0')
+    p.add_argument('--out', default=str(repo_root() / 'reports' / 'stability'))
+    p.add_argument('--no-plots', action='store_true')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_stability)
+
+    p = sub.add_parser('identify', help='RCGA identification of the OSFF/CFF model from a recorded PI run')
+    p.add_argument('mcap')
+    p.add_argument('--model', choices=('osff', 'cff'), default='osff')
+    p.add_argument('--condition', action='store_true',
+                   help='identify the condition set (the wear parameters c_vA, c_lA, c_lc, F_c, sigma_v of the '
+                        'OSFF model, thesis sec. 4.6 step 2) instead of the model\'s decision vector (3.12b,c)')
+    p.add_argument('--baseline', metavar='HEALTHY.mcap',
+                   help='--condition: also identify this earlier recording (same seeds and settings) and '
+                        'report the change of every parameter from it, with the thesis\' reading')
+    p.add_argument('--fixed', choices=('identified', 'catalogue'),
+                   help="--condition: the values of the other parameters: 'identified' = the model-set "
+                        "identification of the baseline recording (default with --baseline), 'catalogue' = "
+                        "the rig file's (default without)")
+    p.add_argument('--runs', type=int,
+                   help='independent runs (default 50; 5 for --condition with DE)')
+    p.add_argument('--method', choices=('ga', 'de'),
+                   help='RCGA (default) or differential evolution (default for --condition)')
+    p.add_argument('--generations', type=int,
+                   help='maximum generations per run (default: RCGA 100; DE 100, 300 for --condition)')
+    p.add_argument('--significance', type=float, default=2.0,
+                   help='--baseline: a change is significant above this many SDs of the runs of either '
+                        'identification (default 2)')
+    p.add_argument('--min-change', type=float, default=0.10,
+                   help='--baseline: ... and at least this relative change (default 0.10)')
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--validate', nargs='+', metavar='HELD.mcap',
+                   help='held-out recordings: open-loop prediction (Is, IAE) by the identified model, the '
+                        'catalogue model and the rig\'s true values, and the same on RUN.mcap (in-sample)')
+    p.add_argument('--no-plots', action='store_true')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_identify)
+
+    p = sub.add_parser('topics', help="the graph's topics: list, echo TOPIC, hz TOPIC (ros2 topic's answers)")
+    from .topics_cli import add_arguments as add_topics_arguments
+    add_topics_arguments(p)
+    p.set_defaults(func=cmd_topics)
+
+    p = sub.add_parser('test', help='run the test suite')
+    p.add_argument('pytest_args', nargs=argparse.REMAINDER, help='extra pytest arguments')
+    p.set_defaults(func=cmd_test)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ['test']:
+        # everything after 'test' is pytest's, options first included (argparse's REMAINDER refuses
+        # a leading option such as '-q' or '-k')
+        args = argparse.Namespace(verb='test', func=cmd_test, pytest_args=argv[1:])
+    else:
+        args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except RigError as exc:
+        sys.stderr.write(f'ehas {args.verb}: error: {exc}\n')
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write(f'ehas {args.verb}: interrupted\n')
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())
