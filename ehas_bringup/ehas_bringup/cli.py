@@ -367,6 +367,29 @@ def cmd_identify(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Republish a recording on its own topics (QoS, timing, /clock), or check a controller against it."""
+    from .replay import (ReplayError, check_controller, check_controller_offline, format_check, format_replay,
+                         replay)
+    rate = 0.0 if args.fast else args.rate
+    if args.check_controller or args.offline:
+        if args.topics or args.loop:
+            raise ReplayError('--check-controller replays /clock, /ehas/demand and /ehas/measurements once; '
+                              'it takes no --topics or --loop')
+        overrides = parse_overrides(args.overrides)
+        res = check_controller_offline(args.mcap, overrides) if args.offline else \
+            check_controller(args.mcap, overrides, progress=not args.json)
+        _emit(res, args.json, format_check(res))
+        return 0
+    if args.overrides:
+        raise ReplayError('--set changes the controller of --check-controller; a plain replay republishes the '
+                          'recording as it is')
+    res = replay(args.mcap, rate=rate, topics=args.topics, loops=None if args.loop else 1,
+                 wait_readers=args.wait_readers, timeout=args.wait_timeout, progress=not args.json)
+    _emit(res.to_json(), args.json, format_replay(res))
+    return 0
+
+
 def cmd_topics(args: argparse.Namespace) -> int:
     """``ros2 topic list|echo|hz`` on rclpy's graph API, for machines without the ROS 2 command line."""
     from .topics_cli import run
@@ -496,6 +519,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--no-plots', action='store_true')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_identify)
+
+    p = sub.add_parser('replay', help='republish a recording on its own topics (recorded QoS, timing, /clock), '
+                                      'or --check-controller: its demand and measurements into a fresh controller')
+    p.add_argument('mcap', help='the .mcap file (or a run folder holding one)')
+    p.add_argument('--rate', type=float, default=1.0,
+                   help='playback speed: 1 real time by the recorded log times, X scaled, 0 as fast as the '
+                        'readers take it (default 1)')
+    p.add_argument('--fast', action='store_true', help='the same as --rate 0')
+    p.add_argument('--topics', nargs='+', metavar='TOPIC',
+                   help='replay only these topics (default every recorded one; /clock is always published)')
+    p.add_argument('--loop', action='store_true', help='start again at the end, until Ctrl-C')
+    p.add_argument('--wait-readers', type=int, default=0, metavar='N',
+                   help='before the first message, wait until every topic has N matched readers (default 0)')
+    p.add_argument('--wait-timeout', type=float, default=30.0, metavar='S',
+                   help='how long --wait-readers waits before giving up (default 30 s)')
+    p.add_argument('--check-controller', action='store_true',
+                   help='replay the recorded demand and measurements lockstep into a fresh valve_controller per '
+                        'valve and compare its commands with the recorded ones')
+    p.add_argument('--offline', action='store_true',
+                   help='the controller check without ROS (the recorded columns into the controller directly)')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE', dest='overrides',
+                   help='--check-controller: override one value of the recording\'s rig description, e.g. '
+                        'controller.gains.kp=250; repeatable')
+    p.add_argument('--json', action='store_true')
+    p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser('topics', help="the graph's topics: list, echo TOPIC, hz TOPIC (ros2 topic's answers)")
     from .topics_cli import add_arguments as add_topics_arguments
