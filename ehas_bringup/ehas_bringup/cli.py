@@ -38,6 +38,8 @@ def _add_run_options(p: argparse.ArgumentParser, *, cycles_default: float | None
     p.add_argument('--rig', default='single_cylinder', help='rig name or YAML path (default single_cylinder)')
     p.add_argument('--controller', choices=CONTROLLERS, help='control law (default: the rig file\'s)')
     p.add_argument('--freq', type=float, help='demand frequency [Hz] (default: the rig file\'s)')
+    p.add_argument('--plan', choices=('vertical', 'circle'),
+                   help='foot plan of a leg rig (spec manipulators 4.1; default: the rig file\'s)')
     p.add_argument('--cycles', type=float, default=cycles_default, help='cycles to run and score')
     p.add_argument('--amplitude', type=float, help='demand amplitude a [m] (default 0.02)')
     p.add_argument('--pump', choices=('vd', 'fd'), help='pump mode (default: the rig file\'s)')
@@ -66,7 +68,8 @@ def _rig_from_args(args: argparse.Namespace):
     from ehas_plant.rig import load_rig
     rig = load_rig(args.rig).with_overrides(parse_overrides(getattr(args, 'overrides', [])))
     return rig.with_options(controller=args.controller, frequency=args.freq, cycles=args.cycles,
-                            amplitude=args.amplitude, pump_mode=args.pump, kp=args.kp, ki=args.ki)
+                            amplitude=args.amplitude, pump_mode=args.pump, kp=args.kp, ki=args.ki,
+                            plan=getattr(args, 'plan', None))
 
 
 def format_leg_result(res: dict[str, Any]) -> str:
@@ -202,9 +205,21 @@ def cmd_repair(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    """Thesis Table 3.4 reproduced on the emulated rig, with Fig. 3.10 and 3.17 style plots."""
+    """Thesis Table 3.4 reproduced on the emulated rig, with Fig. 3.10 and 3.17 style plots; on a leg rig
+    Table 4.1 with Figs. 4.5-4.11 style plots, or the gain sensitivity of sec. 4.7.6 (ehas_bringup.leg_report)."""
+    from ehas_plant.errors import ConfigError
+    from ehas_plant.rig import load_rig
+
+    from .leg_report import is_leg_rig, report_from_args
+    if is_leg_rig(load_rig(args.rig)):
+        res = report_from_args(args, repo_root() / 'reports')
+        _emit(res, args.json, res['text'])
+        return 0
+    if args.plan or args.gain_sensitivity or args.overrides:
+        raise ConfigError(f'rig {args.rig!r}: --plan, --gain-sensitivity and --set belong to the leg report '
+                          f'(a rig with a task-space plan)')
     from .report import table_3_4
-    out = Path(args.out)
+    out = Path(args.out) if args.out else repo_root() / 'reports' / 'table_3_4'
     res = table_3_4(args.rig, out, freqs=args.freqs, progress=True, plots=not args.no_plots)
     _emit(res, args.json, res['text'])
     return 0
@@ -439,10 +454,18 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p)
     p.set_defaults(func=cmd_sim)
 
-    p = sub.add_parser('report', help='thesis Table 3.4 on the emulated rig, with plots')
+    p = sub.add_parser('report', help='thesis Table 3.4 on the emulated rig (a leg rig: Table 4.1), with plots')
     p.add_argument('--rig', default='single_cylinder')
-    p.add_argument('--out', default=str(repo_root() / 'reports' / 'table_3_4'), help='output directory')
-    p.add_argument('--freqs', type=float, nargs='+', default=[0.1, 0.5, 1, 2, 3, 4, 5, 7])
+    p.add_argument('--out', help='output directory (default reports/table_3_4; leg: reports/table_4_1, '
+                                 'reports/gain_sensitivity)')
+    p.add_argument('--freqs', type=float, nargs='+',
+                   help='frequencies [Hz] (default: the thesis table\'s, 0.1 0.5 1 2 3 4 5 7; leg 0.1 0.2 0.5 1)')
+    p.add_argument('--plan', choices=('vertical', 'circle'), help='leg: only this foot plan (default both)')
+    p.add_argument('--gain-sensitivity', action='store_true',
+                   help='leg: thesis sec. 4.7.6 instead of Table 4.1 (vertical 0.2 Hz, upper K_P x1, x2, x2.5)')
+    p.add_argument('--cycles', type=float, help='leg: plan cycles (default the rig file\'s, 2)')
+    p.add_argument('--set', action='append', default=[], metavar='KEY=VALUE', dest='overrides',
+                   help='leg: override one value of the rig description for every run (as for sim)')
     p.add_argument('--no-plots', action='store_true')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_report)

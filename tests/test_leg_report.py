@@ -1,0 +1,222 @@
+"""The serial leg's report (ehas_bringup.leg_report, issue 8): Table 4.1's index definitions on a synthetic run,
+the JSON shape, the --plan options of the CLI, the per-valve gain override, the ordering OSFFPID < PID of the
+must-show and the gain-sensitivity runs of thesis 4.7.6."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from ehas_bringup import cli
+from ehas_bringup.leg_report import (INDEX_NAMES, ORDERING_INDICES, THESIS_GAINS, OscillationThresholds, gain_sensitivity,
+                                     leg_rig, oscillation_figure, table_4_1)
+from ehas_bringup.simulator import RunData, evaluate, scored, simulate
+from ehas_bringup.thesis_data import TABLE_4_1, TABLE_4_1_CONDITIONS, TABLE_4_1_DOUBTS
+from ehas_plant.errors import ConfigError
+from ehas_plant.rig import load_rig
+
+LEG = load_rig('serial_leg')
+THESIS_NAMES = ('IAE_f', 'RMSE_f', 'IAE_l', 'RMSE_l', 'IAE_u', 'RMSE_u', 'CE_l', 'CE_u', 'TV_l', 'TV_u')
+
+
+def _columns(n: int, dt: float) -> dict[str, np.ndarray]:
+    """The columns evaluate() and the oscillation figure read, zero, with t_k = k dt."""
+    cols = {c: np.zeros(n) for c in ('foot/x_d', 'foot/z_d', 'foot/x', 'foot/z', 'lower/error', 'upper/error',
+                                     'lower/coil', 'upper/coil')}
+    cols['t'] = np.arange(n) * dt
+    return cols
+
+
+def _synthetic_run(plan: str) -> RunData:
+    """A leg run whose signals are chosen by hand: garbage during the settling hold, then over the scored
+    n T: lower error +2 mm constant, upper error +-1 mm alternating, foot error (3, 4) mm (|e_f| = 5 mm),
+    lower coil 0.2 V, upper coil alternating +0.1 / -0.3 V."""
+    rig = LEG.with_overrides({'plan.settle_time': 1.0}).with_options(plan=plan, frequency=0.5, cycles=2)
+    dt = rig.timing.tick
+    n = int(round(rig.duration / dt))
+    cols = _columns(n, dt)
+    run = RunData(cols, rig)
+    m = scored(run)
+    hold = ~m
+    k = np.arange(n)
+    alt = np.where(k % 2 == 0, 1.0, -1.0)
+    cols['lower/error'][:] = np.where(m, 0.002, 0.5)
+    cols['upper/error'][:] = np.where(m, 0.001 * alt, -0.7)
+    cols['lower/coil'][:] = np.where(m, 0.2, 9.0)
+    cols['upper/coil'][:] = np.where(m, np.where(alt > 0, 0.1, -0.3), -9.0)
+    # demand on a circle of radius 40 mm about (0, z_c); response offset by (-3, -4) mm
+    th = 2 * np.pi * 0.5 * cols['t']
+    xd, zd = 0.040 * np.sin(th), 0.040 * np.sin(th - np.pi / 2)
+    cols['foot/x_d'][:], cols['foot/z_d'][:] = xd, zd
+    cols['foot/x'][:] = np.where(m, xd - 0.003, 1.0)
+    cols['foot/z'][:] = np.where(m, zd - 0.004, 1.0)
+    assert hold.sum() == 1000 and m.sum() == 4000
+    return run
+
+
+def test_index_definitions_on_a_synthetic_run():
+    """(4.12a-g) by hand over the scored 2 T = 4 s only (the settling hold's garbage ignored):
+    IAE_i = int|e|/(a n T), RMSE_i = sqrt(mean e^2), CE_i = int V^2/(V_max^2 n T) with V_max = 2 V, TV = int|V|."""
+    run = _synthetic_run('vertical')
+    res = evaluate(run)
+    i = res['indices']
+    a, dur = 0.035, 4.0
+    assert i['IAE_l'] == pytest.approx(0.002 / a, rel=1e-12)
+    assert i['RMSE_l'] == pytest.approx(0.002, rel=1e-12)
+    assert i['IAE_u'] == pytest.approx(0.001 / a, rel=1e-12)
+    assert i['RMSE_u'] == pytest.approx(0.001, rel=1e-12)
+    assert i['IAE_f'] == pytest.approx(0.005 / a, rel=1e-9)
+    assert i['RMSE_f'] == pytest.approx(0.005, rel=1e-9)
+    assert res['foot']['RMSE_fx'] == pytest.approx(0.003, rel=1e-9)
+    assert res['foot']['RMSE_fz'] == pytest.approx(0.004, rel=1e-9)
+    assert i['CE_l'] == pytest.approx(0.2 ** 2 / 4.0, rel=1e-12)
+    assert i['CE_u'] == pytest.approx((0.1 ** 2 + 0.3 ** 2) / 2 / 4.0, rel=1e-12)
+    assert i['TV_l'] == pytest.approx(0.2 * dur, rel=1e-12)
+    assert i['TV_u'] == pytest.approx(0.2 * dur, rel=1e-12)
+    assert res['scored_ticks'] == 4000
+
+
+def test_index_names_are_the_thesis():
+    """`indices` of a leg run: exactly Table 4.1's names in its order, the circle's radius error under `foot`;
+    the thesis table of thesis_data has the same names, both controllers and eight conditions."""
+    for plan in ('vertical', 'circle'):
+        res = evaluate(_synthetic_run(plan))
+        assert tuple(res['indices']) == THESIS_NAMES
+        assert ('RMSE_rho' in res['foot']) == (plan == 'circle')
+    assert INDEX_NAMES == THESIS_NAMES
+    assert set(ORDERING_INDICES) <= set(THESIS_NAMES)
+    assert all(len(TABLE_4_1[k][c]) == len(TABLE_4_1_CONDITIONS) == 8 for k in TABLE_4_1 for c in ('osffpid', 'pid'))
+    # the two OCR doubts of spec 7 M1 are flagged, on entries that exist
+    assert {(k, c, p, f) for k, c, p, f in TABLE_4_1_DOUBTS} == {('IAE_l', 'osffpid', 'vertical', 1.0),
+                                                                 ('IAE_l', 'osffpid', 'circle', 1.0)}
+    assert TABLE_4_1['IAE_l']['osffpid'][TABLE_4_1_CONDITIONS.index(('circle', 1.0))] == 6.315
+
+
+def test_sim_json_of_the_leg(capsys):
+    """`ehas sim --rig serial_leg --plan P --controller C --freq F --json` prints evaluate()'s result with the
+    thesis' index names; the plan and controller are the ones asked for."""
+    rc = cli.main(['sim', '--rig', 'serial_leg', '--plan', 'vertical', '--controller', 'osffpid', '--freq', '1',
+                   '--cycles', '1', '--set', 'plan.settle_time=1', '--json'])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out)
+    assert (res['plan'], res['controller'], res['frequency_hz'], res['cycles']) == ('vertical', 'osffpid', 1.0, 1.0)
+    assert tuple(res['indices']) == THESIS_NAMES
+    assert all(np.isfinite(v) and v >= 0 for v in res['indices'].values())
+
+
+@pytest.mark.parametrize('argv', [['sim', '--plan', 'vertical'], ['run', '--plan', 'circle'],
+                                  ['report', '--plan', 'vertical'], ['report', '--gain-sensitivity']])
+def test_plan_options_on_the_bench_are_a_clear_error(argv, capsys):
+    """--plan (and the leg report's options) on the single-cylinder bench: exit 2 and a message naming --plan /
+    the leg, before anything runs."""
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert 'error' in err and ('plan' in err or 'leg' in err), err
+
+
+def test_bench_sim_is_the_bench():
+    """`ehas sim` on the single cylinder still gives the bench's indices (3.17a-d) with its amplitude and
+    condition summary (the --plan option defaults to None and changes nothing there)."""
+    args = cli.build_parser().parse_args(['sim', '--cycles', '1', '--freq', '2'])
+    assert args.plan is None
+    rig = cli._rig_from_args(args)
+    assert rig == load_rig('single_cylinder').with_options(frequency=2.0, cycles=1)
+
+
+def test_per_actuator_gain_override():
+    """actuators[i].controller.gains: the upper valve's K_P alone (thesis 4.7.6), through Rig.controller_for and
+    into the simulator's controllers; a bad override is refused naming its key."""
+    rig = leg_rig(LEG, 'pid', 'vertical', 0.2, upper_kp_ratio=2.5)
+    lower, upper = rig.actuators
+    assert rig.controller_for(lower).gains.kp == 27.0
+    assert rig.controller_for(upper).gains.kp == pytest.approx(67.5)
+    assert rig.controller_for(upper).gains.ki == 10.5 and rig.controller_for(upper).gains.kd == 0.22
+    from ehas_bringup.simulator import build_loop
+    ctl = build_loop(rig).controllers
+    assert ctl[0].gains[0] == 27.0 and ctl[1].gains[0] == pytest.approx(67.5)
+    # the command-line gains still reach the valves without an override; the control law is the rig's
+    rig = leg_rig(LEG, 'osffpid', 'vertical', 0.2, upper_kp_ratio=2.0)
+    assert rig.controller_for(upper).type == 'osffpid' and rig.controller_for(rig.actuators[1]).gains.kp == 19.0
+    with pytest.raises(ConfigError, match='actuators.upper.controller.gains'):
+        LEG.with_overrides({'actuators': [{'name': 'lower'}, {'name': 'upper', 'controller': {'gains': {'kp': -1}}}]})
+    with pytest.raises(ConfigError, match='only .gains.'):
+        LEG.with_overrides({'actuators': [{'name': 'lower'}, {'name': 'upper', 'controller': {'type': 'pid'}}]})
+
+
+def test_table_4_1_json_shape(tmp_path):
+    """A one-condition report: rows with the thesis' names beside the thesis' values (SI), the ratios with
+    the thesis' own, the ordering check and the RMSE_f note, written to table_4_1.json."""
+    res = table_4_1('serial_leg', tmp_path, plans=('circle',), freqs=(0.5,), progress=False, plots=False,
+                    overrides={'plan.settle_time': 2.0, 'plan.cycles': 1})
+    on_disk = json.loads((tmp_path / 'table_4_1.json').read_text())
+    assert on_disk['rows'] == json.loads(json.dumps(res['rows']))
+    assert [r['controller'] for r in res['rows']] == ['osffpid', 'pid']
+    for r in res['rows']:
+        assert tuple(r['indices']) == THESIS_NAMES and tuple(r['thesis']) == THESIS_NAMES
+        assert r['gains'] == THESIS_GAINS[r['controller']]
+        assert '--plan circle' in r['command'] and '--freq 0.5' in r['command']
+    j = TABLE_4_1_CONDITIONS.index(('circle', 0.5))
+    assert res['rows'][1]['thesis']['RMSE_l'] == pytest.approx(TABLE_4_1['RMSE_l']['pid'][j] / 1e3)
+    (ratio,) = res['ratios']
+    assert ratio['RMSE_l_thesis'] == pytest.approx(3.64 / 1.23)
+    assert ratio['RMSE_l'] == pytest.approx(res['rows'][1]['indices']['RMSE_l'] / res['rows'][0]['indices']['RMSE_l'])
+    assert res['rmse_l_ratio_0_5hz']['circle']['thesis'] == 2.96
+    o = res['ordering']
+    assert o['conditions'] == 1 and o['holds'] == (not o['failures'])
+    assert 'RMSE_f' in res['text'] and '24 mm' in res['rmse_f_note']
+
+
+#: the must-show of issue 8 over all eight conditions: 16 leg simulations with the rig's 10 s settling hold
+#: (about 16 x 14-20 s of simulated time); run by `-m slow` or the report (docs/serial_leg.md)
+EIGHT = TABLE_4_1_CONDITIONS
+
+
+@pytest.mark.parametrize('plan, freq', EIGHT)
+def test_osffpid_below_pid_at_every_condition(plan, freq):
+    """Issue 8 must-show: OSFFPID below PID in IAE_f, RMSE_l and RMSE_u (each controller with its thesis
+    gains, spec 3.5), scored over 2 cycles after the rig's settling hold."""
+    idx = {c: evaluate(simulate(leg_rig(LEG, c, plan, freq)))['indices'] for c in ('osffpid', 'pid')}
+    worse = {k: (idx['osffpid'][k], idx['pid'][k]) for k in ORDERING_INDICES if not idx['osffpid'][k] < idx['pid'][k]}
+    assert not worse, f'{plan} {freq:g} Hz: OSFFPID not below PID in {worse}'
+
+
+def test_oscillation_figure_detects_an_oscillation():
+    """The figure's band excludes the plan's own content and flags a hunting voltage: a run's upper voltage
+    with a 3 Hz, 30 mV sine added (0.2 Hz plan) oscillates, the same run without it does not, and a slow
+    (2 x f) swing of the same size stays outside the band."""
+    rig = LEG.with_overrides({'plan.settle_time': 1.0}).with_options(plan='vertical', frequency=0.2, cycles=1)
+    n = int(round(rig.duration / rig.timing.tick))
+    cols = _columns(n, rig.timing.tick)
+    t = cols['t']
+    rng = np.random.default_rng(1)
+    base = 0.18 + 0.02 * np.sin(2 * np.pi * 0.2 * t) + 1e-3 * rng.standard_normal(n)
+    th = OscillationThresholds()
+    for extra, expect in ((0.0, False), (0.030 * np.sin(2 * np.pi * 3.0 * t), True),
+                          (0.030 * np.sin(2 * np.pi * 0.4 * t), False)):
+        cols['upper/coil'] = base + extra
+        cols['upper/error'] = 1e-4 * np.sin(2 * np.pi * 0.2 * t) + 1e-6 * rng.standard_normal(n)
+        fig = oscillation_figure(RunData(dict(cols), rig), 'upper', th)
+        assert fig['oscillates'] is expect, (fig, expect)
+        assert fig['band_hz'] == [th.band_low_factor * 0.2, th.band_high]
+    assert fig['voltage_band_rms_v'] < th.voltage_rms_limit
+
+
+def test_gain_sensitivity_x1_and_x2_5():
+    """Thesis 4.7.6 at 0.2 Hz, upper K_P x1 and x2.5, both controllers: one cycle after a 5 s hold (the figure's
+    band starts at 1 Hz, so one 5 s cycle holds many periods of any hunting). Measured: the figure is named,
+    the override reaches the upper valve only, OSFFPID stays smooth at both ratios (as the thesis says) and the
+    stiffer upper loop tracks no worse. Whether PID oscillates at x2.5 is reported, not asserted here (the
+    emulated leg does not: docs/serial_leg.md, 'Gain sensitivity')."""
+    res = gain_sensitivity('serial_leg', None, ratios=(1.0, 2.5), cycles=1, overrides={'plan.settle_time': 5.0},
+                           progress=False, plots=False)
+    assert 'band-passed' in res['figure'] and res['thresholds'] == vars(OscillationThresholds())
+    rows = {(r['controller'], r['upper_kp_ratio']): r for r in res['rows']}
+    assert set(rows) == {(c, k) for c in ('pid', 'osffpid') for k in (1.0, 2.5)}
+    for c in ('pid', 'osffpid'):
+        g1, g25 = rows[(c, 1.0)]['gains'], rows[(c, 2.5)]['gains']
+        assert g25['upper']['kp'] == pytest.approx(2.5 * g1['upper']['kp'])
+        assert g25['lower'] == g1['lower'] == THESIS_GAINS[c]
+        assert rows[(c, 2.5)]['indices']['RMSE_u'] <= 1.2 * rows[(c, 1.0)]['indices']['RMSE_u']
+    for k in (1.0, 2.5):
+        assert not rows[('osffpid', k)]['oscillation']['upper']['oscillates']
+    assert 'PID' in res['text'] and res['figure'] in res['text']
