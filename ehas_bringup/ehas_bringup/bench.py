@@ -6,6 +6,15 @@ with every rig effect on, (a) the plant alone (numba RK4 at the rig's substep),
 very same plant code run interpreted (numba's ``njit`` replaced by the identity)
 and integrated by a plain explicit-Euler Python loop at 10 us steps.
 
+Offline loops (issue 9), measured interleaved in the same run (compiled, Python, plant alone, per
+repetition; ranges over the repetitions): the compiled loop (``simulate(rig)``, one numba call for the
+whole run, :mod:`ehas_bringup.compiled_loop`) beside the Python tick loop (``simulate(rig, compiled=False)``)
+and the plant alone (a) called once per tick from Python, as the Python loop calls it, (b) replayed in one
+compiled call over the same run's coil voltages (no Python per tick: the floor of the compiled loop),
+on single_cylinder and serial_leg; the compiled loop's per-tick cost split into plant, controller and the
+rest (sensors, A/D, clamp, D/A, recording, loop), each part timed alone in compiled replays of the same
+run; the bench_bank rig over N valves where that rig exists.
+
 Identification (issue 4, thesis sec. 3.5): 50 RCGA runs of the OSFF model on the
 identification recording (PI, 20 mm, 1.5 Hz, K_P 180, K_I 100, 3 cycles) produced
 offline by the simulator (the lockstep graph records the same samples bit for bit),
@@ -23,7 +32,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from ehas_plant.cylinder_plant import advance
+from ehas_plant.physics.stepper import advance_servo
 from ehas_plant.rig import load_rig
+from numba import njit
+
+from .compiled_loop import _controller
 
 __all__ = ['interpreted_plant_module', 'run_bench']
 
@@ -100,6 +114,150 @@ def _closed_loop_speed(rig, seconds: float) -> float:
     return run.meta['realtime_factor']
 
 
+@njit(cache=True)
+def _replay_bench(x, p, aux, h, nsub, coil):
+    """The bench kernel over a run's coil voltages in one compiled call (the plant alone, no Python per tick)."""
+    for k in range(coil.shape[0]):
+        advance(x, coil[k], p, h, nsub, aux)
+    return x[0]
+
+
+@njit(cache=True)
+def _replay_leg(x, pcoil, ap, sp, mp, kind, h, nsteps, limit, aux, draws, coil):
+    """The coupled leg stepper over a run's coil voltages (n, actuators) in one compiled call."""
+    for k in range(coil.shape[0]):
+        pcoil[:] = coil[k]
+        advance_servo(x, pcoil, ap, sp, mp, kind, h, nsteps, limit, aux, draws)
+    return x[0]
+
+
+@njit(cache=True)
+def _replay_controllers(kinds, fbp, ffp, cs, negate, vmax, dem, y):
+    """The compiled loop's controller stage alone over a run's demands (n, na, 4) and measured y (n, na)."""
+    out = np.empty(10)
+    acc = 0.0
+    for k in range(dem.shape[0]):
+        for i in range(kinds.shape[0]):
+            d = dem[k, i]
+            _controller(kinds[i], fbp[i], ffp[i], cs[i], negate[i], vmax[i], d[0], d[1], d[2], d[3], y[k, i], out)
+            acc += out[0]
+    return acc
+
+
+def _coil_matrix(run) -> np.ndarray:
+    names = [a.name for a in run.rig.actuators]
+    if 'coil' in run.columns:
+        return run['coil'][:, None].copy()
+    return np.ascontiguousarray(np.array([run[f'{n}/coil'] for n in names]).T)
+
+
+def _plant_alone(rig, run) -> tuple[float, float]:
+    """(plant advanced from Python once per tick, plant replayed compiled) x real time, over ``run``'s coil."""
+    from ehas_plant.physics.plant import BenchPlant, make_plant
+    coil = _coil_matrix(run)
+    n, dt = coil.shape[0], rig.timing.tick
+    plant = make_plant(rig)
+    t0 = time.perf_counter()
+    for k in range(n):
+        plant.advance(coil[k], dt)
+    python = n * dt / (time.perf_counter() - t0)
+    plant.reset()
+    if isinstance(plant, BenchPlant):
+        nsub = int(round(dt / plant.substep))
+        cols = [np.ascontiguousarray(coil[:, i]) for i in range(coil.shape[1])]
+        t0 = time.perf_counter()
+        for a, c in zip(plant.actuators, cols):
+            _replay_bench(a.x.copy(), a.params.copy(), a.aux.copy(), a.substep, nsub, c)
+    else:
+        nsteps = int(round(dt / plant.substep))
+        t0 = time.perf_counter()
+        _replay_leg(plant.x.copy(), plant.coil.copy(), plant.ap.copy(), plant.sp, plant.mp, plant.kind, plant.substep,
+                    nsteps, plant.step_limit, plant.aux.copy(), plant.draws.copy(), coil)
+    return python, n * dt / (time.perf_counter() - t0)
+
+
+def _breakdown(rig, run) -> dict[str, float]:
+    """Per-tick cost [us] of the compiled loop's parts, each timed alone over ``run`` (best of 3)."""
+    from . import compiled_loop as cl
+    from .simulator import build_loop
+    n, dt = len(run), rig.timing.tick
+    names = [a.name for a in rig.actuators]
+    one = 'y' in run.columns and len(names) == 1 and rig.plan is None
+    dem = np.empty((n, len(names), 4))
+    y = np.empty((n, len(names)))
+    for i, nm in enumerate(names):
+        pre = '' if one else f'{nm}/'
+        for j, c in enumerate(('yd', 'yd1', 'yd2', 'yd3')):
+            dem[:, i, j] = run[pre + c]
+        y[:, i] = run[pre + 'y']
+    best = {'compiled_loop_us': [], 'plant_us': [], 'controller_us': []}
+    for _ in range(3):
+        t0 = time.perf_counter()
+        cl.run_columns(rig)
+        best['compiled_loop_us'].append(time.perf_counter() - t0)
+        _py, plant_x = _plant_alone(rig, run)
+        best['plant_us'].append(n * dt / plant_x)
+        rows = cl._controller_rows(build_loop(rig).controllers)
+        t0 = time.perf_counter()
+        _replay_controllers(*rows, dem, y)
+        best['controller_us'].append(time.perf_counter() - t0)
+    out = {k: min(v) / n * 1e6 for k, v in best.items()}
+    out['sensors_io_record_loop_us'] = out['compiled_loop_us'] - out['plant_us'] - out['controller_us']
+    out['note'] = ('compiled_loop_us: run_columns (build_loop excluded; noise, demand, packing and column split '
+                   'included); the rest = compiled_loop - plant - controller')
+    return out
+
+
+def _offline_loops(rig, controllers, seconds: float, repeats: int, lines: list[str]) -> dict[str, Any]:
+    """Compiled loop vs Python loop vs plant alone, interleaved per repetition; ranges over the repetitions."""
+    from .simulator import simulate
+    res: dict[str, Any] = {}
+    for c in controllers:
+        r = rig.with_options(controller=c, cycles=max(1.0, round(seconds * (rig.plan.frequency if rig.plan is not None
+                                                                            else rig.demand.frequency))))
+        simulate(r.with_options(cycles=1)), simulate(r.with_options(cycles=1), compiled=False)   # compile / load
+        fig: dict[str, list[float]] = {'compiled': [], 'python': [], 'plant_python_per_tick': [],
+                                       'plant_compiled_replay': []}
+        for _ in range(repeats):
+            run = simulate(r)
+            fig['compiled'].append(run.meta['realtime_factor'])
+            fig['python'].append(simulate(r, compiled=False).meta['realtime_factor'])
+            p_py, p_c = _plant_alone(r, run)
+            fig['plant_python_per_tick'].append(p_py)
+            fig['plant_compiled_replay'].append(p_c)
+        ratio = [a / b for a, b in zip(fig['compiled'], fig['python'])]
+        res[c] = {k: {'min': min(v), 'max': max(v), 'values': v} for k, v in fig.items()}
+        res[c]['compiled_vs_python'] = {'min': min(ratio), 'max': max(ratio)}
+        res[c]['seconds_simulated'] = len(run) * r.timing.tick
+        rng = lambda k: f"{min(fig[k]):6.1f}-{max(fig[k]):6.1f}x"   # noqa: E731
+        lines.append(f"  {rig.name:15s} {c:8s} compiled {rng('compiled')}  python {rng('python')} "
+                     f"({min(ratio):.1f}-{max(ratio):.1f}x faster)  plant alone: per tick from Python "
+                     f"{rng('plant_python_per_tick')}, compiled replay {rng('plant_compiled_replay')}")
+    return res
+
+
+def _bank_scaling(seconds: float, lines: list[str]) -> dict[str, Any] | None:
+    """Offline real-time factor of the bench_bank rig over N valves (compiled beside Python), if the rig exists."""
+    from ehas_plant.errors import ConfigError
+
+    from .simulator import simulate
+    try:
+        base = load_rig('bench_bank')
+    except (ConfigError, FileNotFoundError) as exc:
+        lines.append(f'  bench_bank: not measured ({exc})')
+        return None
+    out: dict[str, Any] = {}
+    for nv in (1, 2, 4, 8, 12):
+        r = base.with_overrides({'bank.valves': nv}).with_options(controller='osffpi', cycles=max(1.0, seconds))
+        simulate(r.with_options(cycles=0.1)), simulate(r.with_options(cycles=0.1), compiled=False)
+        comp = simulate(r).meta['realtime_factor']
+        py = simulate(r, compiled=False).meta['realtime_factor']
+        out[str(nv)] = {'compiled_x_realtime': comp, 'python_x_realtime': py}
+        lines.append(f'  bench_bank N = {nv:2d} valves (osffpi): compiled {comp:7.1f}x  python {py:6.1f}x real time')
+    out['targets'] = {'one_valve_x': 200.0, 'twelve_valves_x': 20.0}
+    return out
+
+
 def _identification_speed(rig, runs: int = 50) -> dict[str, Any]:
     """Wall time of ``runs`` OSFF RCGA runs (``ehas identify``'s default) on a simulated PI recording."""
     import os
@@ -143,8 +301,31 @@ def run_bench(args: Any) -> dict[str, Any]:
         sys.stderr.write(f'bench: closed loop {c} ...\n')
         f = _closed_loop_speed(rig.with_options(controller=c), sec)
         out['offline'][f'closed_loop_{c}_x_realtime'] = f
-        lines.append(f'  closed loop {c:7s} (sensors, I/O, controller, plant) {f:8.1f}x real time '
+        lines.append(f'  closed loop {c:7s} (sensors, I/O, controller, plant; compiled loop) {f:8.1f}x real time '
                      f'({f / base:.0f}x the baseline)')
+    from .simulator import simulate
+    repeats = int(getattr(args, 'repeats', 3) or 3)
+    import os
+    load = os.getloadavg()[0]
+    lines += ['', f'offline loops (issue 9), interleaved, ranges over {repeats} repetitions (x real time; '
+                  f'target 200x for one valve; load average {load:.2f} at the start):']
+    loops: dict[str, Any] = {}
+    for name, ctls in ((args.rig, ('pi', 'pid', 'cffpi', 'osffpi', 'osffpid')), ('serial_leg', ('pid', 'osffpid'))):
+        sys.stderr.write(f'bench: offline loops {name} ...\n')
+        r = rig if name == args.rig else load_rig(name)
+        loops[name] = _offline_loops(r, ctls, sec, repeats, lines)
+        run = simulate(r.with_options(controller=ctls[-1], cycles=max(1.0, round(
+            sec * (r.plan.frequency if r.plan is not None else r.demand.frequency)))))
+        bd = _breakdown(run.rig, run)
+        loops[name]['breakdown_us_per_tick'] = bd
+        lines.append(f"  {name} {ctls[-1]} compiled loop per tick: {bd['compiled_loop_us']:.2f} us = plant "
+                     f"{bd['plant_us']:.2f} + controller {bd['controller_us']:.2f} + sensors/A-D/D-A/recording/loop "
+                     f"{bd['sensors_io_record_loop_us']:.2f} (best of 3 each)")
+    sys.stderr.write('bench: offline bench_bank scaling ...\n')
+    loops['bench_bank'] = _bank_scaling(min(sec, 1.0), lines)
+    loops['load_average_1min_at_start'] = load
+    loops['load_average_1min_at_end'] = os.getloadavg()[0]
+    out['offline_loops'] = loops
     sys.stderr.write('bench: identification, 50 OSFF RCGA runs ...\n')
     idf = _identification_speed(rig)
     out['identification'] = idf
