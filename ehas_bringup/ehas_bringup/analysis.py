@@ -180,6 +180,12 @@ class _Cmd:
     __slots__ = ('v_b', 'error', 'unsaturated', 'p_cap_est', 'p_rod_est')
 
 
+def monitored(rig) -> bool:
+    """Whether the condition monitor runs on this rig: the one-valve bench (its phases follow the bench's
+    sinusoid; the leg's and the bank's monitors are not built)."""
+    return rig.plan is None and len(rig.actuators) == 1
+
+
 def condition_trend(run: RunData, monitor: ConditionMonitor | None = None) -> list[ConditionStatus]:
     """Replay the controller's condition monitor over a run's columns (one status per completed cycle).
 
@@ -224,7 +230,7 @@ def analyze(mcap: str | Path) -> dict[str, Any]:
     """Indices (the ``ehas sim`` JSON shape), timing figures and condition trend of a recording."""
     run, raw = load_run(mcap)
     res = evaluate(run)
-    if run.rig.plan is None:       # the bench: its condition monitor and its sinusoid's amplitude
+    if monitored(run.rig):          # the one-valve bench: its condition monitor and its sinusoid's amplitude
         res['condition'] = condition_summary(condition_trend(run))
         res['amplitude_m'] = run.rig.demand.amplitude
     res['timing'] = timing_figures(raw, run.rig.timing.tick)
@@ -250,22 +256,23 @@ def plot_run(run: RunData, out: Path) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
     if run.rig.plan is not None:
         return [plot_task_run(run, out)]
-    t = run['t']
+    col = run.actuator(run.rig.actuators[0].name)     # a bank's first valve (every valve alike)
+    t = col['t']
     fig, ax = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
-    ax[0].plot(t, run['yd'] * 1e3, label='demand $y_d$')
-    ax[0].plot(t, run['y'] * 1e3, label='measured $y$')
+    ax[0].plot(t, col['yd'] * 1e3, label='demand $y_d$')
+    ax[0].plot(t, col['y'] * 1e3, label='measured $y$')
     ax[0].set_ylabel('position [mm]')
     ax[0].legend()
-    ax[1].plot(t, run['error'] * 1e3, color='C3')
+    ax[1].plot(t, col['error'] * 1e3, color='C3')
     ax[1].set_ylabel('error [mm]')
-    ax[2].plot(t, run['coil'], label='coil $V$', lw=1.2)
+    ax[2].plot(t, col['coil'], label='coil $V$', lw=1.2)
     for c, lab in (('v_f0', '$V_{f0}$'), ('v_fl', '$v_{fl}$'), ('v_fbeta', r'$v_{f\beta}$'), ('v_b', '$v_b$')):
-        ax[2].plot(t, run[c], label=lab, lw=0.8)
+        ax[2].plot(t, col[c], label=lab, lw=0.8)
     ax[2].set_ylabel('voltage [V]')
     ax[2].legend(ncol=5, fontsize=8)
-    ax[3].plot(t, run['p_pump'] / 1e6, label='pump pressure [MPa]')
+    ax[3].plot(t, col['p_pump'] / 1e6, label='pump pressure [MPa]')
     ax3 = ax[3].twinx()
-    ax3.plot(t, run['q_pump'] * 6e4, color='C1', label='pump flow [L/min]')
+    ax3.plot(t, col['q_pump'] * 6e4, color='C1', label='pump flow [L/min]')
     ax[3].set_ylabel('pressure [MPa]')
     ax3.set_ylabel('flow [L/min]')
     ax[3].set_xlabel('t [s]')
@@ -274,7 +281,7 @@ def plot_run(run: RunData, out: Path) -> list[str]:
     r = run.rig
     fig.suptitle(f'{r.name} {r.controller.type.upper()} {r.demand.frequency:g} Hz ({r.pump_mode.upper()} pump)')
     paths = [save_png(fig, out / 'run.png')]
-    trend = [s for s in condition_trend(run) if s.state == 'monitor']
+    trend = [s for s in condition_trend(run) if s.state == 'monitor'] if monitored(run.rig) else []
     if trend:
         mon = ConditionMonitor()
         fig, ax = plt.subplots(figsize=(7, 3.5))

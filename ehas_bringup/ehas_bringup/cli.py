@@ -66,7 +66,7 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 def _rig_from_args(args: argparse.Namespace):
     from ehas_plant.rig import load_rig
-    rig = load_rig(args.rig).with_overrides(parse_overrides(getattr(args, 'overrides', [])))
+    rig = load_rig(args.rig).with_overrides(parse_overrides(getattr(args, 'overrides', [])), label='--set')
     return rig.with_options(controller=args.controller, frequency=args.freq, cycles=args.cycles,
                             amplitude=args.amplitude, pump_mode=args.pump, kp=args.kp, ki=args.ki,
                             plan=getattr(args, 'plan', None))
@@ -91,6 +91,10 @@ def format_result(res: dict[str, Any]) -> str:
     """Human-readable lines of one run's indices (mm, kW only here)."""
     if 'plan' in res:
         return format_leg_result(res)
+    if 'indices_per_valve' in res:
+        return (f"{res['rig']} {res['controller']} {res['frequency_hz']:g} Hz x {res['cycles']:g} cycles, "
+                f"{res['valves']} valves: IAE " + ', '.join(f"{n} {v['IAE']:.4f}" for n, v in
+                                                          res['indices_per_valve'].items()))
     i = res['indices']
     return (f"{res['rig']} {res['controller']} {res['frequency_hz']:g} Hz x {res['cycles']:g} cycles, "
             f"pump {res['pump_mode']}\n"
@@ -118,13 +122,13 @@ def format_condition(cond: dict[str, Any], too_few: bool = False) -> str:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """Offline simulation of one run; prints the thesis indices (3.17a-e)."""
-    from .analysis import condition_summary, condition_trend
+    from .analysis import condition_summary, condition_trend, monitored
     from .simulator import evaluate, simulate
     rig = _rig_from_args(args)
     run = simulate(rig, progress=not args.json)
     res = evaluate(run)
     res['realtime_factor'] = run.meta['realtime_factor']
-    if rig.plan is None:     # the bench: its sinusoid's amplitude and condition monitor
+    if monitored(rig):       # the one-valve bench: its sinusoid's amplitude and condition monitor
         res['amplitude_m'] = rig.demand.amplitude
         res['condition'] = condition_summary(condition_trend(run))
     _emit(res, args.json, format_result(res) + f"\n  simulated {len(run) * rig.timing.tick:.2f} s at "
@@ -235,6 +239,12 @@ def cmd_condition(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Speed figures of this machine (offline simulation; later the ROS graph)."""
+    if args.stress_starts:
+        from .stress import run_stress
+        res = run_stress(args.stress_starts, rig_name=args.rig, duration=args.stress_duration,
+                         progress=not args.json)
+        _emit(res, args.json, res['text'])
+        return 1 if res['node_deaths'] or res['failed_starts'] else 0
     from .bench import run_bench
     res = run_bench(args)
     _emit(res, args.json, res['text'])
@@ -482,6 +492,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--seconds', type=float, default=3.0, help='simulated seconds per offline measurement')
     p.add_argument('--graph-seconds', type=float, default=10.0, help='wall seconds of the graph measurements')
     p.add_argument('--offline-only', action='store_true', help='skip the ROS graph measurements')
+    p.add_argument('--stress-starts', type=int, metavar='N',
+                   help='instead: start the realtime graph N times in a row and count node deaths (issue 11)')
+    p.add_argument('--stress-duration', type=float, default=2.0, help='seconds per stress start (2)')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_bench)
 

@@ -250,6 +250,8 @@ def evaluate(run: RunData) -> dict[str, Any]:
     rig = run.rig
     if rig.plan is not None:
         return evaluate_leg(run)
+    if len(rig.actuators) > 1:
+        return evaluate_bank(run)
     act = rig.actuators[0]
     idx = tracking_indices(run['error'], run['coil'], rig.timing.tick, rig.demand.amplitude,
                            act.plant.valve.max_voltage)
@@ -304,3 +306,16 @@ def evaluate_leg(run: RunData) -> dict[str, Any]:
         'max_abs_error_m': {a.name: float(np.max(np.abs(run[f'{a.name}/error'][m]))) for a in rig.actuators},
         'ticks': len(run), 'scored_ticks': int(m.sum()),
     }
+
+
+def evaluate_bank(run: RunData) -> dict[str, Any]:
+    """A bank of independent benches (``bench_bank``): the indices (3.17a-d) of every valve, and the worst IAE."""
+    rig = run.rig
+    per = {}
+    for a in rig.actuators:
+        c = run.actuator(a.name)
+        idx = tracking_indices(c['error'], c['coil'], rig.timing.tick, rig.demand.amplitude, a.plant.valve.max_voltage)
+        per[a.name] = {k: idx[k] for k in ('IAE', 'ISCE', 'IADE', 'IADCE')}
+    return {'rig': rig.name, 'controller': rig.controller.type, 'frequency_hz': rig.demand.frequency,
+            'cycles': rig.demand.cycles, 'valves': len(rig.actuators), 'indices_per_valve': per,
+            'indices': {'IAE_max': max(v['IAE'] for v in per.values())}, 'ticks': len(run)}

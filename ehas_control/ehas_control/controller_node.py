@@ -22,6 +22,8 @@ from ehas_plant.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREM
                                     channels_msg, command_channels, command_topic, demand_channels,
                                     diagnostic_array, enter_loop, measurement_channels, ns_of, param_or, run_node,
                                     safe_publish, spin_forever)
+from ehas_plant.node_parameters import LiveGains, NodeParam
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from .controllers import VoltageCommand, make_controller
@@ -35,6 +37,12 @@ if VoltageCommand._fields != COMMAND_FIELDS:  # the command topic's channel layo
 
 class ValveControllerNode(RigNode):
     """Thin shell over one :class:`ehas_control.controllers.ValveController`."""
+
+    NODE_PARAMETERS = (
+        NodeParam('actuator', Parameter.Type.STRING, "the valve this controller drives (default: the rig's first)"),
+        NodeParam('condition_monitor', True, "score each demand cycle (thesis 4.6) on /diagnostics (bench rigs)"),
+    )
+    LIVE_PARAMETERS = LiveGains     # rig.controller.gains.* (and the valve's own override): from the next tick
 
     def __init__(self) -> None:
         super().__init__('valve_controller')
@@ -65,6 +73,7 @@ class ValveControllerNode(RigNode):
         # condition monitoring (thesis 4.6): per-cycle feedback deviation from a baseline, /diagnostics
         # (bench rigs: its phases follow the bench's sinusoid; the leg's monitor is not built, issue 8)
         self.monitor = ConditionMonitor() if param_or(self, 'condition_monitor', True) and self.rig.plan is None \
+            and len(self.names) == 1 \
             else None
         self.get_logger().info(f'{self.rig.controller.type} on {self.actuator!r}, mode {self.mode}')
 

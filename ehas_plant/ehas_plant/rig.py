@@ -213,11 +213,12 @@ class Rig:
         mode = self.pump_mode if pump_mode is None else pump_mode
         if mode not in ('vd', 'fd'):
             raise ConfigError(f'pump_mode {mode!r}; valid choices are [\'vd\', \'fd\']')
-        return replace(self, controller=ctl, demand=dem, pump_mode=mode)
+        return check_demand(replace(self, controller=ctl, demand=dem, pump_mode=mode))
 
-    def with_overrides(self, assignments: dict[str, Any]) -> Rig:
+    def with_overrides(self, assignments: dict[str, Any], label: str = 'override') -> Rig:
         """Copy with dotted-key overrides of the description merged in and validated like the file,
-        e.g. ``{'rig.ageing.fault_leakage_factor': 10.0, 'controller.gains.kp': 500.0}``."""
+        e.g. ``{'rig.ageing.fault_leakage_factor': 10.0, 'controller.gains.kp': 500.0}``. An error that
+        concerns one of them names it first as given (``label``: ``--set`` from the command line)."""
         if not assignments:
             return self
         tree: dict[str, Any] = {}
@@ -231,7 +232,10 @@ class Rig:
                 if not isinstance(node, dict):
                     raise ConfigError(f'override {key!r} conflicts with another override')
             node[parts[-1]] = value
-        return rig_from_dict(merge(self.raw, tree), source=f'{self.source} + overrides')
+        try:
+            return rig_from_dict(merge(self.raw, tree), source=f'{self.source} + overrides')
+        except ConfigError as exc:
+            raise ConfigError(_name_override(str(exc), assignments, label)) from None
 
     def with_effects(self, **changes: float) -> Rig:
         """Copy with RigEffects fields of every actuator replaced (e.g. ``spool_bandwidth=200``),
@@ -367,12 +371,116 @@ def _section(data: dict[str, Any], key: str, source: str) -> Any:
     return data[key]
 
 
+#: the sub-keys of section ``rig`` (and of an actuator's ``rig``)
+RIG_SECTION_KEYS = ('model', 'effects', 'sensors', 'ageing', 'valve_sets', 'valve_set')
+#: a demand period must span at least this many ticks (the controllers' derivatives and the indices sample it)
+MIN_TICKS_PER_PERIOD = 20
+
+
 def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
-    """Validate a parsed rig description."""
+    """Validate a parsed rig description: every key known, every value in range, the demand one the tick
+    can represent and the stroke can hold. Errors name the key as the description wrote it
+    (``known.bulk_modulus``, not the actuator's resolved ``actuators.cylinder.rig.model.bulk_modulus``)."""
+    try:
+        return check_demand(_rig_from_dict(data, source))
+    except ConfigError as exc:
+        raise ConfigError(_as_written(str(exc), data)) from None
+
+
+def check_demand(rig: Rig) -> Rig:
+    """The rig's demand must be one the tick can represent (at least :data:`MIN_TICKS_PER_PERIOD` ticks per
+    period) and, on the bench, one every stroke can hold (the sinusoid spans 0..2a); ConfigError naming the
+    key otherwise. Returns ``rig``."""
+    tick = rig.timing.tick
+    key = 'plan.frequency' if rig.plan is not None else 'demand.frequency'
+    f = rig.frequency
+    if 1.0 / (f * tick) < MIN_TICKS_PER_PERIOD:
+        raise ConfigError(f'parameter {key!r} = {f:g} Hz: a period of {1.0 / (f * tick):.3g} ticks at the '
+                          f'{tick * 1e3:g} ms tick; at least {MIN_TICKS_PER_PERIOD} are needed '
+                          f'(f <= {1.0 / (MIN_TICKS_PER_PERIOD * tick):g} Hz)')
+    if rig.plan is None:
+        a = rig.demand.amplitude
+        for act in rig.actuators:
+            stroke = act.plant.cylinder.stroke
+            if 2.0 * a > stroke:
+                raise ConfigError(f"parameter 'demand.amplitude' = {a:g} m: the demand spans 0..2a = {2 * a:g} m, "
+                                  f'beyond the {stroke:g} m stroke of actuator {act.name!r}')
+    return rig
+
+
+def _check_rig_keys(sec: Any, where: str) -> None:
+    """Section ``rig`` (or an actuator's ``rig``): only :data:`RIG_SECTION_KEYS`."""
+    if sec is None:
+        return
+    if not isinstance(sec, dict):
+        raise ConfigError(f'{where!r}: expected a mapping, got {type(sec).__name__} {sec!r}')
+    unknown = sorted(set(sec) - set(RIG_SECTION_KEYS))
+    if unknown:
+        raise ConfigError(f'{where!r}: unknown key(s) {unknown}; valid keys are {sorted(RIG_SECTION_KEYS)}')
+    if 'valve_set' in sec and 'valve_sets' not in sec and where == 'rig':
+        raise ConfigError(f"parameter {where + '.valve_set'!r} = {sec['valve_set']!r}: the rig has no "
+                          f"'rig.valve_sets' to choose from")
+
+
+def _has_path(tree: Any, parts: list[str]) -> bool:
+    for p in parts:
+        if not isinstance(tree, dict) or p not in tree:
+            return False
+        tree = tree[p]
+    return True
+
+
+def _as_written(message: str, data: Any) -> str:
+    """Rename an actuator's resolved key in ``message`` (``actuators.<a>.rig.model.x``) to the key the
+    description wrote (``known.x``, ``rig.model.x``, ``actuators.<a>.known.x``, ...): the highest layer of
+    the actuator's merge that holds it, else the lowest (where a missing value belongs). The resolved key
+    stays in brackets."""
+    import re
+    if not isinstance(data, dict):
+        return message
+    m = re.search(r"'actuators\.([^.']+)\.(rig\.(?:model|effects|sensors|ageing)|identified\.[^.']+)((?:\.[^.']+)*)'",
+                  message)
+    if m is None:
+        return message
+    name, block, rest = m.group(1), m.group(2), m.group(3).lstrip('.')
+    resolved = m.group(0)[1:-1]
+    entries = [e for e in (data.get('actuators') or []) if isinstance(e, dict)]
+    entry = next((e for e in entries if str(e.get('name')) == name), entries[0] if 'bank' in data and entries
+                 else {})
+    w = f'actuators.{name}'
+    own_rig, rig_sec = entry.get('rig') or {}, data.get('rig') or {}
+    if block == 'rig.model':
+        vs = own_rig.get('valve_set', rig_sec.get('valve_set')) if isinstance(rig_sec, dict) else None
+        layers = []
+        if vs is not None:
+            layers += [(f'{w}.rig.valve_sets.{vs}', ['rig', 'valve_sets', str(vs)], entry),
+                       (f'rig.valve_sets.{vs}', ['rig', 'valve_sets', str(vs)], data)]
+        layers += [(f'{w}.rig.model', ['rig', 'model'], entry), ('rig.model', ['rig', 'model'], data),
+                   (f'{w}.known', ['known'], entry), ('known', ['known'], data)]
+    elif block.startswith('identified.'):
+        k = block.split('.', 1)[1]
+        layers = [(f'identified.{k}', ['identified', k], data), (f'{w}.known', ['known'], entry),
+                  ('known', ['known'], data)]
+    else:
+        layers = [(f'{w}.{block}', block.split('.'), entry), (block, block.split('.'), data)]
+    sub = rest.split('.') if rest else []
+    probe = list(sub)
+    unknown = re.search(r"unknown key\(s\) \['([^']+)'", message)
+    if unknown and m.end() <= unknown.start():
+        probe = sub + [unknown.group(1)]
+    written = next((prefix for prefix, path, tree in layers if _has_path(tree, path + probe)), layers[-1][0])
+    written = '.'.join([written] + sub)
+    if written == resolved:
+        return message
+    return message.replace(f"'{resolved}'", f"'{written}'", 1) + f" [actuator {name!r}: {resolved!r}]"
+
+
+def _rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
+    """Validate a parsed rig description (the keys as each actuator resolves them)."""
     if not isinstance(data, dict):
         raise ConfigError(f'{source}: a rig file must be a mapping, got {type(data).__name__}')
     allowed = {'name', 'description', 'timing', 'io', 'pump_mode', 'known', 'identified', 'rig',
-               'actuators', 'controller', 'demand', 'mechanism', 'supply', 'plan'}
+               'actuators', 'controller', 'demand', 'mechanism', 'supply', 'plan', 'bank'}
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ConfigError(f'{source}: unknown section(s) {unknown}; valid sections are {sorted(allowed)}')
@@ -383,7 +491,8 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         raise ConfigError(f'{source}: section \'identified\' must map set names to parameter blocks')
     if not isinstance(rig_sec, dict):
         raise ConfigError(f'{source}: section \'rig\' must be a mapping')
-    acts_raw = _section(data, 'actuators', source)
+    _check_rig_keys(rig_sec, 'rig')
+    acts_raw = _bank_actuators(data, source) if 'bank' in data else _section(data, 'actuators', source)
     if not isinstance(acts_raw, list) or not acts_raw:
         raise ConfigError(f'{source}: \'actuators\' must be a non-empty list')
     supply = None
@@ -408,6 +517,7 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         act_known = merge(known, a.get('known'))
         act_rig = merge(rig_sec, a.get('rig'))
         where = f'actuators.{name}'
+        _check_rig_keys(a.get('rig'), f'{where}.rig')
         model_data = merge(act_known, act_rig.get('model'))
         valve_set = ''
         if 'valve_sets' in act_rig:
@@ -450,6 +560,19 @@ def rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     )
 
 
+def _name_override(message: str, assignments: dict[str, Any], label: str) -> str:
+    """Prefix an error with the override it concerns (``--set rig.nosuch=1: ...``), if one does."""
+    import re
+    quoted = re.findall(r"'([^'\s]+)'", message)
+    unknown = re.search(r"unknown key\(s\) \[([^\]]*)\]", message)
+    extra = re.findall(r"'([^']+)'", unknown.group(1)) if unknown else []
+    candidates = set(quoted) | {f'{q}.{u}' for q in quoted for u in extra}
+    for key, value in assignments.items():
+        if key in candidates or any(c.startswith(key + '.') for c in candidates):
+            return f'{label} {key}={value!r}: {message}'
+    return message
+
+
 def _gains_override(sec: Any, where: str) -> tuple[tuple[str, float], ...]:
     """``actuators[i].controller``: only ``gains``, a partial mapping of :class:`Gains` fields (each
     validated like section controller's; the control law and its conventions are the rig's)."""
@@ -467,6 +590,24 @@ def _gains_override(sec: Any, where: str) -> tuple[tuple[str, float], ...]:
         raise ConfigError(f'{where}.gains: unknown parameter(s) {unknown}; valid are {list(fields)}')
     full = from_dict(Gains, {'kp': 0.0, **gains}, f'{where}.gains')   # ranges and types as section controller's
     return tuple((k, float(getattr(full, k))) for k in fields if k in gains)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BankSettings:
+    """Section ``bank``: N independent copies of the rig's one actuator (the scaling rig ``bench_bank``, issue 9)."""
+
+    valves: int = param(12, unit='1', doc='number of independent valve-cylinder benches, each with its own valve, '
+                        'controller node and channels (valve01, valve02, ...)', minimum=1, maximum=64)
+
+
+def _bank_actuators(data: dict[str, Any], source: str) -> list[dict[str, Any]]:
+    """The actuator list of a bank rig: ``valves`` copies of the base rig's single actuator, renamed valveNN."""
+    bank = from_dict(BankSettings, data['bank'] if data['bank'] is not None else {}, 'bank')
+    base = data.get('actuators') or [{'name': 'cylinder'}]
+    if len(base) != 1:
+        raise ConfigError(f'{source}: section \'bank\' copies one actuator; the base lists {len(base)}')
+    entry = {k: v for k, v in base[0].items() if k != 'name'}
+    return [{'name': f'valve{i + 1:02d}', **entry} for i in range(int(bank.valves))]
 
 
 def _plan_section(sec: Any, mechanism_type: str, mechanism: Any, source: str) -> Any:
