@@ -72,7 +72,7 @@ def rig_topics(rig: Rig) -> list[str]:
     names = [a.name for a in rig.actuators]
     task = [TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED] if rig.plan is not None else []
     return ['/clock', TOPIC_SENSORS, TOPIC_MEASUREMENTS, TOPIC_DEMAND, *task, *[command_topic(n) for n in names],
-            TOPIC_COIL, TOPIC_PLANT_STATE, '/diagnostics']
+            TOPIC_COIL, TOPIC_PLANT_STATE, '/diagnostics', '/parameter_events']   # live parameter changes
 
 
 def find_executable(package: str, executable: str) -> list[str]:
@@ -123,12 +123,29 @@ class RunResult:
 
 
 def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> None:
+    """The run's params file: one section per node (``/<name>``) with everything that node takes (the rig
+    nodes: the ``rig.*`` description and their own values; the recorder: its own only), and no ``/**``
+    section; with no specs, the rig description alone under ``/**`` (a rig node started by hand).
+
+    Why no ``/**`` beside the node sections: rcl merges every params file and ``-p`` into one list of
+    node entries, a ``-p`` going into the ``/**`` entry (created where it first appears), and rclpy applies
+    the matching entries in list order, so a node's own section always beat a ``-p name:=value`` given
+    after the file, whatever the argument order. With each node's values in its own section only, a
+    ``-p`` after ``--params-file`` lands in a ``/**`` entry that comes later and wins, and one before the
+    file loses to it: the later argument wins, as ROS users expect."""
     from ehas_plant.topics import rig_to_parameters
-    doc: dict[str, Any] = {'/**': {'ros__parameters': unflatten(rig_to_parameters(raw))}}
+    rig = unflatten(rig_to_parameters(raw))
+    doc: dict[str, Any] = {}
     for s in specs:
-        if s.params:
-            doc[f'/{s.name}'] = {'ros__parameters': s.params}
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+        own = dict(s.params) if s.package == 'ehas_bringup' else {**rig, **s.params}
+        doc[f'/{s.name}'] = {'ros__parameters': own}
+    if not specs:
+        doc['/**'] = {'ros__parameters': rig}
+
+    class _NoAliases(yaml.SafeDumper):     # rcl's parser refuses YAML anchors/aliases (the shared rig dict)
+        def ignore_aliases(self, data: Any) -> bool:
+            return True
+    path.write_text(yaml.dump(doc, Dumper=_NoAliases, sort_keys=False))
 
 
 def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 0) -> list[NodeSpec]:

@@ -15,6 +15,7 @@ from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TO
                                     Deadlines,
                                     FastSpin, RigNode, channels_msg, demand_channels, enter_loop, ns_of, run_node, running,
                                     safe_publish, spin_by_mode)
+from ehas_plant.node_parameters import LiveDemand
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -27,6 +28,8 @@ class PlannerNode(RigNode):
     """Thin shell over the rig's motion plan (:func:`~ehas_kinematics.motion.make_motion_plan`): the actuators'
     demands on ``/ehas/demand`` and, on a rig with a task space (the leg), its demand on ``/ehas/task/demand``.
     A plan the leg cannot follow (reach, knee branch, stroke) is refused at start, naming its first tick."""
+
+    LIVE_PARAMETERS = LiveDemand    # rig.demand.amplitude / frequency (bench), until the demand starts
 
     def __init__(self) -> None:
         super().__init__('motion_planner')

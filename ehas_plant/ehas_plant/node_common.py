@@ -18,6 +18,7 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -77,17 +78,32 @@ def channel_values(msg: JointState, expected: list[str], topic: str) -> list[flo
     return list(msg.position)
 
 
-def rig_from_node(node: Node) -> Rig:
-    """Rebuild the validated rig from the node's ``rig.*`` parameters (declared from overrides)."""
-    flat = {}
-    for name, param in node.get_parameters_by_prefix('rig').items():
-        flat['rig.' + name] = param.value
+def rig_from_node(node: Node, values: dict[str, Any] | None = None) -> Rig:
+    """Rebuild the validated rig from the node's ``rig.*`` parameters (or the given ``values``: name ->
+    value, e.g. the overrides before they are declared). A bad value stops the node naming the ROS
+    parameter and the rig key, e.g. ``ROS parameter 'rig.known.bulk_modulus' (rig key 'known.bulk_modulus')``."""
+    if values is None:
+        values = {'rig.' + name: param.value for name, param in node.get_parameters_by_prefix('rig').items()}
+    flat = {k: v for k, v in values.items() if k.startswith('rig.')}
     if not flat:
         raise ConfigError("missing parameters 'rig.*' (start the node with --params-file from the bringup)")
     for k, v in flat.items():
         if isinstance(v, (list, tuple)) and not isinstance(v, str):
             flat[k] = list(v)
-    return rig_from_dict(parameters_to_raw(flat), source=f'parameters of {node.get_fully_qualified_name()}')
+    try:
+        return rig_from_dict(parameters_to_raw(flat), source=f'parameters of {node.get_fully_qualified_name()}')
+    except ConfigError as exc:
+        raise ConfigError(_name_ros_parameter(str(exc))) from None
+
+
+def _name_ros_parameter(message: str) -> str:
+    """Prefix a rig error with the ROS parameter of the key it names first (``'known.x'`` -> ``rig.known.x``)."""
+    import re
+    m = re.search(r"'([A-Za-z_][\w]*(?:\.[\w\[\]]+)+)'", message)
+    if m is None:
+        return message
+    key = m.group(1)
+    return f"ROS parameter 'rig.{key}' (rig key '{key}'): {message}"
 
 
 def safe_publish(pub: Any, msg: Any) -> bool:
@@ -183,7 +199,16 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
 
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    argv = args if args is not None else sys.argv
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: bad --ros-args, an unreadable params file
+        from .node_parameters import rig_file_sentence
+        sentence = rig_file_sentence(argv, exc)
+        if sentence is None:
+            raise
+        sys.stderr.write(f'[fatal] {sentence}\n')
+        return 2
     _install_stop_handlers()
     node = None
     code = 0
@@ -361,8 +386,15 @@ def enter_realtime(node: Node, priority: int, cpu: int | None = None) -> str:
 
 
 def param_or(node: Node, name: str, default: Any) -> Any:
-    """A node parameter's value if it was given (declared from overrides), else ``default``."""
-    return node.get_parameter(name).value if node.has_parameter(name) else default
+    """A node parameter's value if it was given (declared, and set by the params file, ``-p`` or its
+    default), else ``default``."""
+    if not node.has_parameter(name):
+        return default
+    try:
+        value = node.get_parameter(name).value
+    except ParameterUninitializedException:     # declared with a type only: not given
+        return default
+    return default if value is None else value
 
 
 MODES = ('lockstep', 'realtime')
@@ -378,18 +410,37 @@ def node_mode(node: Node) -> str:
 
 class RigNode(Node):
     """Base of the rig's nodes: the rig description from the ``rig.*`` parameters, the timing ``mode``
-    and its topic QoS, the run's ``ticks`` (0: unbounded), the actuator names and the tick period."""
+    and its topic QoS, the run's ``ticks`` (0: unbounded), the actuator names and the tick period.
+
+    Parameters (:mod:`ehas_plant.node_parameters`): every one declared with a descriptor (the ``rig.*``
+    ones from the schema, :data:`~ehas_plant.node_parameters.COMMON_PARAMETERS`, the class's
+    ``NODE_PARAMETERS``); any other one given stops the node naming it; the class's ``LIVE_PARAMETERS``
+    (LiveGains, LiveDemand) may be set while it runs, everything else is read-only. A second node of the
+    same fully qualified name in the domain stops this one at start (``duplicate_check_window``)."""
+
+    NODE_PARAMETERS: tuple = ()
+    LIVE_PARAMETERS: Any = None
 
     def __init__(self, node_name: str) -> None:
-        super().__init__(node_name, automatically_declare_parameters_from_overrides=True,
-                         allow_undeclared_parameters=True)
-        self.rig = rig_from_node(self)
+        from .node_parameters import (COMMON_PARAMETERS, declare_node_parameters, on_set_callback,
+                                      post_set_callback, refuse_duplicate_name, refuse_undeclared)
+        super().__init__(node_name)
+        overrides = dict(self._parameter_overrides)    # rclpy 7.1: params files and -p, for this node
+        self.rig = rig_from_node(self, {k: p.value for k, p in overrides.items()})
+        live = self.LIVE_PARAMETERS
+        live_names = live.names(self, overrides) if live is not None else frozenset()
+        declare_node_parameters(self, COMMON_PARAMETERS + tuple(self.NODE_PARAMETERS), overrides,
+                                rig_live=frozenset(n for n in live_names if n in overrides))
+        refuse_undeclared(self, overrides)
+        self.add_on_set_parameters_callback(on_set_callback(self, live, live_names))
+        self.add_post_set_parameters_callback(post_set_callback(self, live, live_names))
         self.mode = node_mode(self)
         self.qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
         self.ticks = int(param_or(self, 'ticks', 0))
         self.names = [a.name for a in self.rig.actuators]
         self.tick = self.rig.timing.tick
         self.tick_ns = int(round(self.tick * 1e9))
+        refuse_duplicate_name(self, float(param_or(self, 'duplicate_check_window', 1.0)), running)
 
 
 def enter_loop(node: Node, label: str) -> None:

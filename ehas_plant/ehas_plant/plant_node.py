@@ -24,7 +24,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from rclpy.parameter import Parameter
+
 from .errors import ConfigError, RigError
+from .node_parameters import NodeParam
 from .node_common import (LOCKSTEP_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, Deadlines, FastSpin, RigNode,
                           channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of,
                           param_or, plant_state_channels, run_node, running, safe_publish, sensor_channels, stamp_of)
@@ -37,6 +40,15 @@ __all__ = ['PlantNode', 'main']
 class PlantNode(RigNode):
     """Thin shell over the rig's plant (:func:`~ehas_plant.physics.plant.make_plant`: actuators + mechanism +
     supply) and its sensors (:class:`~ehas_plant.sensors.RigSensors`)."""
+
+    NODE_PARAMETERS = (
+        NodeParam('wait_topics', Parameter.Type.STRING_ARRAY, "readers each topic needs before the clock starts, "
+                  "'topic=count' (the bringup lists every rig topic)"),
+        NodeParam('graph_timeout', 60.0, 'how long to wait for the graph before giving up', unit='s', minimum=0.0),
+        NodeParam('settle_time', 0.5, 'wait after the graph is up, before tick 0', unit='s', minimum=0.0),
+        NodeParam('stall_timeout', 30.0, 'lockstep: end the run when no coil voltage came for this long', unit='s',
+                  minimum=0.0),
+    )
 
     def __init__(self) -> None:
         super().__init__('plant')
