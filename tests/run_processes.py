@@ -6,36 +6,17 @@ import subprocess
 import time
 from pathlib import Path
 
+from ehas_bringup.stress import processes_of_run
+
 ROOT = Path(__file__).resolve().parents[1]
 _DOMAINS = [0]
 
 
 def fresh_domain() -> int:
-    """A ROS_DOMAIN_ID for one test run: 215..232 (the other range that is free of port clashes on Linux),
+    """A ROS_DOMAIN_ID for one test run: 215..229 (in the other range that is free of port clashes on Linux),
     away from the bringup's own 1..100 and the fault tests' 150..199."""
     _DOMAINS[0] += 1
-    return 215 + (os.getpid() + 5 * _DOMAINS[0]) % 18
-
-
-def processes_of_run(domain: int, marker: str) -> list[tuple[int, str]]:
-    """(pid, command line) of every live process whose environment has ROS_DOMAIN_ID=``domain`` or whose
-    command line holds ``marker`` (the run's folder); zombies and this process excluded."""
-    out = []
-    needle = f'ROS_DOMAIN_ID={domain}'.encode()
-    for e in os.listdir('/proc'):
-        if not e.isdigit() or int(e) == os.getpid():
-            continue
-        try:
-            stat = Path(f'/proc/{e}/stat').read_text()
-            if stat.rsplit(')', 1)[1].split()[0] == 'Z':
-                continue
-            cmd = Path(f'/proc/{e}/cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace').strip()
-            env = Path(f'/proc/{e}/environ').read_bytes().split(b'\0')
-        except (OSError, IndexError):
-            continue
-        if needle in env or (marker and marker in cmd):
-            out.append((int(e), cmd))
-    return out
+    return 215 + (os.getpid() + 5 * _DOMAINS[0]) % 15
 
 
 def wait_no_processes(domain: int, marker: str, timeout: float = 20.0) -> list[tuple[int, str]]:
