@@ -176,13 +176,35 @@ def _plant_alone(rig, run) -> tuple[float, float]:
     return python, n * dt / (time.perf_counter() - t0)
 
 
+def _chunked_best(run_chunk, snapshot, restore, n: int, chunk: int = 250, repeats: int = 15) -> float:
+    """Seconds of ``run_chunk(k0, k1)`` over ticks 0..n, each chunk timed best of ``repeats`` from its saved start
+    state (``snapshot()`` / ``restore(s)``): a shared, loaded machine preempts long runs, the best of short ones
+    is the cost of the code."""
+    total = 0.0
+    for k0 in range(0, n, chunk):
+        k1 = min(n, k0 + chunk)
+        s0 = snapshot()
+        best = float('inf')
+        for _ in range(repeats):
+            restore(s0)
+            t0 = time.perf_counter()
+            run_chunk(k0, k1)
+            best = min(best, time.perf_counter() - t0)
+        total += best
+    return total
+
+
 def _breakdown(rig, run) -> dict[str, float]:
-    """Per-tick cost [us] of the compiled loop's parts, each timed alone over ``run`` (best of 3)."""
+    """Per-tick cost [us] of the compiled loop (bench rigs) and of its plant and controller stages alone, over
+    ``run``'s ticks: each 250-tick chunk best of 15 from its start state (:func:`_chunked_best`)."""
+    from ehas_plant.physics.plant import BenchPlant
+
     from . import compiled_loop as cl
-    from .simulator import build_loop
-    n, dt = len(run), rig.timing.tick
+    from .simulator import build_loop, tick_count
+    n, dt = tick_count(rig), rig.timing.tick
+    lp = build_loop(rig)
     names = [a.name for a in rig.actuators]
-    one = 'y' in run.columns and len(names) == 1 and rig.plan is None
+    one = len(names) == 1 and rig.plan is None
     dem = np.empty((n, len(names), 4))
     y = np.empty((n, len(names)))
     for i, nm in enumerate(names):
@@ -190,21 +212,71 @@ def _breakdown(rig, run) -> dict[str, float]:
         for j, c in enumerate(('yd', 'yd1', 'yd2', 'yd3')):
             dem[:, i, j] = run[pre + c]
         y[:, i] = run[pre + 'y']
-    best = {'compiled_loop_us': [], 'plant_us': [], 'controller_us': []}
-    for _ in range(3):
+    coil = _coil_matrix(run)
+    kinds, fbp, ffp, cs, negate, vmax = cl._controller_rows(lp.controllers)
+    out: dict[str, float] = {}
+    ctl_state = [cs.copy()]
+    t_ctl = _chunked_best(lambda k0, k1: _replay_controllers(kinds, fbp, ffp, ctl_state[0], negate, vmax, dem[k0:k1],
+                                                             y[k0:k1]),
+                          lambda: ctl_state[0].copy(), lambda s: ctl_state.__setitem__(0, s.copy()), n)
+    out['controller_us'] = t_ctl / n * 1e6
+    plant = lp.plant
+    if isinstance(plant, BenchPlant):
+        nsub = int(round(dt / plant.substep))
+        X = np.array([a.x for a in plant.actuators])
+        P = np.array([a.params for a in plant.actuators])
+        AUX = np.array([a.aux for a in plant.actuators])
+        cols = [np.ascontiguousarray(coil[:, i]) for i in range(coil.shape[1])]
+
+        def plant_chunk(k0, k1):
+            for i in range(X.shape[0]):
+                _replay_bench(X[i], P[i], AUX[i], plant.substep, nsub, cols[i][k0:k1])
+        out['plant_us'] = _chunked_best(plant_chunk, lambda: (X.copy(), AUX.copy()),
+                                        lambda s: (X.__setitem__(slice(None), s[0]), AUX.__setitem__(slice(None), s[1])),
+                                        n) / n * 1e6
+        # the whole compiled loop, chunk by chunk, from the packed arrays run_columns builds
+        noise, sens = cl._sensor_rows(rig, n)
+        io = cl._io_row(rig.io)
+        dtab = np.empty((n, len(names), 4))
+        dtab[:] = cl.bench_demand_table(rig, n, dt)[:, None, :]
+        X = np.array([a.x for a in plant.actuators])
+        AUX = np.array([a.aux for a in plant.actuators])
+        aged, age = cl._bench_ageing(plant.actuators, n, nsub)
+        wiring = np.array([a.wiring for a in plant.actuators])
+        S = np.empty((n, cl.N_SHARED_COLS))
+        A = np.empty((n, len(names), cl.N_ACT_COLS))
+        status = np.zeros(3, dtype=np.int64)
+        st = [cs.copy()]
+
+        def loop_chunk(k0, k1):
+            cl.bench_loop(k0, k1, dt, X, P, AUX, plant.substep, nsub, wiring, aged, age, noise, sens, io, dtab, kinds,
+                          fbp, ffp, st[0], negate, vmax, S, A, status)
+
+        def restore(s):
+            X[:], AUX[:] = s[0], s[1]
+            st[0] = s[2].copy()
+        out['compiled_loop_us'] = _chunked_best(loop_chunk, lambda: (X.copy(), AUX.copy(), st[0].copy()), restore,
+                                                n) / n * 1e6
+        out['sensors_io_record_loop_us'] = out['compiled_loop_us'] - out['plant_us'] - out['controller_us']
+    else:
+        nsteps = int(round(dt / plant.substep))
+        x, pc, aux, draws = plant.x.copy(), plant.coil.copy(), plant.aux.copy(), plant.draws.copy()
+
+        def leg_chunk(k0, k1):
+            _replay_leg(x, pc, plant.ap, plant.sp, plant.mp, plant.kind, plant.substep, nsteps, plant.step_limit, aux,
+                        draws, coil[k0:k1])
+
+        def restore(s):
+            x[:], pc[:], aux[:] = s
+        out['plant_us'] = _chunked_best(leg_chunk, lambda: (x.copy(), pc.copy(), aux.copy()), restore, n) / n * 1e6
         t0 = time.perf_counter()
-        cl.run_columns(rig)
-        best['compiled_loop_us'].append(time.perf_counter() - t0)
-        _py, plant_x = _plant_alone(rig, run)
-        best['plant_us'].append(n * dt / plant_x)
-        rows = cl._controller_rows(build_loop(rig).controllers)
+        for k in range(n):
+            lp.motion.sample(k * dt)
+        out['ik_demand_python_us'] = (time.perf_counter() - t0) / n * 1e6
         t0 = time.perf_counter()
-        _replay_controllers(*rows, dem, y)
-        best['controller_us'].append(time.perf_counter() - t0)
-    out = {k: min(v) / n * 1e6 for k, v in best.items()}
-    out['sensors_io_record_loop_us'] = out['compiled_loop_us'] - out['plant_us'] - out['controller_us']
-    out['note'] = ('compiled_loop_us: run_columns (build_loop excluded; noise, demand, packing and column split '
-                   'included); the rest = compiled_loop - plant - controller')
+        for k in range(n):
+            lp.task.forward(y[k])
+        out['fk_python_us'] = (time.perf_counter() - t0) / n * 1e6
     return out
 
 
@@ -318,9 +390,14 @@ def run_bench(args: Any) -> dict[str, Any]:
             sec * (r.plan.frequency if r.plan is not None else r.demand.frequency)))))
         bd = _breakdown(run.rig, run)
         loops[name]['breakdown_us_per_tick'] = bd
-        lines.append(f"  {name} {ctls[-1]} compiled loop per tick: {bd['compiled_loop_us']:.2f} us = plant "
-                     f"{bd['plant_us']:.2f} + controller {bd['controller_us']:.2f} + sensors/A-D/D-A/recording/loop "
-                     f"{bd['sensors_io_record_loop_us']:.2f} (best of 3 each)")
+        if 'compiled_loop_us' in bd:
+            lines.append(f"  {name} {ctls[-1]} per tick (250-tick chunks, best of 15): compiled loop "
+                         f"{bd['compiled_loop_us']:.2f} us = plant {bd['plant_us']:.2f} + controller "
+                         f"{bd['controller_us']:.3f} + sensors/A-D/D-A/recording/loop {bd['sensors_io_record_loop_us']:.2f}")
+        else:
+            lines.append(f"  {name} {ctls[-1]} per tick (250-tick chunks, best of 15): plant {bd['plant_us']:.2f} us, "
+                         f"controller {bd['controller_us']:.3f} us; in Python once per tick: IK demand "
+                         f"{bd['ik_demand_python_us']:.2f} us, FK of the measured strokes {bd['fk_python_us']:.2f} us")
     sys.stderr.write('bench: offline bench_bank scaling ...\n')
     loops['bench_bank'] = _bank_scaling(min(sec, 1.0), lines)
     loops['load_average_1min_at_start'] = load
