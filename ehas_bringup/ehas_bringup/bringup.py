@@ -421,8 +421,12 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
 
             def hurry() -> bool:
                 return len(stops.received) > max(n_signals, 1)
-            _stop(procs, [n for n in order if n != 'recorder' and n in procs], hurry=hurry)
-            _stop(procs, [n for n in order if n == 'recorder' and n in procs], hurry=hurry)
+            # generous SIGINT graces (a clean stop takes well under a second; on a loaded machine a node's
+            # interpreter teardown took seconds, and a SIGTERM arriving then finds Python's default handler
+            # back: the stress check saw a recorder end -15 after writing everything); the recorder
+            # flushes and indexes its file, so it gets longer
+            _stop(procs, [n for n in order if n != 'recorder' and n in procs], timeout=10.0, hurry=hurry)
+            _stop(procs, [n for n in order if n == 'recorder' and n in procs], timeout=30.0, hurry=hurry)
         finally:
             stops.__exit__()
             for f in logs.values():
