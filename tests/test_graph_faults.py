@@ -20,8 +20,10 @@ def _start(package, exe, params, tmp_path):
 
 
 @pytest.mark.parametrize('path, value, words', [
-    (('known', 'cylinder', 'bore'), None, "missing parameter 'actuators.cylinder.rig.model.cylinder.bore'"),
-    (('rig', 'effects', 'spool_bandwidth'), -3.0, "'actuators.cylinder.rig.effects.spool_bandwidth'"),
+    (('known', 'cylinder', 'bore'), None,
+     "ROS parameter 'rig.known.cylinder.bore' (rig key 'known.cylinder.bore'): missing parameter 'known.cylinder.bore'"),
+    (('rig', 'effects', 'spool_bandwidth'), -3.0,
+     "ROS parameter 'rig.rig.effects.spool_bandwidth' (rig key 'rig.effects.spool_bandwidth')"),
     (('controller', 'type'), 'bangbang', "'bangbang'"),
 ])
 def test_bad_parameter_stops_the_node_naming_it(tmp_path, path, value, words):

@@ -27,6 +27,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from .controllers import VoltageCommand, make_controller
+from .monitor_gate import DEFAULT_STALE_TICKS, GatedMonitor
 from .monitoring import ConditionMonitor, demand_phase
 
 __all__ = ['ValveControllerNode', 'main']
@@ -41,6 +42,9 @@ class ValveControllerNode(RigNode):
     NODE_PARAMETERS = (
         NodeParam('actuator', Parameter.Type.STRING, "the valve this controller drives (default: the rig's first)"),
         NodeParam('condition_monitor', True, "score each demand cycle (thesis 4.6) on /diagnostics (bench rigs)"),
+        NodeParam('monitor_stale_ticks', DEFAULT_STALE_TICKS, 'realtime: identical measurements in a row that mean '
+                  'the plant is not ticking; the monitor is not fed then (ehas_control.monitor_gate)', unit='1',
+                  minimum=1),
     )
     LIVE_PARAMETERS = LiveGains     # rig.controller.gains.* (and the valve's own override): from the next tick
 
@@ -75,16 +79,21 @@ class ValveControllerNode(RigNode):
         self.monitor = ConditionMonitor() if param_or(self, 'condition_monitor', True) and self.rig.plan is None \
             and len(self.names) == 1 \
             else None
+        if self.monitor is not None and self.mode == 'realtime':   # score only ticks of a running plant
+            self.monitor = GatedMonitor(self.monitor, int(param_or(self, 'monitor_stale_ticks', DEFAULT_STALE_TICKS)))
         self.get_logger().info(f'{self.rig.controller.type} on {self.actuator!r}, mode {self.mode}')
 
     def _on_measurement(self, msg: JointState) -> None:
         try:
-            y = channel_values(msg, self.ch_meas, TOPIC_MEASUREMENTS)[self.index]
+            values = channel_values(msg, self.ch_meas, TOPIC_MEASUREMENTS)
+            y = values[self.index]
         except RigError as exc:
             self._diag(2, str(exc))
             return
         stamp = ns_of(msg.header.stamp)
         if self.mode == 'realtime':
+            if isinstance(self.monitor, GatedMonitor):
+                self.monitor.sample(values)
             if self.latest_demand is not None:
                 self._answer(stamp, self.latest_demand, y)
             return

@@ -177,6 +177,12 @@ class ConditionMonitor:
         self._n += 1
         return status
 
+    def discard_cycle(self) -> None:
+        """Drop the cycle in progress (its ticks so far) after a gap in the feed (the plant stopped): the
+        next wrap of the phase then closes a partial cycle, which is skipped (not every bin has samples)."""
+        self._new_cycle()
+        self._last_phase = -1.0
+
     def finish(self, t: float) -> ConditionStatus | None:
         """End of the run: close the last cycle if every bin has samples (a run of whole cycles never wraps)."""
         if self._n and all(self._cnt):

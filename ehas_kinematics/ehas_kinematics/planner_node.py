@@ -15,7 +15,7 @@ from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TO
                                     Deadlines,
                                     FastSpin, RigNode, channels_msg, demand_channels, enter_loop, ns_of, run_node, running,
                                     safe_publish, spin_by_mode)
-from ehas_plant.node_parameters import LiveDemand
+from ehas_plant.node_parameters import WAIT_REPORT_PERIOD, LiveDemand, Throttle
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -72,8 +72,13 @@ class PlannerNode(RigNode):
 
     def run_realtime(self) -> None:
         spinner = FastSpin(self)
+        report = Throttle(WAIT_REPORT_PERIOD)
         while running() and not self.live:
             spinner.spin_once(0.05)
+            if report():
+                self.get_logger().info(f'waiting for the first measurement on {TOPIC_MEASUREMENTS} '
+                                       f'(the demand starts with it; {self.count_publishers(TOPIC_MEASUREMENTS)} '
+                                       f'publisher(s))')
         self.destroy_subscription(self.first_sub)   # one reader less for the io_module to serve each tick
         spinner.refresh()
         enter_loop(self, 'realtime loop')

@@ -43,7 +43,8 @@ from rclpy.parameter import Parameter
 from .errors import ConfigError
 
 __all__ = ['NodeParam', 'COMMON_PARAMETERS', 'rig_descriptor', 'rig_key_meta', 'declare_node_parameters',
-           'refuse_undeclared', 'refuse_duplicate_name', 'LiveGains', 'LiveDemand', 'rig_file_sentence']
+           'refuse_undeclared', 'refuse_duplicate_name', 'LiveGains', 'LiveDemand', 'rig_file_sentence',
+           'WAIT_REPORT_PERIOD', 'Throttle']
 
 _INT_MAX = 2 ** 63 - 1
 
@@ -276,6 +277,28 @@ def refuse_duplicate_name(node: Any, window: float, running: Callable[[], bool] 
         if time.monotonic() >= end:
             return
         time.sleep(period)
+
+
+# --- waiting ---------------------------------------------------------------------------------------
+
+#: a node waiting for its peers says what it waits for this often [s] (INFO)
+WAIT_REPORT_PERIOD = 3.0
+
+
+class Throttle:
+    """``report()`` is True once every ``period`` seconds (monotonic), the first time one period after
+    creation: a wait that ends quickly says nothing."""
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self.next = time.monotonic() + period
+
+    def __call__(self) -> bool:
+        now = time.monotonic()
+        if now < self.next:
+            return False
+        self.next = now + self.period
+        return True
 
 
 # --- live parameters -------------------------------------------------------------------------------

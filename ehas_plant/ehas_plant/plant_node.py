@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from rclpy.parameter import Parameter
 
 from .errors import ConfigError, RigError
-from .node_parameters import NodeParam
+from .node_parameters import WAIT_REPORT_PERIOD, NodeParam, Throttle
 from .node_common import (LOCKSTEP_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, Deadlines, FastSpin, RigNode,
                           channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of,
                           param_or, plant_state_channels, run_node, running, safe_publish, sensor_channels, stamp_of)
@@ -157,11 +157,17 @@ class PlantNode(RigNode):
                 raise ConfigError(f"parameter 'wait_topics': {item!r} is not 'topic=count'") from None
         start = time.monotonic()
         timeout = float(self._param('graph_timeout', 60.0))
+        report = Throttle(WAIT_REPORT_PERIOD)
         while running():
             self.spinner.spin_once(0.05)
             missing = {t: (self.count_subscribers(t), n) for t, n in need.items() if self.count_subscribers(t) < n}
             if not missing and self.sub_coil.get_publisher_count() >= 1:
                 break
+            if report():   # a plant started alone says what it waits for
+                self.get_logger().info(
+                    f'waiting for the graph ({time.monotonic() - start:.0f} of {timeout:g} s): '
+                    + (f'topics short of readers (have, need) {missing}' if missing else 'every topic has its readers')
+                    + ('' if self.sub_coil.get_publisher_count() >= 1 else f'; no publisher of {TOPIC_COIL} yet'))
             if time.monotonic() - start > timeout:
                 raise RigError(f'graph not up after {timeout:g} s: subscribers (have, need) {missing}')
         settle = time.monotonic() + float(self._param('settle_time', 0.5))

@@ -1,0 +1,137 @@
+"""Rig input as the user writes it (issue 11): unknown keys refused with the valid ones, errors naming the key
+as written (``known.bulk_modulus``, ``--set rig.nosuch``), a demand the tick cannot represent or the stroke
+cannot hold refused before anything starts (exit 2); the condition monitor fed only by a ticking plant."""
+import math
+
+import pytest
+from ehas_bringup.cli import main
+from ehas_control.controllers import VoltageCommand
+from ehas_control.monitor_gate import GatedMonitor
+from ehas_control.monitoring import OK, ConditionMonitor
+from ehas_plant.errors import ConfigError
+from ehas_plant.rig import MIN_TICKS_PER_PERIOD, available_rigs, load_rig
+
+
+def _cli(capsys, *argv):
+    code = main(list(argv))
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize('item, words', [
+    ('rig.nosuch=1', ["--set rig.nosuch=1:", "'rig': unknown key(s) ['nosuch']", "valid keys are ['ageing'"]),
+    ('known.bulk_modulus=-1', ["--set known.bulk_modulus=-1:", "parameter 'known.bulk_modulus' = -1 Pa must be > 0"]),
+    ('known.cylinder.nosuch=1', ["'known.cylinder': unknown key(s) ['nosuch']", "'bore'"]),
+    ('rig.model.cylinder.bore=-1', ["parameter 'rig.model.cylinder.bore' = -1 m must be > 0"]),
+    ('rig.effects.nosuch=2', ["'rig.effects': unknown key(s) ['nosuch']", "'spool_bandwidth'"]),
+    ('identified.osff.cylinder.bore=-2', ["parameter 'identified.osff.cylinder.bore' = -2 m"]),
+])
+def test_set_names_the_key_as_written_and_exits_2(capsys, item, words):
+    code, err = _cli(capsys, 'sim', '--cycles', '0.1', '--set', item)
+    assert code == 2
+    for w in words:
+        assert w in err, err
+    assert 'Traceback' not in err
+
+
+def test_rig_file_unknown_keys_inside_sections_are_refused(tmp_path):
+    base = tmp_path / 'r.yaml'
+    base.write_text('extends: single_cylinder\nrig: {effectz: {}}\n')
+    with pytest.raises(ConfigError, match=r"'rig': unknown key\(s\) \['effectz'\]; valid keys are"):
+        load_rig(str(base))
+    act = tmp_path / 'a.yaml'
+    act.write_text('extends: single_cylinder\nactuators: [{name: cylinder, rig: {nosuch: 1}}]\n')
+    with pytest.raises(ConfigError, match=r"'actuators.cylinder.rig': unknown key\(s\) \['nosuch'\]"):
+        load_rig(str(act))
+    own = tmp_path / 'o.yaml'      # an actuator's own layer is named as such
+    own.write_text('extends: single_cylinder\nactuators: [{name: cylinder, known: {bulk_modulus: -5}}]\n')
+    with pytest.raises(ConfigError, match=r"parameter 'actuators.cylinder.known.bulk_modulus' = -5 Pa"):
+        load_rig(str(own))
+
+
+@pytest.mark.parametrize('verb', ['sim', 'run'])
+def test_demand_the_tick_cannot_represent_is_refused_before_start(capsys, verb):
+    code, err = _cli(capsys, verb, '--freq', '1e6', '--cycles', '1')
+    assert code == 2
+    assert "parameter 'demand.frequency' = 1e+06 Hz" in err and f'at least {MIN_TICKS_PER_PERIOD}' in err, err
+
+
+@pytest.mark.parametrize('verb', ['sim', 'run'])
+def test_demand_beyond_the_stroke_is_refused_before_start(capsys, verb):
+    code, err = _cli(capsys, verb, '--amplitude', '0.15', '--cycles', '1')
+    assert code == 2
+    assert "parameter 'demand.amplitude' = 0.15 m" in err and "0.2 m stroke of actuator 'cylinder'" in err, err
+
+
+def test_demand_limits_are_where_they_say():
+    rig = load_rig('single_cylinder')
+    f_max = 1.0 / (MIN_TICKS_PER_PERIOD * rig.timing.tick)
+    assert rig.with_options(frequency=0.8 * f_max).frequency == pytest.approx(0.8 * f_max)
+    with pytest.raises(ConfigError, match='demand.frequency'):
+        rig.with_options(frequency=1.2 * f_max)
+    stroke = rig.actuators[0].plant.cylinder.stroke
+    assert rig.with_options(amplitude=stroke / 2).demand.amplitude == stroke / 2
+    with pytest.raises(ConfigError, match='demand.amplitude'):
+        rig.with_options(amplitude=stroke / 2 * 1.01)
+    with pytest.raises(ConfigError, match='demand.frequency'):     # --set goes through the same check
+        rig.with_overrides({'demand.frequency': 1.2 * f_max})
+
+
+def test_every_shipped_rig_still_loads():
+    for name in available_rigs():
+        load_rig(name)
+
+
+# --- the condition monitor's gate (ehas_control.monitor_gate) -------------------------------------------
+
+def _cmd(vb, e):
+    return VoltageCommand(voltage=vb, unsaturated=vb + 1.0, v_f0=0.0, v_fl=0.0, v_fbeta=0.0, v_b=vb, error=e,
+                          p_pump_est=0.0, p_cap_est=0.0, p_rod_est=0.0)
+
+
+def _feed(monitor, gated, cycles_fresh, cycles_stale, n=200):
+    """A healthy periodic loop for ``cycles_fresh`` cycles, then the plant stops: the same measurement
+    vector every tick while the demand goes on and the feedback winds up (what a stale sample gives)."""
+    statuses = []
+    measurement = None
+    for k in range((cycles_fresh + cycles_stale) * n):
+        phase = (k % n) / n
+        fresh = k < cycles_fresh * n
+        if fresh:
+            measurement = (0.01 * math.sin(2 * math.pi * phase) + 1e-6 * k, 1e7 + k, 1e-4)
+            cmd = _cmd(math.sin(2 * math.pi * phase), 1e-4)
+        else:
+            wind = (k - cycles_fresh * n) / n
+            cmd = _cmd(math.sin(2 * math.pi * phase) + 2.0 * wind, 1e-3 * (1 + wind))
+        if gated:
+            monitor.sample(measurement)
+        st = monitor.update(k * 1e-3, phase, cmd)
+        if st is not None:
+            statuses.append(st)
+    return statuses
+
+
+def test_gate_keeps_a_stopped_plant_out_of_the_scores():
+    plain = _feed(ConditionMonitor(), False, 6, 4)
+    assert max(s.level for s in plain) > OK            # what the realtime runs showed: a stale loop reads as a fault
+    gate = GatedMonitor(ConditionMonitor(), stale_ticks=50)
+    gated = _feed(gate, True, 6, 4)
+    assert gate.closures == 1 and not gate.open
+    assert all(s.level == OK for s in gated)
+    fresh_only = _feed(ConditionMonitor(), False, 6, 0)
+    # the gated monitor scored the fresh cycles exactly as a monitor fed only with them (but the last, whose
+    # close would need the first stale tick)
+    assert [(s.cycle, s.state, s.score) for s in gated] == [(s.cycle, s.state, s.score) for s in fresh_only]
+
+
+def test_gate_passes_isolated_repeats_and_reopens():
+    gate = GatedMonitor(ConditionMonitor(), stale_ticks=5)
+    for k in range(100):
+        gate.sample((float(k // 2),))           # every sample taken twice (io loop ahead of the plant)
+        assert gate.open
+    for _ in range(5):
+        gate.sample((-1.0,))
+    assert not gate.open and gate.closures == 1
+    gate.sample((-2.0,))
+    assert gate.open
+    with pytest.raises(ValueError):
+        GatedMonitor(ConditionMonitor(), stale_ticks=0)
