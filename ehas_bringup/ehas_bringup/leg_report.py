@@ -64,10 +64,14 @@ def leg_rig(base: Rig, controller: str, plan: str, frequency: float, *, cycles: 
                                                   cycles=cycles)
 
 
-def sim_command(rig_name: str, controller: str, plan: str, frequency: float) -> str:
-    """The ``./ehas sim`` command that gives one row of the table (the thesis' gains passed by --set)."""
-    g = THESIS_GAINS[controller]
-    sets = ' '.join(f'--set controller.gains.{k}={v:g}' for k, v in g.items())
+def sim_command(rig_name: str, controller: str, plan: str, frequency: float,
+                overrides: dict[str, Any] | None = None) -> str:
+    """The ``./ehas sim`` command that gives one row of the table (the thesis' gains and the report's
+    overrides passed by --set)."""
+    over = {f'controller.gains.{k}': v for k, v in THESIS_GAINS[controller].items()}
+    over.update(overrides or {})
+    sets = ' '.join(f'--set {k}={json.dumps(v) if not isinstance(v, (int, float)) else format(v, "g")}'
+                    for k, v in over.items())
     return f'./ehas sim --rig {rig_name} --plan {plan} --controller {controller} --freq {frequency:g} {sets} --json'
 
 
@@ -115,8 +119,8 @@ def table_4_1(rig_name: str, out: Path, *, plans: tuple[str, ...] = ('vertical',
                 rig = leg_rig(base, c, plan, f, overrides=overrides)
                 run = simulate(rig)
                 res = evaluate(run)
-                res['gains'] = dict(THESIS_GAINS[c])
-                res['command'] = sim_command(rig_name, c, plan, f)
+                res['gains'] = {a.name: asdict(rig.controller_for(a).gains) for a in rig.actuators}
+                res['command'] = sim_command(rig_name, c, plan, f, overrides)
                 if (plan, f) in TABLE_4_1_CONDITIONS:
                     j = TABLE_4_1_CONDITIONS.index((plan, f))
                     # the thesis' values in the SI units of 'indices' (printed value / unit factor)
@@ -140,7 +144,7 @@ def table_4_1(rig_name: str, out: Path, *, plans: tuple[str, ...] = ('vertical',
                  for p in plans if 0.5 in freqs}
     result: dict[str, Any] = {
         'rig': base.name, 'plans': list(plans), 'frequencies_hz': list(freqs), 'controllers': list(LEG_CONTROLLERS),
-        'gains': THESIS_GAINS, 'settle_time_s': base.plan.settle_time, 'cycles': base.plan.cycles,
+        'overrides': dict(overrides or {}), 'settle_time_s': rows[0]['settle_time_s'], 'cycles': rows[0]['cycles'],
         'index_units': {k: {'factor': v[0], 'unit': v[1]} for k, v in TABLE_4_1_UNITS.items()},
         'rows': rows,
         'ratio_definition': 'PID / OSFFPID (> 1: OSFFPID lower; the thesis\' reduction factors of spec 5.2)',
@@ -161,9 +165,11 @@ def _format(res: dict[str, Any]) -> str:
     conds = [(p, f) for p in res['plans'] for f in res['frequencies_hz']]
     head = ''.join(f'{p[:4]} {f:g}'.rjust(15) for p, f in conds)
     lines = [f"Table 4.1 on the emulated leg (emulator | thesis), {res['cycles']:g} cycles scored after a "
-             f"{res['settle_time_s']:g} s hold; gains " + ', '.join(
-                 f"{c.upper()} {g['kp']:g}/{g['ki']:g}/{g['kd']:g}" for c, g in res['gains'].items())
-             + ' (K_P/K_I/K_D, both valves)', '', f'{"index":16s}{"ctrl":8s}' + head]
+             f"{res['settle_time_s']:g} s hold; gains K_P/K_I/K_D " + ', '.join(
+                 f"{c.upper()} " + ' '.join(f"{a} {g['kp']:g}/{g['ki']:g}/{g['kd']:g}" for a, g in next(
+                     r['gains'] for r in rows if r['controller'] == c).items()) for c in res['controllers'])
+             + (f"; overrides {res['overrides']}" if res['overrides'] else ''), '',
+             f'{"index":16s}{"ctrl":8s}' + head]
     doubts = []
     for idx in INDEX_NAMES:
         fac, unit = TABLE_4_1_UNITS[idx]
@@ -293,12 +299,18 @@ def _plots(runs: dict[tuple[str, float, str], RunData], plans, freqs, out: Path)
             ax[i, 1].set_xlim(t[0], t[-1])
         for k in range(2):
             ax[-1, k].set_xlabel('t - t_settle [s]')
-        ax[0, 1].legend(fontsize=7, loc='upper right', ncol=3)
+        handles, labels = ax[0, 0].get_legend_handles_labels()
         ctl = runs[(plan, have[0], 'osffpid')].rig.controller
-        fig.suptitle(f'OSFFPID voltage composition, {plan} (cf. thesis Fig. 4.11; leak_ff_mode {ctl.leak_ff_mode}, '
-                     f'friction_ff {"on" if ctl.friction_ff else "off"})', fontsize=10)
-        fig.tight_layout()
-        files.append(save_png(fig, out / f'fig_4_11_osffpid_voltages_{plan}.png'))
+        fig.suptitle(f'OSFFPID voltage composition, {plan}: V = V_f0 + v_l + v_f + v_b (cf. thesis Fig. 4.11; '
+                     f'leak_ff_mode {ctl.leak_ff_mode}, friction_ff {"on" if ctl.friction_ff else "off: v_f = 0"})',
+                     fontsize=10)
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.55 / fig.get_figheight()))
+        fig.legend(handles, labels, loc='upper center', ncol=len(comps), fontsize=8, frameon=False,
+                   bbox_to_anchor=(0.5, 1 - 0.3 / fig.get_figheight()))
+        path = out / f'fig_4_11_osffpid_voltages_{plan}.png'
+        fig.savefig(path, dpi=110)     # not save_png: its tight_layout would pull the axes over the legend
+        plt.close(fig)
+        files.append(str(path))
     return files
 
 
@@ -336,8 +348,7 @@ def _band(x: np.ndarray, dt: float, lo: float, hi: float) -> np.ndarray:
 def oscillation_figure(run: RunData, actuator: str = 'upper',
                        thresholds: OscillationThresholds = DEFAULT_OSCILLATION) -> dict[str, Any]:
     """The oscillation figure (:class:`OscillationThresholds`) of one actuator over the scored cycles, with
-    the band RMS of its error, the error's zero crossings per second and the voltage's spectral peak in
-    the band, for reading the figure."""
+    the band RMS of its error and the error's zero crossings per second, for reading the figure."""
     m = scored(run)
     dt = run.rig.timing.tick
     f = run.rig.frequency
@@ -345,15 +356,11 @@ def oscillation_figure(run: RunData, actuator: str = 'upper',
     v = run[f'{actuator}/coil'][m]
     e = run[f'{actuator}/error'][m]
     vb, eb = _band(v, dt, lo, hi), _band(e, dt, lo, hi)
-    spec = np.abs(np.fft.rfft((v - v.mean()) * np.hanning(v.size)))
-    fr = np.fft.rfftfreq(v.size, dt)
-    inband = (fr >= lo) & (fr <= hi)
-    peak = float(fr[inband][np.argmax(spec[inband])]) if inband.any() else float('nan')
     crossings = int(np.count_nonzero(np.diff(np.signbit(e)))) / (e.size * dt)
     rms = float(np.sqrt(np.mean(vb ** 2)))
     return {'actuator': actuator, 'band_hz': [lo, hi], 'voltage_band_rms_v': rms,
             'error_band_rms_m': float(np.sqrt(np.mean(eb ** 2))), 'error_zero_crossings_per_s': crossings,
-            'voltage_peak_hz': peak, 'voltage_max_abs_v': float(np.max(np.abs(v))),
+            'voltage_max_abs_v': float(np.max(np.abs(v))),
             'oscillates': rms > thresholds.voltage_rms_limit}
 
 
@@ -412,14 +419,14 @@ def _format_gs(res: dict[str, Any]) -> str:
              f"{res['settle_time_s']:g} s hold, upper valve K_P scaled",
              f"figure: {res['figure']}",
              f'{"ctrl":8s}{"ratio":>6s}{"upper K_P":>10s}{"V_band u [mV]":>15s}{"V_band l [mV]":>15s}'
-             f'{"e_band u [um]":>15s}{"peak u [Hz]":>12s}{"zc u [1/s]":>11s}{"RMSE_u [mm]":>12s}'
+             f'{"e_band u [um]":>15s}{"e_u zero cross. [1/s]":>23s}{"RMSE_u [mm]":>12s}'
              f'{"max|V_u| [V]":>13s}  verdict']
     for r in res['rows']:
         ou, ol = r['oscillation']['upper'], r['oscillation']['lower']
         lines.append(f"{r['controller'].upper():8s}{r['upper_kp_ratio']:>6g}{r['gains']['upper']['kp']:>10.4g}"
                      f"{ou['voltage_band_rms_v'] * 1e3:>15.2f}{ol['voltage_band_rms_v'] * 1e3:>15.2f}"
-                     f"{ou['error_band_rms_m'] * 1e6:>15.2f}{ou['voltage_peak_hz']:>12.2f}"
-                     f"{ou['error_zero_crossings_per_s']:>11.1f}{r['indices']['RMSE_u'] * 1e3:>12.3f}"
+                     f"{ou['error_band_rms_m'] * 1e6:>15.2f}"
+                     f"{ou['error_zero_crossings_per_s']:>23.1f}{r['indices']['RMSE_u'] * 1e3:>12.3f}"
                      f"{ou['voltage_max_abs_v']:>13.3f}  {'OSCILLATES' if ou['oscillates'] else 'smooth'}")
     lines.append(f"thesis: {res['thesis_expectation']}; emulator "
                  + ('agrees' if res['matches_thesis'] else 'DISAGREES'))
