@@ -219,8 +219,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         res = report_from_args(args, repo_root() / 'reports')
         _emit(res, args.json, res['text'])
         return 0
-    if args.plan or args.gain_sensitivity or args.overrides:
-        raise ConfigError(f'rig {args.rig!r}: --plan, --gain-sensitivity and --set belong to the leg report '
+    if args.plan or args.gain_sensitivity or args.overrides or args.cycles is not None:
+        raise ConfigError(f'rig {args.rig!r}: --plan, --gain-sensitivity, --cycles and --set belong to the leg report '
                           f'(a rig with a task-space plan)')
     from .report import table_3_4
     out = Path(args.out) if args.out else repo_root() / 'reports' / 'table_3_4'
