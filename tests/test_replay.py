@@ -252,7 +252,6 @@ def test_clock_is_synthesised_from_the_log_times_without_a_recorded_one(original
     published, and the last log time at the end; a sim-time node's clock ends at the last log time."""
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
-    from rclpy.serialization import serialize_message
     path = tmp_path / 'demand_only.mcap'
     logs, data = _demand_only(original, path)
     expected, last = [], None
@@ -269,8 +268,8 @@ def test_clock_is_synthesised_from_the_log_times_without_a_recorded_one(original
     try:
         node.node.create_subscription(Clock, '/clock', lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec),
                                       _reader_qos())
-        node.node.create_subscription(JointState, '/ehas/demand', lambda m: demands.append(serialize_message(m)),
-                                      _reader_qos())
+        node.node.create_subscription(JointState, '/ehas/demand', lambda m: demands.append(bytes(m)),
+                                      _reader_qos(), raw=True)
         proc = subprocess.Popen([sys.executable, '-m', 'ehas_bringup.cli', 'replay', str(path), '--wait-readers', '1',
                                  '--json'], env=_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:

@@ -204,6 +204,35 @@ def _sleep_until(deadline: float, stop: _Stop) -> None:
         time.sleep(min(left, 0.05))
 
 
+class _NullPublisher:
+    """Stands in for a node's own ``/parameter_events`` publisher: publishes nothing."""
+
+    def publish(self, _msg: Any) -> None:
+        pass
+
+    def destroy(self) -> None:
+        pass
+
+
+def _quiet_node(name: str, context: Any):
+    """An rclpy node that publishes no parameter events of its own: a recorded ``/parameter_events`` then
+    replays as recorded, not mixed with the player's (its ``use_sim_time``, ... at construction)."""
+    from rclpy.node import Node
+
+    class _QuietNode(Node):
+        def __init__(self) -> None:
+            self._ehas_constructing = True
+            super().__init__(name, context=context)
+            self._ehas_constructing = False
+
+        def create_publisher(self, msg_type, topic, *args, **kwargs):
+            if getattr(self, '_ehas_constructing', False) and topic == '/parameter_events':
+                return _NullPublisher()
+            return super().create_publisher(msg_type, topic, *args, **kwargs)
+
+    return _QuietNode()
+
+
 class _Ros:
     """One rclpy context and node of our own (its own domain if given), shut down on exit."""
 
@@ -217,8 +246,7 @@ class _Ros:
             kwargs['domain_id'] = int(domain_id)
         rclpy.init(args=[], **kwargs)
         from rclpy.executors import SingleThreadedExecutor
-        from rclpy.node import Node
-        self.node = Node(name, context=self.context)
+        self.node = _quiet_node(name, self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
