@@ -69,3 +69,71 @@ def test_no_node_outlives_the_bringup(request, tmp_path, path, sig):
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
         kill_all(left or processes_of_run(domain, str(tmp_path)))
+
+
+@pytest.mark.parametrize('path', ['executable', 'ros2'])
+def test_no_node_outlives_a_bringup_killed_during_start(request, tmp_path, path):
+    """SIGKILL while the nodes are still starting (before the clock): under ``ros2 run`` a node may not yet
+    have set its own parent-death signal when its wrapper dies; it then finds its bringup gone (EHAS_BRINGUP)."""
+    domain = fresh_domain()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PATH=_path_env(request, path))
+    proc = subprocess.Popen([str(ROOT / 'ehas'), 'run', '--mode', 'realtime', '--duration', '30', '--no-plots',
+                             '--runs-dir', str(tmp_path)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=env, start_new_session=True)
+    left: list = []
+    try:
+        end = time.monotonic() + 120
+        while time.monotonic() < end:   # every node's own process exists (under ros2 run: the wrappers' children)
+            up = processes_of_run(domain, str(tmp_path))
+            if sum('--params-file' in c and ' run ehas_' not in c for _p, c in up) >= 5:
+                break
+            time.sleep(0.05)
+        else:
+            pytest.fail(f'the nodes did not start: {processes_of_run(domain, str(tmp_path))}')
+        assert not any(b'starting the clock' in p.read_bytes() for p in tmp_path.glob('*/logs/plant.log'))
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        left = wait_no_processes(domain, str(tmp_path), timeout=60)
+        assert not left, left
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        kill_all(left or processes_of_run(domain, str(tmp_path)))
+
+
+def _io_module(tmp_path, bringup_tag):
+    from ehas_bringup.bringup import _write_params, effective_raw, find_executable
+    from ehas_plant.rig import load_rig
+    params = tmp_path / 'params.yaml'
+    _write_params(params, effective_raw(load_rig('single_cylinder')), [])
+    env = dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain()), EHAS_BRINGUP=bringup_tag,
+               PATH=path_without_ros2(os.environ['PATH']))
+    return subprocess.Popen(find_executable('ehas_plant', 'io_module') + ['--ros-args', '--params-file', str(params)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=tmp_path,
+                            start_new_session=True)
+
+
+def test_a_node_whose_bringup_is_gone_stops_at_start(tmp_path):
+    """EHAS_BRINGUP naming a process that has exited: the node ends by itself with exit 0; naming a live one
+    (this test), it runs until stopped."""
+    dead = subprocess.Popen(['true'])
+    dead.wait()
+    node = _io_module(tmp_path, f'{dead.pid}:1')
+    try:
+        out, _ = node.communicate(timeout=90)
+    finally:
+        if node.poll() is None:
+            os.killpg(node.pid, signal.SIGKILL)
+    assert node.returncode == 0, out
+    start = open(f'/proc/{os.getpid()}/stat').read().rsplit(')', 1)[1].split()[19]
+    live = _io_module(tmp_path, f'{os.getpid()}:{start}')
+    try:
+        with pytest.raises(subprocess.TimeoutExpired):
+            live.communicate(timeout=15)
+        live.send_signal(signal.SIGINT)
+        out, _ = live.communicate(timeout=60)
+        assert live.returncode == 0, out
+    finally:
+        if live.poll() is None:
+            os.killpg(live.pid, signal.SIGKILL)

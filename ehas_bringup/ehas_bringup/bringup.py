@@ -192,6 +192,13 @@ def _env(domain_id: int) -> dict[str, str]:
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    # who started the nodes (pid and start time, against pid reuse): a node under ros2 run checks it is still
+    # there once its own parent-death signal is set (node_common._bringup_gone)
+    try:
+        start = Path(f'/proc/{os.getpid()}/stat').read_text().rsplit(')', 1)[1].split()[19]
+        env['EHAS_BRINGUP'] = f'{os.getpid()}:{start}'
+    except (OSError, IndexError):
+        env['EHAS_BRINGUP'] = str(os.getpid())
     return env
 
 

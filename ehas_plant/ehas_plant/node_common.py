@@ -141,8 +141,13 @@ def stop_reason() -> str | None:
     return _STOP[0] if _STOP else None
 
 
+_POLLING: list[bool] = []   # set by the first running(): from then on a loop polls the stop flag
+
+
 def running() -> bool:
     """True while the context is valid and no stop was requested: the condition of every node loop."""
+    if not _POLLING:
+        _POLLING.append(True)
     return not _STOP and rclpy.ok()
 
 
@@ -157,6 +162,11 @@ def _install_stop_handlers() -> None:
 
     def _handler(signum: int, _frame: object) -> None:
         request_stop(signal.Signals(signum).name)
+        if not _POLLING:
+            # still constructing (imports, parameters, a numba compile that takes a minute on a loaded
+            # machine): no loop would see the flag for a while, and no message is being taken yet, so
+            # end right here (run_node: exit 0). A stopped bringup then leaves no node starting up.
+            raise KeyboardInterrupt
 
     for name in STOP_SIGNALS:
         signal.signal(getattr(signal, name), _handler)
@@ -169,8 +179,28 @@ def _install_stop_handlers() -> None:
             libc.prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
             if os.getppid() != parent:     # the parent died before the request took effect
                 request_stop('parent exited')
+            elif _bringup_gone():          # under ros2 run: the bringup died before the wrapper's child got here
+                request_stop('bringup exited')
         except (OSError, AttributeError):  # pragma: no cover - no prctl
             pass
+
+
+def _bringup_gone() -> bool:
+    """True when the bringup that started this node (``EHAS_BRINGUP`` = 'pid:start time', set by
+    ehas_bringup.bringup) is no longer running. Closes the window PR_SET_PDEATHSIG leaves under ``ros2 run``:
+    a bringup killed while the node was still importing takes its wrapper (whose death signal is the
+    bringup's) but not the node, which had not asked for its own yet."""
+    import os
+    from pathlib import Path
+    tag = os.environ.get('EHAS_BRINGUP', '')
+    pid, _, start = tag.partition(':')
+    if not pid.isdigit():
+        return False
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return True
+    return fields[0] in ('Z', 'X') or bool(start and fields[19] != start)
 
 
 def _safe_state(node: Node | None, reason: str) -> None:
@@ -210,6 +240,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
         sys.stderr.write(f'[fatal] {sentence}\n')
         return 2
     _install_stop_handlers()
+    if stop_reason():        # the parent or the bringup was already gone
+        sys.stderr.write(f'[info] not starting: {stop_reason()}\n')
+        rclpy.try_shutdown()
+        return 0
     node = None
     code = 0
     try:
