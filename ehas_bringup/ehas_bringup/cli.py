@@ -383,7 +383,12 @@ def cmd_identify(args: argparse.Namespace) -> int:
         _emit(out, args.json, '\n'.join(text))
         return 0
 
-    rig, problem = report.problem_of(args.mcap, args.model)
+    leg = {'sharing': args.friction, 'loads': args.loads}
+    rig, problem = report.problem_of(args.mcap, args.model, leg=leg)
+    if report.is_leg(rig):
+        if args.validate:
+            raise ConfigError('--validate is for the single-cylinder bench; a leg recording identifies friction only')
+        runs = args.runs if args.runs is not None else report.LEG_DEFAULT_RUNS
     out, text, identified = report.fit_report(args, method, runs, rig, problem)
     if args.validate:
         out['validation'], more = report.validation_report(args, rig, problem, identified)
@@ -538,7 +543,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "identification of the baseline recording (default with --baseline), 'catalogue' = "
                         "the rig file's (default without)")
     p.add_argument('--runs', type=int,
-                   help='independent runs (default 50; 5 for --condition with DE)')
+                   help='independent runs (default 50; 5 for --condition with DE; 10 on a leg recording)')
     p.add_argument('--method', choices=('ga', 'de'),
                    help='RCGA (default) or differential evolution (default for --condition)')
     p.add_argument('--generations', type=int,
@@ -549,6 +554,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--min-change', type=float, default=0.10,
                    help='--baseline: ... and at least this relative change (default 0.10)')
     p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--friction', choices=('shared', 'per_actuator'), default='shared',
+                   help='leg recordings: one (F_c, alpha_v) for both cylinders (default, as the thesis reports) '
+                        'or one pair per actuator')
+    p.add_argument('--loads', choices=('dynamic', 'static', 'none'), default='dynamic',
+                   help="leg recordings: the rod loads of the actuator model, the links' inverse dynamics along "
+                        "the recorded strokes (default), their weights only, or none")
     p.add_argument('--validate', nargs='+', metavar='HELD.mcap',
                    help='held-out recordings: open-loop prediction (Is, IAE) by the identified model, the '
                         'catalogue model and the rig\'s true values, and the same on RUN.mcap (in-sample)')

@@ -38,12 +38,32 @@ def num(x: Any) -> Any:            # JSON has no NaN/inf: None
     return float(x) if x is not None and math.isfinite(float(x)) else None
 
 
-def problem_of(path: str, model: str):
-    """The rig of a recording and its identification problem (at most 3 cycles scored)."""
+#: default number of RCGA runs on a leg recording: one leg candidate replays two actuators over the plan
+#: (4000 ticks each at 0.5 Hz x 2 cycles, a Newton solve per tick), ~6-8 ms of one core under load, so 10 runs
+#: (~4000 simulations) take ~30 s on this machine where the bench's 50 take about as long (docs/identification.md)
+LEG_DEFAULT_RUNS = 10
+
+
+def is_leg(rig: Any) -> bool:
+    """A recording of the serial leg (mechanism ``leg_links``): identified by :mod:`...leg_problem`."""
+    return getattr(rig, 'mechanism_type', None) == 'leg_links'
+
+
+def problem_of(path: str, model: str, *, leg: dict[str, Any] | None = None):
+    """The rig of a recording and its identification problem (at most 3 cycles scored). A leg recording
+    gives the leg's friction problem (:func:`leg_problem_from_run`, options ``leg``) when ``leg`` is given,
+    else a ConfigError (the bench's models and verbs do not apply to it)."""
     run, _raw = analysis.load_run(path)
     rig = run.rig
     try:
-        prob = idn.problem_from_run(rig, run, model=model, cycles=min(3.0, rig.demand.cycles))
+        if is_leg(rig):
+            if leg is None:
+                raise ValueError(f'rig {rig.name!r} is a serial leg: its identification is the friction '
+                                 f'(F_c, alpha_v) of `ehas identify RUN.mcap` (no --model, --condition, --validate)')
+            from ehas_control.identification.leg_problem import leg_problem_from_run
+            prob = leg_problem_from_run(rig, run, **leg)
+        else:
+            prob = idn.problem_from_run(rig, run, model=model, cycles=min(3.0, rig.demand.cycles))
     except ValueError as exc:
         raise ConfigError(f'{path}: {exc}') from exc
     return rig, prob
@@ -95,10 +115,53 @@ def _ga_report(args: argparse.Namespace, problem: Any, true: np.ndarray, runs: i
     return identified, text
 
 
+def _leg_fit_report(args: argparse.Namespace, method: str, runs: int, rig: Any, problem: Any
+                    ) -> tuple[dict[str, Any], list[str], dict[str, np.ndarray]]:
+    """The leg's friction identification (thesis sec. 4.6, spec manipulators 3.7): the same RCGA/DE
+    reports as the bench (mean/SD table, bias vs the rig's true values), and per actuator the Is of the
+    identified and of the true friction in the model, beside the quantisation floor."""
+    true = problem.true_values(rig)
+    m = problem.meta
+    text = [f'{args.mcap}: rig {rig.name}, {rig.controller.type} on the {m["plan"]} plan at {m["frequency_hz"]:g} Hz, '
+            f'{problem.duration:g} s scored from t = {m["window_start_s"]:g} s, friction {problem.sharing} '
+            f'({", ".join(problem.actuators)}), loads {m["loads"]}, known values: {m["known"]}, '
+            f'P_p {m["supply_pressure_pa"] / 1e6:g} MPa']
+    if rig.controller.type != 'pid':
+        text.append(f'  note: the thesis identifies from a PID run (spec 3.7); this one ran {rig.controller.type}')
+    out: dict[str, Any] = {'method': method, 'model': problem.kind, 'recording': str(args.mcap), 'rig': rig.name,
+                           'controller': rig.controller.type, 'plan': m['plan'], 'frequency_hz': m['frequency_hz'],
+                           'duration_s': problem.duration, 'sharing': problem.sharing,
+                           'actuators': list(problem.actuators),
+                           'settings': {k: (num(v) if isinstance(v, float) else v) for k, v in m.items()},
+                           'quantisation_floor_m_s': problem.quantisation_floor}
+    largs = argparse.Namespace(**{**vars(args), 'model': problem.kind})
+    if method == 'de':
+        identified, more = _de_report(largs, problem, true, out)
+    else:
+        identified, more = _ga_report(largs, problem, true, runs, out)
+    for prm in out['parameters'].values():           # no thesis SD for the leg: NaN is not JSON
+        for k, v in list(prm.items()):
+            if isinstance(v, float):
+                prm[k] = num(v)
+    key = 'identified_mean' if 'identified_mean' in identified else 'identified_best'
+    per = {}
+    for label, x in (('identified', identified[key]), ('true', true)):
+        c = problem.actuator_costs(np.asarray(x)[None, :])[0] if np.all(np.isfinite(x)) else None
+        per[label] = None if c is None else {a: num(ci) for a, ci in zip(problem.actuators, c)}
+    out['actuator_Is_m_s'] = per
+    more.append(f'Is per actuator [m s] (floor {problem.quantisation_floor / len(problem.actuators):.3g} each): '
+                + '; '.join(f'{lab} ' + ', '.join(f'{a} {v:.4g}' for a, v in d.items())
+                            for lab, d in per.items() if d))
+    return out, text + more, identified
+
+
 def fit_report(args: argparse.Namespace, method: str, runs: int, rig: Any, problem: Any
                ) -> tuple[dict[str, Any], list[str], dict[str, np.ndarray]]:
     """Identification of ``problem`` (recorded on ``rig``) by ``method``: the results dict, the text and
-    the identified vectors (``identified_mean`` / ``identified_best``) for :func:`validation_report`."""
+    the identified vectors (``identified_mean`` / ``identified_best``) for :func:`validation_report`.
+    A leg rig's problem goes to the leg's friction report."""
+    if is_leg(rig):
+        return _leg_fit_report(args, method, runs, rig, problem)
     act = rig.actuators[0]
     true = idn.decision_values(problem.parameters, act.plant)
     head = (f'{args.mcap}: rig {rig.name}, {rig.controller.type} at {rig.demand.frequency:g} Hz, '
