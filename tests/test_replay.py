@@ -231,12 +231,17 @@ def test_check_controller_gives_the_offline_figure_for_a_gain_change(original):
     assert r['max_abs_diff']['v_b'] > 0 and r['max_abs_diff']['v_f0'] == 0.0
 
 
-def _demand_only(original: Path, path: Path) -> tuple[list[int], list[bytes]]:
-    """A recording of the original's /ehas/demand alone (no /clock), its log times kept."""
-    from ehas_bringup.mcap_reader import read_raw_messages, summary
-    from ehas_bringup.mcap_writer import Rosbag2McapWriter, dump_qos_profiles
+def _demand_only(original: Path, path: Path, realtime: bool = False) -> tuple[list[int], list[bytes]]:
+    """A recording of the original's /ehas/demand alone (no /clock), its log times kept; ``realtime``: with
+    the original's rig description and a run information saying mode realtime."""
+    from ehas_bringup.mcap_reader import read_raw_messages, rig_description, summary
+    from ehas_bringup.mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RUN_INFO_ATTACHMENT, Rosbag2McapWriter,
+                                          dump_qos_profiles)
     qos = summary(original)['topics']['/ehas/demand']['offered_qos_profiles']
     w = Rosbag2McapWriter(path, bag_metadata_file=False)
+    if realtime:
+        w.add_attachment(RUN_INFO_ATTACHMENT, yaml.safe_dump({'mode': 'realtime'}))
+        w.add_attachment(RIG_DESCRIPTION_ATTACHMENT, rig_description(original))
     w.add_topic('/ehas/demand', 'sensor_msgs/msg/JointState', qos_profiles_yaml=dump_qos_profiles(qos))
     logs, data = [], []
     for m in read_raw_messages(original, ['/ehas/demand']):
@@ -247,9 +252,11 @@ def _demand_only(original: Path, path: Path) -> tuple[list[int], list[bytes]]:
     return logs, data
 
 
-def test_clock_is_synthesised_from_the_log_times_without_a_recorded_one(original, tmp_path):
+@pytest.mark.parametrize('rate', ['1', '0'])
+def test_clock_is_synthesised_from_the_log_times_without_a_recorded_one(original, tmp_path, rate):
     """A recording without /clock: one /clock per message whose log time is >= 1 ms after the last clock
-    published, and the last log time at the end; a sim-time node's clock ends at the last log time."""
+    published, and the last log time at the end; a sim-time node's clock ends at the last log time. At rate
+    1 and as fast as the reader takes it (rate 0), every message arrives, in order, as recorded."""
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     path = tmp_path / 'demand_only.mcap'
@@ -271,7 +278,7 @@ def test_clock_is_synthesised_from_the_log_times_without_a_recorded_one(original
         node.node.create_subscription(JointState, '/ehas/demand', lambda m: demands.append(bytes(m)),
                                       _reader_qos(), raw=True)
         proc = subprocess.Popen([sys.executable, '-m', 'ehas_bringup.cli', 'replay', str(path), '--wait-readers', '1',
-                                 '--json'], env=_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                 '--rate', rate, '--json'], env=_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             node.spin_until(lambda: proc.poll() is not None and len(demands) >= len(data)
                             and len(clocks) >= len(expected), 180)
@@ -324,8 +331,8 @@ def test_loop_starts_again_until_sigint(original):
 
 
 def test_bad_input_exits_2_with_a_clear_message(original, tmp_path):
-    """No such file; a topic the recording lacks; a negative rate; a controller check of a recording
-    without commands or rig: exit 2, one line saying what is wrong."""
+    """No such file; a topic the recording lacks; a negative rate; an unknown --set key; a controller check
+    of a recording without a rig, or of a realtime one: exit 2, one line saying what is wrong."""
     d = _domain()
     cases = [
         ([str(tmp_path / 'nosuch.mcap')], 'no such file'),
@@ -336,6 +343,9 @@ def test_bad_input_exits_2_with_a_clear_message(original, tmp_path):
     path = tmp_path / 'demand_only.mcap'
     _demand_only(original, path)
     cases.append(([str(path), '--offline'], 'no rig description'))
+    path = tmp_path / 'realtime.mcap'
+    _demand_only(original, path, realtime=True)
+    cases.append(([str(path), '--check-controller'], 'needs a lockstep recording'))
     for args, text in cases:
         proc = _cli(args, d, timeout=120)
         assert proc.returncode == 2, (args, proc.stdout, proc.stderr)

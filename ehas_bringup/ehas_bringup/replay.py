@@ -439,7 +439,14 @@ def recorded_columns(path: str | os.PathLike, rig) -> RecordedColumns:
 
     from .mcap_reader import read_raw_messages
 
+    from .mcap_reader import run_info
+
     p = _mcap_path(path)
+    mode = (run_info(p) or {}).get('mode')
+    if mode == 'realtime':
+        raise ReplayError(f'{p} is a realtime recording: there each controller answered a measurement with the '
+                          f'newest demand it had, a pairing the recording does not keep; the controller check '
+                          f'needs a lockstep recording (./ehas run --mode lockstep)')
     names = [a.name for a in rig.actuators]
     available = recording_topics(p)
     cmd_topics = {command_topic(n): n for n in names}
@@ -481,6 +488,10 @@ def recorded_columns(path: str | os.PathLike, rig) -> RecordedColumns:
     stamps = sorted(set(demand_raw) & set(meas_raw))
     if not stamps:
         raise ReplayError(f'{p}: no tick has both a demand and a measurement')
+    unpaired = [n for n in names if not set(command[n]) <= set(stamps)]
+    if unpaired:
+        raise ReplayError(f'{p}: commands of {unpaired} answer samples without a demand and a measurement of '
+                          f'the same stamp (not a lockstep recording?): the controller check cannot pair them')
     return RecordedColumns(stamps, demand_raw, meas_raw, clock_raw, demand, y, command,
                            {n: command_channels(n) for n in names})
 
