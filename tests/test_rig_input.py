@@ -135,3 +135,16 @@ def test_gate_passes_isolated_repeats_and_reopens():
     assert gate.open
     with pytest.raises(ValueError):
         GatedMonitor(ConditionMonitor(), stale_ticks=0)
+
+
+def test_analysis_reads_the_rig_from_a_params_file_with_per_node_sections(tmp_path, monkeypatch):
+    """The fallback for recordings without an embedded rig: the run's params.yaml, now one section per node."""
+    from ehas_bringup import analysis, mcap_reader
+    from ehas_bringup.bringup import _node_specs, _write_params, effective_raw
+    rig = load_rig('single_cylinder').with_options(controller='pi', frequency=2.0)
+    _write_params(tmp_path / 'params.yaml', effective_raw(rig), _node_specs(rig, 'lockstep', 10, tmp_path / 'run.mcap'))
+    assert '/**' not in (tmp_path / 'params.yaml').read_text()
+    (tmp_path / 'run.mcap').write_bytes(b'')
+    monkeypatch.setattr(mcap_reader, 'rig_description', lambda _p: None)
+    got = analysis._rig_of_run(tmp_path / 'run.mcap')
+    assert got.controller.type == 'pi' and got.demand.frequency == 2.0

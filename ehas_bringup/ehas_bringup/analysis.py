@@ -43,7 +43,12 @@ def _rig_of_run(mcap: Path):
         if cand.exists():
             doc = yaml.safe_load(cand.read_text())
             from ehas_plant.schema import flatten
-            flat = flatten(doc['/**']['ros__parameters'])
+            # older runs: the rig under '/**'; since issue 11 each rig node's own section carries it
+            sections = [doc.get('/**')] + [v for k, v in doc.items() if k != '/**']
+            flat = next((flatten(s['ros__parameters']) for s in sections
+                         if isinstance(s, dict) and 'rig' in (s.get('ros__parameters') or {})), None)
+            if flat is None:
+                continue
             return rig_from_dict(parameters_to_raw(flat), source=str(cand))
     raise AnalysisError(f'{str(mcap)!r} carries no rig description and has no params.yaml beside it: '
                         f'cannot tell which rig and controller ran')

@@ -271,7 +271,7 @@ def refuse_duplicate_name(node: Any, window: float, running: Callable[[], bool] 
         n = sum(1 for entry in node.get_node_names_and_namespaces() if (entry[0], entry[1]) == me)
         if n > 1:
             raise ConfigError(f'another node named {node.get_fully_qualified_name()!r} is already running in '
-                              f'ROS_DOMAIN_ID {node.get_domain_id() if hasattr(node, "get_domain_id") else "?"}'
+                              f'ROS_DOMAIN_ID {node.context.get_domain_id()}'
                               f' ({n} nodes of that name seen): stop it, or give this one another name '
                               f'(--ros-args -r __node:=NAME) or another ROS_DOMAIN_ID')
         if time.monotonic() >= end:
