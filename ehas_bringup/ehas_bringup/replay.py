@@ -703,10 +703,14 @@ def check_controller(path: str | os.PathLike, overrides: dict[str, Any] | None =
                 if progress:
                     sys.stderr.write(f'check-controller: {answered}/{n} ticks answered\n')
                 if stop:
-                    raise ReplayError(f'check-controller: stopped by {stop.signal} after {answered} of {n} ticks')
+                    sys.stderr.write(f'check-controller: stopped by {stop.signal} after {answered} of {n} ticks\n')
+                    raise KeyboardInterrupt   # the CLI's 'interrupted', exit 130; the node is stopped below
             finally:
                 ros.close()
             ok = True
+        except KeyboardInterrupt:
+            ok = True            # stopped on request: nothing to look into in the logs
+            raise
         finally:
             _stop_processes(procs)
             for f in logs.values():
