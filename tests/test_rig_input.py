@@ -24,6 +24,7 @@ def _cli(capsys, *argv):
     ('rig.model.cylinder.bore=-1', ["parameter 'rig.model.cylinder.bore' = -1 m must be > 0"]),
     ('rig.effects.nosuch=2', ["'rig.effects': unknown key(s) ['nosuch']", "'spool_bandwidth'"]),
     ('identified.osff.cylinder.bore=-2', ["parameter 'identified.osff.cylinder.bore' = -2 m"]),
+    ('rig.effectz.x=1', ["--set rig.effectz.x=1:", "'rig': unknown key(s) ['effectz']"]),
 ])
 def test_set_names_the_key_as_written_and_exits_2(capsys, item, words):
     code, err = _cli(capsys, 'sim', '--cycles', '0.1', '--set', item)

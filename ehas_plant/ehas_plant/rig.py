@@ -566,9 +566,11 @@ def _name_override(message: str, assignments: dict[str, Any], label: str) -> str
     quoted = re.findall(r"'([^'\s]+)'", message)
     unknown = re.search(r"unknown key\(s\) \[([^\]]*)\]", message)
     extra = re.findall(r"'([^']+)'", unknown.group(1)) if unknown else []
-    candidates = set(quoted) | {f'{q}.{u}' for q in quoted for u in extra}
+    unknown_keys = {f'{q}.{u}' for q in quoted for u in extra}
+    candidates = set(quoted) | unknown_keys
     for key, value in assignments.items():
-        if key in candidates or any(c.startswith(key + '.') for c in candidates):
+        if key in candidates or any(c.startswith(key + '.') for c in candidates) \
+                or any(key.startswith(c + '.') for c in unknown_keys):
             return f'{label} {key}={value!r}: {message}'
     return message
 
