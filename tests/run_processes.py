@@ -12,11 +12,35 @@ ROOT = Path(__file__).resolve().parents[1]
 _DOMAINS = [0]
 
 
+def _domains_in_use() -> set[int]:
+    used = set()
+    for e in os.listdir('/proc'):
+        if e.isdigit():
+            try:
+                env = Path(f'/proc/{e}/environ').read_bytes().split(b'\0')
+            except OSError:
+                continue
+            for v in env:
+                if v.startswith(b'ROS_DOMAIN_ID='):
+                    try:
+                        used.add(int(v.split(b'=', 1)[1]))
+                    except ValueError:
+                        pass
+    return used
+
+
 def fresh_domain() -> int:
-    """A ROS_DOMAIN_ID for one test run: 215..229 (in the other range that is free of port clashes on Linux),
-    away from the bringup's own 1..100 and the fault tests' 150..199."""
+    """A ROS_DOMAIN_ID for one test run, in 215..229 (in the other range free of port clashes on Linux, away
+    from the bringup's own 1..100 and the fault tests' 150..199), one no live process uses (another session
+    of these tests, a colleague's run), starting from one that depends on this process."""
     _DOMAINS[0] += 1
-    return 215 + (os.getpid() + 5 * _DOMAINS[0]) % 15
+    used = _domains_in_use()
+    first = (os.getpid() + 5 * _DOMAINS[0]) % 15
+    for k in range(15):
+        d = 215 + (first + k) % 15
+        if d not in used:
+            return d
+    return 215 + first
 
 
 def wait_no_processes(domain: int, marker: str, timeout: float = 20.0) -> list[tuple[int, str]]:
@@ -29,9 +53,12 @@ def wait_no_processes(domain: int, marker: str, timeout: float = 20.0) -> list[t
     return left
 
 
-def kill_all(procs: list[tuple[int, str]]) -> None:
-    """SIGKILL what a failed test left (by pid), so that later tests start clean."""
-    for pid, _cmd in procs:
+def kill_all(procs: list[tuple[int, str]], marker: str) -> None:
+    """SIGKILL what a failed test left (by pid), so that later tests start clean: only processes whose command
+    line names ``marker`` (the test's own folder), never another session's that happens to share the domain."""
+    for pid, cmd in procs:
+        if marker not in cmd:
+            continue
         try:
             os.kill(pid, 9)
         except ProcessLookupError:

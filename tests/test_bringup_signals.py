@@ -68,7 +68,7 @@ def test_no_node_outlives_the_bringup(request, tmp_path, path, sig):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-        kill_all(left or processes_of_run(domain, str(tmp_path)))
+        kill_all(left or processes_of_run(domain, str(tmp_path)), str(tmp_path))
 
 
 @pytest.mark.parametrize('path', ['executable', 'ros2'])
@@ -99,7 +99,7 @@ def test_no_node_outlives_a_bringup_killed_during_start(request, tmp_path, path)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-        kill_all(left or processes_of_run(domain, str(tmp_path)))
+        kill_all(left or processes_of_run(domain, str(tmp_path)), str(tmp_path))
 
 
 def _io_module(tmp_path, bringup_tag):

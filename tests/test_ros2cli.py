@@ -85,7 +85,7 @@ def rig(ros2cli_bin, tmp_path_factory):
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
         subprocess.run(['ros2', 'daemon', 'stop'], env=env, capture_output=True, timeout=60)
-        kill_all(processes_of_run(domain, str(runs)))
+        kill_all(processes_of_run(domain, str(runs)), str(runs))
 
 
 def _run(rig, *cmd, timeout=90):

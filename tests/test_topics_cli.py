@@ -82,7 +82,7 @@ def rig(tmp_path_factory):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-        kill_all(processes_of_run(domain, str(runs)))
+        kill_all(processes_of_run(domain, str(runs)), str(runs))
 
 
 def _topics(rig, *args, timeout=60):
