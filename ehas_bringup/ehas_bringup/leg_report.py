@@ -54,7 +54,7 @@ def leg_rig(base: Rig, controller: str, plan: str, frequency: float, *, cycles: 
     over: dict[str, Any] = {f'controller.gains.{k}': v for k, v in g.items()}
     over.update(overrides or {})
     if upper_kp_ratio is not None:
-        acts = [dict(a) for a in base.raw['actuators']]
+        acts = [dict(a) for a in over.get('actuators', base.raw['actuators'])]
         kp = float(over.get('controller.gains.kp', g['kp']))
         for a in acts:
             if a['name'] == 'upper':
@@ -384,15 +384,14 @@ def gain_sensitivity(rig_name: str, out: Path | None = None, *, ratios: tuple[fl
             res = evaluate(run)
             gains = {a.name: asdict(rig.controller_for(a).gains) for a in rig.actuators}
             rows.append({'controller': c, 'upper_kp_ratio': ratio, 'gains': gains, 'indices': res['indices'],
+                         'cycles': res['cycles'], 'settle_time_s': res['settle_time_s'],
                          'oscillation': {a: oscillation_figure(run, a, thresholds) for a in ('upper', 'lower')}})
             runs[(c, ratio)] = run
     if progress:
         sys.stderr.write('\n')
-    pl = base.plan if cycles is None else base.with_options(cycles=cycles).plan
     result: dict[str, Any] = {
-        'rig': base.name, 'plan': 'vertical', 'frequency_hz': frequency, 'cycles': pl.cycles,
-        'settle_time_s': pl.settle_time if not overrides or 'plan.settle_time' not in overrides
-        else float(overrides['plan.settle_time']),
+        'rig': base.name, 'plan': 'vertical', 'frequency_hz': frequency, 'cycles': rows[0]['cycles'],
+        'settle_time_s': rows[0]['settle_time_s'],
         'figure': ('RMS of the upper valve voltage band-passed to [%g x f, %g Hz] over the scored cycles; '
                    'oscillates above %g V' % (thresholds.band_low_factor, thresholds.band_high,
                                                   thresholds.voltage_rms_limit)),
