@@ -553,13 +553,15 @@ def _check_result(p: Path, rig, overrides, how: str, valves: dict[str, Any]) -> 
 
 
 def _write_node_params(path: Path, raw: dict[str, Any], per_node: dict[str, dict[str, Any]]) -> None:
-    """A params file as the bringup writes it: the rig as ``rig.*`` for every node, then each node's own."""
+    """A params file as the bringup writes it (``bringup._write_params``): one section per node with the rig
+    as ``rig.*`` and the node's own values, no ``/**`` (so a ``-p`` after the file wins)."""
+    import copy
+
     from ehas_plant.schema import unflatten
     from ehas_plant.topics import rig_to_parameters
-    doc: dict[str, Any] = {'/**': {'ros__parameters': unflatten(rig_to_parameters(raw))}}
-    for name, params in per_node.items():
-        doc[f'/{name}'] = {'ros__parameters': params}
-    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    rig = unflatten(rig_to_parameters(raw))
+    doc = {f'/{name}': {'ros__parameters': {**copy.deepcopy(rig), **params}} for name, params in per_node.items()}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))   # deep copies: no YAML aliases (rcl refuses them)
 
 
 def _child_setup() -> None:
