@@ -73,7 +73,7 @@ def wait_for_clock(runs_dir: Path, proc: subprocess.Popen, timeout: float = 120.
             if b'starting the clock' in log.read_bytes():
                 return log.parent.parent
         if proc.poll() is not None:
-            raise AssertionError(f'./ehas run ended before the clock started ({proc.returncode}): '
-                                 f'{proc.stderr.read() if proc.stderr else ""}')
+            out, err = proc.communicate()
+            raise AssertionError(f'./ehas run ended before the clock started ({proc.returncode}): {out} {err}')
         time.sleep(0.1)
     raise AssertionError(f'the clock did not start within {timeout} s')
