@@ -289,6 +289,19 @@ def cmd_stability(args: argparse.Namespace) -> int:
     from ehas_control.stability import plot_coefficients, plot_routh, sweep, to_json
     from ehas_plant.rig import load_rig
     rig = load_rig(args.rig)
+    if rig.mechanism_type == 'leg_links':            # the servo valves' K_D threshold (spec 3.6): leg_stability
+        from .leg_stability import run_cli
+        out, text = run_cli(args, rig)
+        _emit(out, args.json, text)
+        return 0
+    from ehas_plant.errors import ConfigError
+    if args.controller not in (None, 'osffpi', 'cffpi'):
+        raise ConfigError(f'--controller {args.controller!r}: the bench\'s criterion (3.15f) is for osffpi, cffpi')
+    args.controller = args.controller or 'osffpi'
+    args.kp = 180.0 if args.kp is None else args.kp
+    args.ki = 100.0 if args.ki is None else args.ki
+    args.freq = args.freq or '0.1..3'
+    args.sim_cycles = 3.0 if args.sim_cycles is None else args.sim_cycles
     act = rig.actuators[0]
     model = rig.controller_model(act, args.controller)
     freqs = _freq_range(args.freq)
@@ -512,15 +525,27 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser('stability', help='extended Routh criterion along the demand cycle (thesis sec. 3.6)')
     p.add_argument('--rig', default='single_cylinder')
-    p.add_argument('--controller', choices=('osffpi', 'cffpi'), default='osffpi')
-    p.add_argument('--kp', type=float, default=180.0)
-    p.add_argument('--ki', type=float, default=100.0)
-    p.add_argument('--freq', default='0.1..3', help="frequencies: '0.1..3', '1,2' or '2' [Hz]")
+    p.add_argument('--controller', choices=('osffpi', 'cffpi', 'pid', 'osffpid'),
+                   help='bench: osffpi (default) or cffpi; leg: pid or osffpid (default both)')
+    p.add_argument('--kp', type=float, help='K_P [V/m] (bench default 180; leg: the thesis\' per controller)')
+    p.add_argument('--ki', type=float, help='K_I [V/(m s)] (bench default 100; leg: the thesis\')')
+    p.add_argument('--kd', type=float, help='leg: K_D [V s/m] (default the thesis\': PID 0.22, OSFFPID 0.14)')
+    p.add_argument('--freq', help="frequencies: '0.1..3' (bench default), '1,2' or '2' [Hz]; leg: one plan "
+                                  "frequency (default 0.5)")
+    p.add_argument('--plan', choices=('vertical', 'circle'), help='leg: foot plan (default vertical, the '
+                                                                   'thesis\' gain tuning plan)')
+    p.add_argument('--reading', choices=('clean', 'thesis'), default='clean',
+                   help='leg: the reading of (4.10f) whose verdict is compared (spec 3.6; default clean)')
+    p.add_argument('--no-sweep', action='store_true', help='leg: skip the K_D sweep across the threshold')
+    p.add_argument('--settle', type=float,
+                   help="leg: rest-pose hold before the plan in the closed-loop runs [s] (default the rig file's, "
+                        "10 s: OSFFPID's low gains need ~5-10 s to lift the leg back after its 0 V start)")
     p.add_argument('--points', type=int, default=400)
     p.add_argument('--no-closed-loop', action='store_true',
                    help='skip the closed-loop simulations of the same gains (docs/stability.md)')
-    p.add_argument('--sim-cycles', type=float, default=3.0,
-                   help='demand cycles per closed-loop simulation; the first is skipped as start-up (default 3)')
+    p.add_argument('--sim-cycles', type=float,
+                   help='demand cycles per closed-loop simulation; the first is skipped as start-up (default 3; '
+                        'leg: plan cycles, default 2, the first half skipped)')
     p.add_argument('--effect', action='append', metavar='NAME=VALUE',
                    help='override a rig effect for the simulations only (SI units, repeatable), '
                         'e.g. --effect spool_bandwidth=200 --effect overlap_voltage=0')
