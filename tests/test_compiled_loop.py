@@ -152,7 +152,20 @@ def test_pid_kernel_equals_the_python_law():
         args = (r.normal(0, 0.02), r.normal(0, 0.02), r.normal(0, 0.01), r.normal(0, 0.01), r.normal(0, 5.0),
                 bool(r.integers(2)), r.uniform(0, 500), r.uniform(0, 200), r.uniform(0, 2), 1e-3,
                 bool(r.integers(2)), r.uniform(0, 0.01), r.uniform(0.01, 2.0))
-        assert pid_kernel(*args) == _pid_python(*args), args
+        assert pid_kernel(*args) == _pid_python(*args) == pid_kernel.py_func(*args), args
+
+
+def test_finish_kernel_compiled_equals_interpreted():
+    """The controllers run finish_kernel interpreted, the loop compiled: the same floats, signed zeros included."""
+    from ehas_control.controllers import finish_kernel
+    r = np.random.default_rng(5)
+    for _ in range(3000):
+        parts = tuple(float(v) for v in r.normal(0, 8.0, 5))
+        for negate in (False, True):
+            a = finish_kernel(*parts, negate, 10.0)
+            b = finish_kernel.py_func(*parts, negate, 10.0)
+            assert np.array(a).tobytes() == np.array(b).tobytes()
+    assert np.signbit(finish_kernel(0.0, 0.0, 0.0, 0.0, 0.0, True, 10.0)[2])
 
 
 def test_non_finite_demand_stops_the_compiled_loop(monkeypatch):

@@ -115,6 +115,10 @@ def finish_kernel(u, vf0, vfl, vfb, vb, negate, vmax):
     return v, u, vf0, vfl, vfb, vb
 
 
+#: the classes run it interpreted (a numba dispatch costs more than these few operations); same floats
+_finish_parts = finish_kernel.py_func
+
+
 def _raise_nonfinite(demand, y_measured) -> None:
     for name, x in zip(_INPUT_NAMES, demand):
         if x - x != 0.0:
@@ -190,7 +194,7 @@ class ValveController:
         """Opening-sense parts -> command: V = s_V u, saturated (module docstring)."""
         if u - u != 0.0:
             _raise_output(self.type, u, (vf0, vfl, vfb, vb))
-        return _new(VoltageCommand, finish_kernel(u, vf0, vfl, vfb, vb, self._negate, self.max_voltage)
+        return _new(VoltageCommand, _finish_parts(u, vf0, vfl, vfb, vb, self._negate, self.max_voltage)
                     + (self.feedback.error, pp, pc, pr))
 
 

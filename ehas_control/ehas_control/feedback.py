@@ -109,6 +109,11 @@ def pid_kernel(y_demand, y_measured, error, integral, derivative, first, kp, ki,
     return kp * e + ki * integral + kd * d, e, integral, d
 
 
+#: the classes run the same function interpreted: a numba dispatch with 13 arguments costs more than the law
+#: (measured in docs/timing.md); compiled and interpreted give the same floats (tests/test_compiled_loop.py)
+_pid_step = pid_kernel.py_func
+
+
 class PIDFeedback:
     """PI/PID feedback v_b (3.1c) with the discretisation of the module docstring.
 
@@ -155,7 +160,7 @@ class PIDFeedback:
 
     def step(self, y_demand: float, y_measured: float) -> float:
         """Advance one tick; return v_b,k [V] (3.1a, 3.1c). Inputs must be finite (caller checks)."""
-        vb, self.error, self.integral, self.derivative = pid_kernel(
+        vb, self.error, self.integral, self.derivative = _pid_step(
             y_demand, y_measured, self.error, self.integral, self.derivative, self._first, self._kp, self._ki,
             self._kd, self._dt, False, 0.0, 1.0)
         self._first = False
@@ -210,7 +215,7 @@ class FilteredPIDFeedback(PIDFeedback):
 
     def step(self, y_demand: float, y_measured: float) -> float:
         """Advance one tick; return PID(e_k) [V] (spec 3.5 discrete form). Inputs must be finite (caller checks)."""
-        vb, self.error, self.integral, self.derivative = pid_kernel(
+        vb, self.error, self.integral, self.derivative = _pid_step(
             y_demand, y_measured, self.error, self.integral, self.derivative, self._first, self._kp, self._ki,
             self._kd, self._dt, True, self._tau, self._clamp)
         self._first = False

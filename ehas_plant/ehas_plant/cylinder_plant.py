@@ -240,11 +240,13 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
             lo = q
         else:
             hi = q
-        qn = q + hq / (ddraw * pci * 4.0 * e / (qc * em1 * em1) + 1.0)
+        # -f1'(Q) = P_ci 4 e / (Q_c (e - 1)^2) = P_ci / (Q_c sinh^2 z), the slope of (2.5a)
+        slope = pci * 4.0 * e / (qc * em1 * em1)
+        qn = q + hq / (ddraw * slope + 1.0)
         if abs(qn - q) <= tol:
-            # Newton's error after this step is ~ c (1e-6 Q_p0)^2: (f1(qn), qn) is balanced
-            e = math.exp(2.0 * (qn - qp0) / qc)
-            return pci * (2.0 + (e + 1.0) / (e - 1.0)), qn
+            # Newton's error after this step is ~ c (1e-6 Q_p0)^2: (f1(qn), qn) is balanced. f1(qn) to first
+            # order from f1(q) (no second exponential): the dropped term f1'' (qn - q)^2 / 2 is of the same order
+            return pp - slope * (qn - q), qn
         if qn <= lo or qn >= hi:
             if qn <= 0.0 and not checked_low:
                 checked_low = True
