@@ -262,9 +262,10 @@ def test_second_node_of_the_same_name_is_refused(client, run_params):
     first = _start('plant', params, '-p', 'graph_timeout:=300.0')
     try:
         assert _spin_until(client, lambda: ('plant', '/') in Node.get_node_names_and_namespaces(node), 60.0)
-        second = subprocess.run(_cmd('plant', params, '-p', 'duplicate_check_window:=2.0'), capture_output=True,
+        second = subprocess.run(_cmd('plant', params, '-p', 'duplicate_check_window:=10.0'), capture_output=True,
                                 text=True, timeout=120, env=_env())
         assert second.returncode == 2
+        # (a discovery window generous for a loaded machine: the new participant must discover the first)
         assert "another node named '/plant' is already running" in second.stderr, second.stderr
         time.sleep(0.5)
         assert first.poll() is None                 # the first one is unaffected

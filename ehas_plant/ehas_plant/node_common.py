@@ -474,7 +474,7 @@ class RigNode(Node):
         self.names = [a.name for a in self.rig.actuators]
         self.tick = self.rig.timing.tick
         self.tick_ns = int(round(self.tick * 1e9))
-        refuse_duplicate_name(self, float(param_or(self, 'duplicate_check_window', 1.0)), running)
+        refuse_duplicate_name(self, float(param_or(self, 'duplicate_check_window', 2.0)), running)
 
 
 def enter_loop(node: Node, label: str) -> None:

@@ -73,7 +73,7 @@ COMMON_PARAMETERS: tuple[NodeParam, ...] = (
     NodeParam('rt_threads', 'main', "threads given rt_priority: the loop's only (main) or every thread (all)",
               choices=('main', 'all')),
     NodeParam('cpu', -1, 'CPU to pin the process to (-1: none)', unit='1', minimum=-1),
-    NodeParam('duplicate_check_window', 1.0, 'at start, how long to look for another node of the same fully '
+    NodeParam('duplicate_check_window', 2.0, 'at start, how long to look for another node of the same fully '
               'qualified name in the domain (0: no check)', unit='s', minimum=0.0, maximum=60.0),
 )
 
