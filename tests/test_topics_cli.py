@@ -85,7 +85,7 @@ def rig(tmp_path_factory):
         kill_all(processes_of_run(domain, str(runs)), str(runs))
 
 
-def _topics(rig, *args, timeout=60):
+def _topics(rig, *args, timeout=240):   # generous: a CLI start took 20-60 s at load average 14-29
     proc = subprocess.run([str(ROOT / 'ehas'), 'topics', *args], capture_output=True, text=True, timeout=timeout,
                           env=rig['env'])
     assert proc.returncode == 0, proc.stderr
@@ -133,7 +133,7 @@ def test_echo_count_prints_measurements_in_order(rig):
 
 def test_echo_of_an_absent_topic_says_so(rig):
     proc = subprocess.run([str(ROOT / 'ehas'), 'topics', 'echo', '/no/such/topic', '--once', '--spin-time', '1'],
-                          capture_output=True, text=True, timeout=60, env=rig['env'])
+                          capture_output=True, text=True, timeout=240, env=rig['env'])
     assert proc.returncode == 1
     assert 'topic [/no/such/topic] does not appear to be published yet' in proc.stderr
 
