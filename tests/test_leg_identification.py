@@ -2,8 +2,8 @@
 
 The recording is a PID run (the thesis' gains) of the ``serial_leg_model`` rig on the vertical plan
 (4.9a) at 0.5 Hz, one cycle after a 2 s settle (the rig file's 10 s is longer than these tests need):
-no sensor noise, the supply at its relief setting, true friction 32 N / 420 N s/m away from the
-thesis' 22.5 / 259.5. The identification model (ehas_control.identification.leg_kernel) is the
+no sensor noise, the supply at its relief setting, true friction away from the
+thesis' 22.5 / 259.5 (32 N / 340 N s/m). The identification model (ehas_control.identification.leg_kernel) is the
 thesis' incompressible quasi-static actuator with the links' inverse dynamics as its load.
 """
 import argparse
@@ -51,7 +51,7 @@ def test_model_rig_and_window(model_rig, problem, truth, recording):
     for a in model_rig.actuators:
         assert a.sensors.lvdt_noise == 0.0 and a.plant.friction_model == 'coulomb'
         assert (a.plant.friction.coulomb, a.plant.friction.viscous) != (22.5, 259.5)
-    assert truth == pytest.approx([32.0, 420.0])
+    assert truth == pytest.approx([32.0, 340.0])
     for lo_hi, t in zip((LEG_FRICTION_BOUNDS.coulomb, LEG_FRICTION_BOUNDS.viscous), truth):
         mid = 0.5 * (lo_hi[0] + lo_hi[1])
         assert lo_hi[0] < t < lo_hi[1] and abs(t - mid) > 0.05 * (lo_hi[1] - lo_hi[0])
@@ -144,7 +144,7 @@ def test_self_recording_is_recovered_exactly(problem):
 
 def test_rcga_recovers_the_model_rig_friction(problem, truth, model_rig):
     """The bench's RCGA (thesis settings) on the leg's problem: 5 runs (measured on this recording:
-    F_c 32.1 N, alpha_v 415.6 N s/m, SD 0.8 % / 4.7 %, best Is 1e-5 m s = 1.6x the floor)."""
+    F_c 32.1 N, alpha_v 335.5 N s/m, SD 0.5 % / 4.1 %, best Is 9.9e-6 m s = 1.6x the floor)."""
     res = idn.identify(problem, runs=5, seed=0)
     rel = np.abs(res.mean / truth - 1.0)
     assert rel[0] < 0.03 and rel[1] < 0.06, (res.mean, truth)

@@ -15,7 +15,8 @@ name: serial_leg_model
 description: serial leg whose rig has the friction identification model's structure (thesis sec. 4.6)
 
 known:
-  friction: {coulomb: 32.0, viscous: 420.0}   # N, N s/m [A] true friction of this rig (both actuators)
+  friction: {coulomb: 32.0, viscous: 340.0}   # N, N s/m [A] true friction of this rig (both actuators): both
+                                              # >= 8 % of their bound range from its middle (5-70 N, 50-800 N s/m)
 
 supply:
   relief_gradient: 1.96e-6   # m^3/(s Pa) [A] 100x the rig's: the relief passes the pump flow 0.5 kPa above its setting
