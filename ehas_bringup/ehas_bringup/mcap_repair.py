@@ -52,6 +52,7 @@ from mcap.records import (Attachment, AttachmentIndex, Channel, ChunkIndex, Data
                           MetadataIndex, Opcode, Schema, Statistics, SummaryOffset)
 from mcap.data_stream import ReadDataStream, RecordBuilder
 
+from .mcap_reader import _path as recording_path
 from .mcap_writer import (MESSAGE_ENCODING, ROSBAG2_METADATA_VERSION, RUN_INFO_ATTACHMENT, RecorderError,
                           write_bag_metadata_file)
 
@@ -492,14 +493,7 @@ def _backup_name(path: Path) -> Path:
 def repair(path: str | os.PathLike, output: str | os.PathLike | None = None, *, force: bool = False,
            bag_metadata: bool = True) -> RepairResult:
     """Rebuild the summary and index of ``path`` from its complete chunks (see the module docstring)."""
-    src = Path(path)
-    if src.is_dir():
-        found = sorted(src.glob('*.mcap'))
-        if len(found) != 1:
-            raise RecorderError(f'{src} is a directory with {len(found)} .mcap files; name the file')
-        src = found[0]
-    if not src.is_file():
-        raise RecorderError(f'no such file: {src}')
+    src = recording_path(path)   # a run folder's one .mcap, or 'no such file' (the readers' rule)
     with open(src, 'rb') as held:
         _refuse_if_written(held, src)
         return _repair(src, held, output, force, bag_metadata)
