@@ -8,14 +8,16 @@ import json
 import numpy as np
 import pytest
 from ehas_bringup import cli
-from ehas_bringup.leg_report import (INDEX_NAMES, ORDERING_INDICES, THESIS_GAINS, OscillationThresholds, gain_sensitivity,
-                                     leg_rig, oscillation_figure, table_4_1)
+from ehas_bringup.leg_report import (INDEX_NAMES, ORDERING_INDICES, OscillationThresholds, gain_sensitivity, leg_rig,
+                                     oscillation_figure, sim_command, table_4_1)
 from ehas_bringup.simulator import RunData, evaluate, scored, simulate
 from ehas_bringup.thesis_data import TABLE_4_1, TABLE_4_1_CONDITIONS, TABLE_4_1_DOUBTS
 from ehas_plant.errors import ConfigError
 from ehas_plant.rig import load_rig
 
 LEG = load_rig('serial_leg')
+#: spec manipulators 3.5: the thesis' RCGA gains per law, both valves (the rig file must carry exactly these)
+THESIS_GAINS = {'pid': {'kp': 27.0, 'ki': 10.5, 'kd': 0.22}, 'osffpid': {'kp': 9.5, 'ki': 3.8, 'kd': 0.14}}
 THESIS_NAMES = ('IAE_f', 'RMSE_f', 'IAE_l', 'RMSE_l', 'IAE_u', 'RMSE_u', 'CE_l', 'CE_u', 'TV_l', 'TV_u')
 
 
@@ -141,6 +143,64 @@ def test_per_actuator_gain_override():
         LEG.with_overrides({'actuators': [{'name': 'lower'}, {'name': 'upper', 'controller': {'gains': {'kp': -1}}}]})
     with pytest.raises(ConfigError, match='only .gains.'):
         LEG.with_overrides({'actuators': [{'name': 'lower'}, {'name': 'upper', 'controller': {'type': 'pid'}}]})
+
+
+@pytest.mark.parametrize('law', ['pid', 'osffpid'])
+def test_each_law_runs_with_its_own_gains_by_default(law):
+    """controller.gain_sets (spec 3.5): `--controller LAW` alone gives that law the thesis' gains on both valves
+    (the OSFFPID no longer inherits the PID's), in the simulator's controllers too; the report's command is
+    that plain command."""
+    args = cli.build_parser().parse_args(['sim', '--rig', 'serial_leg', '--controller', law, '--plan', 'vertical'])
+    rig = cli._rig_from_args(args)
+    assert rig.controller.type == law
+    for a in rig.actuators:
+        assert vars(rig.controller_for(a).gains) == THESIS_GAINS[law]
+    from ehas_bringup.simulator import build_loop
+    assert [c.gains for c in build_loop(rig).controllers] == [tuple(THESIS_GAINS[law].values())] * 2
+    assert rig == leg_rig(LEG, law, 'vertical', rig.plan.frequency)
+    assert sim_command('serial_leg', law, 'vertical', 0.5) == \
+        f'./ehas sim --rig serial_leg --plan vertical --controller {law} --freq 0.5 --json'
+
+
+def test_gain_overrides_over_the_law_set():
+    """--set controller.gains.K overrides the selected law's set key by key, whichever way the law is chosen
+    (--controller after --set, or --set controller.type); a per-valve override goes over that; the bench's one
+    complete gains is unchanged; a law with no set and no gains, an unknown law or gain name, a negative gain
+    are refused naming the key."""
+    osf = LEG.with_overrides({'controller.gains.kp': 19.0}, label='--set').with_options(controller='osffpid')
+    assert vars(osf.controller.gains) == {'kp': 19.0, 'ki': 3.8, 'kd': 0.14}
+    assert LEG.with_overrides({'controller.type': 'osffpid', 'controller.gains.ki': 1.0}).controller.gains.ki == 1.0
+    assert LEG.with_options(controller='osffpid').with_options(controller='pid').controller == LEG.controller
+    r = LEG.with_overrides({'actuators': [{'name': 'lower'}, {'name': 'upper', 'controller': {'gains': {'kd': 0.3}}}]}
+                           ).with_options(controller='osffpid')
+    assert [vars(r.controller_for(a).gains) for a in r.actuators] == [THESIS_GAINS['osffpid'],
+                                                                      {**THESIS_GAINS['osffpid'], 'kd': 0.3}]
+    bench = load_rig('single_cylinder')
+    assert bench.controller.gain_sets is None and bench.with_options(controller='pi').controller.gains == \
+        bench.controller.gains
+    with pytest.raises(ConfigError, match=r"'controller.gains'.*no set for control law 'pi'"):
+        LEG.with_options(controller='pi')
+    assert LEG.with_overrides({'controller.gains': {'kp': 5.0}}).with_options(controller='pi').controller.gains.kp == 5.0
+    for key, value, match in (('controller.gain_sets.pdi', {'kp': 1.0}, r"'controller.gain_sets'.*unknown.*pdi"),
+                              ('controller.gain_sets.osffpid.kq', 1.0, r"'controller.gain_sets.osffpid'.*kq"),
+                              ('controller.gain_sets.osffpid.kp', -1.0, r"'controller.gain_sets.osffpid.kp'"),
+                              ('controller.gains.kx', 1.0, r"'controller.gains'.*kx")):
+        with pytest.raises(ConfigError, match=match):
+            LEG.with_overrides({key: value}, label='--set')
+
+
+@pytest.mark.parametrize('rig_name', ['serial_leg', 'serial_leg_model', 'single_cylinder', 'bench_bank'])
+def test_valve_polarity_matches_the_wiring(rig_name):
+    """Spec 0.2: every shipped rig's controller valve_polarity is its valves' wiring_sign (negative_extends with
+    -1 on the leg, positive_extends with +1 on the bench), and a description where they disagree is refused
+    with the reason (it would run as positive feedback), whichever of the two is changed."""
+    rig = load_rig(rig_name)
+    want = {'positive_extends': 1, 'negative_extends': -1}[rig.controller.valve_polarity]
+    assert all(a.plant.valve.wiring_sign == want for a in rig.actuators)
+    flip = 'negative_extends' if want == 1 else 'positive_extends'
+    for over in ({'controller.valve_polarity': flip}, {'known.valve.wiring_sign': -want}):
+        with pytest.raises(ConfigError, match=r"valve_polarity.*disagrees.*wiring_sign.*positive feedback"):
+            rig.with_overrides(over)
 
 
 def test_table_4_1_json_shape(tmp_path):

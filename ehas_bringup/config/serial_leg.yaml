@@ -122,7 +122,11 @@ actuators:
 
 controller:
   type: pid
-  gains: {kp: 27.0, ki: 10.5, kd: 0.22}  # [T] spec 3.5: RCGA, 70 mm vertical at 0.5 Hz
+  gain_sets:            # [T] spec 3.5: one set per law, both valves, RCGA minimising IAE_f on the 70 mm vertical
+                        # plan at 0.5 Hz; the selected law runs with its own set, 'controller.gains' (e.g. --set
+                        # controller.gains.kp=19) overrides it key by key, 'actuators[i].controller.gains' per valve
+    pid: {kp: 27.0, ki: 10.5, kd: 0.22}
+    osffpid: {kp: 9.5, ki: 3.8, kd: 0.14}
   valve_polarity: negative_extends        # spec 0.2: v_b = -PID(e)
   feedforward: servo
 

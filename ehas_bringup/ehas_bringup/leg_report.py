@@ -2,8 +2,8 @@
 of thesis sec. 4.7.6 (spec manipulators 4.1, 5.1-5.4, 7 M1-M3).
 
 ``./ehas report --rig serial_leg`` runs both plans (vertical 4.9a, circle 4.9b) at 0.1, 0.2, 0.5 and 1 Hz
-under PID and OSFFPID, each with the thesis' gains for that controller (spec 3.5: the RCGA gains of the
-0.5 Hz vertical tuning run; one set for both valves), and sets the indices beside the thesis' Table 4.1.
+under PID and OSFFPID, each with the rig file's gains for that controller (``controller.gain_sets``: the
+thesis' RCGA gains of the 0.5 Hz vertical tuning run, spec 3.5; one set for both valves), and sets the indices beside the thesis' Table 4.1.
 ``--gain-sensitivity`` runs the vertical plan at 0.2 Hz with only the upper valve's K_P scaled and names
 the measured oscillation figure (:class:`OscillationThresholds`).
 """
@@ -23,14 +23,10 @@ from .simulator import RunData, evaluate, scored, simulate
 from .thesis_data import (RMSE_F_OFFSET_NOTE, RMSE_L_RATIO_0_5HZ, TABLE_4_1, TABLE_4_1_CONDITIONS, TABLE_4_1_DOUBTS,
                           TABLE_4_1_UNITS)
 
-__all__ = ['THESIS_GAINS', 'LEG_CONTROLLERS', 'ORDERING_INDICES', 'INDEX_NAMES', 'leg_rig', 'sim_command',
+__all__ = ['LEG_CONTROLLERS', 'ORDERING_INDICES', 'INDEX_NAMES', 'leg_rig', 'sim_command',
            'table_4_1', 'pid_over_osffpid', 'ordering_check', 'OscillationThresholds', 'oscillation_figure',
            'gain_sensitivity', 'GAIN_RATIOS', 'is_leg_rig']
 
-#: the thesis' gains per controller, one set for both valves (spec manipulators 3.5: RCGA minimising IAE_f
-#: for the 70 mm vertical reciprocation at 0.5 Hz) [K_P V/m, K_I V/(m s), K_D V s/m]
-THESIS_GAINS = {'pid': {'kp': 27.0, 'ki': 10.5, 'kd': 0.22},
-                'osffpid': {'kp': 9.5, 'ki': 3.8, 'kd': 0.14}}
 LEG_CONTROLLERS = ('osffpid', 'pid')
 #: Table 4.1's indices, in its row order and with its names (``simulator.evaluate(run)['indices']``)
 INDEX_NAMES = tuple(TABLE_4_1)
@@ -47,32 +43,34 @@ def is_leg_rig(rig: Rig) -> bool:
 
 def leg_rig(base: Rig, controller: str, plan: str, frequency: float, *, cycles: float | None = None,
             upper_kp_ratio: float | None = None, overrides: dict[str, Any] | None = None) -> Rig:
-    """``base`` with the thesis' gains of ``controller`` (both valves), then ``overrides`` (e.g. from
-    ``--set``), then the plan options; ``upper_kp_ratio`` scales the upper valve's K_P alone (through the
-    actuator's ``controller.gains`` override, :meth:`Rig.controller_for`)."""
-    g = THESIS_GAINS[controller]
-    over: dict[str, Any] = {f'controller.gains.{k}': v for k, v in g.items()}
-    over.update(overrides or {})
-    if upper_kp_ratio is not None:
-        acts = [dict(a) for a in over.get('actuators', base.raw['actuators'])]
-        kp = float(over.get('controller.gains.kp', g['kp']))
-        for a in acts:
-            if a['name'] == 'upper':
-                a['controller'] = {'gains': {**(a.get('controller') or {}).get('gains', {}), 'kp': kp * upper_kp_ratio}}
-        over['actuators'] = acts
+    """``base`` with ``overrides`` (e.g. from ``--set``), running ``controller`` on the plan options, with the
+    gains the rig file gives that law (``controller.gain_sets``: the thesis' per-law gains of spec 3.5, both
+    valves; a ``controller.gains`` override on top); ``upper_kp_ratio`` scales the upper valve's K_P alone
+    (through the actuator's ``controller.gains`` override, :meth:`Rig.controller_for`), relative to the upper
+    valve's K_P without it."""
+    over: dict[str, Any] = dict(overrides or {})
+    rig = base.with_overrides(over).with_options(controller=controller, plan=plan, frequency=frequency,
+                                                 cycles=cycles)
+    if upper_kp_ratio is None:
+        return rig
+    upper = next(a for a in rig.actuators if a.name == 'upper')
+    kp = rig.controller_for(upper).gains.kp
+    acts = [dict(a) for a in over.get('actuators', base.raw['actuators'])]
+    for a in acts:
+        if a['name'] == 'upper':
+            a['controller'] = {'gains': {**(a.get('controller') or {}).get('gains', {}), 'kp': kp * upper_kp_ratio}}
+    over['actuators'] = acts
     return base.with_overrides(over).with_options(controller=controller, plan=plan, frequency=frequency,
                                                   cycles=cycles)
 
 
 def sim_command(rig_name: str, controller: str, plan: str, frequency: float,
                 overrides: dict[str, Any] | None = None) -> str:
-    """The ``./ehas sim`` command that gives one row of the table (the thesis' gains and the report's
-    overrides passed by --set)."""
-    over = {f'controller.gains.{k}': v for k, v in THESIS_GAINS[controller].items()}
-    over.update(overrides or {})
-    sets = ' '.join(f'--set {k}={json.dumps(v) if not isinstance(v, (int, float)) else format(v, "g")}'
-                    for k, v in over.items())
-    return f'./ehas sim --rig {rig_name} --plan {plan} --controller {controller} --freq {frequency:g} {sets} --json'
+    """The ``./ehas sim`` command that gives one row of the table (the rig file's gains of ``controller``; the
+    report's overrides passed by --set)."""
+    sets = ''.join(f' --set {k}={json.dumps(v) if not isinstance(v, (int, float)) else format(v, "g")}'
+                   for k, v in (overrides or {}).items())
+    return f'./ehas sim --rig {rig_name} --plan {plan} --controller {controller} --freq {frequency:g}{sets} --json'
 
 
 def pid_over_osffpid(rows: list[dict[str, Any]], plan: str, frequency: float, index: str) -> float:
@@ -370,7 +368,7 @@ def gain_sensitivity(rig_name: str, out: Path | None = None, *, ratios: tuple[fl
                      thresholds: OscillationThresholds = DEFAULT_OSCILLATION, progress: bool = True,
                      plots: bool = True) -> dict[str, Any]:
     """Thesis 4.7.6: the vertical plan at ``frequency`` with only the upper valve's K_P scaled by each
-    ratio, under each controller (its thesis gains otherwise); the oscillation figure of both valves."""
+    ratio, under each controller (the rig's gains of that law otherwise); the oscillation figure of both valves."""
     base = load_rig(rig_name)
     rows, runs = [], {}
     total = len(ratios) * len(controllers)

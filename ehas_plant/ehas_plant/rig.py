@@ -12,7 +12,8 @@ A rig file (``ehas_bringup/config/<rig>.yaml``) has these sections::
                 ageing: AgeingProfile (optional; drift / fault injection, default healthy)
     actuators   [{name: ..., (optional) known/rig overrides, (optional) controller: {gains: {...}}}]
                 (a per-valve gain override over section controller's gains: Rig.controller_for)
-    controller  type, gains, model set, sign conventions (ControllerSettings)
+    controller  type, gains, model set, sign conventions (ControllerSettings); optional gain_sets: one
+                gain set per control law, the selected law's the default of gains (resolve_gains)
     demand      amplitude, frequency, cycles (DemandSettings)
 
 The same :class:`Rig` object drives the plant, the controllers, the offline
@@ -35,7 +36,7 @@ from .mechanisms import MECHANISM_TYPES, leg_mechanism_from_dict
 from .params import HydraulicModel, IOParams, RigEffects, SensorParams, ServoEffects, SupplyParams, TimingParams
 from .schema import choice, from_dict, merge, param, to_dict
 
-__all__ = ['Gains', 'ControllerSettings', 'DemandSettings', 'Actuator', 'Rig', 'load_rig', 'rig_from_dict',
+__all__ = ['Gains', 'GainSets', 'ControllerSettings', 'resolve_gains', 'POLARITY_WIRING', 'DemandSettings', 'Actuator', 'Rig', 'load_rig', 'rig_from_dict',
            'config_dir', 'rig_path', 'available_rigs', 'load_yaml', 'parse_yaml_value']
 
 CONTROLLER_TYPES = ('pi', 'pid', 'cffpi', 'osffpi', 'osffpid')
@@ -51,10 +52,31 @@ class Gains:
 
 
 @dataclass(frozen=True, kw_only=True)
+class GainSets:
+    """Section ``controller.gain_sets``: one complete :class:`Gains` per control law, keyed by the law's name
+    (:data:`CONTROLLER_TYPES`; any other key is refused). The selected law's set is the default of
+    ``controller.gains``, so a rig whose laws were tuned separately (the serial leg: the thesis' RCGA gains of
+    PID and OSFFPID, manipulators spec 3.5) runs each law with its own gains: see :func:`resolve_gains`."""
+
+    pi: Gains = None       # type: ignore[assignment]
+    pid: Gains = None      # type: ignore[assignment]
+    cffpi: Gains = None    # type: ignore[assignment]
+    osffpi: Gains = None   # type: ignore[assignment]
+    osffpid: Gains = None  # type: ignore[assignment]
+
+    def laws(self) -> list[str]:
+        """The laws that have a set, in :data:`CONTROLLER_TYPES` order."""
+        return [t for t in CONTROLLER_TYPES if getattr(self, t) is not None]
+
+
+@dataclass(frozen=True, kw_only=True)
 class ControllerSettings:
     """Which control law runs on every valve, and its conventions."""
 
     type: str = choice(choices=CONTROLLER_TYPES, doc='control law')
+    #: per-law gain sets (optional; validated before ``gains``, which they fill in: :func:`resolve_gains`)
+    gain_sets: GainSets = None  # type: ignore[assignment]
+    #: the gains the selected law runs with: the file's ``controller.gains`` over the law's ``gain_sets`` entry
     gains: Gains = None  # type: ignore[assignment]
     retraction_signs: str = choice('physical', choices=('physical', 'thesis'),
                                    doc='signs of the retraction leakage/compressibility voltages: '
@@ -94,7 +116,12 @@ class ControllerSettings:
 
     def validate(self, path: str = '') -> None:
         if self.gains is None:
-            raise ConfigError(f'missing parameter {(path + "." if path else "") + "gains"!r}')
+            key = (path + "." if path else "") + "gains"
+            if self.gain_sets is not None:
+                raise ConfigError(f'missing parameter {key!r}: {key[:-len("gains")]}gain_sets has no set for '
+                                  f'control law {self.type!r} (it has {self.gain_sets.laws()}); give that law\'s '
+                                  f'gains ({key}.kp, ki, kd) or a gain_sets.{self.type} entry')
+            raise ConfigError(f'missing parameter {key!r}')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -200,7 +227,12 @@ class Rig:
         if controller is not None:
             if controller not in CONTROLLER_TYPES:
                 raise ConfigError(f'controller {controller!r}; valid choices are {list(CONTROLLER_TYPES)}')
-            ctl = replace(ctl, type=controller)
+            if ctl.gain_sets is not None and controller != ctl.type:
+                # the new law's own gain set, under the description's explicit controller.gains (--set)
+                sec = dict(self.raw.get('controller') or {}, type=controller)
+                ctl = from_dict(ControllerSettings, resolve_gains(sec), 'controller')
+            else:
+                ctl = replace(ctl, type=controller)
         if kp is not None or ki is not None:
             g = ctl.gains
             ctl = replace(ctl, gains=from_dict(Gains, {'kp': g.kp if kp is None else kp,
@@ -542,6 +574,8 @@ def _rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         raise ConfigError(f'{source}: pump_mode {pump_mode!r}; valid choices are [\'vd\', \'fd\']')
     mechanism_type, mechanism = _mechanism_section(data.get('mechanism') or {}, actuators, supply, source)
     plan = _plan_section(data.get('plan'), mechanism_type, mechanism, source)
+    controller = from_dict(ControllerSettings, resolve_gains(_section(data, 'controller', source)), 'controller')
+    _check_polarity(actuators, controller.valve_polarity)
     return Rig(
         name=str(data.get('name', Path(source).stem)),
         description=str(data.get('description', '')),
@@ -550,7 +584,7 @@ def _rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         io=from_dict(IOParams, data.get('io', {}), 'io'),
         pump_mode=pump_mode,
         actuators=tuple(actuators),
-        controller=from_dict(ControllerSettings, _section(data, 'controller', source), 'controller'),
+        controller=controller,
         demand=from_dict(DemandSettings, data.get('demand', {}), 'demand'),
         raw=data,
         mechanism_type=mechanism_type,
@@ -558,6 +592,44 @@ def _rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         supply=supply,
         plan=plan,
     )
+
+
+def resolve_gains(sec: Any) -> Any:
+    """Section ``controller`` with its ``gains`` resolved for the selected law: the law's
+    ``gain_sets`` entry (when the section has one for ``type``) with the section's own ``gains`` key by key on
+    top (a partial ``gains``, e.g. ``--set controller.gains.kp=19``, changes those keys only). Without a set
+    for the law, ``gains`` stays as written (the single-cylinder rigs: one complete ``gains``). Invalid
+    entries are left for :func:`from_dict` to name (``gain_sets`` is validated before ``gains``)."""
+    if not isinstance(sec, dict) or not isinstance(sec.get('gain_sets'), dict):
+        return sec
+    law = sec['gain_sets'].get(sec.get('type')) if isinstance(sec.get('type'), str) else None
+    if not isinstance(law, dict):
+        return sec
+    own = sec.get('gains')
+    if own is not None and not isinstance(own, dict):
+        return sec                        # from_dict names the bad value
+    return {**sec, 'gains': {**law, **(own or {})}}
+
+
+#: ``ControllerSettings.valve_polarity`` -> the plant's coil wiring ``valve.wiring_sign`` it assumes
+#: (manipulators spec 0.2: the opening is u = s_w V; positive_extends is s_w = +1, negative_extends s_w = -1)
+POLARITY_WIRING = {'positive_extends': 1, 'negative_extends': -1}
+
+
+def _check_polarity(actuators: list[Actuator], polarity: str) -> None:
+    """The controllers' valve polarity must be the emulated valves' wiring (spec 0.2): a rig where they
+    disagree would run every feedback loop as positive feedback, so it is refused with the reason."""
+    want = POLARITY_WIRING[polarity]
+    for a in actuators:
+        s_w = a.plant.valve.wiring_sign
+        if s_w != want:
+            said = 'positive' if s_w > 0 else 'negative'
+            fix = next(k for k, v in POLARITY_WIRING.items() if v == s_w)
+            raise ConfigError(
+                f"parameter 'controller.valve_polarity' = {polarity!r} disagrees with the valve wiring of actuator "
+                f"{a.name!r}, 'actuators.{a.name}.rig.model.valve.wiring_sign' = {s_w} ({said} coil voltage extends, "
+                f"spec 0.2): the controller would drive the valve the wrong way and every feedback loop would run "
+                f"as positive feedback; set controller.valve_polarity: {fix} (or the wiring_sign the valve has)")
 
 
 def _name_override(message: str, assignments: dict[str, Any], label: str) -> str:
