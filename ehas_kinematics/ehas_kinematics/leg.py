@@ -48,7 +48,7 @@ from ehas_plant.schema import param
 from . import leg_kernel as K
 
 __all__ = ['LegGeometry', 'LegIK', 'LegFK', 'STROKE_ROUNDING', 'joint_angles', 'ik', 'ik_array', 'fk',
-           'foot_jacobian', 'infeasibility']
+           'foot_jacobian', 'infeasibility', 'ik_array_unchecked', 'triangle_length_derivatives']
 
 _MM = 1e-3
 
@@ -460,6 +460,34 @@ def ik_array(geometry: LegGeometry, x, z, dx=0.0, dz=0.0, ddx=0.0, ddz=0.0, dddx
             when = f'at sample {j} ' if ok.ndim else ''
         raise ConfigError(f'foot demand {when}(x = {float(x[at]):.6g} m, z = {float(z[at]):.6g} m): {why}')
     return r
+
+
+def ik_array_unchecked(geometry: LegGeometry, x, z, dx=0.0, dz=0.0, ddx=0.0, ddz=0.0, dddx=0.0,
+                       dddz=0.0) -> tuple[LegIK, np.ndarray]:
+    """:func:`ik_array` without the refusal: the IK and its feasibility mask (spec 2.6).
+
+    For callers that rank the failures of several legs before naming the first (the
+    quadruped's plan check); :func:`infeasibility` gives the reason at a failing point.
+    Where the mask is False the values are finite but meaningless.
+    """
+    g = geometry._packed
+    arrays = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, z, dx, dz, ddx, ddz, dddx, dddz)))
+    ex, ez, hf2 = _hip_foot(g, arrays[0], arrays[1])
+    reach = _in_reach(g, hf2)
+    safe_hf2 = np.where(reach, hf2, g[K.G_HK] ** 2 + g[K.G_KF] ** 2)
+    with np.errstate(all='ignore'):
+        r = _solve(_NUMPY, g, ex, ez, safe_hf2, *arrays[2:])
+    return r, _feasible_mask(g, r, reach)
+
+
+def triangle_length_derivatives(ab, psi, length, dpsi, ddpsi, dddpsi):
+    """L', L'', L''' of a triangle side L^2 = a^2 + b^2 - 2 a b cos psi, from psi and its derivatives.
+
+    ``ab`` = a b [m^2], ``length`` = L [m]; floats (plain ``math``) or arrays. The chain of
+    spec 2.1 (velocities, accelerations) extended to the jerk, as the leg's cylinders use it.
+    """
+    scalar = all(np.ndim(v) == 0 for v in (psi, length, dpsi, ddpsi, dddpsi))
+    return _length_derivatives(_MATH if scalar else _NUMPY, ab, psi, length, dpsi, ddpsi, dddpsi)
 
 
 def fk(geometry: LegGeometry, y_l, y_u) -> LegFK:
