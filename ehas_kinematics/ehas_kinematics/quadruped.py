@@ -98,7 +98,7 @@ class TransverseGeometry:
         """The stroke's lengths must lie strictly inside the triangle |at_c - at_r| .. at_c + at_r."""
         p = f'{path}.' if path else ''
         lo, hi = abs(self.at_c - self.at_r), self.at_c + self.at_r
-        if not lo < self.closed_length and self.closed_length + self.stroke < hi:
+        if not (lo < self.closed_length and self.closed_length + self.stroke < hi):
             raise ConfigError(f'parameter {p + "closed_length"!r} = {self.closed_length!r} m: the lengths '
                               f'{self.closed_length:.6g}..{self.closed_length + self.stroke:.6g} m must lie inside '
                               f'the transverse triangle {lo:.6g}..{hi:.6g} m')
@@ -181,7 +181,7 @@ class QuadrupedGeometry:
         try:
             ik(self, _rest_demand_body(self), _rest_demand_feet(self))
         except SimulationError as err:
-            raise ConfigError(f'{p}rest rectangle (5.1) at anchor_height = {self.anchor_height!r} m is infeasible: '
+            raise ConfigError(f'{path or "quadruped"}: rest rectangle (5.1) at anchor_height = {self.anchor_height!r} m is infeasible: '
                               f'{err}') from None
 
     def sigma(self, j: int) -> int:
