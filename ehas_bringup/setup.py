@@ -25,6 +25,7 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder = ehas_bringup.recorder_node:main',
+            'rig_container = ehas_bringup.rig_container:main',
         ],
     },
 )

@@ -82,3 +82,71 @@ def test_every_node_exited_cleanly(lockstep_run):
     _rig, res = lockstep_run
     assert set(res.exit_codes) == {'recorder', 'io_module', 'valve_controller', 'motion_planner', 'plant'}
     assert all(c == 0 for c in res.exit_codes.values()), res.exit_codes
+
+
+# --- arrangements (issue 9): the rig's nodes composed in one rig_container process ----------------------
+
+def _sim_columns(rig):
+    """topic -> the simulator's column of each channel (None: not compared), for any number of actuators."""
+    names = [a.name for a in rig.actuators]
+    one = len(names) == 1 and rig.plan is None
+    pre = (lambda a: '') if one else (lambda a: f'{a}/')
+    cmd = ('voltage', None, 'v_f0', 'v_fl', 'v_fbeta', 'v_b', 'error', 'p_pump_est', 'p_cap_est', 'p_rod_est')
+    checks = {
+        TOPIC_DEMAND: [pre(a) + c for a in names for c in ('yd', 'yd1', 'yd2', 'yd3')],
+        TOPIC_MEASUREMENTS: [pre(a) + 'y' for a in names] + ['p_pump', 'q_pump'],
+        TOPIC_COIL: [pre(a) + 'coil' for a in names],
+        TOPIC_PLANT_STATE: [pre(a) + c for a in names for c in ('true_y', 'true_v', 'true_pc', 'true_pr', 'spool')]
+        + ['true_pp', 'true_qp'],
+    }
+    checks.update({command_topic(a): [pre(a) + c if c else None for c in cmd] for a in names})
+    return checks
+
+
+@pytest.fixture(scope='module', params=[('single_cylinder', 1, 'composed'), ('bench_bank', 2, 'composed'),
+                                        ('bench_bank', 2, 'process-per-node')],
+                ids=lambda p: f'{p[0]}-{p[1]}-{p[2]}')
+def arranged_run(request, tmp_path_factory):
+    name, valves, arrangement = request.param
+    rig = load_rig(name)
+    if name == 'bench_bank':
+        rig = rig.with_overrides({'bank.valves': valves})
+    rig = rig.with_options(controller='osffpi', frequency=1.0, cycles=2)
+    res = run_graph(rig, mode='lockstep', run_root=tmp_path_factory.mktemp(f'{name}_{arrangement}'), progress=False,
+                    arrangement=arrangement)
+    assert res.ok, res.problems
+    return rig, arrangement, res
+
+
+def test_every_arrangement_records_the_simulator_sample_for_sample(arranged_run):
+    """2 cycles at 1 Hz, one process per node or composed: each rig topic has one message per tick, every
+    recorded value bit for bit ehas sim's (the composed container's in-process hops change no number)."""
+    rig, _arrangement, res = arranged_run
+    sim = simulate(rig)
+    n = len(sim)
+    data = _read(res.mcap)
+    for topic, cols in _sim_columns(rig).items():
+        msgs = data[topic]
+        assert len(msgs) == n, f'{topic}: {len(msgs)} messages for {n} ticks'
+        assert np.array_equal(np.array([s for s, _ in msgs]), np.arange(n) * 1_000_000), topic
+        values = np.array([list(m.position) for _, m in msgs])
+        for j, c in enumerate(cols):
+            if c is not None:
+                assert np.array_equal(values[:, j], sim[c]), f'{topic} channel {j} ({c}) differs from ehas sim'
+
+
+def test_every_arrangement_runs_the_same_nodes_and_exits_cleanly(arranged_run):
+    """Composed: two processes (recorder, rig_container hosting every rig node under its own name, as the
+    params file's sections and the container's log say); a process per node: one per node. All exit 0."""
+    rig, arrangement, res = arranged_run
+    names = [a.name for a in rig.actuators]
+    controllers = ['valve_controller'] if len(names) == 1 else [f'valve_controller_{a}' for a in names]
+    nodes = {'io_module', 'motion_planner', 'plant', *controllers}
+    if arrangement == 'composed':
+        assert set(res.exit_codes) == {'recorder', 'rig_container'}
+        log = (res.run_dir / 'logs' / 'rig_container.log').read_text()
+        hosted = log.split('container of ')[1].split('(')[1].split(')')[0].split(', ')
+        assert set(hosted) == nodes
+    else:
+        assert set(res.exit_codes) == {'recorder', *nodes}
+    assert all(c == 0 for c in res.exit_codes.values()), res.exit_codes

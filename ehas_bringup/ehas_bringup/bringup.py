@@ -47,7 +47,14 @@ from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOP
 from ehas_plant.rig import Rig, rig_from_dict
 from ehas_plant.schema import unflatten
 
-__all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executable', 'rig_topics']
+__all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executable', 'rig_topics', 'ARRANGEMENTS',
+           'DEFAULT_ARRANGEMENT', 'process_specs']
+
+#: how the rig's nodes map to processes: one process each (``ros2 run PKG EXE`` per node), or every rig node
+#: in one ``rig_container`` process (one loop, messages between them in process); the recorder has its own
+#: process in both (docs/timing.md, "Composition")
+ARRANGEMENTS = ('process-per-node', 'composed')
+DEFAULT_ARRANGEMENT = 'process-per-node'
 
 
 class BringupError(RigError):
@@ -99,6 +106,7 @@ class NodeSpec:
     executable: str
     params: dict[str, Any] = field(default_factory=dict)
     remaps: list[str] = field(default_factory=list)
+    hosts: list[str] = field(default_factory=list)     # a container: its nodes, 'KIND[:NAME]' (rig_container)
 
 
 @dataclass
@@ -184,6 +192,25 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     specs.append(NodeSpec('plant', 'ehas_plant', 'plant',
                           dict(common, ticks=ticks, wait_topics=[f'{t}={n}' for t, n in wait.items()])))
     return specs
+
+
+def process_specs(specs: list[NodeSpec], arrangement: str) -> list[NodeSpec]:
+    """The processes that run ``specs`` (the nodes): each node its own (``process-per-node``), or the recorder
+    alone and every rig node in one ``rig_container`` (``composed``), in the same start order, each hosted node
+    with its own name (its params file section and remaps are the same as alone)."""
+    if arrangement not in ARRANGEMENTS:
+        raise BringupError(f'arrangement {arrangement!r}; valid choices are {list(ARRANGEMENTS)}')
+    if arrangement == 'process-per-node':
+        return list(specs)
+    alone = [s for s in specs if s.package == 'ehas_bringup']
+    hosted = [s for s in specs if s.package != 'ehas_bringup']
+    items = []
+    for s in hosted:
+        renamed = [r.split(':=', 1)[1] for r in s.remaps if r.startswith('__node:=')]
+        if len(renamed) != len(s.remaps):
+            raise BringupError(f'node {s.name!r}: remaps {s.remaps} cannot be hosted (only __node:=NAME)')
+        items.append(f'{s.executable}:{renamed[0]}' if renamed else s.executable)
+    return alone + [NodeSpec('rig_container', 'ehas_bringup', 'rig_container', hosts=items)]
 
 
 def _env(domain_id: int) -> dict[str, str]:
@@ -326,8 +353,12 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
 
 def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
               duration: float | None = None, progress: bool = True, rt_priority: int | None = None,
-              stall_timeout: float = 30.0) -> RunResult:
-    """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return."""
+              stall_timeout: float = 30.0, arrangement: str | None = None) -> RunResult:
+    """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return.
+
+    ``arrangement`` (:data:`ARRANGEMENTS`, default :data:`DEFAULT_ARRANGEMENT`): a process per node, or the
+    rig's nodes composed in one ``rig_container``; the result's exit codes and CPU are per process."""
+    arrangement = arrangement or DEFAULT_ARRANGEMENT
     if mode not in ('lockstep', 'realtime'):
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
     ticks = int(round((duration if duration is not None else rig.duration) / rig.timing.tick))
@@ -353,6 +384,9 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         run_info(mode=mode, rig=rig.name, run_dir=str(run_dir)), sort_keys=False))
     params = run_dir / 'params.yaml'
     _write_params(params, raw, specs)
+    nodes = specs
+    specs = process_specs(nodes, arrangement)
+    clock = next(s.name for s in specs if s.name == 'plant' or 'plant' in s.hosts)   # the process that ends a run
     domain = private_domain_id()
     env = _env(domain)
     procs: dict[str, subprocess.Popen] = {}
@@ -369,7 +403,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         for s in specs:
             if stops.received:
                 break
-            cmd = find_executable(s.package, s.executable) + ['--ros-args', '--params-file', str(params)]
+            cmd = find_executable(s.package, s.executable) + s.hosts + ['--ros-args', '--params-file', str(params)]
             if mode == 'lockstep':
                 cmd += ['-p', 'use_sim_time:=true']
             for r in s.remaps:
@@ -378,10 +412,11 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             procs[s.name] = subprocess.Popen(cmd, stdout=logs[s.name], stderr=subprocess.STDOUT, env=env,
                                              preexec_fn=_child_setup, cwd=run_dir)
         if progress and not stops.received:
-            sys.stderr.write(f'run: {len(specs)} nodes started ({mode}, ROS_DOMAIN_ID={domain}), '
+            sys.stderr.write(f'run: {len(nodes)} nodes in {len(specs)} processes started ({mode}, {arrangement}, '
+                             f'ROS_DOMAIN_ID={domain}), '
                              f'{ticks} ticks; logs in {run_dir / "logs"}\n')
         limit = ticks * rig.timing.tick * (1.0 if mode == 'realtime' else 60.0) + 120.0
-        plant_log = run_dir / 'logs' / 'plant.log'
+        plant_log = run_dir / 'logs' / f'{clock}.log'
         cpu0: dict[str, float | None] = {}
         t_clock: float | None = None
         cpu_last: dict[str, tuple[float, float]] = {}   # node -> (time, cpu s) of its newest reading
@@ -397,15 +432,15 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
                     c = _cpu_seconds(pids[n]) if n in pids and p.poll() is None else None
                     if c is not None:
                         cpu_last[n] = (now, c)
-            plant = procs['plant'].poll()
-            dead = [n for n in order if n != 'plant' and procs[n].poll() is not None]
+            plant = procs[clock].poll()
+            dead = [n for n in order if n != clock and procs[n].poll() is not None]
             if dead:
                 problems += [f'node {n!r} exited early with code {procs[n].returncode} '
                              f'(see {run_dir / "logs" / (n + ".log")})' for n in dead]
                 break
             if plant is not None:
                 if plant != 0:
-                    problems.append(f"node 'plant' exited with code {plant} (see {run_dir / 'logs' / 'plant.log'})")
+                    problems.append(f"node {clock!r} exited with code {plant} (see {run_dir / 'logs' / (clock + '.log')})")
                 break
             if time.monotonic() - started > limit:
                 problems.append(f'run did not finish within {limit:.0f} s')

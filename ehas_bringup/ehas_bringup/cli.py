@@ -144,11 +144,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     rig = _rig_from_args(args)
     record = Path(args.record).resolve() if args.record else None
     res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
-                    duration=args.duration, progress=not args.json)
+                    duration=args.duration, progress=not args.json, arrangement=args.arrangement)
     if record is not None:
         import shutil
         shutil.copy(res.run_dir / 'params.yaml', res.mcap.with_suffix('.params.yaml'))
     out: dict[str, Any] = {'run_dir': str(res.run_dir), 'mcap': str(res.mcap), 'mode': args.mode,
+                           'arrangement': args.arrangement,
                            'ros_domain_id': res.domain_id, 'exit_codes': res.exit_codes, 'problems': res.problems,
                            'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks,
                            'cpu_cores_per_node': res.cpu_per_node,
@@ -451,12 +452,16 @@ def cmd_test(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .bringup import ARRANGEMENTS, DEFAULT_ARRANGEMENT
     ap = argparse.ArgumentParser(prog='ehas', description='Emulated electrohydraulic rigs of the OSFF thesis.')
     sub = ap.add_subparsers(dest='verb', required=True, metavar='VERB')
 
     p = sub.add_parser('run', help='bring up the ROS 2 graph of a rig (ros2 run), record MCAP, analyse')
     _add_run_options(p)
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
+    p.add_argument('--arrangement', choices=ARRANGEMENTS, default=DEFAULT_ARRANGEMENT,
+                   help='a process per node, or the rig\'s nodes composed in one rig_container process (the '
+                        f'recorder stays its own); default {DEFAULT_ARRANGEMENT} (README, "Arrangements")')
     p.add_argument('--record', help='MCAP path (default RUNS_DIR/<run>/run.mcap)')
     p.add_argument('--duration', type=float, help='run length [s] (default: cycles / freq)')
     p.add_argument('--runs-dir', default=str(repo_root() / 'runs'), help='where run directories go')

@@ -48,8 +48,8 @@ class ValveControllerNode(RigNode):
     )
     LIVE_PARAMETERS = LiveGains     # rig.controller.gains.* (and the valve's own override): from the next tick
 
-    def __init__(self) -> None:
-        super().__init__('valve_controller')
+    def __init__(self, **kwargs) -> None:
+        super().__init__('valve_controller', **kwargs)
         names = self.names
         self.actuator = param_or(self, 'actuator', names[0])
         if self.actuator not in names:

@@ -22,8 +22,8 @@ __all__ = ['ForwardKinematicsNode', 'main']
 class ForwardKinematicsNode(RigNode):
     """Thin shell over the rig's task kinematics."""
 
-    def __init__(self) -> None:
-        super().__init__('forward_kinematics')
+    def __init__(self, **kwargs) -> None:
+        super().__init__('forward_kinematics', **kwargs)
         self.fk = make_task_kinematics(self.rig)
         if self.fk is None:
             raise ConfigError(f'rig {self.rig.name!r} (mechanism {self.rig.mechanism_type!r}) has no task space')

@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import time
 
-from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_TASK_DEMAND,
-                                    Deadlines,
-                                    FastSpin, RigNode, channels_msg, demand_channels, enter_loop, ns_of, run_node, running,
-                                    safe_publish, spin_by_mode)
+from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TICK, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
+                                    TOPIC_TASK_DEMAND, RigNode, channels_msg, demand_channels, enter_loop, ns_of,
+                                    run_node, running, safe_publish, spin_by_mode)
 from ehas_plant.node_parameters import WAIT_REPORT_PERIOD, LiveDemand, Throttle
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -31,8 +30,8 @@ class PlannerNode(RigNode):
 
     LIVE_PARAMETERS = LiveDemand    # rig.demand.amplitude / frequency (bench), until the demand starts
 
-    def __init__(self) -> None:
-        super().__init__('motion_planner')
+    def __init__(self, **kwargs) -> None:
+        super().__init__('motion_planner', **kwargs)
         self.motion = make_motion_plan(self.rig)
         self.channels = demand_channels(self.names)
         self.pub = self.create_publisher(JointState, TOPIC_DEMAND, self.qos)
@@ -70,27 +69,28 @@ class PlannerNode(RigNode):
     def _on_first_measurement(self, _msg: JointState) -> None:
         self.live = True
 
-    def run_realtime(self) -> None:
-        spinner = FastSpin(self)
+    def loop(self):
+        """Realtime: the timed loop (a generator run by node_common.Host); lockstep: none (message-driven)."""
+        return self.run_realtime() if self.mode == 'realtime' else None
+
+    def run_realtime(self):
         report = Throttle(WAIT_REPORT_PERIOD)
         while running() and not self.live:
-            spinner.spin_once(0.05)
+            yield 0.05
             if report():
                 self.get_logger().info(f'waiting for the first measurement on {TOPIC_MEASUREMENTS} '
                                        f'(the demand starts with it; {self.count_publishers(TOPIC_MEASUREMENTS)} '
                                        f'publisher(s))')
         self.destroy_subscription(self.first_sub)   # one reader less for the io_module to serve each tick
-        spinner.refresh()
+        self.spinner.refresh()
         enter_loop(self, 'realtime loop')
-        deadlines = Deadlines(self.tick)
         k = 0
         while running():
-            spinner.spin_once(0.0)
             self.publish(k, time.time_ns())
             k += 1
             if self.ticks and k >= self.ticks:
                 break
-            deadlines.wait()
+            yield TICK
 
 
 def main(args: list[str] | None = None) -> int:

@@ -22,8 +22,7 @@ from sensor_msgs.msg import JointState
 
 from .errors import RigError
 from .io_module import RigIO
-from .node_common import (COMMAND_FIELDS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, Deadlines, FastSpin,
-                          RigNode, channel_values, channels_msg, coil_channels, command_channels, command_topic,
+from .node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode, channel_values, channels_msg, coil_channels, command_channels, command_topic,
                           diagnostic_array, enter_loop, measurement_channels, ns_of, run_node, running, safe_publish,
                           sensor_channels, spin_by_mode)
 
@@ -42,8 +41,8 @@ def _received_ns(info: object) -> int:
 class IONode(RigNode):
     """Thin shell over :class:`IOModule`, one per actuator."""
 
-    def __init__(self) -> None:
-        super().__init__('io_module')
+    def __init__(self, **kwargs) -> None:
+        super().__init__('io_module', **kwargs)
         self.rig_io = RigIO(self.rig.io, self.rig.actuators)   # the simulator's object: the same arithmetic
         self.io = self.rig_io.modules
         self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENTS, self.qos)
@@ -123,18 +122,21 @@ class IONode(RigNode):
         safe_publish(self.pub_diag, diagnostic_array(self, level, 'io_module', message, self.rig.name, **values))
 
     # --- realtime loop (the cRIO loop) ----------------------------------------------------
-    def run_realtime(self) -> None:
-        period = self.tick
+    def loop(self):
+        """Realtime: the cRIO loop (a generator run by node_common.Host); lockstep: none (message-driven)."""
+        return self.run_realtime() if self.mode == 'realtime' else None
+
+    def run_realtime(self):
         enter_loop(self, 'cRIO loop')
-        deadlines = Deadlines(period)
-        spinner = FastSpin(self)
         while running():
-            spinner.spin_once(0.0)
             now_ns = time.time_ns()
             if self.latest_sensors is not None:
                 vals = self._measure(self.latest_sensors)
                 if vals is not None:
                     safe_publish(self.pub_meas, channels_msg(self.ch_meas, vals, now_ns))
+                    # controllers in this process answer now, so their commands go out in this tick
+                    # (alone in its process: nothing to wait for, the newest commands go out as before)
+                    yield FLUSH
             coil = []
             for i, io in enumerate(self.io):
                 cmd = self.latest_cmd[i]
@@ -156,7 +158,7 @@ class IONode(RigNode):
                 self._timing_diagnostics()
             if self.ticks and self.loops >= self.ticks:
                 break
-            if not deadlines.wait():
+            if not (yield TICK):
                 self.missed_deadlines += 1
 
     def _timing_diagnostics(self) -> None:

@@ -32,7 +32,7 @@ from .topics import parameters_to_raw
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
            'enter_realtime', 'param_or', 'node_mode', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode',
-           'RigNode', 'running', 'request_stop', 'stop_reason']
+           'RigNode', 'running', 'request_stop', 'stop_reason', 'Host', 'TICK', 'FLUSH', 'run_hosted', 'run_nodes']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample, and transient-local
@@ -277,8 +277,107 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
     return code
 
 
+def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None, *,
+              order: Callable[[Any], int] | None = None) -> int:
+    """:func:`run_node` for several nodes in one process (a container): init once, build every node, check
+    their names once for the longest ``duplicate_check_window`` of them, take the process's scheduling once
+    (the highest ``rt_priority`` asked, every thread if one asks ``rt_threads: all``), serve them all with one
+    :class:`Host`, then each node's ``finish()``, every publisher's last samples acknowledged (2 s at most),
+    destroy, shut down.
+
+    The same exit codes and stop behaviour as :func:`run_node`: 0 after a normal end (the first node whose
+    loop returns, e.g. the plant after its ticks) or a stop signal; on a fatal error in any hosted node
+    (construction, a callback, a loop) *every* hosted node's outputs go to their safe state (the failing node
+    first), each says so on /diagnostics, and the process exits 2 (rig/configuration error) or 1."""
+    import traceback
+
+    from rclpy.duration import Duration
+    from rclpy.signals import SignalHandlerOptions
+
+    from .node_parameters import refuse_duplicate_names
+
+    argv = args if args is not None else sys.argv
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: bad --ros-args, an unreadable params file
+        from .node_parameters import rig_file_sentence
+        sentence = rig_file_sentence(argv, exc)
+        if sentence is None:
+            raise
+        sys.stderr.write(f'[fatal] {sentence}\n')
+        return 2
+    _install_stop_handlers()
+    if stop_reason():
+        sys.stderr.write(f'[info] not starting: {stop_reason()}\n')
+        rclpy.try_shutdown()
+        return 0
+    nodes: list[Node] = []
+    host: Host | None = None
+    code = 0
+    try:
+        for make in factories:
+            nodes.append(make())
+            nodes[-1].hosted = True         # enter_loop: the process's scheduling is the container's
+        window = max((float(param_or(n, 'duplicate_check_window', 2.0)) for n in nodes), default=0.0)
+        refuse_duplicate_names(nodes, window, running)
+        prio = max((int(param_or(n, 'rt_priority', 0)) for n in nodes), default=0)
+        every = any(param_or(n, 'rt_threads', 'main') == 'all' for n in nodes)
+        cpus = {int(param_or(n, 'cpu', -1)) for n in nodes} - {-1}
+        if nodes:
+            nodes[0].get_logger().info(
+                f'container of {len(nodes)} nodes ({", ".join(n.get_name() for n in nodes)}): '
+                + enter_realtime(nodes[0], prio, cpus.pop() if len(cpus) == 1 else -1, every_thread=every))
+        host = Host(nodes, order=order)
+        host.run()
+        if host.ended is not None:
+            nodes[0].get_logger().info(f'{host.ended.get_name()} ended; ending the container')
+        for n in nodes:
+            finish = getattr(n, 'finish', None)
+            if finish is not None:
+                finish()
+        end = time.monotonic() + 2.0
+        for n in nodes:
+            for pub in list(n.publishers):
+                left = end - time.monotonic()
+                if left <= 0:
+                    break
+                try:
+                    pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
+                except Exception:  # noqa: BLE001 - a best-effort wait at the end
+                    pass
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception as exc:  # noqa: BLE001 - the container's last line of defence
+        culprit = getattr(exc, 'ehas_node', None)
+        who = culprit.get_name() if culprit is not None else 'a hosted node'
+        if isinstance(exc, RigError):
+            reason = f'{who}: {exc}'
+            sys.stderr.write(f'[fatal] {reason}\n')
+            code = 2
+        else:
+            reason = f'{who}: unhandled {type(exc).__name__}: {exc}'
+            sys.stderr.write(f'[fatal] {reason}\n{traceback.format_exc()}')
+            code = 1
+        for n in sorted(nodes, key=lambda n: n is not culprit):
+            _safe_state(n, reason if n is culprit else f'{reason} (in the same container)')
+    finally:
+        if host is not None:
+            host.close()
+        for n in nodes:
+            close = getattr(n, 'close', None)
+            if close is not None:
+                try:
+                    close()
+                except Exception as exc:  # noqa: BLE001 - report and keep shutting down
+                    sys.stderr.write(f'[error] while closing {n.get_name()}: {exc}\n')
+                    code = code or 1
+            n.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
 class FastSpin:
-    """Serve a node's subscriptions by taking messages directly; timers and services via the executor.
+    """Serve one or several nodes' subscriptions by taking messages directly; services and timers via executors.
 
     Measured on this machine (rmw_fastrtps, rclpy 7.1): rclpy's executor
     ``spin_once`` costs ~0.14-0.3 ms per call, and even a bare ``rcl_wait`` on a
@@ -287,19 +386,40 @@ class FastSpin:
     subscription and calls its callback; only if nothing was queued and a timeout
     is given does it block in ``rcl_wait`` on one reused wait set. The realtime
     loops call it with timeout 0 (pure polling); the lockstep nodes block.
-    The node's services (parameters) and timers are served by a
-    SingleThreadedExecutor every ``service_period`` seconds. The wait set comes
-    from rclpy's implementation module (private API of the pinned rclpy 7.1);
-    without it, everything falls back to the executor.
+    The nodes' services (parameters) and timers are served by one
+    SingleThreadedExecutor per node, one node every ``service_period / len(nodes)``
+    seconds (at least 20 ms apart: one executor call costs ~0.3 ms). The wait set
+    comes from rclpy's implementation module (private API of the pinned rclpy
+    7.1); without it, everything falls back to the executors.
+
+    Several nodes (a container, :class:`Host`): ``order(subscription) -> int`` sorts the subscriptions (the
+    rig's chain order, so that one pass carries a tick through every hop), and a message one hosted node
+    publishes on a topic another hosted node takes is *delivered in process*: Fast DDS hands it to the
+    reader synchronously inside ``publish``, so the publisher is marked and :meth:`flush` takes exactly the
+    subscriptions of the marked topics (no empty takes over the other subscriptions). A full pass over
+    every subscription still runs at least every ``full_period`` seconds and before any blocking wait
+    (messages from other processes). The subscriptions' handles are taken without their context manager
+    (1.4 us of 4 per empty take): every subscription is destroyed in this thread, and the node calls
+    :meth:`refresh` right after.
     """
 
-    def __init__(self, node: Node, service_period: float = 0.1) -> None:
+    def __init__(self, node: Node | Sequence[Node], service_period: float = 0.1,
+                 order: Callable[[Any], int] | None = None, full_period: float = 1e-3) -> None:
         from rclpy.executors import SingleThreadedExecutor
-        self.node = node
-        self.executor = SingleThreadedExecutor(context=node.context)
-        self.executor.add_node(node)
-        self.service_period = service_period
+        self.nodes: list[Node] = [node] if isinstance(node, Node) else list(node)
+        self.node = self.nodes[0]
+        self.executors = []
+        for n in self.nodes:
+            ex = SingleThreadedExecutor(context=n.context)
+            ex.add_node(n)
+            self.executors.append(ex)
+        self.executor = self.executors[0]
+        self.service_period = max(service_period / len(self.nodes), 0.02) if len(self.nodes) > 1 else service_period
         self._next_service = 0.0
+        self._service_next = 0
+        self.order = order
+        self.full_period = full_period
+        self._next_full = 0.0
         try:
             from rclpy.impl.implementation_singleton import rclpy_implementation
             self._impl = rclpy_implementation if hasattr(rclpy_implementation, 'WaitSet') else None
@@ -307,52 +427,123 @@ class FastSpin:
             self._impl = None
         self._subs: list[Any] = []
         self._with_info: list[bool] = []
+        self._owner: list[int] = []
+        self._by_topic: dict[str, list[int]] = {}
+        self._dirty: list[str] = []
+        self._wrapped: set[int] = set()
+        self.taken = [0] * len(self.nodes)    # messages taken per node (its callbacks run), since creation
         self._ws: Any = None
 
     def refresh(self) -> None:
-        """Re-read the node's subscriptions (call after destroying one)."""
+        """Re-read the nodes' subscriptions (call after destroying one)."""
         if self._impl is not None:
             self._refresh()
 
+    def _n_subs(self) -> int:
+        return sum(len(list(n.subscriptions)) for n in self.nodes)
+
     def _refresh(self) -> None:
-        self._subs = list(self.node.subscriptions)
+        pairs = [(s, i) for i, n in enumerate(self.nodes) for s in n.subscriptions]
+        if self.order is not None:
+            pairs.sort(key=lambda p: self.order(p[0]))      # stable: node order within a rank
+        self._subs = [s for s, _ in pairs]
+        self._owner = [i for _, i in pairs]
         self._refresh_kinds()
         self._ws = self._impl.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.node.context.handle) \
             if self._subs else None
+        self._by_topic = {}
+        if len(self.nodes) > 1:
+            for j, s in enumerate(self._subs):
+                self._by_topic.setdefault(s.topic_name, []).append(j)
+            for n in self.nodes:
+                for pub in n.publishers:
+                    if pub.topic_name in self._by_topic and id(pub) not in self._wrapped:
+                        self._mark_on_publish(pub)
+
+    def _mark_on_publish(self, pub: Any) -> None:
+        """``pub.publish`` also marks its topic for :meth:`flush` (a hosted node takes it)."""
+        publish, topic, dirty = pub.publish, pub.topic_name, self._dirty
+
+        def marked(msg: Any) -> None:
+            publish(msg)
+            dirty.append(topic)
+        pub.publish = marked
+        self._wrapped.add(id(pub))
 
     def _refresh_kinds(self) -> None:
         from rclpy.subscription import Subscription
         self._with_info = [getattr(s, '_callback_type', None) is Subscription.CallbackType.WithMessageInfo
                            for s in self._subs]
 
+    def _take(self, j: int) -> int:
+        sub, with_info = self._subs[j], self._with_info[j]
+        handle, msg_type, raw, callback = sub.handle, sub.msg_type, sub.raw, sub.callback
+        n = 0
+        try:
+            while True:
+                taken = handle.take_message(msg_type, raw)
+                if taken is None:
+                    break
+                if with_info:
+                    callback(taken[0], taken[1])
+                else:
+                    callback(taken[0])
+                n += 1
+        except Exception as exc:
+            _blame(exc, self.nodes[self._owner[j]])
+            raise
+        if n:
+            self.taken[self._owner[j]] += n
+        return n
+
     def _take_all(self) -> int:
         n = 0
-        for sub, with_info in zip(self._subs, self._with_info):
-            handle = sub.handle
-            with handle:
-                while True:
-                    taken = handle.take_message(sub.msg_type, sub.raw)
-                    if taken is None:
-                        break
-                    if with_info:
-                        sub.callback(taken[0], taken[1])
-                    else:
-                        sub.callback(taken[0])
-                    n += 1
+        for j in range(len(self._subs)):
+            n += self._take(j)
         return n
+
+    def flush(self) -> int:
+        """Deliver what the hosted nodes published to the hosted subscribers (until nothing is left)."""
+        n = 0
+        dirty, by_topic = self._dirty, self._by_topic
+        while dirty:
+            topics = set(dirty)
+            dirty.clear()
+            for j in sorted(k for t in topics for k in by_topic.get(t, ())):
+                n += self._take(j)
+        return n
+
+    def _serve(self) -> None:
+        """Services and timers of one node (round robin) through its executor."""
+        i = self._service_next
+        self._service_next = (i + 1) % len(self.executors)
+        try:
+            self.executors[i].spin_once(timeout_sec=0.0)
+        except Exception as exc:
+            _blame(exc, self.nodes[i])
+            raise
+
+    def full_pass_due(self) -> bool:
+        """True when :meth:`spin_once` would also look at every subscription (messages from other processes)."""
+        return time.monotonic() >= self._next_full or time.monotonic() >= self._next_service
 
     def spin_once(self, timeout_sec: float) -> int:
         """Dispatch every queued message; if none and ``timeout_sec`` > 0, block for the next. Returns the count."""
         if self._impl is None:
-            self.executor.spin_once(timeout_sec=timeout_sec)
+            self.executors[self._service_next].spin_once(timeout_sec=timeout_sec / len(self.executors))
+            self._service_next = (self._service_next + 1) % len(self.executors)
             return 0
         now = time.monotonic()
         if now >= self._next_service:
             self._next_service = now + self.service_period
-            self.executor.spin_once(timeout_sec=0.0)
-            if self._ws is None or len(list(self.node.subscriptions)) != len(self._subs):
+            self._serve()
+            if self._ws is None or self._n_subs() != len(self._subs):
                 self._refresh()
-        n = self._take_all()
+        n = self.flush() if self._dirty else 0
+        if not n or now >= self._next_full:
+            self._next_full = now + self.full_period
+            n += self._take_all()
+            n += self.flush()
         if n or timeout_sec <= 0.0:
             return n
         if self._ws is None:
@@ -363,11 +554,148 @@ class FastSpin:
         for sub in self._subs:
             ws.add_subscription(sub.handle)
         ws.wait(int(timeout_sec * 1e9))
-        return self._take_all()
+        n = self._take_all()
+        return n + self.flush()
 
     def close(self) -> None:
-        self.executor.remove_node(self.node)
-        self.executor.shutdown(timeout_sec=0.0)
+        for n, ex in zip(self.nodes, self.executors):
+            ex.remove_node(n)
+            ex.shutdown(timeout_sec=0.0)
+
+
+def _blame(exc: BaseException, node: Node) -> None:
+    """Remember which hosted node an exception came from (the first one to see it)."""
+    if getattr(exc, 'ehas_node', None) is None:
+        try:
+            exc.ehas_node = node       # type: ignore[attr-defined]
+        except AttributeError:         # pragma: no cover - an exception type without a __dict__
+            pass
+
+
+#: yielded by a node's loop (:meth:`RigNode.loop`): wait for the next period deadline; the loop is resumed
+#: after it (and a pass over every subscription) with True, or False when the deadline was already missed
+TICK = object()
+#: yielded by a node's loop: deliver what the nodes of this process published to each other, then resume
+#: (alone in its process: nothing to deliver, resumed at once)
+FLUSH = object()
+
+
+class Host:
+    """One thread serving several nodes (or one): their subscriptions through one :class:`FastSpin`, and
+    their loops (generators from ``node.loop()``) cooperatively.
+
+    A loop yields where its own ``while`` used to wait:
+
+    * a float ``t``: take queued messages, and if this node took none, wait up to ``t`` s for them
+      (``spinner.spin_once(t)`` of a node alone);
+    * :data:`TICK`: sleep to the next absolute deadline of the shared period (one :class:`Deadlines` for
+      every loop of the process, like one cRIO timed loop); resumed with whether the deadline was met;
+    * :data:`FLUSH`: let the nodes of this process answer what this one just published.
+
+    Per period the loops waiting for :data:`TICK` run in node order, each followed by :meth:`FastSpin.flush`,
+    so that in one process a tick runs plant -> io_module -> controllers -> io_module within the period.
+    :meth:`run` returns when the first loop returns (a node that ends by itself ends its process, as the
+    plant ends a run) or a stop is requested; with no loops, on a stop.
+    """
+
+    def __init__(self, nodes: Sequence[Node], order: Callable[[Any], int] | None = None,
+                 service_period: float = 0.1) -> None:
+        self.nodes = list(nodes)
+        self.spinner = FastSpin(self.nodes, service_period=service_period, order=order)
+        self.spinner.refresh()
+        for n in self.nodes:
+            n.spinner = self.spinner       # a loop that destroys a subscription calls node.spinner.refresh()
+        self.ended: Node | None = None     # the node whose loop ended the run
+        self.periods = 0
+        self.missed = 0
+
+    def run(self, period: float | None = None) -> None:
+        import types
+        tasks: list[tuple[int, Any]] = []
+        for i, n in enumerate(self.nodes):
+            make = getattr(n, 'loop', None)
+            gen = make() if make is not None else None
+            if isinstance(gen, types.GeneratorType):
+                tasks.append((i, gen))
+        if period is None:
+            period = min((float(getattr(self.nodes[i], 'tick', 1e-3)) for i, _ in tasks), default=1e-3)
+        state: dict[int, Any] = {}         # task -> what it waits for (a float deadline of a poll, or TICK/FLUSH)
+        seen: dict[int, int] = {}          # task -> its node's taken count when it yielded
+        sp = self.spinner
+        deadlines: Deadlines | None = None
+
+        def step(t: int, gen: Any, value: Any) -> bool:
+            """Resume one loop until it waits; False when it ended."""
+            node = self.nodes[t]
+            try:
+                while True:
+                    y = gen.send(value)
+                    if y is FLUSH:
+                        sp.flush()
+                        value = None
+                        continue
+                    if y is TICK:
+                        state[t] = TICK
+                    else:
+                        state[t] = time.monotonic() + float(y)
+                        seen[t] = sp.taken[t]
+                    return True
+            except StopIteration:
+                self.ended = node
+                return False
+            except Exception as exc:
+                _blame(exc, node)
+                raise
+
+        for t, gen in tasks:
+            if not step(t, gen, None):
+                return
+        if not tasks:
+            while running():
+                sp.spin_once(0.1)
+            return
+        while running():
+            ticking = [(t, g) for t, g in tasks if state[t] is TICK]
+            polls = [(t, g) for t, g in tasks if state[t] is not TICK]
+            if ticking:
+                if deadlines is None:
+                    deadlines = Deadlines(period)
+                ok = deadlines.wait()
+                self.periods += 1
+                self.missed += not ok
+                sp.spin_once(0.0)
+                for t, g in ticking:
+                    if not step(t, g, ok):
+                        return
+                    sp.flush()
+                if not running():
+                    return
+            else:
+                deadlines = None           # no loop ticking: the next TICK starts a fresh schedule
+                now = time.monotonic()
+                if any(sp.taken[t] != seen[t] or now >= state[t] for t, _ in polls):
+                    if sp.full_pass_due():  # a loop can go on at once (a flush brought its message)
+                        sp.spin_once(0.0)
+                else:
+                    sp.spin_once(max(0.0, min(state[t] for t, _ in polls) - now))
+            now = time.monotonic()
+            for t, g in polls:
+                if sp.taken[t] != seen[t] or now >= state[t]:
+                    if not step(t, g, None):
+                        return
+                    sp.flush()
+
+    def close(self) -> None:
+        self.spinner.close()
+
+
+def run_hosted(node: Node) -> None:
+    """``main``'s loop of a node alone in its process: its ``loop()`` through a one-node :class:`Host`."""
+    host = Host([node])
+    try:
+        host.run()
+    finally:
+        host.close()
 
 
 def spin_forever(node: Node, stop: Callable[[], bool] | None = None, service_period: float = 0.1) -> None:
@@ -380,7 +708,7 @@ def spin_forever(node: Node, stop: Callable[[], bool] | None = None, service_per
         spinner.close()
 
 
-def enter_realtime(node: Node, priority: int, cpu: int | None = None) -> str:
+def enter_realtime(node: Node, priority: int, cpu: int | None = None, every_thread: bool | None = None) -> str:
     """Prepare a 1 kHz loop: freeze the GC's survivors and, if allowed, take SCHED_FIFO ``priority``.
 
     A real cRIO loop runs at real-time priority; here, as root on Linux, the same
@@ -408,7 +736,8 @@ def enter_realtime(node: Node, priority: int, cpu: int | None = None) -> str:
     try:
         # rt_threads 'all': every thread, the DDS receive threads too (they deliver what the loop waits for:
         # the sample-to-command path); 'main': the loop's thread only
-        every = node.has_parameter('rt_threads') and node.get_parameter('rt_threads').value == 'all'
+        every = every_thread if every_thread is not None else \
+            node.has_parameter('rt_threads') and node.get_parameter('rt_threads').value == 'all'
         threads = [int(t) for t in os.listdir('/proc/self/task')] if every and os.path.isdir('/proc/self/task') \
             else [0]
         for tid in threads:
@@ -455,10 +784,15 @@ class RigNode(Node):
     NODE_PARAMETERS: tuple = ()
     LIVE_PARAMETERS: Any = None
 
-    def __init__(self, node_name: str) -> None:
+    def __init__(self, node_name: str, *, cli_args: list[str] | None = None,
+                 parameter_overrides: list[Any] | None = None, check_duplicate: bool = True) -> None:
+        """``cli_args`` / ``parameter_overrides``: rclpy's, for this node only (a container gives each hosted
+        node its own ``-r __node:=NAME``); ``check_duplicate`` False: the container checks every hosted
+        node's name at once (:func:`run_nodes`) instead of each constructor waiting its own window."""
         from .node_parameters import (COMMON_PARAMETERS, declare_node_parameters, on_set_callback,
                                       post_set_callback, refuse_duplicate_name, refuse_undeclared)
-        super().__init__(node_name)
+        super().__init__(node_name, cli_args=cli_args, parameter_overrides=parameter_overrides)
+        self.spinner: Any = None          # set by the Host that serves this node (Host.__init__)
         overrides = dict(self._parameter_overrides)    # rclpy 7.1: params files and -p, for this node
         self.rig = rig_from_node(self, {k: p.value for k, p in overrides.items()})
         live = self.LIVE_PARAMETERS
@@ -474,11 +808,16 @@ class RigNode(Node):
         self.names = [a.name for a in self.rig.actuators]
         self.tick = self.rig.timing.tick
         self.tick_ns = int(round(self.tick * 1e9))
-        refuse_duplicate_name(self, float(param_or(self, 'duplicate_check_window', 2.0)), running)
+        if check_duplicate:
+            refuse_duplicate_name(self, float(param_or(self, 'duplicate_check_window', 2.0)), running)
 
 
 def enter_loop(node: Node, label: str) -> None:
-    """Log and apply the loop's scheduling (parameter ``rt_priority``, default 0: normal)."""
+    """Log and apply the loop's scheduling (parameter ``rt_priority``, default 0: normal); a node hosted in a
+    container (:func:`run_nodes`) only logs: its process's scheduling was set once for all its nodes."""
+    if getattr(node, 'hosted', False):
+        node.get_logger().info(f'{label}: in the container\'s loop')
+        return
     node.get_logger().info(f'{label}: {enter_realtime(node, int(param_or(node, "rt_priority", 0)))}')
 
 
@@ -521,7 +860,7 @@ def spin_by_mode(node: Node) -> None:
     """``main``'s loop of a node with a lockstep and a realtime mode: its own timed loop, or the
     message-driven :func:`spin_forever`."""
     if node.mode == 'realtime':
-        node.run_realtime()
+        run_hosted(node)
     else:
         enter_loop(node, 'lockstep')
         spin_forever(node)

@@ -43,7 +43,7 @@ from rclpy.parameter import Parameter
 from .errors import ConfigError
 
 __all__ = ['NodeParam', 'COMMON_PARAMETERS', 'rig_descriptor', 'rig_key_meta', 'declare_node_parameters',
-           'refuse_undeclared', 'refuse_duplicate_name', 'LiveGains', 'LiveDemand', 'rig_file_sentence',
+           'refuse_undeclared', 'refuse_duplicate_name', 'refuse_duplicate_names', 'LiveGains', 'LiveDemand', 'rig_file_sentence',
            'WAIT_REPORT_PERIOD', 'Throttle']
 
 _INT_MAX = 2 ** 63 - 1
@@ -263,17 +263,27 @@ def refuse_duplicate_name(node: Any, window: float, running: Callable[[], bool] 
                           period: float = 0.05) -> None:
     """Look for another node with this node's fully qualified name for ``window`` seconds of discovery;
     ConfigError naming it if one is there (two /plant nodes in one domain would both drive the rig)."""
-    if window <= 0.0:
+    refuse_duplicate_names([node], window, running, period)
+
+
+def refuse_duplicate_names(nodes: Any, window: float, running: Callable[[], bool] = lambda: True,
+                           period: float = 0.05) -> None:
+    """:func:`refuse_duplicate_name` for the nodes of one process at once (a container: one window, not one
+    per node)."""
+    if window <= 0.0 or not nodes:
         return
-    me = (node.get_name(), node.get_namespace())
     end = time.monotonic() + window
     while running():
-        n = sum(1 for entry in node.get_node_names_and_namespaces() if (entry[0], entry[1]) == me)
-        if n > 1:
-            raise ConfigError(f'another node named {node.get_fully_qualified_name()!r} is already running in '
-                              f'ROS_DOMAIN_ID {node.context.get_domain_id()}'
-                              f' ({n} nodes of that name seen): stop it, or give this one another name '
-                              f'(--ros-args -r __node:=NAME) or another ROS_DOMAIN_ID')
+        seen: dict[tuple[str, str], int] = {}
+        for entry in nodes[0].get_node_names_and_namespaces():
+            seen[(entry[0], entry[1])] = seen.get((entry[0], entry[1]), 0) + 1
+        for node in nodes:
+            n = seen.get((node.get_name(), node.get_namespace()), 0)
+            if n > 1:
+                raise ConfigError(f'another node named {node.get_fully_qualified_name()!r} is already running in '
+                                  f'ROS_DOMAIN_ID {node.context.get_domain_id()}'
+                                  f' ({n} nodes of that name seen): stop it, or give this one another name '
+                                  f'(--ros-args -r __node:=NAME) or another ROS_DOMAIN_ID')
         if time.monotonic() >= end:
             return
         time.sleep(period)

@@ -28,9 +28,10 @@ from rclpy.parameter import Parameter
 
 from .errors import ConfigError, RigError
 from .node_parameters import WAIT_REPORT_PERIOD, NodeParam, Throttle
-from .node_common import (LOCKSTEP_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, Deadlines, FastSpin, RigNode,
-                          channel_values, channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of,
-                          param_or, plant_state_channels, run_node, running, safe_publish, sensor_channels, stamp_of)
+from .node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, RigNode, channel_values,
+                          channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of, param_or,
+                          plant_state_channels, run_hosted, run_node, running, safe_publish, sensor_channels,
+                          stamp_of)
 from .physics.plant import make_plant
 from .sensors import RigSensors
 
@@ -50,8 +51,8 @@ class PlantNode(RigNode):
                   minimum=0.0),
     )
 
-    def __init__(self) -> None:
-        super().__init__('plant')
+    def __init__(self, **kwargs) -> None:
+        super().__init__('plant', **kwargs)
         self.plant = make_plant(self.rig)
         self.sensors = RigSensors(self.rig.actuators)
         self.mechanism_channels = tuple(self.plant.outputs().mechanism)
@@ -68,7 +69,6 @@ class PlantNode(RigNode):
         self.ch_sensors = sensor_channels(self.names)
         self.ch_coil = coil_channels(self.names)
         self.ch_state = plant_state_channels(self.names, self.mechanism_channels)
-        self.spinner = FastSpin(self)
 
     def _param(self, name: str, default):
         return param_or(self, name, default)
@@ -111,17 +111,20 @@ class PlantNode(RigNode):
     def diagnostics(self, level: int, message: str, **values: object) -> None:
         safe_publish(self.pub_diag, diagnostic_array(self, level, 'plant', message, self.rig.name, **values))
 
-    # --- loops ----------------------------------------------------------------------------
-    def run_lockstep(self) -> None:
+    # --- loops (generators run by node_common.Host: alone, or with other nodes in a container) ----------
+    def loop(self):
+        return self.run_lockstep() if self.mode == 'lockstep' else self.run_realtime()
+
+    def run_lockstep(self):
         """Wait for the graph, then tick: publish t_k, wait for coil t_k, advance."""
-        self._wait_for_graph()
+        yield from self._wait_for_graph()
         enter_loop(self, 'lockstep loop')
         self._publish_tick()
         started = time.monotonic()
         stall = float(self._param('stall_timeout', 30.0))
         last_progress = time.monotonic()
         while running() and not self.done:
-            self.spinner.spin_once(0.5)
+            yield 0.5
             if self.k in self.pending:
                 last_progress = time.monotonic()
             elif time.monotonic() - last_progress > stall:
@@ -141,7 +144,7 @@ class PlantNode(RigNode):
                     break
                 self._publish_tick()
 
-    def _wait_for_graph(self) -> None:
+    def _wait_for_graph(self):
         """Block until every topic in ``wait_topics`` ('topic=N') has N subscribers, then settle.
 
         The bringup lists each rig topic with the number of readers the graph will
@@ -159,7 +162,7 @@ class PlantNode(RigNode):
         timeout = float(self._param('graph_timeout', 60.0))
         report = Throttle(WAIT_REPORT_PERIOD)
         while running():
-            self.spinner.spin_once(0.05)
+            yield 0.05
             missing = {t: (self.count_subscribers(t), n) for t, n in need.items() if self.count_subscribers(t) < n}
             if not missing and self.sub_coil.get_publisher_count() >= 1:
                 break
@@ -172,39 +175,38 @@ class PlantNode(RigNode):
                 raise RigError(f'graph not up after {timeout:g} s: subscribers (have, need) {missing}')
         settle = time.monotonic() + float(self._param('settle_time', 0.5))
         while running() and time.monotonic() < settle:
-            self.spinner.spin_once(0.05)
+            yield 0.05
         self.get_logger().info(f'graph up after {time.monotonic() - start:.2f} s; starting the clock')
 
-    def run_realtime(self) -> None:
+    def run_realtime(self):
         """1 kHz on absolute deadlines: advance one tick with the newest coil voltage, publish."""
-        self._wait_for_graph()
+        yield from self._wait_for_graph()
         enter_loop(self, 'realtime loop')
         period = self.tick
-        deadlines = Deadlines(period)
         while running() and not self.done:
-            self.spinner.spin_once(0.0)
             self.plant.advance(self.coil, period)
             self.k += 1
             self._publish_tick(time.time_ns())
             if self.ticks and self.k >= self.ticks:
                 self.done = True
                 break
-            if not deadlines.wait():
+            if not (yield TICK):
                 self.overruns += 1
             if self.k % 1000 == 0:
                 self.diagnostics(1 if self.overruns else 0, f'{self.overruns} overruns in {self.k} ticks',
                                  ticks=self.k, overruns=self.overruns)
 
 
+    def finish(self) -> None:
+        """After the loop: let the readers (the recorder above all) acknowledge the last samples."""
+        for pub in (self.pub_sensors, self.pub_state, self.pub_clock, self.pub_diag):
+            if pub is not None:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
+
+
 def _spin(node: PlantNode) -> None:
-    if node.mode == 'lockstep':
-        node.run_lockstep()
-    else:
-        node.run_realtime()
-    # let the readers (the recorder above all) acknowledge the last samples before the process ends
-    for pub in (node.pub_sensors, node.pub_state, node.pub_clock, node.pub_diag):
-        if pub is not None:
-            pub.wait_for_all_acked(Duration(seconds=2.0))
+    run_hosted(node)
+    node.finish()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,116 @@
+"""``rig_container``: several rig nodes in one process, served by one loop (the composed arrangement, issue 9).
+
+Usage::
+
+    ros2 run ehas_bringup rig_container NODE[:NAME] ... [--ros-args --params-file FILE -p use_sim_time:=true]
+
+``NODE`` is one of :data:`NODE_KINDS` (the executables of the same name: ``plant``, ``io_module``,
+``valve_controller``, ``motion_planner``, ``forward_kinematics``); ``NAME`` renames that node (its own
+``-r __node:=NAME``, e.g. ``valve_controller:valve_controller_valve01``). Each hosted node is the same class
+its own executable runs, a separate rclpy node with its own name, parameters (its ``/<name>`` section of the
+params file: the process's ``--ros-args`` apply to every node, and each takes its own section), topics and
+/diagnostics, so ``ros2 node list`` shows the same graph as a process per node. Every node stays runnable
+alone (``ros2 run ehas_plant plant ...``).
+
+One thread serves them all (:class:`ehas_plant.node_common.Host`): one take loop over every subscription in
+the rig's chain order (sensors, clock, demand, measurements, commands, coil), messages between hosted nodes
+delivered in process (Fast DDS hands them over inside ``publish``), and the nodes' loops (the plant's, the
+io_module's cRIO loop, the planner's) run cooperatively on one shared period. Stop signals, the parent's
+death, a fatal error in any hosted node (every hosted node's outputs to their safe state, exit 2 or 1) and
+the end (when the first loop ends: the plant after its ticks) are :func:`ehas_plant.node_common.run_nodes`'s.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from ehas_plant.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_SENSORS
+
+__all__ = ['NODE_KINDS', 'main', 'parse_nodes', 'chain_rank']
+
+NODE_KINDS = ('plant', 'io_module', 'valve_controller', 'motion_planner', 'forward_kinematics')
+
+
+def _node_class(kind: str) -> type:
+    if kind == 'plant':
+        from ehas_plant.plant_node import PlantNode
+        return PlantNode
+    if kind == 'io_module':
+        from ehas_plant.io_node import IONode
+        return IONode
+    if kind == 'valve_controller':
+        from ehas_control.controller_node import ValveControllerNode
+        return ValveControllerNode
+    if kind == 'motion_planner':
+        from ehas_kinematics.planner_node import PlannerNode
+        return PlannerNode
+    from ehas_kinematics.fk_node import ForwardKinematicsNode
+    return ForwardKinematicsNode
+
+
+def parse_nodes(items: list[str]) -> list[tuple[str, str | None]]:
+    """``['plant', 'valve_controller:valve_controller_valve01']`` -> ``[('plant', None), ('valve_controller',
+    'valve_controller_valve01')]``; ValueError naming a bad item."""
+    out: list[tuple[str, str | None]] = []
+    for item in items:
+        kind, _, name = item.partition(':')
+        if kind not in NODE_KINDS:
+            raise ValueError(f'rig_container: {item!r}: unknown node {kind!r}; valid nodes are {list(NODE_KINDS)}')
+        if _ and not name:
+            raise ValueError(f'rig_container: {item!r}: empty name after ":"')
+        out.append((kind, name or None))
+    names = [n or k for k, n in out]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f'rig_container: node name(s) {dup} given twice (rename with NODE:NAME)')
+    return out
+
+
+_RANK = {TOPIC_SENSORS: 0, '/clock': 1, TOPIC_DEMAND: 2, TOPIC_MEASUREMENTS: 3, TOPIC_COIL: 5}
+
+
+def chain_rank(sub: Any) -> int:
+    """A subscription's place in a tick's chain (plant -> io_module -> controllers -> io_module -> plant), so
+    that one pass over the subscriptions carries a tick through every hop in this process."""
+    topic = sub.topic_name
+    if topic in _RANK:
+        return _RANK[topic]
+    if topic.startswith('/ehas/') and topic.endswith('/command'):
+        return 4
+    return 6
+
+
+def _factory(kind: str, name: str | None) -> Callable[[], Any]:
+    cls = _node_class(kind)
+    cli = ['--ros-args', '-r', f'__node:={name}'] if name else None
+    return lambda: cls(cli_args=cli, check_duplicate=False)
+
+
+def main(args: list[str] | None = None) -> int:
+    from ehas_plant.node_common import run_nodes
+    argv = list(args if args is not None else sys.argv)
+    own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
+    if not own or any(a in ('-h', '--help') for a in own):
+        sys.stderr.write(__doc__.split('\n\n')[1] + '\n' if own else 'rig_container: no nodes given\n')
+        return 0 if own else 2
+    try:
+        nodes = parse_nodes(own)
+    except ValueError as exc:
+        sys.stderr.write(f'[fatal] {exc}\n')
+        return 2
+    factories = [_factory(k, n) for k, n in nodes]
+    profile = os.environ.get('EHAS_CONTAINER_PROFILE')   # a cProfile of the whole process, for docs/timing.md
+    if not profile:
+        return run_nodes(factories, argv, order=chain_rank)
+    import cProfile
+    prof = cProfile.Profile()
+    try:
+        return prof.runcall(run_nodes, factories, argv, order=chain_rank)
+    finally:
+        prof.dump_stats(profile)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
