@@ -219,6 +219,8 @@ class QuadrupedPlan:
         self._t0s = [p.t0 for p in self.phases]
         self.mode_switch_times = tuple(b.t0 for a, b in zip(self.phases, self.phases[1:])
                                        if a.controller != b.controller)
+        #: each move with its held start and end values (the scalar path evaluates only the running ones)
+        self._held = [(mv, mv.evaluate(MATH, mv.t0 - 1.0)[0], mv.evaluate(MATH, mv.t1 + 1.0)[0]) for mv in self.moves]
         self._target = self._start_pose_strokes()
         self._start = self._validated_start(start_strokes)
 
@@ -300,12 +302,17 @@ class QuadrupedPlan:
             raise SimulationError(f'quadruped plan time t = {t!r} s is not finite')
         body = [list(self._body0), [0.0] * 3, [0.0] * 3, [0.0] * 3]
         feet = [[list(f), [0.0] * 3, [0.0] * 3, [0.0] * 3] for f in self._feet0]
-        for mv in self.moves:
-            out = mv.evaluate(MATH, t)
+        for mv, start, end in self._held:
             dest = body if mv.target[0] == 'body' else feet[mv.target[1] - 1]
             k = mv.target[-1]
-            for n in range(4):
-                dest[n][k] += out[n]
+            if t < mv.t0:                                  # not started: its start value (held, no derivative)
+                dest[0][k] += start
+            elif t > mv.t1:                                # done: its end value
+                dest[0][k] += end
+            else:
+                out = mv.evaluate(MATH, t)
+                for n in range(4):
+                    dest[n][k] += out[n]
         return (tuple(tuple(r) for r in body), tuple(tuple(tuple(r) for r in f) for f in feet))
 
     def demand_array(self, t) -> tuple[np.ndarray, np.ndarray]:
@@ -377,8 +384,12 @@ class QuadrupedPlan:
     def sample(self, t: float) -> tuple[list[float], list[float]]:
         """The motion-plan protocol of :mod:`ehas_kinematics.motion`: (flat (y, y', y'', y''') of the twelve
         actuators in ACTUATOR_NAMES order, task demand in TASK_CHANNELS order [SI])."""
-        flat = [v for r in self.stroke_demand(t) for v in r]
         body, feet = self.demand(t)
+        if self._ramp is not None and t < self._stroke_space_end:
+            strokes = self._ramp_strokes(t)
+        else:
+            strokes = ik(self.geometry, body, feet).strokes()
+        flat = [v for r in strokes for v in r]
         return flat, [*body[0], *body[1], *(v for f in feet for v in f[0])]
 
     def ticks(self, dt: float) -> np.ndarray:

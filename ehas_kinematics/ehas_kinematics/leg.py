@@ -486,8 +486,8 @@ def triangle_length_derivatives(ab, psi, length, dpsi, ddpsi, dddpsi):
     ``ab`` = a b [m^2], ``length`` = L [m]; floats (plain ``math``) or arrays. The chain of
     spec 2.1 (velocities, accelerations) extended to the jerk, as the leg's cylinders use it.
     """
-    scalar = all(np.ndim(v) == 0 for v in (psi, length, dpsi, ddpsi, dddpsi))
-    return _length_derivatives(_MATH if scalar else _NUMPY, ab, psi, length, dpsi, ddpsi, dddpsi)
+    m = _MATH if isinstance(psi, (float, int)) else _NUMPY      # only psi goes through sin/cos
+    return _length_derivatives(m, ab, psi, length, dpsi, ddpsi, dddpsi)
 
 
 def fk(geometry: LegGeometry, y_l, y_u) -> LegFK:

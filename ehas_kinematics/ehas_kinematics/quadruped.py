@@ -265,8 +265,8 @@ class QuadrupedIK(NamedTuple):
         """The twelve (y, y', y'', y''') in the order ACTUATOR_NAMES: a tuple of 4-tuples (scalar IK) or an
         array (n, 12, 4) (array IK)."""
         rows = [a for lg in self.legs for a in (lg.lower, lg.upper, lg.transverse)]
-        if np.ndim(rows[0][0]) == 0:
-            return tuple(tuple(float(v) for v in r) for r in rows)
+        if isinstance(rows[0][0], float):
+            return tuple(rows)
         return np.stack([np.stack(np.broadcast_arrays(*r), axis=-1) for r in rows], axis=-2)
 
 
@@ -345,7 +345,9 @@ def ik(geometry: QuadrupedGeometry, body, feet) -> QuadrupedIK:
     for j in LEG_NUMBERS:
         off = geometry.anchor_offset(j)
         fj = feet[j - 1]
-        r = tuple(tuple(fj[n][k] - body[n][k] - (off[k] if n == 0 else 0.0) for k in range(3)) for n in range(4))
+        f0, c0 = fj[0], body[0]
+        r = ((f0[0] - c0[0] - off[0], f0[1] - c0[1] - off[1], f0[2] - c0[2] - off[2]),
+             *((fn[0] - cn[0], fn[1] - cn[1], fn[2] - cn[2]) for fn, cn in zip(fj[1:], body[1:])))
         x, z, theta = _plane_demand(_MATH, geometry, j, r)
         try:
             lr = leg_ik(geometry.leg, x[0], z[0], x[1], z[1], x[2], z[2], x[3], z[3])
