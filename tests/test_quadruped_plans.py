@@ -342,3 +342,26 @@ def test_settings_are_a_schema_section():
         from_dict(QuadrupedPlanSettings, dict(data, swing_blend=0.7), 'plan')
     with pytest.raises(ConfigError, match="'plan.init_mode'"):
         from_dict(QuadrupedPlanSettings, dict(data, init_mode='middle'), 'plan')
+
+
+def test_plan_figures(capsys):
+    """The plan-check figures of docs/quadruped.md (run with -s to print them): per plan the minimum support margin
+    (both kinds, both COM points) and the smallest stroke margin on the default geometry."""
+    from ehas_kinematics.body_plans import plan_figures
+    rows = {r['plan']: r for r in plan_figures(DT)}
+    walk = rows['static_walk']
+    assert walk['support_min_swing_body_line_x_body_centre_mm'] == pytest.approx(40.0, abs=1e-9)   # spec 4.4
+    assert 0.0 < walk['support_min_body_line_x_estimate_mm'] < 5.0
+    assert rows['walk_representative']['support_min_body_line_x_estimate_mm'] > 60.0
+    assert all(r['stroke_margin_min_mm'] > 12.0 for r in rows.values())
+    with capsys.disabled():
+        print()
+        for r in rows.values():
+            print(f"{r['plan']:<20} support margin min [mm] (x along the body line / edge distance): "
+                  f"COM estimate {r['support_min_body_line_x_estimate_mm']:.2f} / {r['support_min_edge_distance_estimate_mm']:.2f} "
+                  f"(t = {r['t_min_body_line_x_estimate_s']:.3f} s), body centre "
+                  f"{r['support_min_body_line_x_body_centre_mm']:.2f} / {r['support_min_edge_distance_body_centre_mm']:.2f}; "
+                  f"stroke margin min {r['stroke_margin_min_mm']:.2f} mm ({r['stroke_margin_min_actuator']}, "
+                  f"t = {r['stroke_margin_min_t_s']:.3f} s)")
+            print('    stroke ranges [mm]: ' + ', '.join(f'{k} {lo:.2f}..{hi:.2f}' for k, (lo, hi) in
+                                                      r['stroke_range_mm'].items()))
