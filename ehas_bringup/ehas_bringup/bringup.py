@@ -165,7 +165,9 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
         """SCHED_FIFO priorities around ``rt_priority``: the sample-to-command path (controller, then
         io_module) preempts the plant and the planner; the recorder runs below all loops."""
         return max(1, rt_priority + offset) if rt_priority else 0
-    # the recorder runs below the loops' priority but above everything else, so it keeps up
+    # the recorder runs below the loops' priority but above everything else, so it keeps up; every node's
+    # threads get its priority (rt_threads 'all'): a DDS receive thread left on the normal scheduler waits
+    # behind every other process of a loaded machine (docs/timing.md, "Recorder starvation")
     specs = [NodeSpec('recorder', 'ehas_bringup', 'recorder',
                       {'output': str(mcap), 'topics': rig_topics(rig), 'discovery_period': 0.1,
                        'rt_priority': prio(-10)})]
@@ -176,10 +178,11 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
         specs.append(NodeSpec(nm, 'ehas_control', 'valve_controller',
                               {'mode': mode, 'actuator': n, 'rt_priority': prio(10), 'rt_threads': 'all'},
                               [f'__node:={nm}']))
-    specs.append(NodeSpec('motion_planner', 'ehas_kinematics', 'motion_planner', dict(common)))
+    specs.append(NodeSpec('motion_planner', 'ehas_kinematics', 'motion_planner', dict(common, rt_threads='all')))
     task = rig.plan is not None       # a task-space rig (the leg): its forward kinematics node
     if task:
-        specs.append(NodeSpec('forward_kinematics', 'ehas_kinematics', 'forward_kinematics', {'mode': mode}))
+        specs.append(NodeSpec('forward_kinematics', 'ehas_kinematics', 'forward_kinematics',
+                              {'mode': mode, 'rt_priority': prio(-5), 'rt_threads': 'all'}))
     # readers each topic must have before the clock starts (recorder included)
     n_ctl = len(names) + (1 if task else 0)
     wait = {TOPIC_SENSORS: 2, TOPIC_MEASUREMENTS: n_ctl + 1 + (1 if mode == 'realtime' else 0),
@@ -190,7 +193,8 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     if mode == 'lockstep':
         wait['/clock'] = 1 + 2 + n_ctl  # recorder, planner, io, controllers, fk (each node's time source too)
     specs.append(NodeSpec('plant', 'ehas_plant', 'plant',
-                          dict(common, ticks=ticks, wait_topics=[f'{t}={n}' for t, n in wait.items()])))
+                          dict(common, ticks=ticks, rt_threads='all',
+                               wait_topics=[f'{t}={n}' for t, n in wait.items()])))
     return specs
 
 

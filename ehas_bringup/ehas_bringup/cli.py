@@ -440,6 +440,17 @@ def cmd_topics(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def cmd_config(args: argparse.Namespace) -> int:
+    """``config show``: the resolved rig description as a commented, valid rig file (or JSON)."""
+    from .config_show import resolved_description, show
+    rig = _rig_from_args(args)
+    if args.json:
+        _emit({'rig': rig.name, 'source': rig.source, 'description': resolved_description(rig)}, True, '')
+    else:
+        sys.stdout.write(show(rig, 'ehas ' + ' '.join(sys.argv[1:])))
+    return 0
+
+
 def cmd_test(args: argparse.Namespace) -> int:
     """Run the test suite (pytest) with the bootstrapped environment."""
     extra = list(args.pytest_args)
@@ -518,6 +529,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--stress-starts', type=int, metavar='N',
                    help='instead: start the realtime graph N times in a row and count node deaths (issue 11)')
     p.add_argument('--stress-duration', type=float, default=2.0, help='seconds per stress start (2)')
+    p.add_argument('--scaling', metavar='N,N,...',
+                   help='only the graph scaling table: bench_bank with these valve counts (e.g. 1,2,4,8,12), '
+                        'realtime (--graph-seconds) and lockstep (--lockstep-seconds) in each arrangement')
+    p.add_argument('--lockstep-seconds', type=float, default=1.0, help='--scaling: rig seconds per lockstep run')
+    p.add_argument('--arrangement', choices=ARRANGEMENTS,
+                   help=f'the graph measurements\' arrangement (default {DEFAULT_ARRANGEMENT}; --scaling: both)')
+    p.add_argument('--plot', nargs='?', const=str(repo_root() / 'reports' / 'bench_scaling.png'), metavar='PNG',
+                   help='--scaling: write a PNG of cost against N (default reports/bench_scaling.png)')
     p.add_argument('--json', action='store_true')
     p.set_defaults(func=cmd_bench)
 
@@ -626,6 +645,12 @@ def build_parser() -> argparse.ArgumentParser:
     from .topics_cli import add_arguments as add_topics_arguments
     add_topics_arguments(p)
     p.set_defaults(func=cmd_topics)
+
+    p = sub.add_parser('config', help='the resolved rig description: every value with its unit, range and '
+                                      'document string (a valid rig file)')
+    p.add_argument('action', choices=('show',), help='show: print the resolved description')
+    _add_run_options(p)
+    p.set_defaults(func=cmd_config)
 
     p = sub.add_parser('test', help='run the test suite')
     p.add_argument('pytest_args', nargs=argparse.REMAINDER, help='extra pytest arguments')

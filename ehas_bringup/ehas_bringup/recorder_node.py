@@ -33,6 +33,13 @@ line). Always attached as ``run_info.yaml``; version and command line also go
 into the rosbag2 metadata's ``custom_data``.
 ``bag_metadata`` (bool, default true): at close, write the rosbag2
 ``metadata.yaml`` beside the file (the folder is then a rosbag2 bag).
+``rt_priority`` (int 0-99, default 0, read-only): SCHED_FIFO priority of every
+thread of the recorder, its DDS receive threads included (0: the normal
+scheduler; root only). The bringup gives it 10 below the rig's loops in a
+realtime run: with the loops at real-time priority and the recorder on the
+normal scheduler, a loaded machine starved the recorder for seconds and its
+reader queues overflowed (docs/timing.md, "Recorder starvation").
+``rt_threads`` ('all' | 'main', default 'all', read-only): which threads get it.
 ``drain`` (int, default 64): after a message, take up to this many more
 already queued on the same subscription in the same callback (0: one
 message per executor wake-up). rclpy's executor costs far more per wake-up
@@ -75,7 +82,7 @@ import threading
 import yaml
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
@@ -85,7 +92,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
 from ehas_plant.errors import ConfigError
-from ehas_plant.node_common import run_node, spin_forever
+from ehas_plant.node_common import enter_realtime, run_node, spin_forever
 
 from .mcap_reader import get_message_class
 from .mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC, RIG_DESCRIPTION_TYPE,
@@ -114,6 +121,12 @@ class RecorderNode(Node):
         discovery_period = self.declare_parameter('discovery_period', 0.5).value
         overwrite = self.declare_parameter('overwrite', False).value
         self._drain = int(self.declare_parameter('drain', 64).value)
+        self.rt_priority = int(self.declare_parameter('rt_priority', 0, ParameterDescriptor(
+            description='SCHED_FIFO priority of every recorder thread (0: normal scheduler; root only)',
+            read_only=True, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)])).value)
+        self.declare_parameter('rt_threads', 'all', ParameterDescriptor(
+            description="threads given rt_priority: every thread (all, the DDS receive threads too) or main",
+            read_only=True))
         rig_text = self.declare_parameter('rig_description', '', ParameterDescriptor(
             description='resolved rig YAML: attached, written first on /ehas/rig_description and published '
                         'latched (empty: none)', read_only=True)).value
@@ -133,6 +146,9 @@ class RecorderNode(Node):
             raise ConfigError(f'recorder.flush_interval: must be > 0, got {flush_interval!r}')
         if not int(chunk_size) > 0:
             raise ConfigError(f'recorder.chunk_size: must be > 0, got {chunk_size!r}')
+        if self.get_parameter('rt_threads').value not in ('all', 'main'):
+            raise ConfigError(f"recorder.rt_threads: must be 'all' or 'main', "
+                              f"got {self.get_parameter('rt_threads').value!r}")
         if self._drain < 0:
             raise ConfigError(f'recorder.drain: must be >= 0, got {self._drain!r}')
         if not float(discovery_period) > 0:
@@ -374,7 +390,15 @@ def main(args=None) -> int:
     A take-all loop over the subscriptions (rclpy's executor costs ~0.3 ms per
     wake-up here); the discovery, flush and diagnostics timers are served every 20 ms.
     """
-    return run_node(RecorderNode, args, spin=lambda node: spin_forever(node, service_period=0.02))
+    return run_node(RecorderNode, args, spin=_spin)
+
+
+def _spin(node: RecorderNode) -> None:
+    """The recorder's loop: its real-time priority first (every thread, after its subscriptions' DDS
+    readers exist), then the take-all loop."""
+    if node.rt_priority:
+        node.get_logger().info(f'recorder: {enter_realtime(node, node.rt_priority)}')
+    spin_forever(node, service_period=0.02)
 
 
 if __name__ == '__main__':

@@ -10,7 +10,7 @@ from __future__ import annotations
 from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
 from ehas_plant.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, channel_values, channels_msg,
-                                    diagnostic_array, measurement_channels, ns_of, run_node, safe_publish,
+                                    diagnostic_array, enter_loop, measurement_channels, ns_of, run_node, safe_publish,
                                     spin_forever)
 from sensor_msgs.msg import JointState
 
@@ -44,8 +44,16 @@ class ForwardKinematicsNode(RigNode):
         safe_publish(self.pub, channels_msg(self.channels, foot, ns_of(msg.header.stamp)))
 
 
+def _spin(node: ForwardKinematicsNode) -> None:
+    """Message-driven; in a realtime run at the node's ``rt_priority`` (below the control path's), so that
+    a loaded machine does not starve it and the measured task topic keeps one message per sample."""
+    if node.mode == 'realtime':
+        enter_loop(node, 'forward kinematics')
+    spin_forever(node)
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node(ForwardKinematicsNode, args, spin=spin_forever)
+    return run_node(ForwardKinematicsNode, args, spin=_spin)
 
 
 if __name__ == '__main__':

@@ -564,6 +564,7 @@ def _rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         effects_cls = ServoEffects if plant.valve.kind == 'zero_lap_servo' else RigEffects
         effects = from_dict(effects_cls, act_rig.get('effects', {}), f'{where}.rig.effects')
         sensors = from_dict(SensorParams, act_rig.get('sensors', {}), f'{where}.rig.sensors')
+        _check_relief(plant, effects, where)
         ageing = from_dict(AgeingProfile, act_rig.get('ageing') or {}, f'{where}.rig.ageing')
         models = {k: from_dict(HydraulicModel, merge(act_known, v), f'{where}.identified.{k}')
                   for k, v in identified.items()}
@@ -614,6 +615,18 @@ def resolve_gains(sec: Any) -> Any:
 #: ``ControllerSettings.valve_polarity`` -> the plant's coil wiring ``valve.wiring_sign`` it assumes
 #: (manipulators spec 0.2: the opening is u = s_w V; positive_extends is s_w = +1, negative_extends s_w = -1)
 POLARITY_WIRING = {'positive_extends': 1, 'negative_extends': -1}
+
+
+def _check_relief(plant: HydraulicModel, effects: Any, where: str) -> None:
+    """A variable pump's relief valve must open above its compensator's cut-in pressure (sec. 2.2, (2.5a)):
+    below it the relief would spill the delivery the compensator is meant to hold back."""
+    pump = plant.pump
+    relief = getattr(effects, 'relief_pressure_vd', None)
+    if pump.displacement == 'variable' and relief is not None and pump.cutin_pressure is not None \
+            and not relief > pump.cutin_pressure:
+        raise ConfigError(f"parameter {where + '.rig.effects.relief_pressure_vd'!r} = {relief:g} Pa must be above "
+                          f"the pump's cut-in pressure {where + '.rig.model.pump.cutin_pressure'!r} = "
+                          f"{pump.cutin_pressure:g} Pa (the relief would open before the compensator)")
 
 
 def _check_polarity(actuators: list[Actuator], polarity: str) -> None:
