@@ -1,4 +1,5 @@
-"""Tests of the quadruped's kinematics: ehas_kinematics.quadruped (spec 0.3, 1.2, 1.4, 2.4, 2.5; thesis 2.12-2.14, 5.5)."""
+"""Tests of the quadruped's kinematics: ehas_kinematics.quadruped (spec 0.3, 1.2, 1.4, 2.4, 2.5; thesis 2.12-2.14,
+5.5)."""
 import dataclasses
 import math
 
@@ -14,7 +15,8 @@ from ehas_plant.schema import from_dict, to_dict
 
 MM = 1e-3
 GEO = Q.QuadrupedGeometry()
-VARIANTS = [GEO, dataclasses.replace(GEO, roll_model='small_angle'), dataclasses.replace(GEO, knee_layout='rear_mirrored')]
+VARIANTS = [GEO, dataclasses.replace(GEO, roll_model='small_angle'),
+            dataclasses.replace(GEO, knee_layout='rear_mirrored')]
 STROKE = GEO.leg.stroke
 Z0 = (0.0, 0.0, 0.0)
 
@@ -304,7 +306,8 @@ def test_refuses_an_unreachable_pose_naming_time_and_leg():
 
 
 def test_refuses_a_transverse_stroke_out_of_range():
-    """Leg 4 rolled 25 deg outwards (its in-plane length kept) needs y_t = 68 mm > 60 mm: refused naming the transverse stroke."""
+    """Leg 4 rolled 25 deg outwards (its in-plane length kept) needs y_t = 68 mm > 60 mm: refused naming the
+    transverse stroke."""
     body = GEO.rest_body()
     feet = [list(f) for f in GEO.rest_feet()]
     th = math.radians(25.0)                                      # in-plane distance kept at 0.98 m

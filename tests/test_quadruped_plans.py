@@ -358,9 +358,11 @@ def test_plan_figures(capsys):
         print()
         for r in rows.values():
             print(f"{r['plan']:<20} support margin min [mm] (x along the body line / edge distance): "
-                  f"COM estimate {r['support_min_body_line_x_estimate_mm']:.2f} / {r['support_min_edge_distance_estimate_mm']:.2f} "
+                  f"COM estimate {r['support_min_body_line_x_estimate_mm']:.2f} / "
+                  f"{r['support_min_edge_distance_estimate_mm']:.2f} "
                   f"(t = {r['t_min_body_line_x_estimate_s']:.3f} s), body centre "
-                  f"{r['support_min_body_line_x_body_centre_mm']:.2f} / {r['support_min_edge_distance_body_centre_mm']:.2f}; "
+                  f"{r['support_min_body_line_x_body_centre_mm']:.2f} / "
+                  f"{r['support_min_edge_distance_body_centre_mm']:.2f}; "
                   f"stroke margin min {r['stroke_margin_min_mm']:.2f} mm ({r['stroke_margin_min_actuator']}, "
                   f"t = {r['stroke_margin_min_t_s']:.3f} s)")
             print('    stroke ranges [mm]: ' + ', '.join(f'{k} {lo:.2f}..{hi:.2f}' for k, (lo, hi) in

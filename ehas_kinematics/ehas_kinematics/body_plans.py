@@ -377,7 +377,8 @@ class QuadrupedPlan:
         if not np.all(ok):
             i = int(np.argmax((~ok).any(axis=1)))
             j = int(np.argmax(~ok[i])) + 1
-            raise PlanRefused(f'quadruped demand at t = {tt[i]:.3f} s, {leg_name(j)}: {_ik_failure(self.geometry, q, i, j)}',
+            raise PlanRefused(f'quadruped demand at t = {tt[i]:.3f} s, {leg_name(j)}: '
+                              f'{_ik_failure(self.geometry, q, i, j)}',
                               float(tt[i]), j)
         return out
 

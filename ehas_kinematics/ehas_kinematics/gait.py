@@ -12,7 +12,8 @@ Swing-foot x, stride s, blending a_f in [0, 0.5] (2.11a-e)::
     T_s/2 + T_c <= tau <= T:      x = a_f s (1 + pi T_c/T_s - cos(pi (tau - T_c)/T_s))        (2.11e)
 
 (a_f = 0: the linear limit x = s tau/T.) The body's X uses the same family (2.11i-k); with
-a_f = 0.5 (T_s = T) and the stride s = s_f/2 it is the experiment's X_C = (s_f/4)(1 - cos(pi tau/T)) (5.2a). Swing-foot lift s_z: sinusoidal z = (s_z/2)(1 - cos(2 pi tau/T)) (2.11h, the
+a_f = 0.5 (T_s = T) and the stride s = s_f/2 it is the experiment's X_C = (s_f/4)(1 - cos(pi tau/T))
+(5.2a). Swing-foot lift s_z: sinusoidal z = (s_z/2)(1 - cos(2 pi tau/T)) (2.11h, the
 one used) or triangular (2.11f,g). Heave (5.6): Z = -(l/2)(1 - cos(2 pi tau/T_h)) over whole periods.
 
 A :class:`Move` places one primitive on the plan's clock: before its start it contributes

@@ -181,7 +181,8 @@ class QuadrupedGeometry:
         try:
             ik(self, _rest_demand_body(self), _rest_demand_feet(self))
         except SimulationError as err:
-            raise ConfigError(f'{path or "quadruped"}: rest rectangle (5.1) at anchor_height = {self.anchor_height!r} m is infeasible: '
+            raise ConfigError(f'{path or "quadruped"}: rest rectangle (5.1) at anchor_height = '
+                              f'{self.anchor_height!r} m is infeasible: '
                               f'{err}') from None
 
     def sigma(self, j: int) -> int:
