@@ -352,7 +352,16 @@ def _identification_speed(rig, runs: int = 50) -> dict[str, Any]:
 
 
 def run_bench(args: Any) -> dict[str, Any]:
-    """Measure and format the offline-simulation speed figures."""
+    """Measure and format the offline-simulation speed figures (``--scaling``: only the graph scaling table)."""
+    if getattr(args, 'scaling', None):
+        from .bringup import ARRANGEMENTS
+        valves = [int(v) for v in str(args.scaling).split(',') if v.strip()]
+        arrs = [args.arrangement] if getattr(args, 'arrangement', None) else list(ARRANGEMENTS)
+        lines: list[str] = []
+        res = {'scaling': graph_scaling(valves, arrs, float(args.graph_seconds), lines, plot=args.plot,
+                                        lockstep_seconds=float(getattr(args, 'lockstep_seconds', 1.0)))}
+        res['text'] = '\n'.join(lines).strip('\n')
+        return res
     rig = load_rig(args.rig)
     sec = float(args.seconds)
     sys.stderr.write('bench: baseline (interpreted plant, explicit Euler, 10 us) ...\n')
@@ -454,7 +463,7 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix='ehas-bench-') as tmp:
         sys.stderr.write(f'bench: realtime graph with recording, {sec:g} s ...\n')
         rt = run_graph(rig.with_options(controller='osffpi'), mode='realtime', duration=sec,
-                       run_root=Path(tmp), progress=False)
+                       run_root=Path(tmp), progress=False, arrangement=getattr(args, 'arrangement', None))
         tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
         res['realtime'] = {'timing': tm, 'cpu_cores_per_node': rt.cpu_per_node,
                            'cpu_cores_total': sum(rt.cpu_per_node.values()), 'problems': rt.problems}
@@ -466,7 +475,7 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
                      + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_per_node.items()) + ')')
         sys.stderr.write('bench: lockstep graph, 3 cycles at 1 Hz ...\n')
         ls = run_graph(rig.with_options(controller='osffpi', frequency=1.0, cycles=3), mode='lockstep',
-                       run_root=Path(tmp), progress=False)
+                       run_root=Path(tmp), progress=False, arrangement=getattr(args, 'arrangement', None))
         factor = ls.ticks * rig.timing.tick / ls.clocked_wall_s if ls.clocked_wall_s else float('nan')
         res['lockstep'] = {'ticks': ls.ticks, 'wall_s': ls.clocked_wall_s, 'realtime_factor': factor,
                            'cpu_cores_per_node': ls.cpu_per_node, 'problems': ls.problems}
@@ -474,3 +483,122 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
                      f"time, CPU {sum(ls.cpu_per_node.values()):.2f} cores")
     lines.append('  targets: realtime >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.6 cores; lockstep >= 1.0x')
     return res
+
+
+# --- the graph against the number of valves, per arrangement (issue 9) ----------------------------------
+
+def _clock_log_rate(res) -> float | None:
+    """The plant's own lockstep figure ('run complete: K ticks in W s wall'): x real time over the ticks only."""
+    import re
+    for log in sorted((res.run_dir / 'logs').glob('*.log')):
+        m = re.search(rb'run complete: (\d+) ticks in ([0-9.]+) s wall', log.read_bytes())
+        if m:
+            return int(m.group(1)) * 1e-3 / float(m.group(2))
+    return None
+
+
+def _container_profile(res) -> str | None:
+    log = res.run_dir / 'logs' / 'rig_container.log'
+    if not log.exists():
+        return None
+    for line in log.read_text(errors='replace').splitlines():
+        if 'container loop time over' in line:
+            return line.split('container ', 1)[1]
+    return None
+
+
+def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, lines: list[str],
+                  plot: str | None = None, lockstep_seconds: float = 1.0) -> dict[str, Any]:
+    """bench_bank (osffpi, 1 Hz) with N valves in each arrangement: a realtime run of ``seconds`` with the
+    recorder (rate, missed ticks, max gap, p99 sample-to-command latency, CPU per process and in total) and a
+    lockstep run of ``lockstep_seconds`` (real-time factor: the plant's ticks over its own loop time, and over
+    the bringup's clock-to-exit span). Runs interleaved per N (process-per-node is each row's baseline); the
+    1-minute load average beside each run."""
+    import os
+    import tempfile
+
+    from .analysis import analyze
+    from .bringup import run_graph
+    base = load_rig('bench_bank')
+    rows: list[dict[str, Any]] = []
+    lines += ['', f'graph scaling, bench_bank osffpi 1 Hz, recorder on; realtime {seconds:g} s, lockstep '
+                  f'{lockstep_seconds:g} s of rig time per run (load = 1-minute load average at the start / end):',
+              f"  {'N':>2s} {'arrangement':16s} {'rate Hz':>8s} {'missed %':>8s} {'max gap':>8s} {'p99 ms':>7s} "
+              f"{'CPU':>5s}  {'lockstep x':>10s} {'(to exit)':>9s}  load  CPU per process"]
+    with tempfile.TemporaryDirectory(prefix='ehas-scaling-') as tmp:
+        for nv in valves:
+            rig = base.with_overrides({'bank.valves': nv}).with_options(controller='osffpi', frequency=1.0)
+            for arr in arrangements:
+                sys.stderr.write(f'bench: scaling N = {nv}, {arr}: realtime {seconds:g} s ...\n')
+                load0 = os.getloadavg()[0]
+                rt = run_graph(rig, mode='realtime', duration=seconds, run_root=Path(tmp), progress=False,
+                               arrangement=arr)
+                tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
+                load1 = os.getloadavg()[0]
+                sys.stderr.write(f'bench: scaling N = {nv}, {arr}: lockstep {lockstep_seconds:g} s ...\n')
+                ls = run_graph(rig.with_options(cycles=lockstep_seconds), mode='lockstep', run_root=Path(tmp),
+                               progress=False, arrangement=arr)
+                load2 = os.getloadavg()[0]
+                own = _clock_log_rate(ls)
+                to_exit = ls.ticks * rig.timing.tick / ls.clocked_wall_s if ls.clocked_wall_s else None
+                row = {'valves': nv, 'arrangement': arr,
+                       'realtime': {'timing': tm, 'cpu_cores_per_process': rt.cpu_per_node,
+                                    'cpu_cores_total': sum(rt.cpu_per_node.values()), 'problems': rt.problems,
+                                    'container_profile': _container_profile(rt),
+                                    'load_average_1min': [load0, load1]},
+                       'lockstep': {'ticks': ls.ticks, 'realtime_factor': own, 'realtime_factor_to_exit': to_exit,
+                                    'cpu_cores_per_process': ls.cpu_per_node,
+                                    'cpu_cores_total': sum(ls.cpu_per_node.values()), 'problems': ls.problems,
+                                    'container_profile': _container_profile(ls),
+                                    'load_average_1min': [load1, load2]}}
+                rows.append(row)
+                f = lambda v, spec: format(v, spec) if isinstance(v, (int, float)) else 'n/a'   # noqa: E731
+                lines.append(
+                    f"  {nv:2d} {arr:16s} {f(tm.get('achieved_rate_hz'), '8.1f')} "
+                    f"{f(tm.get('missed_ticks_pct'), '8.2f')} {f(tm.get('max_gap_ms'), '8.2f')} "
+                    f"{f(tm.get('latency_p99_ms'), '7.3f')} {row['realtime']['cpu_cores_total']:5.2f}  "
+                    f"{f(own, '10.2f')} {f(to_exit, '9.2f')}  {load0:.1f}/{load2:.1f}  "
+                    + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_per_node.items())
+                    + (f"  PROBLEMS {rt.problems + ls.problems}" if rt.problems or ls.problems else ''))
+    lines.append('  targets (issue 9): twelve valves realtime >= 990 Hz, <= 1 % missed, p99 <= 1 ms, <= 1.9 cores '
+                 'with the recorder; lockstep >= 1.0x')
+    out: dict[str, Any] = {'rows': rows, 'realtime_seconds': seconds, 'lockstep_seconds': lockstep_seconds}
+    if plot:
+        out['plot'] = _plot_scaling(rows, arrangements, Path(plot))
+        lines.append(f'  plot: {out["plot"]}')
+    return out
+
+
+def _plot_scaling(rows: list[dict[str, Any]], arrangements: list[str], path: Path) -> str:
+    """A PNG of cost against N: realtime CPU (cores), missed ticks, p99 latency, lockstep real-time factor."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7))
+    panels = [(('realtime', 'cpu_cores_total'), 'realtime CPU, all processes [cores]', 1.9),
+              (('realtime', 'timing', 'missed_ticks_pct'), 'realtime missed ticks [%]', 1.0),
+              (('realtime', 'timing', 'latency_p99_ms'), 'realtime p99 sample-to-command [ms]', 1.0),
+              (('lockstep', 'realtime_factor'), 'lockstep [x real time]', 1.0)]
+    for ax, (keys, title, target) in zip(axes.flat, panels):
+        for arr in arrangements:
+            pts = []
+            for r in rows:
+                if r['arrangement'] != arr:
+                    continue
+                v: Any = r
+                for k in keys:
+                    v = v.get(k) if isinstance(v, dict) else None
+                if isinstance(v, (int, float)):
+                    pts.append((r['valves'], v))
+            if pts:
+                ax.plot(*zip(*pts), marker='o', label=arr)
+        ax.axhline(target, color='grey', lw=0.8, ls='--', label='issue 9 target (12 valves)')
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel('valves N (bench_bank)')
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return str(path)

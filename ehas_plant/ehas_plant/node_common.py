@@ -329,6 +329,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                 + enter_realtime(nodes[0], prio, cpus.pop() if len(cpus) == 1 else -1, every_thread=every))
         host = Host(nodes, order=order)
         host.run()
+        nodes[0].get_logger().info(f'container {host.profile()}')
         if host.ended is not None:
             nodes[0].get_logger().info(f'{host.ended.get_name()} ended; ending the container')
         for n in nodes:
@@ -432,6 +433,12 @@ class FastSpin:
         self._dirty: list[str] = []
         self._wrapped: set[int] = set()
         self.taken = [0] * len(self.nodes)    # messages taken per node (its callbacks run), since creation
+        # perf_counter_ns counters (docs/timing.md, what a tick costs): per node the takes that brought a message
+        # and its callbacks; the empty takes that end each drain or find nothing; the executors (services)
+        self.busy_ns = [0] * len(self.nodes)
+        self.empty_take_ns = 0
+        self.empty_takes = 0
+        self.service_ns = 0
         self._ws: Any = None
 
     def refresh(self) -> None:
@@ -479,6 +486,7 @@ class FastSpin:
         sub, with_info = self._subs[j], self._with_info[j]
         handle, msg_type, raw, callback = sub.handle, sub.msg_type, sub.raw, sub.callback
         n = 0
+        t0 = time.perf_counter_ns()
         try:
             while True:
                 taken = handle.take_message(msg_type, raw)
@@ -492,8 +500,13 @@ class FastSpin:
         except Exception as exc:
             _blame(exc, self.nodes[self._owner[j]])
             raise
+        t1 = time.perf_counter_ns()
         if n:
             self.taken[self._owner[j]] += n
+            self.busy_ns[self._owner[j]] += t1 - t0
+        else:
+            self.empty_take_ns += t1 - t0
+            self.empty_takes += 1
         return n
 
     def _take_all(self) -> int:
@@ -517,11 +530,13 @@ class FastSpin:
         """Services and timers of one node (round robin) through its executor."""
         i = self._service_next
         self._service_next = (i + 1) % len(self.executors)
+        t0 = time.perf_counter_ns()
         try:
             self.executors[i].spin_once(timeout_sec=0.0)
         except Exception as exc:
             _blame(exc, self.nodes[i])
             raise
+        self.service_ns += time.perf_counter_ns() - t0
 
     def full_pass_due(self) -> bool:
         """True when :meth:`spin_once` would also look at every subscription (messages from other processes)."""
@@ -608,10 +623,32 @@ class Host:
         self.ended: Node | None = None     # the node whose loop ended the run
         self.periods = 0
         self.missed = 0
+        self.step_ns = [0] * len(self.nodes)   # time in each node's loop (perf_counter_ns)
+        self.wait_ns = 0                       # sleeping to deadlines and blocking for messages
+        self.started_ns = 0
 
     def run(self, period: float | None = None) -> None:
-        import types
         tasks: list[tuple[int, Any]] = []
+        try:
+            self._run(tasks, period)
+        finally:
+            self._end(tasks)
+
+    def _end(self, tasks: list[tuple[int, Any]]) -> None:
+        """After a stop, resume each loop that is still there so that it sees ``running()`` False and ends as
+        alone (its code after the ``while``); a loop still running (another ended the process) is closed."""
+        for _t, gen in tasks:
+            try:
+                for _ in range(10):
+                    if running():
+                        break
+                    gen.send(False)
+            except StopIteration:
+                continue
+            gen.close()
+
+    def _run(self, tasks: list[tuple[int, Any]], period: float | None) -> None:
+        import types
         for i, n in enumerate(self.nodes):
             make = getattr(n, 'loop', None)
             gen = make() if make is not None else None
@@ -627,11 +664,14 @@ class Host:
         def step(t: int, gen: Any, value: Any) -> bool:
             """Resume one loop until it waits; False when it ended."""
             node = self.nodes[t]
+            t0 = time.perf_counter_ns()
             try:
                 while True:
                     y = gen.send(value)
                     if y is FLUSH:
+                        f0 = time.perf_counter_ns()
                         sp.flush()
+                        t0 += time.perf_counter_ns() - f0   # the flushed callbacks count for their own nodes
                         value = None
                         continue
                     if y is TICK:
@@ -639,6 +679,7 @@ class Host:
                     else:
                         state[t] = time.monotonic() + float(y)
                         seen[t] = sp.taken[t]
+                    self.step_ns[t] += time.perf_counter_ns() - t0
                     return True
             except StopIteration:
                 self.ended = node
@@ -647,6 +688,7 @@ class Host:
                 _blame(exc, node)
                 raise
 
+        self.started_ns = time.perf_counter_ns()
         for t, gen in tasks:
             if not step(t, gen, None):
                 return
@@ -660,7 +702,9 @@ class Host:
             if ticking:
                 if deadlines is None:
                     deadlines = Deadlines(period)
+                t0 = time.perf_counter_ns()
                 ok = deadlines.wait()
+                self.wait_ns += time.perf_counter_ns() - t0
                 self.periods += 1
                 self.missed += not ok
                 sp.spin_once(0.0)
@@ -677,13 +721,30 @@ class Host:
                     if sp.full_pass_due():  # a loop can go on at once (a flush brought its message)
                         sp.spin_once(0.0)
                 else:
+                    t0 = time.perf_counter_ns()
+                    work = sum(sp.busy_ns) + sp.empty_take_ns + sp.service_ns
                     sp.spin_once(max(0.0, min(state[t] for t, _ in polls) - now))
+                    self.wait_ns += time.perf_counter_ns() - t0 - (sum(sp.busy_ns) + sp.empty_take_ns
+                                                                    + sp.service_ns - work)
             now = time.monotonic()
             for t, g in polls:
                 if sp.taken[t] != seen[t] or now >= state[t]:
                     if not step(t, g, None):
                         return
                     sp.flush()
+
+    def profile(self) -> str:
+        """Where the loop's time went since :meth:`run` started (perf_counter_ns counters), one line."""
+        sp = self.spinner
+        wall = max(1, time.perf_counter_ns() - self.started_ns)
+        per = [f'{n.get_name()} {1e-6 * (a + b):.1f}' for n, a, b in zip(self.nodes, sp.busy_ns, self.step_ns)]
+        used = sum(sp.busy_ns) + sum(self.step_ns)
+        return (f'loop time over {1e-9 * wall:.2f} s [ms]: ' + ', '.join(per)
+                + f'; empty takes {1e-6 * sp.empty_take_ns:.1f} ({sp.empty_takes}, '
+                f'{sp.empty_take_ns / max(1, sp.empty_takes) / 1e3:.2f} us each); executors (services) '
+                f'{1e-6 * sp.service_ns:.1f}; waiting {1e-6 * self.wait_ns:.1f}; the rest '
+                f'{1e-6 * (wall - used - sp.empty_take_ns - sp.service_ns - self.wait_ns):.1f}; '
+                f'{self.periods} periods, {self.missed} missed')
 
     def close(self) -> None:
         self.spinner.close()
