@@ -657,7 +657,10 @@ def _name_override(message: str, assignments: dict[str, Any], label: str) -> str
         if key in candidates or any(c.startswith(key + '.') for c in candidates) \
                 or any(key.startswith(c + '.') for c in unknown_keys):
             return f'{label} {key}={value!r}: {message}'
-    return message
+    # the rig was valid before the overrides, so they caused it even where the message names another key
+    # (a bore that leaves a dead volume too small): say which
+    given = ' '.join(f'{key}={value!r}' for key, value in assignments.items())
+    return f'{label} {given}: {message}'
 
 
 def _gains_override(sec: Any, where: str) -> tuple[tuple[str, float], ...]:
@@ -733,6 +736,9 @@ def _mechanism_section(sec: Any, actuators: list[Actuator], supply: SupplyParams
         if supply is not None:
             raise ConfigError("section 'supply': the spring_mass bench takes each actuator's own pump (pump_mode)")
         return kind, None
+    if kind == 'quadruped_body':
+        from .quadruped_mechanism import quadruped_mechanism_section
+        return kind, quadruped_mechanism_section(sec, actuators, supply)
     # leg_links
     names = tuple(a.name for a in actuators)
     if names != ('lower', 'upper'):
