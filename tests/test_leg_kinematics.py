@@ -438,3 +438,15 @@ def test_geometry_is_a_schema_section():
         from_dict(LegGeometry, dict(data, stroke=0.02), 'rig.leg')
     with pytest.raises(ConfigError, match="'rig.leg.stroke'"):
         from_dict(LegGeometry, dict(data, stroke=-0.06), 'rig.leg')
+
+
+@pytest.mark.parametrize('name', ['closed_length_lower', 'closed_length_upper'])
+def test_a_cylinder_that_cannot_reach_its_full_stroke_is_refused(name):
+    """Both bounds of the cylinder triangle hold: a closed length whose full stroke passes a + b is refused
+    (the check once read ``not x and y``, so only the lower bound was enforced)."""
+    g = LegGeometry()
+    a, b = (g.kl_c, g.kl_r) if name == 'closed_length_lower' else (g.hu_c, g.hu_r)
+    too_long = a + b - g.stroke / 2            # above |a - b|, but closed + stroke > a + b
+    assert abs(a - b) < too_long
+    with pytest.raises(ConfigError, match=f"'{name}'.*must lie inside the cylinder triangle"):
+        dataclasses.replace(g, **{name: too_long}).validate()

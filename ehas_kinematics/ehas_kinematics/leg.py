@@ -121,7 +121,7 @@ class LegGeometry:
                                   f'{a:.6g} m and {b:.6g} m (spec 1.1 delta/phi)')
         for name, closed, a, b in (('closed_length_lower', self.closed_length_lower, self.kl_c, self.kl_r),
                                    ('closed_length_upper', self.closed_length_upper, self.hu_c, self.hu_r)):
-            if not abs(a - b) < closed and closed + self.stroke < a + b:
+            if not (abs(a - b) < closed and closed + self.stroke < a + b):
                 raise ConfigError(f'parameter {p + name!r} = {closed!r} m: the lengths {closed:.6g}..'
                                   f'{closed + self.stroke:.6g} m must lie inside the cylinder triangle '
                                   f'{abs(a - b):.6g}..{a + b:.6g} m')
