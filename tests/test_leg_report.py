@@ -225,6 +225,14 @@ def test_table_4_1_json_shape(tmp_path):
     o = res['ordering']
     assert o['conditions'] == 1 and o['holds'] == (not o['failures'])
     assert 'RMSE_f' in res['text'] and '24 mm' in res['rmse_f_note']
+    # the measured feedback-voltage variation per run and the steady account of the condition (leg_holding)
+    for r in res['rows']:
+        for a in ('lower', 'upper'):
+            assert set(r['voltages'][a]) == {'feedback', 'feedforward', 'total'}
+            assert r['voltages'][a]['feedback']['std_v'] > 0
+    (split,) = res['holding_split'].values()
+    assert (split['plan'], split['frequency_hz']) == ('circle', 0.5) and set(split['actuators']) == {'lower', 'upper'}
+    assert 'steady account' in res['text'] and 'feedback voltage v_b' in res['text']
 
 
 #: Issue 8's must-show is OSFFPID below PID at all eight conditions of Table 4.1 (16 leg simulations with the
@@ -235,7 +243,9 @@ def test_table_4_1_json_shape(tmp_path):
 SUBSET = [pytest.param('vertical', 1.0), pytest.param('circle', 1.0),
           pytest.param('vertical', 0.1, marks=pytest.mark.xfail(
               strict=True, reason='measured: the emulated leg\'s OSFFPID is above PID at 0.1-0.2 Hz (and in '
-                                  'some indices at 0.5 Hz); docs/serial_leg.md'))]
+                                  'some indices at 0.5 Hz): its feedback must supply a 20-30 mV swing of the '
+                                  'piston-leak holding voltage (friction steps, posture) that the OSFF leaves out; '
+                                  'docs/serial_leg.md'))]
 
 
 @pytest.mark.parametrize('plan, freq', SUBSET)

@@ -53,13 +53,22 @@ identified:             # the controllers' models
     valve: {valve_coefficient_a: 1.5e-7, valve_coefficient_b: 1.5e-7}
 
 rig:                    # the emulated real leg
-  valve_set: C          # spec 3.3: C (calibrated: the Table 4.1 voltage levels, spec 5.3) or N (nominal)
+  valve_set: C          # spec 3.3: C (calibrated: the Table 4.1 voltage levels, spec 5.3), N (nominal) or C_tight
   valve_sets:
     N:                  # nominal: the catalogue valve, c_lc [A] 1.2e-11 (spec 3.3)
       cylinder: {piston_leakage_coefficient: 1.2e-11}
-    C:                  # calibrated [A] (spec 3.3, 5.3): effective valve gain ~1.5 V s/m
+    C:                  # calibrated [A] (spec 3.3, 5.3): effective valve gain ~1.5 V s/m; the piston leak c_lc
+                        # carries the ~0.13/0.17 V holding bias of Table 4.1 (docs/serial_leg.md: it also makes
+                        # that bias depend on the rod force, 0.34-0.35 mV/N, which the OSFFPID's feedback must track)
       valve: {valve_coefficient_a: 1.5e-7, valve_coefficient_b: 1.5e-7}
       cylinder: {piston_leakage_coefficient: 3.3e-11}
+    C_tight:            # [A] set C's valve gain with the piston leakage neglected, c_lc = 0: the thesis text's
+                        # reading (2.6: leakage past the piston of the servo-grade cylinders neglected; (4.4): the
+                        # leakage-sustaining voltage far below the motive one; 4.7.4: leakage terms negligible, new
+                        # valves; feedback nearly constant at 0.1-0.2 Hz). Its voltage levels are ~10x below Table
+                        # 4.1's (docs/serial_leg.md "Two readings of the holding voltage")
+      valve: {valve_coefficient_a: 1.5e-7, valve_coefficient_b: 1.5e-7}
+      cylinder: {piston_leakage_coefficient: 0.0}
   model:                # true friction, areas, volumes: as 'known'
     friction_model: coulomb   # (4.5d), tanh-regularised in the plant (effects.friction_velocity)
     leakage_model: orifice    # spec 3.2 edge leakage

@@ -19,6 +19,7 @@ import numpy as np
 from ehas_plant.rig import Rig, load_rig
 
 from .analysis import save_png
+from .leg_holding import SMOOTHING_WINDOW, SPLIT_VARIANTS, holding_split, voltage_variation
 from .simulator import RunData, evaluate, scored, simulate
 from .thesis_data import (RMSE_F_OFFSET_NOTE, RMSE_L_RATIO_0_5HZ, TABLE_4_1, TABLE_4_1_CONDITIONS, TABLE_4_1_DOUBTS,
                           TABLE_4_1_UNITS)
@@ -107,6 +108,7 @@ def table_4_1(rig_name: str, out: Path, *, plans: tuple[str, ...] = ('vertical',
     out.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     runs: dict[tuple[str, float, str], RunData] = {}
+    splits: dict[str, Any] = {}
     total = len(plans) * len(freqs) * len(LEG_CONTROLLERS)
     for plan in plans:
         for f in freqs:
@@ -119,6 +121,7 @@ def table_4_1(rig_name: str, out: Path, *, plans: tuple[str, ...] = ('vertical',
                 res = evaluate(run)
                 res['gains'] = {a.name: asdict(rig.controller_for(a).gains) for a in rig.actuators}
                 res['command'] = sim_command(rig_name, c, plan, f, overrides)
+                res['voltages'] = voltage_variation(run)
                 if (plan, f) in TABLE_4_1_CONDITIONS:
                     j = TABLE_4_1_CONDITIONS.index((plan, f))
                     # the thesis' values in the SI units of 'indices' (printed value / unit factor)
@@ -127,6 +130,7 @@ def table_4_1(rig_name: str, out: Path, *, plans: tuple[str, ...] = ('vertical',
                                             if cc == c and p == plan and ff == f}
                 rows.append(res)
                 runs[(plan, f, c)] = run
+            splits[f'{plan} {f:g}'] = holding_split(leg_rig(base, 'osffpid', plan, f, overrides=overrides))
     if progress:
         sys.stderr.write('\n')
     ratios = []
@@ -148,6 +152,7 @@ def table_4_1(rig_name: str, out: Path, *, plans: tuple[str, ...] = ('vertical',
         'ratio_definition': 'PID / OSFFPID (> 1: OSFFPID lower; the thesis\' reduction factors of spec 5.2)',
         'ratios': ratios, 'rmse_l_ratio_0_5hz': rmse_l_05,
         'ordering': ordering_check(rows), 'rmse_f_note': RMSE_F_OFFSET_NOTE, 'out': str(out),
+        'holding_split': splits,
     }
     result['text'] = _format(result)
     if plots:
@@ -200,7 +205,38 @@ def _format(res: dict[str, Any]) -> str:
                      f"{x['plan']} {x['frequency_hz']:g} Hz {x['index']} {x['pid_over_osffpid']:.2f}"
                      for x in o['failures']) + ')'))
     lines.append(f"note (RMSE_f): {res['rmse_f_note']}")
+    lines += _format_voltages(res)
     return '\n'.join(lines)
+
+
+def _format_voltages(res: dict[str, Any]) -> list[str]:
+    """The measured feedback voltage's variation per run and the steady split of what the OSFFPID's feedback
+    must supply (:mod:`.leg_holding`), in mV."""
+    lines = ['', 'feedback voltage v_b over the scored cycles, measured [mV]: mean / std / peak-to-peak of its '
+             f"{SMOOTHING_WINDOW * 1e3:g} ms moving average (lower | upper)"]
+    for r in res['rows']:
+        v = r['voltages']
+        lines.append(f"{r['plan']:8s} {r['frequency_hz']:4g} Hz {r['controller'].upper():8s}" + ' | '.join(
+            '{:6.1f} /{:5.1f} /{:5.1f}'.format(*(v[a]['feedback'][k] * 1e3 for k in ('mean_v', 'std_v', 'ptp_smoothed_v')))
+            for a in ('lower', 'upper')))
+    names = list(SPLIT_VARIANTS)[:-1]
+    lines.append('')
+    lines.append("steady account (leg_holding.holding_split): peak-to-peak [mV] of the feedback the OSFFPID must supply, "
+                 "V_need - V_ff, with one cause removed at a time; 'posture' = holding voltage change along the plan, "
+                 "'motion' = V_need(y') - V_need(0) - V_ff")
+    lines.append(f'{"":24s}' + ''.join(f'{n:>15s}' for n in names) + f'{"posture":>10s}{"motion":>10s}')
+    for key, sp in res['holding_split'].items():
+        for a, e in sp['actuators'].items():
+            lines.append(f'{key + " Hz " + a:24s}' + ''.join(f"{e[n]['osffpid_feedback']['ptp_v'] * 1e3:15.1f}"
+                                                            for n in names)
+                         + f"{e['posture_part']['ptp_v'] * 1e3:10.1f}{e['motion_part']['ptp_v'] * 1e3:10.1f}")
+    first = next(iter(res['holding_split'].values()), None)
+    if first:
+        lines.append('holding voltage at rest and its slope in the rod force: ' + '; '.join(
+            f"{a} {e['v_hold_rest_v'] * 1e3:.1f} mV at {e['rest_force_n']:.1f} N, {e['dv_hold_df_v_per_n'] * 1e3:.3f} "
+            f"mV/N ({e['dv_hold_df_no_piston_leak_v_per_n'] * 1e3:.3f} with c_lc = 0)"
+            for a, e in first['actuators'].items()))
+    return lines
 
 
 # ----------------------------------------------------------------------------------------------- plots
