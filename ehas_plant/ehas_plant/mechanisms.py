@@ -6,7 +6,9 @@
   cylinder's body and piston (and optionally the upper cylinder's), gravity, an optional floor;
   actuators named ``lower`` and ``upper``. Geometry: :class:`ehas_kinematics.leg.LegGeometry`.
 
-A quadruped's body on its feet is a third type (its own bodies and contacts), not a third plant.
+* ``quadruped_body`` (the quadruped, spec manipulators 1.2, 1.4, 2.4, 2.5, 8): the body on four legs and
+  their foot contacts, twelve actuators (:mod:`ehas_plant.quadruped_mechanism`); a third type of the
+  same coupled plant, not a third plant.
 No physics here (:mod:`ehas_plant.physics`).
 """
 from __future__ import annotations
@@ -18,7 +20,7 @@ from .schema import param
 
 __all__ = ['MECHANISM_TYPES', 'LegBodies', 'FloorContact', 'LegMechanism', 'leg_mechanism_from_dict']
 
-MECHANISM_TYPES = ('spring_mass', 'leg_links')
+MECHANISM_TYPES = ('spring_mass', 'leg_links', 'quadruped_body')
 
 
 @dataclass(frozen=True, kw_only=True)

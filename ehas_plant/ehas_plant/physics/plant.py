@@ -19,8 +19,10 @@ Instances:
   valves. One compiled call per tick (:func:`ehas_plant.physics.stepper.advance_servo`)
   integrates the whole plant.
 
-The quadruped is another mechanism kind of the coupled stepper (its body on its feet,
-12 actuators), not another plant.
+* **quadruped_body** (the quadruped): the same zero-lap servo valves, twelve of them, one
+  pump; the mechanism is the body on its four legs and foot contacts
+  (:mod:`ehas_plant.physics.quadruped_body`), another kind of the same coupled stepper
+  whose body coordinates follow the actuators' in the state.
 """
 from __future__ import annotations
 
@@ -34,7 +36,9 @@ from ..cylinder_plant import CylinderPlant
 from ..errors import ConfigError, SimulationError
 from .actuator import A_AC, A_AR, A_CLC, A_SIGN, A_VMAX, N_AP, pack_servo_actuator, servo_port_flows
 from .leg_links import LEG_CHANNELS, leg_accelerations, leg_outputs, pack_leg_mechanism
-from .stepper import MECH_LEG, advance_servo, servo_derivatives
+from .quadruped_body import (MP_HOSE, QUADRUPED_CHANNELS, HoseProfile, pack_quadruped_mechanism,
+                             quadruped_outputs, rest_pose)
+from .stepper import MECH_LEG, MECH_QUADRUPED, advance_servo, servo_derivatives
 from .supply import S_FLOW, S_GRADIENT, S_RELIEF, pack_fixed_supply
 
 __all__ = ['PlantState', 'BenchPlant', 'CoupledPlant', 'make_plant']
@@ -130,13 +134,21 @@ class CoupledPlant:
         self.ageing = [None if a.ageing.healthy else a.ageing for a in rig.actuators]
         self._ageing_active = any(a is not None for a in self.ageing)
         self.sp = pack_fixed_supply(rig.supply)
-        if rig.mechanism_type != 'leg_links':
-            raise ConfigError(f'mechanism {rig.mechanism_type!r} has no coupled-stepper kind')
-        self.kind = MECH_LEG
         mech = rig.mechanism
-        # the floor [A] lies floor.clearance below the rest foot z_f0 (spec 8)
-        self.mp = pack_leg_mechanism(mech.geometry.pack(), mech, mech.geometry.rest_foot()[1] - mech.floor.clearance)
-        self.channels = LEG_CHANNELS
+        self._hose = None
+        if rig.mechanism_type == 'leg_links':
+            self.kind = MECH_LEG
+            # the floor [A] lies floor.clearance below the rest foot z_f0 (spec 8)
+            self.mp = pack_leg_mechanism(mech.geometry.pack(), mech,
+                                         mech.geometry.rest_foot()[1] - mech.floor.clearance)
+            self.channels = LEG_CHANNELS
+        elif rig.mechanism_type == 'quadruped_body':
+            self.kind = MECH_QUADRUPED
+            self.mp = pack_quadruped_mechanism(mech)
+            self.channels = QUADRUPED_CHANNELS
+            self._hose = HoseProfile(mech.hose) if mech.hose.enabled else None
+        else:
+            raise ConfigError(f'mechanism {rig.mechanism_type!r} has no coupled-stepper kind')
         self._pts = np.empty((11, 2))
         self._mech = np.empty(len(self.channels))
         self._vmax = self.ap[:, A_VMAX].tolist()
@@ -182,8 +194,12 @@ class CoupledPlant:
         """
         from scipy.optimize import root
         n = len(self.names)
-        y0 = np.array(self.rig.mechanism.geometry.rest_strokes(), dtype=float)
-        force = self.rest_forces(y0)
+        if self.kind == MECH_QUADRUPED:
+            y0, force, x_mech = rest_pose(self.mp, self.rig.mechanism.geometry, n)
+        else:
+            y0 = np.array(self.rig.mechanism.geometry.rest_strokes(), dtype=float)
+            force = self.rest_forces(y0)
+            x_mech = np.empty(0)
         ap, sp = self.ap, self.sp
 
         def residual(z):
@@ -212,7 +228,8 @@ class CoupledPlant:
         if not sol.success or np.max(np.abs(residual(sol.x))) > 1e-6:
             raise ConfigError(f'no rest equilibrium of the {self.rig.name} plant at its initial pose: {sol.message}')
         zs = sol.x
-        x0 = np.empty(4 * n)
+        x0 = np.empty(4 * n + x_mech.shape[0])
+        x0[4 * n:] = x_mech
         x0[:n] = y0
         x0[n:2 * n] = 0.0
         x0[2 * n:3 * n] = zs[0:3 * n:3] * 1e6
@@ -228,6 +245,8 @@ class CoupledPlant:
         self.ap[:] = self.baseline
         self.coil[:] = 0.0
         self.aux[0] = self.rest_pump_pressure
+        if self._hose is not None:
+            self.mp[MP_HOSE:MP_HOSE + 3] = self._hose.force(0.0)
         advance_servo(self.x, self.coil, self.ap, self.sp, self.mp, self.kind, self.substep, 0, self.step_limit, self.aux,
                       self.draws)
 
@@ -238,6 +257,9 @@ class CoupledPlant:
         if len(coil) != c.shape[0]:
             raise ValueError(f'{len(coil)} coil voltages for the actuators {list(self.names)}')
         c[:] = coil
+        if self._hose is not None:
+            # the hose tension [A] (spec 1.2) at the tick's start, held over it like the coil voltages
+            self.mp[MP_HOSE:MP_HOSE + 3] = self._hose.force(self.time)
         if self._ageing_active:
             for i, prof in enumerate(self.ageing):
                 if prof is not None:
@@ -267,7 +289,10 @@ class CoupledPlant:
     def outputs(self) -> PlantState:
         n = len(self.names)
         x = self.x
-        leg_outputs(self.mp, x[:n], self._pts, self._mech)
+        if self.kind == MECH_QUADRUPED:
+            quadruped_outputs(self.mp, x, n, self._mech)
+        else:
+            leg_outputs(self.mp, x[:n], self._pts, self._mech)
         m = np.empty(6 * n)          # one allocation, fresh views per call
         m[:4 * n] = x[:4 * n]
         # the spool position in command volts: the opening u = s_w V limited to V_max, back in volts
@@ -280,7 +305,7 @@ class CoupledPlant:
 
 
 def make_plant(rig):
-    """The plant of ``rig``: :class:`BenchPlant` (spring_mass) or :class:`CoupledPlant` (leg_links)."""
+    """The plant of ``rig``: :class:`BenchPlant` (spring_mass) or :class:`CoupledPlant` (leg_links, quadruped_body)."""
     if rig.mechanism_type == 'spring_mass':
         return BenchPlant(rig)
     return CoupledPlant(rig)

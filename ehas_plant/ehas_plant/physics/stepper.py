@@ -15,7 +15,8 @@ One evaluation (:func:`servo_derivatives`):
 3. per actuator the port flows, the chamber rates and the force along the stroke
    (:mod:`.actuator`);
 4. the mechanism turns the strokes, their rates and the forces into the stroke
-   accelerations (``MECH_LEG``: :func:`.leg_links.leg_accelerations`).
+   accelerations (``MECH_LEG``: :func:`.leg_links.leg_accelerations`; ``MECH_QUADRUPED``:
+   :func:`.quadruped_body.quadruped_rates`, which also writes the body's rows x[4n:4n+12]).
 
 Integration: classical RK4, the chamber pressure floor applied after each step (as the
 bench's kernel). The step is ``timing.plant_substep`` or, when the held openings make
@@ -42,12 +43,14 @@ from ..hydraulics import JIT_OPTIONS
 from .actuator import (A_AR, A_BETA, A_CLA, A_CLB, A_CLC, A_CVA, A_CVB, A_DPT, A_PMIN, A_STROKE, A_V0C, A_V0R,
                        chamber_rates, cylinder_force, servo_opening, servo_port_flows)
 from .leg_links import leg_accelerations
+from .quadruped_body import quadruped_rates
 from .supply import S_FLOW, fixed_supply_pressure
 
-__all__ = ['MECH_LEG', 'servo_derivatives', 'mechanism_rates', 'advance_servo', 'stiffness_bound']
+__all__ = ['MECH_LEG', 'MECH_QUADRUPED', 'servo_derivatives', 'mechanism_rates', 'advance_servo', 'stiffness_bound']
 
 #: mechanism kinds of the coupled stepper
 MECH_LEG = 1
+MECH_QUADRUPED = 2
 
 
 @njit(**JIT_OPTIONS)
@@ -91,6 +94,8 @@ def mechanism_rates(kind: int, mp: np.ndarray, x: np.ndarray, n: int, force: np.
         leg_accelerations(mp, x[0:n], x[n:2 * n], force, acc, pts)
         for i in range(n):
             dx[n + i] = acc[i]
+    elif kind == MECH_QUADRUPED:
+        quadruped_rates(mp, x, n, force, dx)
     else:
         raise ValueError('unknown mechanism kind')
 
