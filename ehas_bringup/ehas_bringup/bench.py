@@ -517,6 +517,8 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
     import os
     import tempfile
 
+    from ehas_plant.errors import RigError
+
     from .analysis import analyze
     from .bringup import run_graph
     base = load_rig('bench_bank')
@@ -533,7 +535,11 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
                 load0 = os.getloadavg()[0]
                 rt = run_graph(rig, mode='realtime', duration=seconds, run_root=Path(tmp), progress=False,
                                arrangement=arr)
-                tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
+                try:
+                    tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
+                except RigError as exc:          # e.g. a node that never started: the row says so
+                    tm = {}
+                    rt.problems.append(f'analysis: {exc}')
                 load1 = os.getloadavg()[0]
                 sys.stderr.write(f'bench: scaling N = {nv}, {arr}: lockstep {lockstep_seconds:g} s ...\n')
                 ls = run_graph(rig.with_options(cycles=lockstep_seconds), mode='lockstep', run_root=Path(tmp),
@@ -560,6 +566,7 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
                     f"{f(own, '10.2f')} {f(to_exit, '9.2f')}  {load0:.1f}/{load2:.1f}  "
                     + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_per_node.items())
                     + (f"  PROBLEMS {rt.problems + ls.problems}" if rt.problems or ls.problems else ''))
+                sys.stderr.write(lines[-1] + '\n')
     lines.append('  targets (issue 9): twelve valves realtime >= 990 Hz, <= 1 % missed, p99 <= 1 ms, <= 1.9 cores '
                  'with the recorder; lockstep >= 1.0x')
     out: dict[str, Any] = {'rows': rows, 'realtime_seconds': seconds, 'lockstep_seconds': lockstep_seconds}
