@@ -65,7 +65,9 @@ def test_steady_account_parts():
                        va.valve_coefficient_b, va.leakage_coefficient_a, va.leakage_coefficient_b,
                        cyl.piston_leakage_coefficient, rig.controller.pressure_margin)[0]
     assert hold.v_need[1, k] == -u and np.all(hold.v_ff == 0.0)
-    assert np.allclose(leg_rest_forces(rig), hold.force[:, 0], atol=1e-6)       # the plan starts at rest
+    full = holding_profile(rig, variant='rig', points_per_cycle=50)
+    assert np.array_equal(hold.force[:, 0], full.force[:, 0])           # y_d' = 0 at the plan's start: no friction
+    assert np.allclose(leg_rest_forces(rig), hold.force[:, 0], rtol=5e-3)   # the rest pose, plus the start's inertia
     sp = holding_split(rig, points_per_cycle=100)
     assert set(sp['converged']) == set(SPLIT_VARIANTS) and sp['converged']['rig']
     for name, e in sp['actuators'].items():

@@ -23,7 +23,7 @@ Two parts, no ROS:
   c_lA, c_lB, friction, and the motion's own pressure dependence (V_need(y_d', F) - V_need(0, F) - V_ff:
   what the chamber pressures' jump between the half cycles and the leakage at the moving pressures add to
   the motive voltage that the OSFF leaves out). ``holding`` is V_need(0, F(t)), the voltage that holds each
-  posture of the plan at rest.
+  posture of the plan (the links' forces as in the account, friction and y_d' = 0).
 
 The split is a steady-state account, not a simulation: it is what the integral must track if the loop had
 no error; the measured runs carry the loop's own lag. SI units throughout (V, N, m, s).
@@ -51,7 +51,8 @@ SPLIT_VARIANTS = {
     'no_piston_leak': 'piston leakage c_lc = 0',
     'no_port_leak': 'valve port (null) leakage c_lA = c_lB = 0',
     'no_friction': 'friction F_c = alpha_v = 0',
-    'holding': 'y_d\' = 0 in the valve law: the voltage that holds each posture of the plan at rest (V_ff = 0)',
+    'holding': 'y_d\' = 0 in the valve law and in the friction, the links\' forces as in rig: the voltage that '
+               'holds each posture of the plan (V_ff = 0)',
 }
 
 
@@ -90,7 +91,9 @@ def voltage_std_from_indices(ce: float, tv: float, duration: float, v_max: float
     ms = ce * v_max ** 2
     mean = tv / duration
     d = ms - mean ** 2
-    return math.sqrt(d) if d >= 0.0 else math.nan
+    if d < 0.0:
+        return 0.0 if -d <= 1e-9 * ms else math.nan       # rounding of exact indices, or of the printed ones
+    return math.sqrt(d)
 
 
 @dataclass(frozen=True)
