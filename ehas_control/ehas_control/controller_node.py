@@ -18,11 +18,12 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
-from ehas_plant.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode, channel_values,
+from ehas_plant.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode,
                                     channels_msg, command_channels, command_topic, demand_channels,
                                     diagnostic_array, enter_loop, measurement_channels, ns_of, param_or, run_node,
                                     safe_publish, spin_forever)
-from ehas_plant.node_parameters import LiveGains, NodeParam
+from ehas_plant.message_guard import MessageGuard, Rejected
+from ehas_plant.node_parameters import GUARD_PARAMETERS, STAMP_FUTURE_TICKS, LiveGains, NodeParam
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
@@ -37,7 +38,11 @@ if VoltageCommand._fields != COMMAND_FIELDS:  # the command topic's channel layo
 
 
 class ValveControllerNode(RigNode):
-    """Thin shell over one :class:`ehas_control.controllers.ValveController`."""
+    """Thin shell over one :class:`ehas_control.controllers.ValveController`.
+
+    Every incoming message passes :class:`~ehas_plant.message_guard.MessageGuard` first (channels, length,
+    finite values, a stamp inside the mode's window, no second message for a tick); a refused one is counted
+    by kind on ``/diagnostics`` and changes nothing: the controller answers the good ones only."""
 
     NODE_PARAMETERS = (
         NodeParam('actuator', Parameter.Type.STRING, "the valve this controller drives (default: the rig's first)"),
@@ -45,7 +50,8 @@ class ValveControllerNode(RigNode):
         NodeParam('monitor_stale_ticks', DEFAULT_STALE_TICKS, 'realtime: identical measurements in a row that mean '
                   'the plant is not ticking; the monitor is not fed then (ehas_control.monitor_gate)', unit='1',
                   minimum=1),
-    )
+        STAMP_FUTURE_TICKS,
+    ) + GUARD_PARAMETERS
     LIVE_PARAMETERS = LiveGains     # rig.controller.gains.* (and the valve's own override): from the next tick
 
     def __init__(self, **kwargs) -> None:
@@ -73,7 +79,12 @@ class ValveControllerNode(RigNode):
         self.dem: dict[int, tuple[float, float, float, float]] = {}
         self.latest_demand: tuple[float, float, float, float] | None = None
         self.last_answered = 0       # lockstep: the newest tick answered
+        self.answered_any = False
         self.last_stamp_ns = 0       # the newest sample's stamp
+        self.guard = MessageGuard()
+        self.future_ticks = int(self.get_parameter('stamp_future_ticks').value)
+        self.max_age = float(self.get_parameter('stamp_max_age').value)
+        self.max_lead = float(self.get_parameter('stamp_max_lead').value)
         # condition monitoring (thesis 4.6): per-cycle feedback deviation from a baseline, /diagnostics
         # (bench rigs: its phases follow the bench's sinusoid; the leg's monitor is not built, issue 8)
         self.monitor = ConditionMonitor() if param_or(self, 'condition_monitor', True) and self.rig.plan is None \
@@ -83,13 +94,33 @@ class ValveControllerNode(RigNode):
             self.monitor = GatedMonitor(self.monitor, int(param_or(self, 'monitor_stale_ticks', DEFAULT_STALE_TICKS)))
         self.get_logger().info(f'{self.rig.controller.type} on {self.actuator!r}, mode {self.mode}')
 
-    def _on_measurement(self, msg: JointState) -> None:
+    def _checked(self, msg: JointState, channels: list[str], topic: str, pending: dict) -> list[float] | None:
+        """The values of an input that passes the checks, else None (counted, reported)."""
+        stamp = ns_of(msg.header.stamp)
         try:
-            values = channel_values(msg, self.ch_meas, TOPIC_MEASUREMENTS)
-            y = values[self.index]
-        except RigError as exc:
-            self._diag(2, str(exc))
+            values = self.guard.values(msg, channels, topic)
+            if self.mode == 'realtime':
+                MessageGuard.wall_window(topic, stamp, self.get_clock().now().nanoseconds, self.max_age,
+                                         self.max_lead)
+            else:
+                k = stamp // self.tick_ns
+                MessageGuard.tick_window(topic, k, self.last_answered + (1 if self.answered_any else 0),
+                                         self.last_answered, self.future_ticks)
+                if k in pending:
+                    raise Rejected('duplicate', f'{topic}: a second message for tick {k}')
+        except Rejected as exc:
+            if self.guard.reject(topic, exc):
+                text, vals = self.guard.report()
+                safe_publish(self.pub_diag, diagnostic_array(self, 1, f'valve_controller/{self.actuator}', text,
+                                                             controller=self.rig.controller.type, **vals))
+            return None
+        return values
+
+    def _on_measurement(self, msg: JointState) -> None:
+        values = self._checked(msg, self.ch_meas, TOPIC_MEASUREMENTS, self.meas)
+        if values is None:
             return
+        y = values[self.index]
         stamp = ns_of(msg.header.stamp)
         if self.mode == 'realtime':
             if isinstance(self.monitor, GatedMonitor):
@@ -102,11 +133,10 @@ class ValveControllerNode(RigNode):
         self._try(k)
 
     def _on_demand(self, msg: JointState) -> None:
-        try:
-            v = channel_values(msg, self.ch_dem, TOPIC_DEMAND)[4 * self.index:4 * self.index + 4]
-        except RigError as exc:
-            self._diag(2, str(exc))
+        values = self._checked(msg, self.ch_dem, TOPIC_DEMAND, self.dem)
+        if values is None:
             return
+        v = values[4 * self.index:4 * self.index + 4]
         d = (v[0], v[1], v[2], v[3])
         if self.mode == 'realtime':
             self.latest_demand = d
@@ -122,6 +152,7 @@ class ValveControllerNode(RigNode):
     def _answer(self, stamp_ns: int, demand: tuple[float, float, float, float], y: float) -> None:
         self.last_stamp_ns = stamp_ns
         self.last_answered = stamp_ns // self.tick_ns
+        self.answered_any = True
         try:
             cmd = self.controller.update(demand, y)
         except RigError as exc:

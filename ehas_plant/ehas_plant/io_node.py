@@ -13,22 +13,26 @@ within ``io.watchdog_ticks`` ticks (realtime mode).
 """
 from __future__ import annotations
 
-import math
 import time
+from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from .errors import RigError
+from .node_parameters import GUARD_PARAMETERS
 from .io_module import RigIO
-from .node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode, channel_values, channels_msg, coil_channels, command_channels, command_topic,
+from .message_guard import MessageGuard, Rejected
+from .node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode, channels_msg, coil_channels, command_channels, command_topic,
                           diagnostic_array, enter_loop, measurement_channels, ns_of, run_node, running, safe_publish,
                           sensor_channels, spin_by_mode)
 
 __all__ = ['IONode', 'main']
 
 _VOLTAGE = COMMAND_FIELDS.index('voltage')
+#: realtime: how many of its newest sample stamps the I/O module accepts commands for (0.256 s at 1 kHz)
+_SAMPLE_MEMORY = 256
 
 
 def _received_ns(info: object) -> int:
@@ -39,7 +43,16 @@ def _received_ns(info: object) -> int:
 
 
 class IONode(RigNode):
-    """Thin shell over :class:`IOModule`, one per actuator."""
+    """Thin shell over :class:`IOModule`, one per actuator.
+
+    Every incoming message passes :class:`~ehas_plant.message_guard.MessageGuard` first: a bad sample is
+    not measured (the last good one stays), a bad command is not forwarded (the valve keeps its last good
+    command until the watchdog puts it at 0 V); each refusal is counted by kind on ``/diagnostics``.
+    A command must answer a sample this node published (lockstep: a taken tick; realtime: one of the
+    last ``_SAMPLE_MEMORY`` sample stamps), so made-up commands cannot drive a valve.
+    """
+
+    NODE_PARAMETERS = GUARD_PARAMETERS
 
     def __init__(self, **kwargs) -> None:
         super().__init__('io_module', **kwargs)
@@ -57,7 +70,7 @@ class IONode(RigNode):
             self.create_subscription(JointState, command_topic(n),
                                      lambda m, info, i=i, n=n: self._on_command(i, n, m, info), self.qos)
         self.commands: dict[int, dict[int, float]] = {}     # lockstep: tick -> valve index -> voltage
-        self.latest_sensors: JointState | None = None       # realtime: newest sample
+        self.latest_sensors: list[float] | None = None      # realtime: newest checked sample (volts)
         self.latest_cmd: list[tuple[float, int] | None] = [None] * len(self.names)
         self.last_sample_ns = 0
         self.latencies: list[int] = []
@@ -66,35 +79,89 @@ class IONode(RigNode):
         self.loops = 0
         self.saturations = 0
         self.last_diag = time.monotonic()
+        self.guard = MessageGuard()
+        self.max_age = float(self.get_parameter('stamp_max_age').value)
+        self.max_lead = float(self.get_parameter('stamp_max_lead').value)
+        self.last_sample_k = -1                              # lockstep: the newest sample tick measured
+        self.done_k = -1                                     # lockstep: the newest tick whose coil went out
+        self.sample_stamps: deque[int] = deque(maxlen=_SAMPLE_MEMORY)   # realtime: published sample stamps
+        self.known_stamps: set[int] = set()
+        self.last_cmd_stamp = [0] * len(self.names)          # realtime: the newest command taken per valve
 
     # --- conversion -----------------------------------------------------------------------
-    def _measure(self, msg: JointState) -> list[float] | None:
+    def _rejected(self, topic: str, exc: Rejected) -> None:
+        if self.guard.reject(topic, exc):
+            text, values = self.guard.report()
+            self.diagnostics(1, text, **values)
+
+    def _measure(self, vals: list[float]) -> list[float] | None:
+        """Sensor voltages (already checked) -> SI measurements; None (and an error status) if they fail."""
         try:
-            return self.rig_io.measure(channel_values(msg, self.ch_sensors, TOPIC_SENSORS))
+            return self.rig_io.measure(vals)
         except RigError as exc:
             self.diagnostics(2, f'bad sensor sample: {exc}')
             return None
 
     def _on_sensors(self, msg: JointState) -> None:
-        if self.mode == 'realtime':
-            self.latest_sensors = msg
+        stamp = ns_of(msg.header.stamp)
+        try:
+            vals = self.guard.values(msg, self.ch_sensors, TOPIC_SENSORS)
+            if self.mode == 'realtime':
+                MessageGuard.wall_window(TOPIC_SENSORS, stamp, time.time_ns(), self.max_age, self.max_lead)
+            else:
+                MessageGuard.tick_window(TOPIC_SENSORS, stamp // self.tick_ns, self.last_sample_k + 1,
+                                         self.last_sample_k + 1, 0)
+        except Rejected as exc:
+            self._rejected(TOPIC_SENSORS, exc)
             return
-        self.last_sample_ns = ns_of(msg.header.stamp)
-        vals = self._measure(msg)
-        if vals is not None:
-            safe_publish(self.pub_meas, channels_msg(self.ch_meas, vals, self.last_sample_ns))
+        if self.mode == 'realtime':
+            self.latest_sensors = vals
+            return
+        meas = self._measure(vals)
+        if meas is not None:
+            self.last_sample_ns = stamp
+            self.last_sample_k = stamp // self.tick_ns
+            safe_publish(self.pub_meas, channels_msg(self.ch_meas, meas, self.last_sample_ns))
+
+    def _published_sample(self, stamp_ns: int) -> None:
+        """Realtime: remember a published sample's stamp (the commands must answer one of them)."""
+        if len(self.sample_stamps) == self.sample_stamps.maxlen:
+            self.known_stamps.discard(self.sample_stamps[0])
+        self.sample_stamps.append(stamp_ns)
+        self.known_stamps.add(stamp_ns)
+
+    def _command_value(self, i: int, name: str, msg: JointState) -> float | None:
+        """The voltage of a command that passes the checks, else None (counted)."""
+        topic = command_topic(name)
+        stamp = ns_of(msg.header.stamp)
+        try:
+            v = self.guard.values(msg, self.ch_cmd[name], topic)[_VOLTAGE]
+            if self.mode == 'realtime':
+                if stamp not in self.known_stamps:
+                    raise Rejected('unknown_sample', f'{topic}: stamp {stamp} answers no sample of the last '
+                                                     f'{_SAMPLE_MEMORY} this I/O module published')
+                if stamp < self.last_cmd_stamp[i]:
+                    raise Rejected('stamp_past', f'{topic}: answers an older sample than the command taken')
+            else:
+                k = stamp // self.tick_ns
+                MessageGuard.tick_window(topic, k, self.done_k + 1, self.last_sample_k, 0)
+                if i in self.commands.get(k, {}):
+                    raise Rejected('duplicate', f'{topic}: a second command for tick {k}')
+        except Rejected as exc:
+            self._rejected(topic, exc)
+            return None
+        return v
 
     def _on_command(self, i: int, name: str, msg: JointState, info: object = None) -> None:
-        try:
-            v = channel_values(msg, self.ch_cmd[name], command_topic(name))[_VOLTAGE]
-        except RigError as exc:
-            self.diagnostics(2, f'bad command: {exc}')
-            v = math.nan
+        v = self._command_value(i, name, msg)
+        if v is None:
+            return
         stamp = ns_of(msg.header.stamp)
         if self.mode == 'realtime':
             # sample-to-command latency: DDS reception time of the command minus the sample it answers
             received = _received_ns(info) or time.time_ns()
             self.latest_cmd[i] = (v, stamp)
+            self.last_cmd_stamp[i] = stamp
             self.latency[i] = (received - stamp) * 1e-9
             self.latencies.append(received - stamp)
             return
@@ -103,10 +170,9 @@ class IONode(RigNode):
         slot[i] = v
         if len(slot) == len(self.names):
             del self.commands[k]
+            self.done_k = max(self.done_k, k)
             coil = []
             for j, io in enumerate(self.io):
-                if not math.isfinite(slot[j]):
-                    self.diagnostics(2, f'{self.names[j]}: non-finite command {slot[j]!r}; coil held at 0 V')
                 coil.append(io.output(slot[j]))
                 self.saturations += int(io.saturated)
             safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil + [0.0] * len(coil), k * self.tick_ns))
@@ -133,6 +199,7 @@ class IONode(RigNode):
             if self.latest_sensors is not None:
                 vals = self._measure(self.latest_sensors)
                 if vals is not None:
+                    self._published_sample(now_ns)
                     safe_publish(self.pub_meas, channels_msg(self.ch_meas, vals, now_ns))
                     # controllers in this process answer now, so their commands go out in this tick
                     # (alone in its process: nothing to wait for, the newest commands go out as before)

@@ -64,6 +64,20 @@ class NodeParam:
     read_only: bool = True
 
 
+#: windows of the incoming-message checks (:mod:`ehas_plant.message_guard`) of the nodes that act on messages
+#: (io_module, valve_controller, plant) in realtime [A]: the thesis does not describe the cRIO's own checks
+GUARD_PARAMETERS: tuple[NodeParam, ...] = (
+    NodeParam('stamp_max_age', 0.5, 'realtime: a message stamped longer ago than this is refused', unit='s',
+              minimum=0.0),
+    NodeParam('stamp_max_lead', 0.01, 'realtime: a message stamped further in the future than this is refused '
+              '(one host, one clock: genuine ones are never ahead)', unit='s', minimum=0.0),
+)
+#: lockstep window of the controller, whose inputs (demand, measurement) may lead the tick it answered [A]
+STAMP_FUTURE_TICKS = NodeParam('stamp_future_ticks', 100, 'lockstep: a message stamped more than this many ticks '
+                               'ahead of the newest tick answered is refused (genuine ones lead by at most 2)',
+                               unit='1', minimum=2)
+
+
 COMMON_PARAMETERS: tuple[NodeParam, ...] = (
     NodeParam('mode', 'lockstep', 'timing mode: lockstep (the plant is the clock) or realtime (wall-clock 1 kHz)',
               choices=('lockstep', 'realtime')),

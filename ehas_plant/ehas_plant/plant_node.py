@@ -27,8 +27,9 @@ from sensor_msgs.msg import JointState
 from rclpy.parameter import Parameter
 
 from .errors import ConfigError, RigError
-from .node_parameters import WAIT_REPORT_PERIOD, NodeParam, Throttle
-from .node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, RigNode, channel_values,
+from .message_guard import MessageGuard, Rejected
+from .node_parameters import GUARD_PARAMETERS, WAIT_REPORT_PERIOD, NodeParam, Throttle
+from .node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, RigNode,
                           channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of, param_or,
                           plant_state_channels, run_hosted, run_node, running, safe_publish, sensor_channels,
                           stamp_of)
@@ -49,7 +50,7 @@ class PlantNode(RigNode):
         NodeParam('settle_time', 0.5, 'wait after the graph is up, before tick 0', unit='s', minimum=0.0),
         NodeParam('stall_timeout', 30.0, 'lockstep: end the run when no coil voltage came for this long', unit='s',
                   minimum=0.0),
-    )
+    ) + GUARD_PARAMETERS
 
     def __init__(self, **kwargs) -> None:
         super().__init__('plant', **kwargs)
@@ -66,6 +67,9 @@ class PlantNode(RigNode):
         self.pending: dict[int, list[float]] = {}
         self.done = False
         self.overruns = 0
+        self.guard = MessageGuard()
+        self.max_age = float(self.get_parameter('stamp_max_age').value)
+        self.max_lead = float(self.get_parameter('stamp_max_lead').value)
         self.ch_sensors = sensor_channels(self.names)
         self.ch_coil = coil_channels(self.names)
         self.ch_state = plant_state_channels(self.names, self.mechanism_channels)
@@ -75,18 +79,29 @@ class PlantNode(RigNode):
 
     # --- messages -------------------------------------------------------------------------
     def _on_coil(self, msg: JointState) -> None:
+        """A coil message that passes :class:`~ehas_plant.message_guard.MessageGuard` (channels, length, finite,
+        lockstep: the tick being waited for and no second one; realtime: a fresh stamp) is taken; a refused
+        one is counted on ``/diagnostics`` and the plant holds the last valid coil voltage."""
+        stamp = ns_of(msg.header.stamp)
         try:
-            values = channel_values(msg, self.ch_coil, TOPIC_COIL)
-        except RigError as exc:
-            self.get_logger().error(str(exc))
+            values = self.guard.values(msg, self.ch_coil, TOPIC_COIL)
+            if self.mode == 'realtime':
+                MessageGuard.wall_window(TOPIC_COIL, stamp, time.time_ns(), self.max_age, self.max_lead)
+            else:
+                k = stamp // self.tick_ns
+                MessageGuard.tick_window(TOPIC_COIL, k, self.k, self.k, 0)
+                if k in self.pending:
+                    raise Rejected('duplicate', f'{TOPIC_COIL}: a second coil message for tick {k}')
+        except Rejected as exc:
+            if self.guard.reject(TOPIC_COIL, exc):
+                text, vals = self.guard.report()
+                self.diagnostics(1, text, **vals)
             return
         values = values[:len(self.names)]   # then the io_module's latency channels
         if self.mode == 'realtime':
             self.coil = values
             return
-        k = ns_of(msg.header.stamp) // self.tick_ns
-        if k >= self.k:
-            self.pending[k] = values
+        self.pending[stamp // self.tick_ns] = values
 
     def _publish_tick(self, t_ns: int | None = None) -> None:
         """Sample the sensors at t_k and publish them with the true state (and /clock in lockstep).
