@@ -15,6 +15,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>ehas_plant</exec_depend>
+  <exec_depend>ehas_kinematics</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -38,8 +38,10 @@ def _add_run_options(p: argparse.ArgumentParser, *, cycles_default: float | None
     p.add_argument('--rig', default='single_cylinder', help='rig name or YAML path (default single_cylinder)')
     p.add_argument('--controller', choices=CONTROLLERS, help='control law (default: the rig file\'s)')
     p.add_argument('--freq', type=float, help='demand frequency [Hz] (default: the rig file\'s)')
-    p.add_argument('--plan', choices=('vertical', 'circle'),
-                   help='foot plan of a leg rig (spec manipulators 4.1; default: the rig file\'s)')
+    p.add_argument('--plan', choices=('vertical', 'circle', 'heave', 'walk_representative', 'static_walk'),
+                   help='task-space plan: the leg\'s foot plan (vertical, circle; spec manipulators 4.1) or the '
+                        'quadruped\'s (heave, walk_representative, static_walk; spec 4.2-4.5); default: the rig '
+                        'file\'s')
     p.add_argument('--cycles', type=float, default=cycles_default, help='cycles to run and score')
     p.add_argument('--amplitude', type=float, help='demand amplitude a [m] (default 0.02)')
     p.add_argument('--pump', choices=('vd', 'fd'), help='pump mode (default: the rig file\'s)')
@@ -89,6 +91,9 @@ def format_leg_result(res: dict[str, Any]) -> str:
 
 def format_result(res: dict[str, Any]) -> str:
     """Human-readable lines of one run's indices (mm, kW only here)."""
+    if res.get('mechanism') == 'quadruped_body':
+        from .quadruped_report import format_quadruped_result
+        return format_quadruped_result(res)
     if 'plan' in res:
         return format_leg_result(res)
     if 'indices_per_valve' in res:
@@ -167,10 +172,14 @@ def cmd_run(args: argparse.Namespace) -> int:
             tm = ana['timing']
             text.append(f"  recorded {ana['ticks']} ticks; " + ', '.join(
                 f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in tm.items()))
-            if args.mode == 'lockstep' and res.clocked_wall_s:
-                out['lockstep_realtime_factor'] = ana['ticks'] * rig.timing.tick / res.clocked_wall_s
-                text.append(f"  lockstep: {ana['ticks'] / res.clocked_wall_s:.0f} ticks/s "
-                            f"({out['lockstep_realtime_factor']:.2f}x real time)")
+            from .mcap_reader import run_complete
+            done = run_complete(res.mcap)   # the plant's own figure: its ticks over their wall time
+            if done is not None:
+                out['realtime_factor'] = done['realtime_factor']
+                out['tick_wall_time_s'] = done['wall_time_s']
+                text.append(f"  {args.mode}: {done['ticks']} ticks in {done['wall_time_s']:.3f} s "
+                            f"({done['ticks'] / done['wall_time_s']:.1f} ticks/s, {done['realtime_factor']:.3f}x "
+                            f"real time; first tick to last, as the plant's log)")
             if res.cpu_per_node:
                 text.append('  CPU [cores]: ' + ', '.join(f'{n} {c:.2f}' for n, c in res.cpu_per_node.items())
                             + f' (total {sum(res.cpu_per_node.values()):.2f})')

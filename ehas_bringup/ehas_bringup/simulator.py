@@ -23,7 +23,8 @@ import numpy as np
 from ehas_control.controllers import make_controller
 from ehas_control.monitoring import ConditionMonitor, demand_phase
 from ehas_kinematics.demand import SinusoidDemand
-from ehas_kinematics.motion import make_motion_plan, make_task_kinematics
+from ehas_control.phased import PhasedController, make_valve_controller
+from ehas_kinematics.motion import controller_phases, make_motion_plan, make_task_kinematics
 from ehas_plant.cylinder_plant import CylinderPlant
 from ehas_plant.io_module import IOModule, RigIO
 from ehas_plant.physics.plant import make_plant
@@ -102,7 +103,8 @@ class RigLoop:
 def build_loop(rig: Rig) -> RigLoop:
     """Build every stage of ``rig``'s loop (the motion plan is checked at every tick first)."""
     dt = rig.timing.tick
-    controllers = [make_controller(rig.controller_for(a), rig.controller_model(a), dt) for a in rig.actuators]
+    phases = controller_phases(rig)       # the plan's per-phase laws (the quadruped; ehas_control.phased)
+    controllers = [make_valve_controller(rig, a, phases, dt) for a in rig.actuators]
     return RigLoop(rig, make_plant(rig), RigSensors(rig.actuators), RigIO(rig.io, rig.actuators), controllers,
                    make_motion_plan(rig), make_task_kinematics(rig), dt)
 
@@ -174,12 +176,15 @@ def _simulate_rig(rig: Rig, *, progress: bool = False) -> RunData:
     out = np.empty((n, len(cols)))
     started = time.perf_counter()
     coil = np.zeros(na)
+    phased = [c for c in ctls if isinstance(c, PhasedController)]   # told the tick first (lockstep: stamp // tick)
     for k in range(n):
         t = k * dt
         truth = plant.outputs()
         meas = io.measure(sensors.sample(truth.position, truth.pump_pressure, truth.pump_flow))
         dem, tdem = motion.sample(t)
         row = [t, meas[-2], meas[-1], truth.pump_pressure, truth.pump_flow]
+        for c in phased:
+            c.select(k)
         for i in range(na):
             d = dem[4 * i:4 * i + 4]
             cmd = ctls[i].update((d[0], d[1], d[2], d[3]), meas[i])
@@ -189,7 +194,7 @@ def _simulate_rig(rig: Rig, *, progress: bool = False) -> RunData:
                     truth.cap_pressure[i], truth.rod_pressure[i], truth.spool[i]]
         row += tdem
         if task is not None:
-            row += task.forward(meas)
+            row += task.forward(meas, k)
         row += [truth.mechanism[c] for c in mech_ch]
         out[k] = row
         plant.advance(coil, dt)
@@ -248,6 +253,9 @@ def evaluate(run: RunData) -> dict[str, Any]:
     """Indices (3.17a-d) and power saved (3.17e) of a run, in the ``--json`` shape of ``ehas sim``;
     on the leg Table 4.1's indices (4.12a-g)."""
     rig = run.rig
+    if rig.mechanism_type == 'quadruped_body':
+        from .quadruped_report import evaluate_quadruped
+        return evaluate_quadruped(run)
     if rig.plan is not None:
         return evaluate_leg(run)
     if len(rig.actuators) > 1:

@@ -110,6 +110,35 @@ class QuadrupedPlanSettings:
                                   "(spec 1.2) [A]; 'body_centre' C (thesis 2.7.1: the mass at C)",
                               ref='spec 1.2, 4.4, thesis 2.7.1')
 
+    # ---- the timeline (the rig's run length and scored part; equal to QuadrupedPlan.phases, tested)
+
+    @property
+    def starts_suspended(self) -> bool:
+        """Whether the plan starts with the initialization ramp and hold, the robot suspended (spec 4.5)."""
+        return self.type == 'walk_representative' or (self.type == 'static_walk'
+                                                       and self.static_walk_start == 'initialization')
+
+    @property
+    def score_start(self) -> float:
+        """Start of the scored part [s]: after the settling hold, or after the initialization ramp and the
+        hold (spec 4.5: the thesis compares the controllers over phases 1 and 2)."""
+        return self.init_time + self.hold_time if self.starts_suspended else self.settle_time
+
+    @property
+    def duration(self) -> float:
+        """Length of the scored part [s]: the heave's cycles / f, the representative experiment's phase 1,
+        dwell and phase 2, the static walk's gait_cycles x six phases (each with its dwell)."""
+        if self.type == 'heave':
+            return self.cycles / self.frequency
+        if self.type == 'walk_representative':
+            return 2.0 * self.phase_time + self.dwell
+        return self.gait_cycles * 6 * (self.phase_time + self.static_walk_dwell)
+
+    @property
+    def run_duration(self) -> float:
+        """Run length [s]: the lead-in (settling, or initialization and hold) and the scored part."""
+        return self.score_start + self.duration
+
 
 class Phase(NamedTuple):
     """One phase of a plan on [t0, t1).

@@ -1,7 +1,8 @@
 """``forward_kinematics``: the measured strokes to the measured task space, at the rate of the measurements.
 
 In: ``/ehas/measurements`` (the io_module's SI strokes). Out: ``/ehas/task/measured`` (the leg: foot
-``foot/x``, ``foot/z`` [m] in the leg frame, spec 2.2, thesis 4.8a-f), stamped with the sample it
+``foot/x``, ``foot/z`` [m] in the leg frame, spec 2.2, thesis 4.8a-f; the quadruped: the body centre, the
+centre of mass and each foot relative to its anchor, ``motion.QUADRUPED_TASK_MEASURED``), stamped with the sample it
 comes from, one message per measurement (1 kHz). It is off the control path: nothing waits for it.
 Core: :func:`ehas_kinematics.motion.make_task_kinematics`.
 """
@@ -37,7 +38,7 @@ class ForwardKinematicsNode(RigNode):
     def _on_measurement(self, msg: JointState) -> None:
         try:
             y = channel_values(msg, self.ch_meas, TOPIC_MEASUREMENTS)[:self.n]
-            foot = self.fk.forward(y)
+            foot = self.fk.forward(y, ns_of(msg.header.stamp) // self.tick_ns)   # tick k, as the simulator's
         except RigError as exc:
             safe_publish(self.pub_diag, diagnostic_array(self, 2, 'forward_kinematics', str(exc), self.rig.name))
             return

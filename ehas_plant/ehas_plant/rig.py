@@ -36,7 +36,7 @@ from .mechanisms import MECHANISM_TYPES, leg_mechanism_from_dict
 from .params import HydraulicModel, IOParams, RigEffects, SensorParams, ServoEffects, SupplyParams, TimingParams
 from .schema import choice, from_dict, merge, param, to_dict
 
-__all__ = ['Gains', 'GainSets', 'ControllerSettings', 'resolve_gains', 'POLARITY_WIRING', 'DemandSettings', 'Actuator', 'Rig', 'load_rig', 'rig_from_dict',
+__all__ = ['Gains', 'GainSets', 'PhaseModes', 'ControllerSettings', 'resolve_gains', 'POLARITY_WIRING', 'DemandSettings', 'Actuator', 'Rig', 'load_rig', 'rig_from_dict',
            'config_dir', 'rig_path', 'available_rigs', 'load_yaml', 'parse_yaml_value']
 
 CONTROLLER_TYPES = ('pi', 'pid', 'cffpi', 'osffpi', 'osffpid')
@@ -70,6 +70,38 @@ class GainSets:
 
 
 @dataclass(frozen=True, kw_only=True)
+class PhaseModes:
+    """Section ``controller.phase_modes``: the control law of each valve in each phase of a plan with phases
+    (the quadruped; manipulators spec 3.5, 4.2, 4.5, 8). The plan labels each phase 'pid' (the initialization
+    ramp and the hold) or 'selected' (``controller.type``); the laws switch at those boundaries
+    (:mod:`ehas_control.phased`, which also hands the integrator over)."""
+
+    transverse_law: str = choice('pid', choices=('pid', 'selected'),
+                                 doc="law of the transverse (roll) valves: 'pid' in every phase (they hold their "
+                                     "position, spec 3.5, 4.2 [T]) or 'selected' as the others [A]",
+                                 ref='manipulators spec 3.5, 4.2, 4.5')
+    #: gains of the transverse valves on PID (spec 3.5: not stated; [A] the quadruped's PID set)
+    transverse_gains: Gains = None  # type: ignore[assignment]
+    ramp_law: str = choice('pid', choices=('pid', 'selected'),
+                           doc="law of the lower and upper valves in the phases the plan labels 'pid' (the "
+                               "initialization ramp and hold): 'pid' [T] or 'selected'",
+                           ref='manipulators spec 3.5, 4.5')
+    ramp_gains: str = choice('current_run', choices=('current_run', 'pid_set'),
+                             doc="gains of that PID: 'current_run' the selected law's gains ([T] spec 3.5: 'PID "
+                                 "only, with the gains of the current run') or 'pid_set' gain_sets.pid",
+                             ref='manipulators spec 3.5')
+    handover: str = choice('bumpless', choices=('bumpless', 'carry'),
+                           doc="at a law switch: 'bumpless' the new law's integral back-calculated so that its "
+                               "voltage at the switch tick equals the old law's [A]; 'carry' the feedback state "
+                               "copied as it is (the feedforward steps in)", ref='manipulators spec 8')
+
+    def validate(self, path: str = '') -> None:
+        if self.transverse_law == 'pid' and self.transverse_gains is None:
+            key = (path + '.' if path else '') + 'transverse_gains'
+            raise ConfigError(f"missing parameter {key!r}: the transverse valves' PID gains (kp, ki, kd)")
+
+
+@dataclass(frozen=True, kw_only=True)
 class ControllerSettings:
     """Which control law runs on every valve, and its conventions."""
 
@@ -78,6 +110,8 @@ class ControllerSettings:
     gain_sets: GainSets = None  # type: ignore[assignment]
     #: the gains the selected law runs with: the file's ``controller.gains`` over the law's ``gain_sets`` entry
     gains: Gains = None  # type: ignore[assignment]
+    #: per-phase laws of a plan with phases (the quadruped; None elsewhere): :class:`PhaseModes`
+    phase_modes: PhaseModes = None  # type: ignore[assignment]
     retraction_signs: str = choice('physical', choices=('physical', 'thesis'),
                                    doc='signs of the retraction leakage/compressibility voltages: '
                                        'physical (derived, default) or thesis (as printed, 3.10b/3.11b/3.4a)')
@@ -186,7 +220,9 @@ class Rig:
     @property
     def score_start(self) -> float:
         """Time [s] from which a run is scored: after the plan's settling hold (0 on the bench)."""
-        return self.plan.settle_time if self.plan is not None else 0.0
+        if self.plan is None:
+            return 0.0
+        return getattr(self.plan, 'score_start', self.plan.settle_time)   # the quadruped: after its lead-in
 
     @property
     def frequency(self) -> float:
@@ -215,6 +251,9 @@ class Rig:
                                   f'--set plan.vertical_stroke=... or plan.circle_radius=..., not --amplitude')
             if changes:
                 base = self.with_overrides({f'plan.{k}': v for k, v in changes.items()})
+            if frequency is not None and getattr(base.plan, 'type', '') in ('walk_representative', 'static_walk'):
+                raise ConfigError(f'rig {self.name!r}: --freq sets the heave\'s frequency (spec 4.2); the '
+                                  f'{base.plan.type} plan is timed by --set plan.phase_time=... (spec 4.4, 4.5)')
             frequency = cycles = None
         elif plan is not None:
             raise ConfigError(f'rig {self.name!r} has no task-space plan (section \'plan\'); '
@@ -576,6 +615,7 @@ def _rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     mechanism_type, mechanism = _mechanism_section(data.get('mechanism') or {}, actuators, supply, source)
     plan = _plan_section(data.get('plan'), mechanism_type, mechanism, source)
     controller = from_dict(ControllerSettings, resolve_gains(_section(data, 'controller', source)), 'controller')
+    _check_phase_modes(controller, mechanism_type, source)
     _check_polarity(actuators, controller.valve_polarity)
     return Rig(
         name=str(data.get('name', Path(source).stem)),
@@ -627,6 +667,17 @@ def _check_relief(plant: HydraulicModel, effects: Any, where: str) -> None:
         raise ConfigError(f"parameter {where + '.rig.effects.relief_pressure_vd'!r} = {relief:g} Pa must be above "
                           f"the pump's cut-in pressure {where + '.rig.model.pump.cutin_pressure'!r} = "
                           f"{pump.cutin_pressure:g} Pa (the relief would open before the compensator)")
+
+
+def _check_phase_modes(controller: ControllerSettings, mechanism_type: str, source: str) -> None:
+    """``controller.phase_modes`` belongs to a plan with phases (the quadruped), which needs it: without it
+    the transverse valves would silently run the selected law (spec 3.5: they are on PID throughout)."""
+    if mechanism_type == 'quadruped_body' and controller.phase_modes is None:
+        raise ConfigError(f"{source}: missing parameter 'controller.phase_modes' (the quadruped's per-phase laws: "
+                          f"transverse_law, transverse_gains, ramp_law, ramp_gains, handover; spec 3.5)")
+    if mechanism_type != 'quadruped_body' and controller.phase_modes is not None:
+        raise ConfigError(f"parameter 'controller.phase_modes': only a plan with phases has per-phase laws (the "
+                          f"quadruped, mechanism quadruped_body); this rig's mechanism is {mechanism_type!r}")
 
 
 def _check_polarity(actuators: list[Actuator], polarity: str) -> None:
@@ -705,7 +756,13 @@ def _plan_section(sec: Any, mechanism_type: str, mechanism: Any, source: str) ->
     if sec is None:
         if mechanism_type == 'leg_links':
             raise ConfigError(f'{source}: a leg_links rig needs a section \'plan\' (the foot plan)')
+        if mechanism_type == 'quadruped_body':
+            raise ConfigError(f'{source}: a quadruped_body rig needs a section \'plan\' (the body and foot plan)')
         return None
+    if mechanism_type == 'quadruped_body':
+        # spec 4.2-4.5: heave, walk_representative, static_walk (ehas_kinematics.body_plans)
+        from ehas_kinematics.body_plans import QuadrupedPlanSettings
+        return from_dict(QuadrupedPlanSettings, sec, 'plan')
     if mechanism_type != 'leg_links':
         raise ConfigError(f'{source}: section \'plan\' needs a task-space mechanism (leg_links); '
                           f'this rig\'s demand is section \'demand\'')
