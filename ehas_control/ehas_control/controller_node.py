@@ -12,7 +12,8 @@ the sample it answers.
 
 Parameters: ``actuator`` (which valve; default the rig's first), ``mode``, and
 the rig's ``rig.*`` parameters (the controller type, gains and model set come
-from ``rig.controller``).
+from ``rig.controller``). On a plan with phases (the quadruped) the law changes at the phase
+boundaries (:mod:`ehas_control.phased`), at the tick ``stamp // tick`` as in the offline simulator.
 """
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ from ehas_plant.node_parameters import GUARD_PARAMETERS, STAMP_FUTURE_TICKS, Liv
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from .controllers import VoltageCommand, make_controller
+from .controllers import VoltageCommand
+from .phased import PhasedController, make_valve_controller
 from .monitor_gate import DEFAULT_STALE_TICKS, GatedMonitor
 from .monitoring import ConditionMonitor, demand_phase
 
@@ -62,8 +64,10 @@ class ValveControllerNode(RigNode):
             raise ConfigError(f"parameter 'actuator' = {self.actuator!r}; the rig's actuators are {names}")
         self.index = names.index(self.actuator)
         act = self.rig.actuators[self.index]
-        self.controller = make_controller(self.rig.controller_for(act), self.rig.controller_model(act),
-                                          self.rig.timing.tick)
+        # the plan's per-phase laws (the quadruped, spec 3.5, 4.5): switched by tick index as the simulator does
+        from ehas_kinematics.motion import controller_phases
+        self.controller = make_valve_controller(self.rig, act, controller_phases(self.rig), self.rig.timing.tick)
+        self.phased = isinstance(self.controller, PhasedController)
         # load the compiled kernels now (numba loads a cached function on its first call, ~0.1 s),
         # not on the first tick; reset() then restores the initial state exactly
         self.controller.update((0.0, 0.0, 0.0, 0.0), 0.0)
@@ -154,6 +158,8 @@ class ValveControllerNode(RigNode):
         self.last_answered = stamp_ns // self.tick_ns
         self.answered_any = True
         try:
+            if self.phased:
+                self.controller.select(stamp_ns // self.tick_ns)
             cmd = self.controller.update(demand, y)
         except RigError as exc:
             # a NaN input: command 0 V (the io_module forwards it) and say why
