@@ -150,3 +150,20 @@ def test_every_arrangement_runs_the_same_nodes_and_exits_cleanly(arranged_run):
     else:
         assert set(res.exit_codes) == {'recorder', *nodes}
     assert all(c == 0 for c in res.exit_codes.values()), res.exit_codes
+
+
+def test_one_real_time_factor_per_run(lockstep_run):
+    """The plant's figure (its ticks over their wall time, first tick to last) is in the recording at full
+    precision and is the one its log prints; the summary, --json and the bench read it from there."""
+    import re
+    from ehas_bringup.mcap_reader import run_complete
+    rig, res = lockstep_run
+    done = run_complete(res.mcap)
+    assert done is not None and done['mode'] == 'lockstep'
+    assert done['ticks'] == len(simulate(rig))
+    assert done['realtime_factor'] == pytest.approx(done['ticks'] * rig.timing.tick / done['wall_time_s'], rel=1e-12)
+    log = (res.run_dir / 'logs' / 'plant.log').read_text()
+    m = re.search(r'run complete: (\d+) ticks in ([0-9.]+) s wall \(([0-9.]+) ticks/s, ([0-9.]+)x real time', log)
+    assert m, log
+    assert int(m.group(1)) == done['ticks']
+    assert float(m.group(4)) == pytest.approx(round(done['realtime_factor'], 3), abs=1e-9)

@@ -476,25 +476,24 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
         sys.stderr.write('bench: lockstep graph, 3 cycles at 1 Hz ...\n')
         ls = run_graph(rig.with_options(controller='osffpi', frequency=1.0, cycles=3), mode='lockstep',
                        run_root=Path(tmp), progress=False, arrangement=getattr(args, 'arrangement', None))
-        factor = ls.ticks * rig.timing.tick / ls.clocked_wall_s if ls.clocked_wall_s else float('nan')
+        factor = _plant_factor(ls)
+        factor = float('nan') if factor is None else factor
         res['lockstep'] = {'ticks': ls.ticks, 'wall_s': ls.clocked_wall_s, 'realtime_factor': factor,
                            'cpu_cores_per_node': ls.cpu_per_node, 'problems': ls.problems}
-        lines.append(f"  lockstep graph + recorder: {ls.ticks / ls.clocked_wall_s:.0f} ticks/s = {factor:.2f}x real "
-                     f"time, CPU {sum(ls.cpu_per_node.values()):.2f} cores")
+        lines.append(f"  lockstep graph + recorder: {factor / rig.timing.tick:.0f} ticks/s = {factor:.2f}x real "
+                     f"time (first tick to last, the plant's figure), CPU {sum(ls.cpu_per_node.values()):.2f} cores")
     lines.append('  targets: realtime >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.6 cores; lockstep >= 1.0x')
     return res
 
 
 # --- the graph against the number of valves, per arrangement (issue 9) ----------------------------------
 
-def _clock_log_rate(res) -> float | None:
-    """The plant's own lockstep figure ('run complete: K ticks in W s wall'): x real time over the ticks only."""
-    import re
-    for log in sorted((res.run_dir / 'logs').glob('*.log')):
-        m = re.search(rb'run complete: (\d+) ticks in ([0-9.]+) s wall', log.read_bytes())
-        if m:
-            return int(m.group(1)) * 1e-3 / float(m.group(2))
-    return None
+def _plant_factor(res) -> float | None:
+    """The run's one real-time factor: the plant's ticks over their own wall time (first tick to last), as its
+    log, the run summary and ``--json`` give it (:func:`ehas_bringup.mcap_reader.run_complete`)."""
+    from .mcap_reader import run_complete
+    done = run_complete(res.mcap) if res.mcap.exists() else None
+    return done['realtime_factor'] if done else None
 
 
 def _container_profile(res) -> str | None:
@@ -545,7 +544,7 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
                 ls = run_graph(rig.with_options(cycles=lockstep_seconds), mode='lockstep', run_root=Path(tmp),
                                progress=False, arrangement=arr)
                 load2 = os.getloadavg()[0]
-                own = _clock_log_rate(ls)
+                own = _plant_factor(ls)
                 to_exit = ls.ticks * rig.timing.tick / ls.clocked_wall_s if ls.clocked_wall_s else None
                 row = {'valves': nv, 'arrangement': arr,
                        'realtime': {'timing': tm, 'cpu_cores_per_process': rt.cpu_per_node,

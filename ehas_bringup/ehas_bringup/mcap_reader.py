@@ -31,7 +31,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from .mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC, RUN_INFO_ATTACHMENT, RecorderError,
                           normalize_type_name)
 
-__all__ = ['RawMessage', 'is_complete', 'read_raw_messages', 'read_messages', 'summary', 'format_summary',
+__all__ = ['RawMessage', 'run_complete', 'is_complete', 'read_raw_messages', 'read_messages', 'summary', 'format_summary',
            'get_message_class', 'attachments', 'rig_description', 'run_info', 'decode_string_cdr']
 
 _MAGIC = b'\x89MCAP0\r\n'
@@ -169,6 +169,29 @@ def decode_string_cdr(data: bytes) -> str:
     if n < 1 or 8 + n > len(data):
         raise RecorderError('not a CDR std_msgs/String (bad length)')
     return data[8:8 + n - 1].decode('utf-8')
+
+
+def run_complete(path: str | os.PathLike) -> dict[str, Any] | None:
+    """The plant's ``run complete`` status of a recording (``/diagnostics``): ``ticks``, ``wall_time_s`` (first
+    tick to last), ``realtime_factor``, ``overruns``, ``mode``; None when the run did not complete (stopped,
+    killed) or predates it. The one real-time factor of a run: the plant's log, the run summary, ``--json``
+    and the bench all give this figure."""
+    found = None
+    for _topic, _type, _t, msg in read_messages(path, ['/diagnostics']):
+        for st in msg.status:
+            if st.name == 'plant' and st.message == 'run complete':
+                found = {kv.key: kv.value for kv in st.values}
+    if found is None:
+        return None
+    out: dict[str, Any] = {'mode': found.get('mode', '')}
+    for key, conv in (('ticks', int), ('wall_time_s', float), ('realtime_factor', float), ('overruns', int)):
+        try:
+            out[key] = conv(found[key])
+        except (KeyError, ValueError):
+            pass
+    if 'realtime_factor' not in out and out.get('wall_time_s'):
+        return None        # an older recording's status without the factor: not this figure
+    return out
 
 
 def rig_description(path: str | os.PathLike) -> str | None:

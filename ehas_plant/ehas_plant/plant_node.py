@@ -151,11 +151,7 @@ class PlantNode(RigNode):
                 self.k += 1
                 if self.ticks and self.k >= self.ticks:
                     self.done = True
-                    wall = time.monotonic() - started
-                    self.get_logger().info(f'run complete: {self.k} ticks in {wall:.3f} s wall '
-                                           f'({self.k / wall:.1f} ticks/s, {self.k * self.tick / wall:.3f}x real time)')
-                    self.diagnostics(0, 'run complete', ticks=self.k, wall_time_s=f'{wall:.3f}',
-                                     ticks_per_s=f'{self.k / wall:.1f}')
+                    self._run_complete(time.monotonic() - started)
                     break
                 self._publish_tick()
 
@@ -198,12 +194,14 @@ class PlantNode(RigNode):
         yield from self._wait_for_graph()
         enter_loop(self, 'realtime loop')
         period = self.tick
+        started = time.monotonic()
         while running() and not self.done:
             self.plant.advance(self.coil, period)
             self.k += 1
             self._publish_tick(time.time_ns())
             if self.ticks and self.k >= self.ticks:
                 self.done = True
+                self._run_complete(time.monotonic() - started)
                 break
             if not (yield TICK):
                 self.overruns += 1
@@ -211,6 +209,18 @@ class PlantNode(RigNode):
                 self.diagnostics(1 if self.overruns else 0, f'{self.overruns} overruns in {self.k} ticks',
                                  ticks=self.k, overruns=self.overruns)
 
+
+    def _run_complete(self, wall: float) -> None:
+        """The run's one real-time factor: its ticks over the wall time from the first tick to the last
+        (start-up and shutdown excluded), in the log and, full precision, on ``/diagnostics`` (status
+        ``plant``, message ``run complete``), from which ``analyze``, the run summary, ``--json`` and the
+        bench take it (:func:`ehas_bringup.mcap_reader.run_complete`)."""
+        factor = self.k * self.tick / wall if wall > 0 else float('nan')
+        late = f', {self.overruns} overruns' if self.mode == 'realtime' else ''
+        self.get_logger().info(f'run complete: {self.k} ticks in {wall:.3f} s wall ({self.k / wall:.1f} ticks/s, '
+                               f'{factor:.3f}x real time{late})')
+        self.diagnostics(0, 'run complete', ticks=self.k, wall_time_s=repr(wall), realtime_factor=repr(factor),
+                         ticks_per_s=f'{self.k / wall:.1f}', overruns=self.overruns, mode=self.mode)
 
     def finish(self) -> None:
         """After the loop: let the readers (the recorder above all) acknowledge the last samples."""
