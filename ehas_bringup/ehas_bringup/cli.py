@@ -225,6 +225,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     from ehas_plant.rig import load_rig
 
     from .leg_report import is_leg_rig, report_from_args
+    if load_rig(args.rig).mechanism_type == 'quadruped_body':
+        from .quadruped_report import quadruped_report
+        out = Path(args.out) if args.out else repo_root() / 'reports' / 'quadruped'
+        res = quadruped_report(args.rig, out, overrides=parse_overrides(args.overrides), plots=not args.no_plots)
+        _emit({k: v for k, v in res.items() if k != 'text'}, args.json, res['text'])
+        return 0
     if is_leg_rig(load_rig(args.rig)):
         res = report_from_args(args, repo_root() / 'reports')
         _emit(res, args.json, res['text'])

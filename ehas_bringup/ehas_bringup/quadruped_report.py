@@ -34,7 +34,7 @@ import numpy as np
 from .indices import leg_indices
 
 __all__ = ['evaluate_quadruped', 'format_quadruped_result', 'index_amplitude', 'support_margin_run',
-           'foot_slip']
+           'foot_slip', 'REPORT_RUNS', 'claims', 'quadruped_report']
 
 LEGS = (1, 2, 3, 4)
 
@@ -205,3 +205,197 @@ def format_quadruped_result(res: dict[str, Any]) -> str:
     for n in res.get('notes', []):
         lines.append(f'  note: {n}')
     return '\n'.join(lines)
+
+
+# ---------------------------------------------------------------- the report (./ehas report --rig quadruped)
+
+#: the report's runs: (key, plan, controller, heave frequency or None)
+REPORT_RUNS = (('heave_0.1_pid', 'heave', 'pid', 0.1), ('heave_0.1_osffpid', 'heave', 'osffpid', 0.1),
+               ('heave_0.2_pid', 'heave', 'pid', 0.2), ('heave_0.2_osffpid', 'heave', 'osffpid', 0.2),
+               ('walk_pid', 'walk_representative', 'pid', None), ('walk_osffpid', 'walk_representative', 'osffpid', None),
+               ('static_walk_osffpid', 'static_walk', 'osffpid', None))
+
+
+def _claim(text: str, ok: bool | None, figure: str, shown: str) -> dict[str, Any]:
+    return {'claim': text, 'verdict': 'not decided' if ok is None else ('holds' if ok else 'does not hold'),
+            'figure': figure, 'emulation': shown}
+
+
+def claims(res: dict[str, dict[str, Any]], runs: dict[str, Any]) -> list[dict[str, Any]]:
+    """The spec 5.5 claims (and the issue's must-shows) beside what the runs show; a claim whose runs are
+    missing is 'not decided'."""
+    out = []
+
+    def i(key, name):
+        return res[key]['indices'][name] if key in res else None
+
+    for f in ('0.1', '0.2'):
+        a, b = i(f'heave_{f}_osffpid', 'IAE_com_z'), i(f'heave_{f}_pid', 'IAE_com_z')
+        out.append(_claim(f'heave {f} Hz: OSFFPID tracks the COM height better than PID', None if a is None or b is None
+                          else a < b, 'heave_tracking.png', f'IAE_com_z OSFFPID {a!r} vs PID {b!r}'))
+    for law in ('pid', 'osffpid'):
+        a, b = i(f'heave_0.1_{law}', 'IAE_com_z'), i(f'heave_0.2_{law}', 'IAE_com_z')
+        out.append(_claim(f'heave: errors grow with frequency ({law.upper()})', None if a is None or b is None
+                          else b > a, 'heave_tracking.png', f'IAE_com_z 0.1 Hz {a!r}, 0.2 Hz {b!r}'))
+    for k in ('IAE_com_x', 'IAE_com_z', 'IAE_foot_x', 'IAE_foot_z'):
+        a, b = i('walk_osffpid', k), i('walk_pid', k)
+        out.append(_claim(f'walk: OSFFPID below PID in {k}', None if a is None or b is None else a < b, 'walk.png',
+                          f'{k} OSFFPID {a!r} vs PID {b!r}'))
+    for law in ('pid', 'osffpid'):
+        key = f'walk_{law}'
+        if key in res:
+            c = res[key]['indices']['IAE_com_x'] + res[key]['indices']['IAE_com_z']
+            f_ = res[key]['indices']['IAE_foot_x'] + res[key]['indices']['IAE_foot_z']
+            out.append(_claim(f'walk ({law.upper()}): the COM tracks slightly better than the foot', c < f_,
+                              'walk.png', f'IAE_com x+z {c:.4g} vs IAE_foot x+z {f_:.4g}'))
+    if 'walk_osffpid' in runs and 'walk_pid' in runs:
+        tail = {}
+        for law in ('pid', 'osffpid'):
+            r = runs[f'walk_{law}']
+            t, e = r['t'], np.abs(r['com/z_d'] - r['com/z'])
+            end = r.rig.score_start + r.rig.plan.duration
+            tail[law] = (float(np.mean(e[(t >= r.rig.score_start) & (t < r.rig.score_start + 1.0)])),
+                         float(np.mean(e[(t >= end - 1.0) & (t < end)])))
+        ok = tail['osffpid'][1] < 0.5 * tail['osffpid'][0] and tail['pid'][1] > 0.5 * tail['pid'][0]
+        out.append(_claim('walk: the COM height error dies out under OSFFPID, PID leaves a residual', ok, 'walk.png',
+                          'mean |e_com_z| first / last second [m]: ' + ', '.join(
+                              f'{k.upper()} {v[0]:.3g} / {v[1]:.3g}' for k, v in tail.items())))
+    if 'walk_osffpid' in runs:
+        r = runs['walk_osffpid']
+        t = r['t']
+        sw = (t >= r.rig.score_start + r.rig.plan.phase_time + r.rig.plan.dwell)
+        sd = {n: float(np.std(r[f'{n}/error'][sw])) for n in (a.name for a in r.rig.actuators)}
+        leg4 = max(sd['lower_4'], sd['upper_4'])
+        others = max(v for n, v in sd.items() if not n.endswith('_4') and not n.startswith('transverse'))
+        out.append(_claim("walk: leg 4's actuator errors vary during its swing, the others' stay nearly constant",
+                          leg4 > 2.0 * others, 'voltages.png', f'std of e in the swing: leg 4 {leg4:.3g} m, '
+                                                               f'others max {others:.3g} m'))
+        k = int(round(r.rig.plan.init_time / r.rig.timing.tick))
+        worst = max(abs(float(r[f'{a.name}/error'][k])) for a in r.rig.actuators)
+        out.append(_claim('initialization: all pistons reach their ramp targets within T_i', worst < 1e-3, 'walk.png',
+                          f'largest |e| at t = T_i: {worst * 1e3:.3f} mm'))
+    if 'static_walk_osffpid' in res:
+        s = res['static_walk_osffpid']['indices']
+        m, slip = s.get('support_margin_min'), s.get('foot_slip_max')
+        out.append(_claim('static walk: the support margin stays positive throughout', None if m is None else m > 0.0,
+                          'support.png', f'support_margin_min {m!r} m'))
+        out.append(_claim('static walk: no stance foot slips more than 1 mm', None if slip is None else slip <= 1e-3,
+                          'support.png', f'foot_slip_max {slip!r} m'))
+    return out
+
+
+def _plots(runs: dict[str, Any], out, plan_of) -> list[str]:
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from .analysis import save_png
+    files = []
+    heave = [k for k in runs if k.startswith('heave_')]
+    if heave:
+        fig, ax = plt.subplots(2, 2, figsize=(11, 6), sharex='col')
+        for col, f in enumerate(('0.1', '0.2')):
+            for law, style in (('pid', '-'), ('osffpid', '--')):
+                r = runs.get(f'heave_{f}_{law}')
+                if r is None:
+                    continue
+                t = r['t']
+                ax[0, col].plot(t, r['com/z'] * 1e3, style, label=f'{law.upper()} measured')
+                ax[1, col].plot(t, (r['com/z_d'] - r['com/z']) * 1e3, style, label=law.upper())
+            r0 = runs.get(f'heave_{f}_pid') or runs.get(f'heave_{f}_osffpid')
+            if r0 is not None:
+                ax[0, col].plot(r0['t'], r0['com/z_d'] * 1e3, 'k:', label='demand')
+            ax[0, col].set_title(f'heave {f} Hz: COM height [mm]')
+            ax[1, col].set_ylabel('e_com_z [mm]')
+            ax[1, col].set_xlabel('t [s]')
+            ax[0, col].legend(fontsize=7)
+            ax[1, col].legend(fontsize=7)
+        files.append(save_png(fig, out / 'heave_tracking.png'))
+        plt.close(fig)
+    walk = [k for k in ('walk_pid', 'walk_osffpid') if k in runs]
+    if walk:
+        fig, ax = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+        for k in walk:
+            r = runs[k]
+            t = r['t']
+            for a, (c, lab) in enumerate((('com/x', 'COM x'), ('com/z', 'COM z'), ('foot4/rx', 'foot 4 x - anchor'),
+                                          ('foot4/rz', 'foot 4 z - anchor'))):
+                ax[a].plot(t, r[c] * 1e3, label=f'{k.split("_")[1].upper()}')
+                if k == walk[0]:
+                    ax[a].plot(t, r[f'{c}_d'] * 1e3, 'k:', label='demand')
+                ax[a].set_ylabel(f'{lab} [mm]')
+        ax[0].legend(fontsize=7)
+        ax[-1].set_xlabel('t [s]')
+        fig.suptitle('representative serial-parallel experiment (spec 4.5)')
+        files.append(save_png(fig, out / 'walk.png'))
+        plt.close(fig)
+        r = runs[walk[-1]]
+        fig, ax = plt.subplots(4, 1, figsize=(10, 8), sharex=True)
+        for a, n in enumerate(('lower_4', 'upper_4', 'lower_1', 'upper_1')):
+            t = r['t']
+            for c in ('voltage', 'v_f0', 'v_fl', 'v_fbeta', 'v_b'):
+                ax[a].plot(t, r[f'{n}/{c}'], label=c, lw=0.8)
+            ax[a].set_ylabel(f'{n} [V]')
+        ax[0].legend(fontsize=7, ncol=5)
+        ax[-1].set_xlabel('t [s]')
+        fig.suptitle(f'valve voltages and their composition ({walk[-1]})')
+        files.append(save_png(fig, out / 'voltages.png'))
+        plt.close(fig)
+    sw = runs.get('static_walk_osffpid')
+    if sw is not None:
+        plan = plan_of(sw)
+        t = sw['t']
+        fig, ax = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+        st = plan.stance_array(t)
+        for j in LEGS:
+            ax[0].fill_between(t, j - 0.4, j + 0.4, where=st[:, j - 1], step='post', color='C0', alpha=0.6)
+            if f'true/foot_{j}/contact' in sw.columns:
+                ax[0].plot(t, j - 0.4 + 0.8 * (sw[f'true/foot_{j}/contact'] > 0), 'k', lw=0.5)
+        ax[0].set_yticks(list(LEGS))
+        ax[0].set_ylabel('foot (bar: planned stance; line: plant contact)')
+        _, margin, source = support_margin_run(sw, plan)
+        ax[1].plot(t, margin * 1e3)
+        ax[1].axhline(0.0, color='r', lw=0.5)
+        ax[1].set_ylabel('support margin [mm]')
+        ax[1].set_xlabel(f't [s] ({source})')
+        fig.suptitle('static walk: gait diagram and support margin (spec 4.4)')
+        files.append(save_png(fig, out / 'support.png'))
+        plt.close(fig)
+    return files
+
+
+def quadruped_report(rig_name: str, out, *, overrides: dict[str, Any] | None = None, keys=None,
+                     progress: bool = True, plots: bool = True) -> dict[str, Any]:
+    """Run :data:`REPORT_RUNS` (or the ``keys`` among them) offline, score them, plot and list the claims."""
+    import json
+    from pathlib import Path
+
+    from ehas_plant.rig import load_rig
+
+    from .simulator import simulate
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = load_rig(rig_name).with_overrides(overrides or {}, label='--set')
+    runs, res = {}, {}
+    for key, plan, law, freq in REPORT_RUNS:
+        if keys is not None and key not in keys:
+            continue
+        rig = base.with_options(plan=plan, controller=law, frequency=freq)
+        runs[key] = simulate(rig, progress=progress)
+        res[key] = evaluate_quadruped(runs[key])
+    result = {'rig': base.name, 'runs': res, 'claims': claims(res, runs)}
+    if plots:
+        result['plots'] = _plots(runs, out, _plan)
+    (out / 'quadruped_report.json').write_text(json.dumps(result, indent=1, default=float))
+    lines = [f'quadruped report ({base.name}), {len(res)} runs -> {out}']
+    for key, r in res.items():
+        i = r['indices']
+        lines.append(f"  {key:22s} IAE_com_x {i['IAE_com_x']:.4g}  IAE_com_z {i['IAE_com_z']:.4g}  "
+                     f"IAE_foot_x {i['IAE_foot_x']:.4g}  IAE_foot_z {i['IAE_foot_z']:.4g}  "
+                     f"support_min {i.get('support_margin_min', float('nan')) * 1e3:.2f} mm  "
+                     f"slip_max {i.get('foot_slip_max', float('nan')) * 1e3:.3f} mm")
+    lines.append('  spec 5.5 claims:')
+    for c in result['claims']:
+        lines.append(f"    [{c['verdict']}] {c['claim']} ({c['figure']}): {c['emulation']}")
+    result['text'] = '\n'.join(lines)
+    return result
