@@ -129,12 +129,14 @@ mechanism:
     lower_member_inertia: 0.04602
     lower_cylinder_body_inertia: 0.01814
     lower_piston_inertia: 0.00302
-  contact:              # spec 8 [A]: stiff foot-ground springs with damping and regularised Coulomb friction
+  contact:              # spec 8 [A]: stiff foot-ground springs with damping, Coulomb friction regularised by the pad's compliance
     stiffness: 1.0e6            # N/m
     damping: 2.0e3              # N s/m
     damping_depth: 1.0e-4       # m (damping fades in: continuous at touchdown)
     friction_coefficient: 0.8   # rubber pad on the floor
-    slip_velocity: 2.0e-3       # m/s
+    tangential_stiffness: 1.0e5 # N/m: the pad's bristles (no creep below mu F_n)
+    tangential_damping: 300.0   # N s/m
+    friction_onset_force: 10.0  # N: friction fades in with the normal force
     ground_height: 0.0          # m
   hose:                 # spec 1.2 [A]: slowly varying 0-50 N per axis, off by default (--set mechanism.hose.enabled=true)
     enabled: false

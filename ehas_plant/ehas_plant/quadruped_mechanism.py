@@ -82,8 +82,12 @@ class FootContact:
 
     Normal (push-only): F_n = max(0, k d - c min(d / d_c, 1) Z_f'), d = ground_height - Z_f > 0; the damping
     fades in over the first ``damping_depth`` of penetration so the force is continuous at touchdown.
-    Tangential (regularised Coulomb): F_t = -mu F_n v_t / sqrt(|v_t|^2 + v_s^2), v_t the foot's ground-plane
-    velocity. A foot above the ground (d <= 0) carries nothing.
+    Tangential: Coulomb friction regularised by the pad's tangential compliance (a bristle model of the LuGre
+    kind without Stribeck, 2-D): the bristle deflection z (X, Y) obeys z' = v_t - s0 |v_t| z / g with
+    g = mu (F_n + f_on), and F_t = -w (s0 z + s1 z'), w = min(1, F_n / f_on). A standing foot sticks (z' = 0
+    at v_t = 0: no creep under a tangential load below mu F_n), a loaded one slides at |F_t| -> mu F_n; the
+    force fades in and out with the normal force, so it is continuous at touchdown and lift-off. A foot above
+    the ground (d <= 0) carries nothing; its bristle relaxes while it moves.
     """
 
     stiffness: float = param(1.0e6, unit='N/m', doc='normal stiffness k per foot [A]', ref='spec 8',
@@ -93,8 +97,12 @@ class FootContact:
                                  '(continuous force at touchdown)', minimum=0, exclusive_minimum=True)
     friction_coefficient: float = param(0.8, unit='', doc='Coulomb friction mu of the rubber pad on the floor [A]',
                                         ref='spec 1.1 (rubber pad), 8', minimum=0)
-    slip_velocity: float = param(2.0e-3, unit='m/s', doc='regularisation v_s of the friction [A]: below it the '
-                                 'friction is viscous (mu F_n / v_s)', minimum=0, exclusive_minimum=True)
+    tangential_stiffness: float = param(1.0e5, unit='N/m', doc='s0, the pad\'s tangential (bristle) stiffness '
+                                        '[A]', minimum=0, exclusive_minimum=True)
+    tangential_damping: float = param(300.0, unit='N s/m', doc='s1, the bristles\' damping [A]', minimum=0)
+    friction_onset_force: float = param(10.0, unit='N', doc='f_on: the friction fades in over the first f_on of '
+                                        'normal force, and g = mu (F_n + f_on) keeps the bristle law finite in '
+                                        'swing [A]', minimum=0, exclusive_minimum=True)
     ground_height: float = param(0.0, unit='m', doc='ground Z in {W} (the rest feet stand at Z = 0, spec 0.3)')
 
 

@@ -15,6 +15,7 @@ state is the strokes and their rates, the chamber pressures, then this mechanism
 
     x[4n:4n+3]  p (world) [m]          x[4n+6:4n+9]   v_b, C's velocity in body axes [m/s]
     x[4n+3:4n+6] (phi, vartheta, psi)  x[4n+9:4n+12]  w_b, the body's angular velocity in body axes [rad/s]
+    x[4n+12:4n+20] per foot its friction bristles' deflection z_j (X, Y in {W}) [m]
 
 Geometry of a point (spec 2.5 with the body's rotation): a leg-plane point P = (P_x, P_z) of leg j is, in
 body axes relative to C, c = o_j + Q_j P with o_j the anchor (5.5, spec 2.5 step 2) and
@@ -63,10 +64,13 @@ d^2y_t/dtheta^2 theta'^2; p' = R v_b and the Euler rates from w_b (ZYX kinematic
 holds v_b = w_b = 0 (the body's rows replaced by u_b' = 0).
 
 Contact (spec 8 [A], :class:`ehas_plant.quadruped_mechanism.FootContact`): per foot tip f_j in {W},
-penetration d = Z_g - Z_f; for d > 0: F_n = max(0, k d - c min(d / d_c, 1) Z_f'), F_t = -mu F_n v_t /
-sqrt(|v_t|^2 + v_s^2). The normal force is continuous at touchdown (the damping fades in over d_c) and at
-lift-off (it reaches zero there); what remains is a kink of the right-hand side, which the stepper's
-RK4 crosses at its fixed step (docs/quadruped_plant.md measures the error across it).
+penetration d = Z_g - Z_f; for d > 0: F_n = max(0, k d - c min(d / d_c, 1) Z_f'). Friction through each
+foot's bristle deflection z_j (X, Y in {W}; state x[4n+12+2(j-1) : +2]): z' = v_t - s0 |v_t| z / g,
+g = mu (F_n + f_on), F_t = -min(1, F_n / f_on) (s0 z + s1 z') (Coulomb regularised by the pad's tangential
+compliance, LuGre kind without Stribeck: sticks without creep, slides at mu F_n). The forces are continuous
+at touchdown (the damping fades in over d_c, the friction over f_on) and at lift-off (F_n reaches zero
+there); what remains are kinks of the right-hand side, which the stepper's RK4 crosses at its fixed step
+(docs/quadruped_plant.md measures the error across them).
 """
 from __future__ import annotations
 
@@ -83,8 +87,8 @@ from ..hydraulics import JIT_OPTIONS
 __all__ = ['N_BODY_STATE', 'N_QUAD_ACTUATORS', 'QUADRUPED_CHANNELS', 'pack_quadruped_mechanism',
            'quadruped_rates', 'quadruped_outputs', 'hose_force', 'MP_HOSE']
 
-#: the body's entries in the state after the actuators' 4 n
-N_BODY_STATE = 12
+#: the mechanism's entries in the state after the actuators' 4 n: the body's 12, the feet's bristles 8
+N_BODY_STATE = 20
 N_QUAD_ACTUATORS = 12
 _NU = 18                      # generalized speeds: body 6 + 4 legs x 3
 
@@ -94,7 +98,7 @@ _NAMES = ('at_c', 'at_r', 'closed_t',
           'sig1', 'sig2', 'sig3', 'sig4', 'sy1', 'sy2', 'sy3', 'sy4',
           'body_mass', 'com_x', 'com_y', 'com_z', 'body_dx', 'body_dy', 'body_dz',
           'm_u', 'd_u', 'm_l', 'd_l', 'm_cl', 'd_cl', 'm_pl', 'd_pl', 'm_cu', 'd_cu', 'off_cu', 'm_pu', 'd_pu', 'off_pu',
-          'gravity', 'k_c', 'c_c', 'depth_c', 'mu', 'v_s', 'ground', 'suspended', 'hose_x', 'hose_y', 'hose_z')
+          'gravity', 'k_c', 'c_c', 'depth_c', 'mu', 's0', 's1', 'f_on', 'ground', 'suspended', 'hose_x', 'hose_y', 'hose_z')
 _IX = {name: G_SIZE + i for i, name in enumerate(_NAMES)}
 N_MP = G_SIZE + len(_NAMES)
 MP_ATC, MP_ATR, MP_CLT = _IX['at_c'], _IX['at_r'], _IX['closed_t']
@@ -106,7 +110,8 @@ MP_COM = _IX['com_x']
 MP_BD = _IX['body_dx']
 MP_LINKS = _IX['m_u']         # (mass, half-spread) x 4, then the upper cylinder's (m, d, offset) x 2
 MP_GRAV = _IX['gravity']
-MP_K, MP_C, MP_DC, MP_MU, MP_VS, MP_GROUND = (_IX[k] for k in ('k_c', 'c_c', 'depth_c', 'mu', 'v_s', 'ground'))
+MP_K, MP_C, MP_DC, MP_MU, MP_S0, MP_S1, MP_FON, MP_GROUND = (_IX[k] for k in ('k_c', 'c_c', 'depth_c', 'mu', 's0', 's1',
+                                                                              'f_on', 'ground'))
 MP_SUSP = _IX['suspended']
 MP_HOSE = _IX['hose_x']
 
@@ -143,7 +148,7 @@ def pack_quadruped_mechanism(mech) -> np.ndarray:
              m_pu=b.upper_piston_mass, d_pu=_spread(b.upper_piston_mass, b.upper_piston_inertia),
              off_pu=b.upper_rod_to_piston_com,
              gravity=mech.gravity, k_c=c.stiffness, c_c=c.damping, depth_c=c.damping_depth, mu=c.friction_coefficient,
-             v_s=c.slip_velocity, ground=c.ground_height, suspended=1.0 if mech.suspended else 0.0,
+             s0=c.tangential_stiffness, s1=c.tangential_damping, f_on=c.friction_onset_force, ground=c.ground_height, suspended=1.0 if mech.suspended else 0.0,
              hose_x=0.0, hose_y=0.0, hose_z=0.0)
     for j in (1, 2, 3, 4):
         ox, oy, _ = geo.anchor_offset(j)
@@ -465,6 +470,7 @@ def quadruped_core(mp, x, n, force, dx, diag):
             pen = mp[MP_GROUND] - fz
             fnx, fny, fnz = 0.0, 0.0, 0.0
             touching = 0.0
+            fn = 0.0
             if pen > 0.0:
                 ramp = pen / mp[MP_DC]
                 if ramp > 1.0:
@@ -472,8 +478,24 @@ def quadruped_core(mp, x, n, force, dx, diag):
                 fn = mp[MP_K] * pen - mp[MP_C] * ramp * wvz
                 if fn > 0.0:
                     touching = 1.0
-                    scale = -mp[MP_MU] * fn / math.sqrt(wvx * wvx + wvy * wvy + mp[MP_VS] * mp[MP_VS])
-                    fnx, fny, fnz = scale * wvx, scale * wvy, fn
+                else:
+                    fn = 0.0
+            # bristle friction (FootContact doc): z' = v_t - s0 |v_t| z / (mu (F_n + f_on)), F_t = -w (s0 z + s1 z')
+            zx, zy = x[o + 12 + 2 * j], x[o + 13 + 2 * j]
+            speed = math.sqrt(wvx * wvx + wvy * wvy)
+            rate = mp[MP_S0] * speed / (mp[MP_MU] * (fn + mp[MP_FON])) if mp[MP_MU] > 0.0 else 0.0
+            dzx = wvx - rate * zx
+            dzy = wvy - rate * zy
+            dx[o + 12 + 2 * j] = dzx
+            dx[o + 13 + 2 * j] = dzy
+            if touching > 0.0:
+                wgt = fn / mp[MP_FON]
+                if wgt > 1.0:
+                    wgt = 1.0
+                if mp[MP_MU] > 0.0:
+                    fnx = -wgt * (mp[MP_S0] * zx + mp[MP_S1] * dzx)
+                    fny = -wgt * (mp[MP_S0] * zy + mp[MP_S1] * dzy)
+                fnz = fn
             diag[j, 0], diag[j, 1], diag[j, 2] = fx, fy, fz
             diag[j, 3], diag[j, 4], diag[j, 5], diag[j, 6] = fnx, fny, fnz, touching
             if touching > 0.0:
@@ -600,7 +622,7 @@ def rest_pose(mp: np.ndarray, geometry, n: int) -> tuple[np.ndarray, np.ndarray,
             e[j] = 1.0
             d = mechanism_accelerations(mp, x, n, e)
             a[:n, j] = d[n:2 * n] - b[n:2 * n]
-            a[n:, j] = d[4 * n + 6:] - b[4 * n + 6:]
+            a[n:, j] = d[4 * n + 6:4 * n + 12] - b[4 * n + 6:4 * n + 12]
         f = np.linalg.solve(a[:n], -b[n:2 * n])
         return f, b, a
 
@@ -613,7 +635,7 @@ def rest_pose(mp: np.ndarray, geometry, n: int) -> tuple[np.ndarray, np.ndarray,
     def residual(z):
         x = state(z)
         f, b, a = forces(x)
-        acc = b[4 * n + 6:] + a[n:] @ f
+        acc = b[4 * n + 6:4 * n + 12] + a[n:] @ f
         return np.array([acc[2], acc[3], acc[4]])        # v_b,z', w_b,x', w_b,y'
 
     # Newton on (Z - z_a, roll, pitch) with a forward-difference Jacobian (the residual is smooth and nearly
@@ -634,7 +656,7 @@ def rest_pose(mp: np.ndarray, geometry, n: int) -> tuple[np.ndarray, np.ndarray,
         raise ConfigError(f'no standing equilibrium of the quadruped at its rest strokes (residual {r})')
     x = state(z)
     f, b, a = forces(x)
-    acc = b[4 * n + 6:] + a[n:] @ f
+    acc = b[4 * n + 6:4 * n + 12] + a[n:] @ f
     if np.max(np.abs(acc)) > 1e-6:
         raise ConfigError(f'quadruped rest: the body still accelerates ({acc}) with the holding forces')
     return y0, f, x[4 * n:]

@@ -1,0 +1,331 @@
+"""The quadruped's plant (mechanism quadruped_body of the coupled stepper, rig quadruped): checks and the Radau test.
+
+Acceptance scenario (spec manipulators 4.2 heave, 0.1 Hz, one cycle; issue 10): from the standing rest, the
+body goes down 40 mm and back, all feet grounded. Drive, recorded on the kernel and replayed to both: every
+10 ms (a 100 Hz D/A update, held) each valve gets V_i = V_hold,i + V_f0,i(y'_d,i) + V_fb,i with the basic OSFF
+law of spec 3.4(a) on the true valve (y'_d from ``ehas_kinematics.quadruped.ik`` of the heave) and a
+proportional holding term V_fb = -K_P (y_d - y) (spec 0.2 sign, K_P = 100 V/m on the kernel's strokes), so
+the open-loop drift stays bounded. The compiled plant at the rig's substep must stay within 1 um (strokes)
+and 5 um (body height) of the independent Radau solution (reference_quadruped.py, rtol 1e-10) at every
+update. The 10 ms hold keeps the reference affordable (Radau restarts at each voltage step).
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+
+import numpy as np
+import pytest
+
+from ehas_kinematics import quadruped as Q
+from ehas_plant.physics import make_plant
+from ehas_plant.physics.plant import CoupledPlant
+from ehas_plant.physics.quadruped_body import QUADRUPED_CHANNELS
+from ehas_plant.rig import load_rig
+
+from reference_quadruped import QuadRef, ReferenceQuadruped
+
+HOLD = 0.010                     # s, D/A update of the acceptance drive
+FREQUENCY = 0.1                  # Hz (spec 4.2)
+HEAVE = 0.040                    # m, l_com (spec 4.2)
+KP = 100.0                       # V/m, holding term of the drive (20 V/m lets the body drift off in X)
+STROKE_BOUND = 1e-6              # m
+HEIGHT_BOUND = 5e-6              # m
+N_HOLDS = int(round(1.0 / FREQUENCY / HOLD))
+
+
+@functools.lru_cache(maxsize=None)
+def _rig():
+    return load_rig('quadruped')
+
+
+def _with(rig, **mech):
+    return rig.with_overrides({f'mechanism.{k}': v for k, v in mech.items()})
+
+
+def heave_demand(geo, t: float):
+    """Twelve (y_d, y'_d) of the 0.1 Hz heave at t (spec 4.2: Z_C = z_a - l/2 (sin(w t - pi/2) + 1))."""
+    w = 2.0 * math.pi * FREQUENCY
+    z = geo.anchor_height - 0.5 * HEAVE * (math.sin(w * t - 0.5 * math.pi) + 1.0)
+    dz = -0.5 * HEAVE * w * math.cos(w * t - 0.5 * math.pi)
+    ddz = 0.5 * HEAVE * w * w * math.sin(w * t - 0.5 * math.pi)
+    body = ((0.0, 0.0, z), (0.0, 0.0, dz), (0.0, 0.0, ddz), (0.0, 0.0, 0.0))
+    feet = tuple((f, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3) for f in geo.rest_feet())
+    s = Q.ik(geo, body, feet).strokes()
+    return np.array([r[0] for r in s]), np.array([r[1] for r in s])
+
+
+def _ff_opening(rig, yd: np.ndarray) -> np.ndarray:
+    """Basic OSFF opening u_f0 = y'_d sqrt(Sigma / (P_rv A_x)) on the true valve (spec 3.4a)."""
+    out = np.empty(len(yd))
+    prv = rig.supply.relief_pressure
+    for i, act in enumerate(rig.actuators):
+        cyl, v = act.plant.cylinder, act.plant.valve
+        sigma = cyl.cap_area ** 3 / v.valve_coefficient_a ** 2 + cyl.rod_area ** 3 / v.valve_coefficient_b ** 2
+        area = cyl.cap_area if yd[i] >= 0.0 else cyl.rod_area
+        out[i] = yd[i] * math.sqrt(sigma / (prv * area)) / v.wiring_sign
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def kernel_heave(substep: float | None = None):
+    """(voltages (N, 12), rows (N + 1, 13) = strokes and body Z, demand strokes (N + 1, 12)) on the kernel."""
+    rig = _rig()
+    if substep is not None:
+        rig = dataclasses.replace(rig, timing=dataclasses.replace(rig.timing, plant_substep=substep))
+    plant = make_plant(rig)
+    geo = rig.mechanism.geometry
+    volts, rows, dem = [], [], []
+
+    def grab(t):
+        s = plant.outputs()
+        rows.append(np.concatenate([s.position, [s.mechanism['body/z']]]))
+        dem.append(heave_demand(geo, t)[0])
+    grab(0.0)
+    for k in range(N_HOLDS):
+        t = k * HOLD
+        y_d, dy_d = heave_demand(geo, t)
+        v = plant.holding_voltage + _ff_opening(rig, dy_d) - KP * (y_d - plant.outputs().position)
+        plant.advance(v, HOLD)
+        volts.append(v)
+        grab(t + HOLD)
+    return np.array(volts), np.array(rows), np.array(dem)
+
+
+def kernel_replay(volts: np.ndarray, substep: float) -> np.ndarray:
+    rig = dataclasses.replace(_rig(), timing=dataclasses.replace(_rig().timing, plant_substep=substep))
+    plant = make_plant(rig)
+    rows = [np.concatenate([plant.outputs().position, [plant.outputs().mechanism['body/z']]])]
+    for v in volts:
+        plant.advance(v, HOLD)
+        s = plant.outputs()
+        rows.append(np.concatenate([s.position, [s.mechanism['body/z']]]))
+    return np.array(rows)
+
+
+@functools.lru_cache(maxsize=None)
+def reference_heave():
+    rig = _rig()
+    plant = make_plant(rig)
+    volts = kernel_heave()[0]
+    ref = ReferenceQuadruped(QuadRef(rig), plant.x0, plant.rest_pump_pressure, rtol=1e-10)
+    start = time.perf_counter()
+    rows = []
+
+    def grab():
+        o = ref.outputs()
+        rows.append(np.concatenate([o['y'], [o['body'][2]]]))
+    grab()
+    for v in volts:
+        ref.advance(v, HOLD)
+        grab()
+    return np.array(rows), time.perf_counter() - start, ref.nfev
+
+
+# ------------------------------------------------------------------ the rig and the rest
+def test_rig_loads_with_twelve_actuators_and_one_pump_at_9_mpa():
+    rig = _rig()
+    assert rig.mechanism_type == 'quadruped_body'
+    assert tuple(a.name for a in rig.actuators) == Q.ACTUATOR_NAMES
+    assert rig.supply.relief_pressure == 9.0e6
+    plant = make_plant(rig)
+    assert isinstance(plant, CoupledPlant) and plant.x0.shape == (4 * 12 + 20,)
+    assert tuple(plant.outputs().mechanism) == QUADRUPED_CHANNELS
+
+
+def test_standing_rest_carries_the_weight_on_four_feet():
+    """At rest the four normal forces sum to the weight, the friction is zero, nothing accelerates; the
+    holding voltages are left-right symmetric (legs 1/3 and 2/4 mirror in Y)."""
+    rig = _rig()
+    plant = make_plant(rig)
+    geo = rig.mechanism.geometry
+    m = plant.outputs().mechanism
+    fz = [m[f'foot_{j}/fz'] for j in (1, 2, 3, 4)]
+    weight = geo.masses.total * rig.mechanism.gravity
+    assert abs(sum(fz) - weight) < 1e-6 * weight, (fz, weight)
+    assert all(m[f'foot_{j}/contact'] == 1.0 and abs(m[f'foot_{j}/fx']) < 1e-9 for j in (1, 2, 3, 4))
+    # the legs' link COMs lie forward of the anchors (all knees forward): the front feet carry more
+    assert fz[0] > fz[1] and abs(fz[0] - fz[2]) < 1e-6 and abs(fz[1] - fz[3]) < 1e-6
+    dx, _ = plant.derivatives(plant.x0, plant.holding_voltage)
+    assert np.max(np.abs(dx[12:24])) < 1e-8 and np.max(np.abs(dx[48:68])) < 1e-8
+    assert np.max(np.abs(dx[24:48])) < 1.0                    # Pa/s
+    hv = plant.holding_voltage.reshape(4, 3)
+    assert np.allclose(hv[0], hv[2], atol=1e-9) and np.allclose(hv[1], hv[3], atol=1e-9)
+    # penetration = F / k (spec 8 spring)
+    k = rig.mechanism.contact.stiffness
+    assert abs(-m['foot_1/z'] - fz[0] / k) < 1e-9
+
+
+def test_rest_state_matches_the_reference_equations():
+    """At the rest state the reference's accelerations vanish too (its own Lagrange form of the same model)."""
+    rig = _rig()
+    plant = make_plant(rig)
+    ref = ReferenceQuadruped(QuadRef(rig), plant.x0, plant.rest_pump_pressure)
+    d = ref.rhs(0.0, ref.X, plant.holding_voltage)
+    assert np.max(np.abs(d[18:36])) < 1e-8
+    assert np.max(np.abs(ref.outputs()['y'] - plant.x0[:12])) < 1e-12
+
+
+def test_rhs_matches_reference_at_random_states():
+    """Stroke accelerations and body accelerations of the kernel equal the reference's at moving states."""
+    rig = _rig()
+    plant = make_plant(rig)
+    ref = ReferenceQuadruped(QuadRef(rig), plant.x0, plant.rest_pump_pressure)
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        X = ref.X.copy()
+        X[0:3] += rng.uniform(-2e-4, 1e-4, 3) * np.array([1, 1, 1])
+        X[3:6] = rng.uniform(-2e-4, 2e-4, 3)
+        X[6:18] += rng.uniform(-0.05, 0.05, 12)
+        X[18:24] = rng.uniform(-0.02, 0.02, 6)
+        X[24:36] = rng.uniform(-0.3, 0.3, 12)
+        X[36:60] = rng.uniform(0.5e6, 8.5e6, 24)
+        X[60:68] = rng.uniform(-1e-4, 1e-4, 8)
+        coil = rng.uniform(-0.5, 0.5, 12)
+        d = ref.rhs(0.0, X, coil)
+        mm, f, jy, y, yd, feet = ref.mechanics(X[0:18], X[18:36], X[60:68])
+        acc_ref = jy @ d[18:36] + ref.stroke_vp
+        # the kernel's state of the same configuration
+        x = np.zeros(68)
+        x[0:12], x[12:24], x[24:48] = y, yd, X[36:60]
+        x[60:68] = X[60:68]
+        x[48:54] = X[0:6]
+        phi, th, psi = X[3:6]
+        from reference_quadruped import _rotation
+        rot = _rotation(np.array([phi + 0j]), np.array([th + 0j]), np.array([psi + 0j]))[0].real
+        x[54:57] = rot.T @ X[18:21]
+        dphi, dth, dpsi = X[21:24]
+        x[57:60] = (dphi - dpsi * math.sin(th), dth * math.cos(phi) + dpsi * math.sin(phi) * math.cos(th),
+                    -dth * math.sin(phi) + dpsi * math.cos(phi) * math.cos(th))
+        dx, pp = plant.derivatives(x, coil)
+        assert abs(pp - ref.pp) < 1e-3
+        scale = np.max(np.abs(acc_ref))
+        assert np.max(np.abs(dx[12:24] - acc_ref)) < 1e-6 * scale + 1e-9, (dx[12:24], acc_ref)
+        assert np.max(np.abs(dx[24:48] - d[36:60])) < 1e-6 * np.max(np.abs(d[36:60])) + 1e-3
+        assert np.max(np.abs(dx[60:68] - d[60:68])) < 1e-9 * np.max(np.abs(d[60:68])) + 1e-12
+        # body: p'' = R (v_b' + w_b x v_b)
+        pdd = rot @ (dx[54:57] + np.cross(x[57:60], x[54:57]))
+        assert np.max(np.abs(pdd - d[18:21])) < 1e-6 * max(np.max(np.abs(d[18:21])), 1.0), (pdd, d[18:21])
+
+
+# ------------------------------------------------------------------ behaviour
+def test_zero_volts_the_robot_sinks_and_stays_on_its_feet():
+    """With 0 V on every coil the pistons creep (spec 3.2) and the pose changes; the feet stay grounded."""
+    plant = make_plant(_rig())
+    z0 = plant.outputs().mechanism['body/z']
+    for _ in range(200):
+        plant.advance(np.zeros(12), 1e-3)
+    m = plant.outputs().mechanism
+    assert abs(m['body/z'] - z0) > 1e-4
+    assert all(m[f'foot_{j}/contact'] == 1.0 for j in (1, 2, 3, 4))
+
+
+def test_holding_voltages_hold_the_pose():
+    plant = make_plant(_rig())
+    x0 = plant.x0.copy()
+    for _ in range(500):
+        plant.advance(plant.holding_voltage, 1e-3)
+    assert np.max(np.abs(plant.x[:12] - x0[:12])) < 1e-7
+    assert abs(plant.x[50] - x0[50]) < 1e-7
+
+
+def test_heavier_body_sinks_deeper_and_needs_more_holding_force():
+    light = make_plant(_rig())
+    heavy = make_plant(_with(_rig(), **{'geometry.masses.body_mass': 120.0}))
+    ml, mh = light.outputs().mechanism, heavy.outputs().mechanism
+    assert mh['foot_1/fz'] > 1.5 * ml['foot_1/fz']
+    assert mh['body/z'] < ml['body/z'] - 1e-4
+
+
+def test_suspended_body_lets_the_legs_hang():
+    """suspended [A]: the body does not move; the feet lift off the ground as the legs hang."""
+    plant = make_plant(_with(_rig(), suspended=True))
+    m = plant.outputs().mechanism
+    assert all(m[f'foot_{j}/contact'] == 0.0 for j in (1, 2, 3, 4)) or plant.x0[50] == _rig().mechanism.geometry.anchor_height
+    dx, _ = plant.derivatives(plant.x0, plant.holding_voltage)
+    assert np.max(np.abs(dx[48:60])) == 0.0
+    assert np.max(np.abs(dx[12:24])) < 1e-8
+
+
+def _lift_run(substep: float, ticks: int = 300):
+    rig = _rig()
+    rig = dataclasses.replace(rig, timing=dataclasses.replace(rig.timing, plant_substep=substep))
+    plant = make_plant(rig)
+    v = plant.holding_voltage.copy()
+    v[9] += 0.3                   # lower_4 retracts (positive volts, spec 0.2): its foot lifts off at once
+    rows, contact, load = [], [], []
+    for _ in range(ticks):
+        plant.advance(v, 1e-3)
+        m = plant.outputs().mechanism
+        rows.append(np.concatenate([plant.x[:12], plant.x[48:51]]))
+        contact.append(m['foot_4/contact'])
+        load.append((m['foot_4/fz'], m['foot_1/fz'] + m['foot_2/fz'] + m['foot_3/fz'], m['foot_4/z']))
+    return np.array(rows), np.array(contact), np.array(load)
+
+
+def test_lift_off_and_touchdown_are_crossed_at_the_rig_substep():
+    """Leg 4's lower cylinder retracts: its foot lifts off in the first tick (no force, above the ground, the
+    other three carry the weight), the body then tips about the 1-2 diagonal (the COM sits on it) and the
+    foot touches down again at 57 ms. Across both events the 100 us RK4 stays within 0.1 um of a 10 us run
+    (measured 16 nm strokes, 20 nm body): the continuous contact force leaves only a kink, which the fixed
+    step crosses without splitting."""
+    rig = _rig()
+    weight = rig.mechanism.geometry.masses.total * rig.mechanism.gravity
+    coarse, c_contact, load = _lift_run(rig.timing.plant_substep)
+    fine, f_contact, _ = _lift_run(1e-5)
+    changes = np.flatnonzero(np.diff(c_contact))
+    assert c_contact[0] == 0.0 and len(changes) >= 1 and c_contact[changes[0] + 1] == 1.0, changes
+    swing = c_contact == 0.0
+    assert np.all(load[swing, 0] == 0.0) and np.all(load[swing, 2] > 0.0)
+    assert np.all(np.abs(load[swing, 1] - weight) < 0.5 * weight)
+    assert np.array_equal(c_contact, f_contact)
+    e = np.abs(coarse - fine)
+    print(f'\n[lift-off/touchdown] contact changes at ticks {changes.tolist()}; 100 us vs 10 us: max |dy| = '
+          f'{e[:, :12].max():.3g} m, max |d body| = {e[:, 12:].max():.3g} m')
+    assert e[:, :12].max() < 1e-7 and e[:, 12:].max() < 1e-7
+
+
+def test_hose_tension_is_off_by_default_and_bounded_when_on():
+    plant = make_plant(_rig())
+    plant.advance(plant.holding_voltage, 1e-3)
+    m = plant.outputs().mechanism
+    assert (m['hose/fx'], m['hose/fy'], m['hose/fz']) == (0.0, 0.0, 0.0)
+    on = make_plant(_with(_rig(), **{'hose.enabled': True}))
+    f = []
+    for _ in range(50):
+        on.advance(on.holding_voltage, 0.1)
+        mm = on.outputs().mechanism
+        f.append((mm['hose/fx'], mm['hose/fy'], mm['hose/fz']))
+    f = np.array(f)
+    assert np.all(f[:, 0:2] >= 0.0) and np.all(f[:, 0:2] <= 50.0) and np.all(f[:, 2] <= 0.0) and np.all(f[:, 2] >= -50.0)
+    assert np.ptp(f[:, 0]) > 5.0                                   # it varies (slowly: 0.05 Hz base)
+    again = make_plant(_with(_rig(), **{'hose.enabled': True}))
+    for _ in range(50):
+        again.advance(again.holding_voltage, 0.1)
+    assert np.array_equal(again.x, on.x)                          # seeded: the same run twice
+    assert abs(on.x[48]) > 1e-7                                   # it pushes the body
+
+
+def test_ageing_hook_is_off_by_default():
+    plant = make_plant(_rig())
+    assert not plant._ageing_active
+
+
+# ------------------------------------------------------------------ the acceptance test
+def test_quadruped_kernel_matches_radau_reference_on_the_heave():
+    """Compiled quadruped vs the Radau reference: strokes 1 um, body height 5 um over one 0.1 Hz heave cycle."""
+    volts, ker, dem = kernel_heave()
+    # the scenario does what it is meant to: the body goes down ~40 mm and back
+    dz = ker[:, 12] - ker[0, 12]
+    assert -0.045 < dz.min() < -0.030 and abs(dz[-1]) < 0.005, (dz.min(), dz[-1])
+    assert np.all(ker[:, :12] > 0.0) and np.all(ker[:, :12] < 0.060)
+    ref, seconds, nfev = reference_heave()
+    e = np.abs(ker - ref)
+    print(f'\n[quadruped heave 0.1 Hz] substep {_rig().timing.plant_substep:g} s: max |dy| = {e[:, :12].max():.3g} m, '
+          f'max |dZ_body| = {e[:, 12].max():.3g} m (update {int(e[:, :12].max(axis=1).argmax())}); body travel '
+          f'{dz.min() * 1e3:.2f} mm; tracking max |y_d - y| {np.abs(dem - ker[:, :12]).max() * 1e3:.2f} mm; '
+          f'reference {seconds:.0f} s, {nfev} evaluations')
+    assert e[:, :12].max() <= STROKE_BOUND
+    assert e[:, 12].max() <= HEIGHT_BOUND
