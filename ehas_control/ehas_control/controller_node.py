@@ -86,6 +86,9 @@ class ValveControllerNode(RigNode):
         self.answered_any = False
         self.last_stamp_ns = 0       # the newest sample's stamp
         self.guard = MessageGuard()
+        self.latest_demand_ns = 0     # realtime: the newest demand's stamp
+        self.demand_age = 0           # realtime: measurements answered since the newest demand
+        self.demand_lost = False
         self.future_ticks = int(self.get_parameter('stamp_future_ticks').value)
         self.max_age = float(self.get_parameter('stamp_max_age').value)
         self.max_lead = float(self.get_parameter('stamp_max_lead').value)
@@ -130,6 +133,21 @@ class ValveControllerNode(RigNode):
             if isinstance(self.monitor, GatedMonitor):
                 self.monitor.sample(values)
             if self.latest_demand is not None:
+                self.demand_age += 1
+                if self.demand_age > self.rig.io.watchdog_ticks:
+                    # no new demand for watchdog_ticks samples: the planner is gone; command 0 V (the safe output)
+                    if not self.demand_lost:
+                        self.demand_lost = True
+                        safe_publish(self.pub_diag, diagnostic_array(
+                            self, 2, f'valve_controller/{self.actuator}',
+                            f'{self.actuator}: no demand for {self.rig.io.watchdog_ticks} ticks; commanding 0 V',
+                            watchdog='demand', ticks=self.demand_age - 1, last_input_ns=self.latest_demand_ns,
+                            stamp_ns=stamp))
+                    safe_publish(self.pub, channels_msg(self.ch_cmd, [0.0] * len(self.ch_cmd), stamp))
+                    return
+                if self.demand_lost:
+                    self.demand_lost = False
+                    self._diag(0, f'{self.actuator}: demand again')
                 self._answer(stamp, self.latest_demand, y)
             return
         k = stamp // self.tick_ns
@@ -144,6 +162,8 @@ class ValveControllerNode(RigNode):
         d = (v[0], v[1], v[2], v[3])
         if self.mode == 'realtime':
             self.latest_demand = d
+            self.latest_demand_ns = ns_of(msg.header.stamp)
+            self.demand_age = 0
             return
         k = ns_of(msg.header.stamp) // self.tick_ns
         self.dem[k] = d

@@ -74,6 +74,10 @@ class PlannerNode(RigNode):
         return self.run_realtime() if self.mode == 'realtime' else None
 
     def run_realtime(self):
+        # real-time scheduling from the start, not only once the demand runs: waiting on the normal scheduler
+        # beside the rig's FIFO loops, the node's DDS threads were starved and its reader matched the
+        # io_module's measurements seconds late (the demand, and so the first command, came late)
+        enter_loop(self, 'realtime loop')
         report = Throttle(WAIT_REPORT_PERIOD)
         while running() and not self.live:
             yield 0.05
@@ -83,7 +87,6 @@ class PlannerNode(RigNode):
                                        f'publisher(s))')
         self.destroy_subscription(self.first_sub)   # one reader less for the io_module to serve each tick
         self.spinner.refresh()
-        enter_loop(self, 'realtime loop')
         k = 0
         while running():
             self.publish(k, time.time_ns())

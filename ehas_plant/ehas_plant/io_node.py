@@ -87,6 +87,9 @@ class IONode(RigNode):
         self.sample_stamps: deque[int] = deque(maxlen=_SAMPLE_MEMORY)   # realtime: published sample stamps
         self.known_stamps: set[int] = set()
         self.last_cmd_stamp = [0] * len(self.names)          # realtime: the newest command taken per valve
+        self.sample_age = 0                                  # realtime: loops since the newest sensor sample
+        self.latest_sensors_ns = 0
+        self.sensors_lost = False
 
     # --- conversion -----------------------------------------------------------------------
     def _rejected(self, topic: str, exc: Rejected) -> None:
@@ -116,6 +119,8 @@ class IONode(RigNode):
             return
         if self.mode == 'realtime':
             self.latest_sensors = vals
+            self.latest_sensors_ns = stamp
+            self.sample_age = 0
             return
         meas = self._measure(vals)
         if meas is not None:
@@ -196,6 +201,25 @@ class IONode(RigNode):
         enter_loop(self, 'cRIO loop')
         while running():
             now_ns = time.time_ns()
+            self.sample_age += 1
+            if self.latest_sensors is not None and self.sample_age > self.rig.io.watchdog_ticks:
+                # no sample for watchdog_ticks loops: the plant (the LVDTs) is gone; nothing to measure,
+                # nothing to answer: every coil to 0 V
+                if not self.sensors_lost:
+                    self.sensors_lost = True
+                    self.diagnostics(2, f'no sensor sample for {self.rig.io.watchdog_ticks} ticks; every coil at 0 V',
+                                     watchdog='sensor', ticks=self.sample_age - 1, last_input_ns=self.latest_sensors_ns,
+                                     stamp_ns=now_ns)
+                safe_publish(self.pub_coil, channels_msg(self.ch_coil, [0.0] * len(self.ch_coil), now_ns))
+                self.loops += 1
+                if self.ticks and self.loops >= self.ticks:
+                    break
+                if not (yield TICK):
+                    self.missed_deadlines += 1
+                continue
+            if self.sensors_lost:
+                self.sensors_lost = False
+                self.diagnostics(0, 'sensor samples again')
             if self.latest_sensors is not None:
                 vals = self._measure(self.latest_sensors)
                 if vals is not None:
@@ -215,7 +239,9 @@ class IONode(RigNode):
                     held = io.missed_command()
                     if io.watchdog_tripped and io.ticks_since_command == self.rig.io.watchdog_ticks:
                         self.diagnostics(2, f'{self.names[i]}: watchdog: no command for '
-                                            f'{self.rig.io.watchdog_ticks} ticks; coil at 0 V')
+                                            f'{self.rig.io.watchdog_ticks} ticks; coil at 0 V',
+                                         watchdog='command', valve=self.names[i], ticks=io.ticks_since_command,
+                                         last_input_ns=self.last_cmd_stamp[i], stamp_ns=now_ns)
                     coil.append(held)
             if all(c is not None for c in coil):
                 safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil + self.latency, now_ns))

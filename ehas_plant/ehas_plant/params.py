@@ -222,7 +222,19 @@ class IOParams:
     adc_range: float = param(10.0, unit='V', doc='A/D input range +-', ref='sec. 2.2', minimum=0, exclusive_minimum=True)
     dac_bits: int = param(16, unit='bit', doc='D/A resolution', ref='sec. 2.2 (NI 9263)', minimum=1, maximum=24)
     dac_range: float = param(10.0, unit='V', doc='D/A output range +-', ref='sec. 2.2', minimum=0, exclusive_minimum=True)
-    watchdog_ticks: int = param(20, unit='tick', doc='ticks without a command before the coil goes to 0 V', minimum=1)
+    watchdog_ticks: int = param(20, unit='tick', doc='ticks without a command before the coil goes to 0 V; realtime: '
+                                'also without a sensor sample (the plant gone) or, in the controller, without a new '
+                                'demand (the planner gone) [A]', minimum=1)
+    output_watchdog_ticks: int = param(50, unit='tick', doc='realtime: ticks without a coil voltage from the I/O '
+                                       'module before the valve amplifiers drop to 0 V (the I/O module gone; longer '
+                                       'than watchdog_ticks, so the I/O module acts first) [A]', minimum=1)
+
+    def validate(self, path: str = '') -> None:
+        p = f'{path}.' if path else ''
+        if not self.output_watchdog_ticks > self.watchdog_ticks:
+            raise ConfigError(f'parameter {p + "output_watchdog_ticks"!r} = {self.output_watchdog_ticks} must exceed '
+                              f'{p + "watchdog_ticks"!r} = {self.watchdog_ticks} (the I/O module\'s own watchdog '
+                              f'acts first)')
 
 
 @dataclass(frozen=True, kw_only=True)

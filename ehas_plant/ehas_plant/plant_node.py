@@ -68,6 +68,9 @@ class PlantNode(RigNode):
         self.done = False
         self.overruns = 0
         self.guard = MessageGuard()
+        self.coil_age = 0                  # realtime: ticks since the last coil message
+        self.last_coil_ns = 0
+        self.output_tripped = False        # realtime: the valve amplifiers dropped to 0 V (no I/O module)
         self.max_age = float(self.get_parameter('stamp_max_age').value)
         self.max_lead = float(self.get_parameter('stamp_max_lead').value)
         self.ch_sensors = sensor_channels(self.names)
@@ -100,6 +103,11 @@ class PlantNode(RigNode):
         values = values[:len(self.names)]   # then the io_module's latency channels
         if self.mode == 'realtime':
             self.coil = values
+            self.coil_age = 0
+            self.last_coil_ns = stamp
+            if self.output_tripped:
+                self.output_tripped = False
+                self.diagnostics(0, 'output watchdog: coil voltages from the I/O module again', tick=self.k)
             return
         self.pending[stamp // self.tick_ns] = values
 
@@ -191,11 +199,21 @@ class PlantNode(RigNode):
 
     def run_realtime(self):
         """1 kHz on absolute deadlines: advance one tick with the newest coil voltage, publish."""
+        enter_loop(self, 'realtime loop')     # before the wait: discovery and matching at the loop's priority
         yield from self._wait_for_graph()
-        enter_loop(self, 'realtime loop')
         period = self.tick
         started = time.monotonic()
+        limit = self.rig.io.output_watchdog_ticks
         while running() and not self.done:
+            self.coil_age += 1
+            if self.coil_age > limit and not self.output_tripped:
+                # the valve amplifiers lose their signal: every valve to 0 V (the emulated hardware's own
+                # output watchdog; the I/O module's watchdog_ticks acts first while it lives)
+                self.output_tripped = True
+                self.coil = [0.0] * len(self.names)
+                self.diagnostics(2, f'output watchdog: no coil voltage from the I/O module for {limit} ticks; '
+                                    f'every valve at 0 V', watchdog='output', tick=self.k, ticks=self.coil_age - 1,
+                                 last_input_ns=self.last_coil_ns, stamp_ns=time.time_ns())
             self.plant.advance(self.coil, period)
             self.k += 1
             self._publish_tick(time.time_ns())

@@ -1,0 +1,48 @@
+"""Faults in a running graph (issue 12): a node killed (SIGKILL) or stalled (SIGSTOP 200 ms) mid-run. The
+valves reach 0 V by the watchdog that should act, after its ticks (its own report on /diagnostics in the
+recording, with the wall time from the last input, and the 0 V output after it); the bringup names the dead node
+and stops the run; the recording reads up to the fault (ehas_bringup.faults)."""
+import os
+
+import pytest
+from ehas_bringup.faults import run_fault
+from ehas_plant.rig import load_rig
+
+pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
+
+RIG = load_rig('single_cylinder')
+
+
+@pytest.mark.parametrize('node, limit', [('valve_controller', RIG.io.watchdog_ticks),
+                                         ('motion_planner', RIG.io.watchdog_ticks),
+                                         ('plant', RIG.io.watchdog_ticks),
+                                         ('io_module', RIG.io.output_watchdog_ticks)])
+def test_a_killed_node_in_realtime_puts_the_valves_at_0_V(tmp_path, node, limit):
+    r = run_fault(RIG, node, 'KILL', 'realtime', tmp_path, seconds=6.0)
+    assert not r.ok
+    assert any(node in p for p in r.problems), r.problems
+    assert r.recording_complete, r.notes
+    assert r.ticks_to_safe is not None, (r.safe_by, r.notes)
+    assert r.ticks_to_safe == limit, (r.ticks_to_safe, r.safe_by, r.notes)
+    assert "0 V recorded after the trip" in r.notes or node == "io_module", r.notes
+
+
+def test_a_killed_controller_in_lockstep_runs_no_tick_on_a_stale_command(tmp_path):
+    r = run_fault(RIG.with_options(cycles=60), 'valve_controller', 'KILL', 'lockstep', tmp_path)
+    assert not r.ok and any('valve_controller' in p for p in r.problems), r.problems
+    assert r.ticks_to_safe == 0, r.notes
+
+
+def test_a_killed_recorder_is_named_and_its_file_repaired(tmp_path):
+    r = run_fault(RIG, 'recorder', 'KILL', 'realtime', tmp_path, seconds=6.0)
+    assert not r.ok and any('recorder' in p for p in r.problems), r.problems
+    assert not r.recording_complete and r.repaired
+    assert r.messages_kept > 500
+
+
+def test_a_stalled_controller_trips_the_watchdog_and_the_run_recovers(tmp_path):
+    """SIGSTOP 200 ms (more than the 20-tick watchdog): the coil goes to 0 V, then, after SIGCONT, commands
+    flow again and the run completes."""
+    r = run_fault(RIG, 'valve_controller', 'STOP', 'realtime', tmp_path, seconds=6.0, pause=0.2)
+    assert r.ok, r.problems
+    assert r.ticks_to_safe == RIG.io.watchdog_ticks, (r.ticks_to_safe, r.notes)
