@@ -255,6 +255,14 @@ def cmd_condition(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """Speed figures of this machine (offline simulation; later the ROS graph)."""
+    if args.soak:
+        import tempfile
+        from .soak import format_soak, soak
+        from ehas_plant.rig import load_rig
+        root = Path(args.soak_dir) if args.soak_dir else Path(tempfile.mkdtemp(prefix='ehas-soak-'))
+        rep = soak(load_rig(args.rig), args.soak, root)
+        _emit(rep.as_dict(), args.json, format_soak(rep) + f'\n(recording under {root})')
+        return 0 if rep.verdict == 'ok' else 1
     if args.stress_starts:
         from .stress import run_stress
         res = run_stress(args.stress_starts, rig_name=args.rig, duration=args.stress_duration,
@@ -466,6 +474,18 @@ def cmd_config(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_faults(args: argparse.Namespace) -> int:
+    """Every default fault (a node killed or stalled, per mode) on the rig; the table of what it did."""
+    import tempfile
+    from .faults import DEFAULT_FAULTS, fault_table, format_table
+    rig = _rig_from_args(args)
+    faults = [f for f in DEFAULT_FAULTS if not args.mode or f[2] == args.mode]
+    with tempfile.TemporaryDirectory(prefix='ehas-faults-') as tmp:
+        rows = fault_table(rig, Path(tmp), faults, progress=not args.json)
+    _emit({'rig': rig.name, 'faults': [r.as_dict() for r in rows]}, args.json, format_table(rows))
+    return 0
+
+
 def cmd_test(args: argparse.Namespace) -> int:
     """Run the test suite (pytest) with the bootstrapped environment."""
     extra = list(args.pytest_args)
@@ -544,6 +564,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--stress-starts', type=int, metavar='N',
                    help='instead: start the realtime graph N times in a row and count node deaths (issue 11)')
     p.add_argument('--stress-duration', type=float, default=2.0, help='seconds per stress start (2)')
+    p.add_argument('--soak', type=float, metavar='MINUTES',
+                   help='instead: one realtime run of MINUTES with recording; memory per node and the recording '
+                        'every minute, missed ticks and max gap per minute (issue 12)')
+    p.add_argument('--soak-dir', help='where the soak run goes (default: a temporary folder, kept)')
     p.add_argument('--scaling', metavar='N,N,...',
                    help='only the graph scaling table: bench_bank with these valve counts (e.g. 1,2,4,8,12), '
                         'realtime (--graph-seconds) and lockstep (--lockstep-seconds) in each arrangement')
@@ -666,6 +690,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('action', choices=('show',), help='show: print the resolved description')
     _add_run_options(p)
     p.set_defaults(func=cmd_config)
+
+    p = sub.add_parser('faults', help='kill or stall each node of a running rig and tabulate what the rig did '
+                                      '(watchdog, ticks to 0 V, what the bringup said, what the recording kept)')
+    _add_run_options(p)
+    p.add_argument('--mode', choices=('realtime', 'lockstep'), help='only this timing mode (default both)')
+    p.set_defaults(func=cmd_faults)
 
     p = sub.add_parser('test', help='run the test suite')
     p.add_argument('pytest_args', nargs=argparse.REMAINDER, help='extra pytest arguments')
