@@ -357,11 +357,16 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
 
 def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
               duration: float | None = None, progress: bool = True, rt_priority: int | None = None,
-              stall_timeout: float = 30.0, arrangement: str | None = None) -> RunResult:
+              stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return.
 
     ``arrangement`` (:data:`ARRANGEMENTS`, default :data:`DEFAULT_ARRANGEMENT`): a process per node, or the
-    rig's nodes composed in one ``rig_container``; the result's exit codes and CPU are per process."""
+    rig's nodes composed in one ``rig_container``; the result's exit codes and CPU are per process.
+
+    ``placement`` (None: every node on this host, as before): where each node runs, e.g. a
+    :class:`~ehas_bringup.hosts.LocalSplit`: ``start(name, env, run_dir)`` gives the node's command prefix and
+    environment; ``check(clocked)`` (polled) the problems of a lost host, which stop the run;
+    ``after_run(mcap)`` what the recording says about it."""
     arrangement = arrangement or DEFAULT_ARRANGEMENT
     if mode not in ('lockstep', 'realtime'):
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
@@ -412,9 +417,10 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
                 cmd += ['-p', 'use_sim_time:=true']
             for r in s.remaps:
                 cmd += ['-r', r]
+            prefix, node_env = placement.start(s.name, env, run_dir) if placement is not None else ([], env)
             logs[s.name] = open(run_dir / 'logs' / f'{s.name}.log', 'wb')
-            procs[s.name] = subprocess.Popen(cmd, stdout=logs[s.name], stderr=subprocess.STDOUT, env=env,
-                                             preexec_fn=_child_setup, cwd=run_dir)
+            procs[s.name] = subprocess.Popen(prefix + cmd, stdout=logs[s.name], stderr=subprocess.STDOUT,
+                                             env=node_env, preexec_fn=_child_setup, cwd=run_dir)
         if progress and not stops.received:
             sys.stderr.write(f'run: {len(nodes)} nodes in {len(specs)} processes started ({mode}, {arrangement}, '
                              f'ROS_DOMAIN_ID={domain}), '
@@ -449,6 +455,10 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             if time.monotonic() - started > limit:
                 problems.append(f'run did not finish within {limit:.0f} s')
                 break
+            lost = placement.check(t_clock is not None) if placement is not None else []
+            if lost:
+                problems += lost
+                break
         if t_clock is not None:
             clocked = time.monotonic() - t_clock
             for n, (t1, c1) in cpu_last.items():
@@ -481,5 +491,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     for n, c in codes.items():
         if c not in (0, None) and c != -signal.SIGINT and not any(n in p for p in problems):
             problems.append(f'node {n!r} exited with code {c} (see {run_dir / "logs" / (n + ".log")})')
+    if placement is not None:
+        problems += placement.after_run(mcap)
     return RunResult(run_dir, mcap, codes, problems, time.monotonic() - started, ticks, domain, cpu, clocked,
                      dict(node_pids.pids), stops.first)

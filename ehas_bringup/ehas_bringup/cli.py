@@ -148,13 +148,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .bringup import run_graph
     rig = _rig_from_args(args)
     record = Path(args.record).resolve() if args.record else None
-    res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
-                    duration=args.duration, progress=not args.json, arrangement=args.arrangement)
+    from .hosts import parse_hosts
+    placement = parse_hosts(args.hosts)
+    if placement is not None and args.arrangement != 'process-per-node':
+        raise RigError('--hosts needs --arrangement process-per-node (a composed container cannot be split)')
+    if placement is not None:
+        with placement:
+            if not args.json:
+                sys.stderr.write(f'run: --hosts {args.hosts}: {placement.describe()}\n')
+            res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
+                            duration=args.duration, progress=not args.json, arrangement=args.arrangement,
+                            placement=placement)
+    else:
+        res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
+                        duration=args.duration, progress=not args.json, arrangement=args.arrangement)
     if record is not None:
         import shutil
         shutil.copy(res.run_dir / 'params.yaml', res.mcap.with_suffix('.params.yaml'))
     out: dict[str, Any] = {'run_dir': str(res.run_dir), 'mcap': str(res.mcap), 'mode': args.mode,
-                           'arrangement': args.arrangement,
+                           'arrangement': args.arrangement, 'hosts': args.hosts,
                            'ros_domain_id': res.domain_id, 'exit_codes': res.exit_codes, 'problems': res.problems,
                            'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks,
                            'cpu_cores_per_node': res.cpu_per_node,
@@ -508,6 +520,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--arrangement', choices=ARRANGEMENTS, default=DEFAULT_ARRANGEMENT,
                    help='a process per node, or the rig\'s nodes composed in one rig_container process (the '
                         f'recorder stays its own); default {DEFAULT_ARRANGEMENT} (README, "Arrangements")')
+    p.add_argument('--hosts', metavar='SPLIT',
+                   help='split the graph across two hosts the DDS way: local-split[:ADDR/P,ADDR/P] = two network '
+                        'namespaces on this machine (root; plant, io_module, recorder on one; controllers, planner '
+                        'on the other); two real machines: docs/reliability.md, "Two hosts"')
     p.add_argument('--record', help='MCAP path (default RUNS_DIR/<run>/run.mcap)')
     p.add_argument('--duration', type=float, help='run length [s] (default: cycles / freq)')
     p.add_argument('--runs-dir', default=str(repo_root() / 'runs'), help='where run directories go')
