@@ -218,18 +218,11 @@ def _safe_state(node: Node | None, reason: str) -> None:
         sys.stderr.write(f'[error] while putting {node.get_name()} in its safe state: {exc}\n')
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
-             spin: Callable[[Node], None] | None = None) -> int:
-    """Jazzy-safe main: init, build, spin (or a custom loop), destroy, shut down. Returns the exit code.
-
-    0 after a normal end or a stop signal; 2 for a rig/configuration error; 1 for any other exception,
-    after the node's outputs were put in their safe state and the error was logged and put on /diagnostics.
-    """
-    import traceback
-
+def _start_process(argv: list[str]) -> int | None:
+    """A node process's start: rclpy without its signal handlers (ours set a stop flag), or the exit code
+    when it must not start: 2 for a params file rcl refuses (said in a sentence), 0 when the parent or the
+    bringup is already gone."""
     from rclpy.signals import SignalHandlerOptions
-
-    argv = args if args is not None else sys.argv
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:  # noqa: BLE001 - rcl's RCLError: bad --ros-args, an unreadable params file
@@ -244,6 +237,22 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
         sys.stderr.write(f'[info] not starting: {stop_reason()}\n')
         rclpy.try_shutdown()
         return 0
+    return None
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
+             spin: Callable[[Node], None] | None = None) -> int:
+    """Jazzy-safe main: init, build, spin (or a custom loop), destroy, shut down. Returns the exit code.
+
+    0 after a normal end or a stop signal; 2 for a rig/configuration error; 1 for any other exception,
+    after the node's outputs were put in their safe state and the error was logged and put on /diagnostics.
+    """
+    import traceback
+
+    argv = args if args is not None else sys.argv
+    early = _start_process(argv)
+    if early is not None:
+        return early
     node = None
     code = 0
     try:
@@ -292,25 +301,13 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     import traceback
 
     from rclpy.duration import Duration
-    from rclpy.signals import SignalHandlerOptions
 
     from .node_parameters import refuse_duplicate_names
 
     argv = args if args is not None else sys.argv
-    try:
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: bad --ros-args, an unreadable params file
-        from .node_parameters import rig_file_sentence
-        sentence = rig_file_sentence(argv, exc)
-        if sentence is None:
-            raise
-        sys.stderr.write(f'[fatal] {sentence}\n')
-        return 2
-    _install_stop_handlers()
-    if stop_reason():
-        sys.stderr.write(f'[info] not starting: {stop_reason()}\n')
-        rclpy.try_shutdown()
-        return 0
+    early = _start_process(argv)
+    if early is not None:
+        return early
     nodes: list[Node] = []
     host: Host | None = None
     code = 0
