@@ -145,6 +145,20 @@ def can_make_namespaces() -> str | None:
     return None
 
 
+def remove_stale_namespaces() -> list[str]:
+    """Delete the namespaces (and so their veth ends) that a split run whose process is gone left behind
+    (``ehas-PID-N-rig|ctl`` with no process PID); returns their names. A live process of that pid keeps
+    them (pid reuse errs on the side of leaving them)."""
+    import re
+    gone = []
+    for line in _ip('netns', 'list', check=False).stdout.splitlines():
+        m = re.match(r'^(ehas-(\d+)-\d+-(?:rig|ctl))\b', line.strip())
+        if m and not Path(f'/proc/{m.group(2)}').exists():
+            _ip('netns', 'del', m.group(1), check=False)
+            gone.append(m.group(1))
+    return gone
+
+
 @dataclass
 class Host:
     """One host of a split run: its name, its address/prefix, and (local-split) its namespace and veth end."""
@@ -180,16 +194,19 @@ class LocalSplit:
         if a.network != b.network or a.ip == b.ip:
             raise HostsError(f'--hosts addresses {a} and {b} must be two addresses of one subnet')
         LocalSplit._COUNT[0] += 1
-        tag = tag or f'{os.getpid() % 100000}{LocalSplit._COUNT[0]}'
+        # names carry the making process's pid (a later run deletes the namespaces of a dead one: a SIGKILLed
+        # bringup cannot clean up) and a count; a veth name has at most 15 characters
+        tag = tag or f'{os.getpid()}-{LocalSplit._COUNT[0] % 100}'
         self.tag = tag
-        self.hosts = {'rig': Host('rig', str(a), f'ehas-{tag}-rig', f'eh{tag}r'[:15]),
-                      'control': Host('control', str(b), f'ehas-{tag}-ctl', f'eh{tag}c'[:15])}
+        dev = tag.replace('-', 'x')
+        self.hosts = {'rig': Host('rig', str(a), f'ehas-{tag}-rig', f'eh{dev}r'[:15]),
+                      'control': Host('control', str(b), f'ehas-{tag}-ctl', f'eh{dev}c'[:15])}
         self.made = False
         self._rx: dict[str, tuple[int, float]] = {}     # host -> (rx packets, time it last grew)
         self._last_check = 0.0
         self.lost: dict[str, str] = {}                  # host -> the problem said about it
         self.lost_at: float | None = None               # time.time() of the first loss seen
-        self._lost_mono = 0.0
+        self._lost_since: dict[str, float] = {}         # host -> monotonic time its loss was first seen
         self._reported = False
         self.profiles: dict[str, Path] = {}
 
@@ -205,6 +222,7 @@ class LocalSplit:
         why = can_make_namespaces()
         if why:
             raise HostsError(f'--hosts local-split: {why}')
+        remove_stale_namespaces()
         rig, ctl = self.hosts['rig'], self.hosts['control']
         try:
             self.made = True
@@ -216,6 +234,15 @@ class LocalSplit:
                 _ip('-n', h.netns, 'addr', 'add', h.address, 'dev', h.dev)
                 _ip('-n', h.netns, 'link', 'set', 'lo', 'up')
                 _ip('-n', h.netns, 'link', 'set', h.dev, 'up')
+            # a permanent neighbour entry for the peer on each side: without it, a lost peer leaves its
+            # address unresolved, the kernel queues every datagram to it for ARP (unres_qlen_bytes = 212992
+            # = wmem_default here) and a DDS writer's blocking send waits for socket memory for the 3 s of
+            # each resolution round: the io_module's cRIO loop stalled 2.5-3.0 s at a time after a cut
+            # (measured, docs/reliability.md, "A lost peer")
+            mac = {h.name: json.loads(_ip('-n', h.netns, '-j', 'link', 'show', h.dev).stdout)[0]['address']
+                   for h in (rig, ctl)}
+            for h, o in ((rig, ctl), (ctl, rig)):
+                _ip('-n', h.netns, 'neigh', 'replace', o.ip, 'lladdr', mac[o.name], 'dev', h.dev, 'nud', 'permanent')
         except BaseException:
             self.close()
             raise
@@ -276,17 +303,15 @@ class LocalSplit:
         return [int(x) for x in out.split() if x.isdigit()]
 
     def check(self, clocked: bool) -> list[str]:
-        """Problems for each host that lost its peer (its veth end is not up, or, after the clock started, it
-        received nothing for :data:`SILENCE_S`), returned once, :data:`GRACE_S` after the first loss was seen:
-        until then the run goes on, so that the rig host's watchdogs act and the recorder keeps the safe
-        state before the bringup stops the graph."""
+        """Problems for each host that lost its peer: its veth end is not up, or (after the clock started,
+        while the other host's nodes still run) it received nothing for :data:`SILENCE_S`. Returned once,
+        when a loss has lasted :data:`GRACE_S` (one that clears before is forgotten): until then the run goes
+        on, so that the rig host's watchdogs act and the recorder keeps the safe state before the stop."""
         now = time.monotonic()
         if now - self._last_check < CHECK_PERIOD_S or self._reported:
             return []
         self._last_check = now
         for name, h in self.hosts.items():
-            if name in self.lost:
-                continue
             st = self.link_stats(name)
             rx, since = self._rx.get(name, (-1, now))
             if st['rx_packets'] != rx or not clocked:
@@ -296,25 +321,33 @@ class LocalSplit:
             if st['operstate'] != 'UP':
                 why = f'link {h.dev} is {st["operstate"]}' + (' (no carrier)' if st['operstate'] == 'LOWERLAYERDOWN'
                                                               else '')
-            elif clocked and now - since >= SILENCE_S:
+            elif clocked and now - since >= SILENCE_S and all(self.pids(o) for o in self.hosts if o != name):
+                # silence counts while the other host's nodes still run (a lockstep run's nodes end by
+                # themselves after their ticks: their link goes quiet, nothing is lost)
                 why = f'nothing received on {h.dev} for {now - since:.1f} s'
-            if why:
-                others = [o for o in self.hosts.values() if o is not h]
-                self.lost[name] = (f'lost peer: {" and ".join(o.label() for o in others)} no longer heard on host '
-                                   f'{name!r} ({h.ip}): {why}')
-                if self.lost_at is None:
-                    self.lost_at, self._lost_mono = time.time(), now
-        if self.lost and now - self._lost_mono >= GRACE_S:
+            if why is None:
+                self.lost.pop(name, None)
+                self._lost_since.pop(name, None)
+                continue
+            others = [o for o in self.hosts.values() if o is not h]
+            self.lost[name] = (f'lost peer: {" and ".join(o.label() for o in others)} no longer heard on host '
+                               f'{name!r} ({h.ip}): {why}')
+            if name not in self._lost_since:
+                self._lost_since[name] = now
+                self.lost_at = self.lost_at or time.time()
+        lasting = [n for n, t in self._lost_since.items() if now - t >= GRACE_S]
+        if lasting:
             self._reported = True
-            return [f'{text}; the run stopped {now - self._lost_mono:.1f} s after it was seen'
-                    for text in self.lost.values()]
+            first = min(self._lost_since.values())
+            return [f'{text}; the run stopped {now - first:.1f} s after it was seen' for text in self.lost.values()]
         return []
 
     def after_run(self, mcap: Path) -> list[str]:
-        """After a lost peer: from the recording, the nodes that stopped being heard before the loss was seen
-        (and when), the io_module's watchdog diagnostics and each valve's ticks from its last command to
-        0 V; nothing when no peer was lost."""
-        if not self.lost or not Path(mcap).exists():
+        """After a lost peer (one :meth:`check` reported): from the recording, the nodes that stopped being
+        heard (and when), the io_module's watchdog diagnostics and each valve's ticks from its last command to
+        0 V; nothing when no peer was lost (a loss seen within :data:`GRACE_S` of the run's own end is not
+        one)."""
+        if not self._reported or not Path(mcap).exists():
             return []
         try:
             heard = heard_until(Path(mcap), [n for h in self.hosts.values() for n in h.nodes])
