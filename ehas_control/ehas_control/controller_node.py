@@ -138,6 +138,8 @@ class ValveControllerNode(RigNode):
                     # no new demand for watchdog_ticks samples: the planner is gone; command 0 V (the safe output)
                     if not self.demand_lost:
                         self.demand_lost = True
+                        self.get_logger().error(f'{self.actuator}: no demand for {self.rig.io.watchdog_ticks} '
+                                                f'ticks; commanding 0 V')
                         safe_publish(self.pub_diag, diagnostic_array(
                             self, 2, f'valve_controller/{self.actuator}',
                             f'{self.actuator}: no demand for {self.rig.io.watchdog_ticks} ticks; commanding 0 V',

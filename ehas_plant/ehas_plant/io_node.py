@@ -207,6 +207,8 @@ class IONode(RigNode):
                 # nothing to answer: every coil to 0 V
                 if not self.sensors_lost:
                     self.sensors_lost = True
+                    self.get_logger().error(f'no sensor sample for {self.rig.io.watchdog_ticks} ticks; every coil '
+                                            f'at 0 V')
                     self.diagnostics(2, f'no sensor sample for {self.rig.io.watchdog_ticks} ticks; every coil at 0 V',
                                      watchdog='sensor', ticks=self.sample_age - 1, last_input_ns=self.latest_sensors_ns,
                                      stamp_ns=now_ns)

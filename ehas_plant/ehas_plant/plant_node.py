@@ -211,6 +211,8 @@ class PlantNode(RigNode):
                 # output watchdog; the I/O module's watchdog_ticks acts first while it lives)
                 self.output_tripped = True
                 self.coil = [0.0] * len(self.names)
+                self.get_logger().error(f'output watchdog: no coil voltage from the I/O module for {limit} ticks; '
+                                        f'every valve at 0 V')
                 self.diagnostics(2, f'output watchdog: no coil voltage from the I/O module for {limit} ticks; '
                                     f'every valve at 0 V', watchdog='output', tick=self.k, ticks=self.coil_age - 1,
                                  last_input_ns=self.last_coil_ns, stamp_ns=time.time_ns())
