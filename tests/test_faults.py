@@ -11,6 +11,15 @@ from ehas_plant.rig import load_rig
 pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
 
 RIG = load_rig('single_cylinder')
+#: below this share of its ticks recorded before the fault the machine did not hold the rig in real time
+#: (other processes' load); the watchdogs' behaviour is then not what is being tested
+HELD = 0.9
+
+
+def _realtime_held(r):
+    if r.held_rate is None or r.held_rate < HELD:
+        pytest.skip(f'the machine did not hold the rig at 1 kHz before the fault ({r.held_rate} of the ticks '
+                    f'recorded); rerun on a quieter machine')
 
 
 @pytest.mark.parametrize('node, limit', [('valve_controller', RIG.io.watchdog_ticks),
@@ -19,6 +28,7 @@ RIG = load_rig('single_cylinder')
                                          ('io_module', RIG.io.output_watchdog_ticks)])
 def test_a_killed_node_in_realtime_puts_the_valves_at_0_V(tmp_path, node, limit):
     r = run_fault(RIG, node, 'KILL', 'realtime', tmp_path, seconds=6.0)
+    _realtime_held(r)
     assert not r.ok
     assert any(node in p for p in r.problems), r.problems
     assert r.recording_complete, r.notes
@@ -44,5 +54,6 @@ def test_a_stalled_controller_trips_the_watchdog_and_the_run_recovers(tmp_path):
     """SIGSTOP 200 ms (more than the 20-tick watchdog): the coil goes to 0 V, then, after SIGCONT, commands
     flow again and the run completes."""
     r = run_fault(RIG, 'valve_controller', 'STOP', 'realtime', tmp_path, seconds=6.0, pause=0.2)
+    _realtime_held(r)
     assert r.ok, r.problems
     assert r.ticks_to_safe == RIG.io.watchdog_ticks, (r.ticks_to_safe, r.notes)

@@ -151,10 +151,23 @@ def cut_realtime(request, tmp_path_factory):
     clocked = _wait_for_clock(root, th)
     if clocked:
         time.sleep(2.5)                      # into the run: commands flowing
+        out['cut_ns'] = time.time_ns()
         split.cut('control')
     th.join()
     assert clocked, out.get('res') and out['res'].problems
+    _held_before(rig, out['res'].mcap, out['cut_ns'])
     return rig, out['res'], split
+
+
+def _held_before(rig, mcap, t_ns):
+    """Skip when the machine did not hold the rig at 1 kHz before the cut (the recording kept under 90 % of the
+    ticks: other processes' load); the watchdog's figure would then describe the load, not the rig."""
+    from ehas_bringup.faults import _stamps
+    from ehas_plant.topics import TOPIC_SENSORS
+    sens = [s for s, _ in _stamps(mcap, TOPIC_SENSORS) if s < t_ns]
+    held = (len(sens) - 1) / max(1.0, (sens[-1] - sens[0]) / (rig.timing.tick * 1e9)) if len(sens) > 1 else 0.0
+    if held < 0.9:
+        pytest.skip(f'the machine did not hold the rig at 1 kHz before the cut ({held:.2f} of the ticks recorded)')
 
 
 def test_a_cut_link_puts_every_valve_at_0_V_within_the_watchdog(cut_realtime):

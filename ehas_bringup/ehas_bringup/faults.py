@@ -60,6 +60,10 @@ class FaultResult:
     messages_kept: int
     repaired: bool = False
     notes: list[str] = field(default_factory=list)
+    #: realtime: recorded sensor samples before the fault over the ticks the wall time spanned (1.0: the
+    #: plant held 1 kHz and the recorder kept every sample; well below: an overloaded machine, where the
+    #: watchdogs' figures say more about the load than about the rig)
+    held_rate: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -169,8 +173,13 @@ def run_fault(rig: Rig, node: str, sig: str, mode: str, run_root: Path, *, delay
         mcap = res.mcap
     kept = summary(mcap)['message_count'] if mcap.exists() else 0
     ticks, by, more = measure(rig, mcap, node, mode) if mcap.exists() else (None, '', ['no recording'])
+    held = None
+    if mode == 'realtime' and mcap.exists() and out.get('t_ns'):
+        sens = [s for s, _ in _stamps(mcap, TOPIC_SENSORS) if s < out['t_ns']]
+        if len(sens) > 1:
+            held = (len(sens) - 1) / max(1.0, (sens[-1] - sens[0]) / (rig.timing.tick * 1e9))
     return FaultResult(node, sig, mode, res.ok, list(res.problems), ticks, by, complete, kept, repaired,
-                       notes + more)
+                       notes + more, held)
 
 
 def fault_table(rig: Rig, run_root: Path, faults=DEFAULT_FAULTS, progress: bool = True) -> list[FaultResult]:
