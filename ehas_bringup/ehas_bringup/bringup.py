@@ -163,14 +163,16 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
 
     def prio(offset: int) -> int:
         """SCHED_FIFO priorities around ``rt_priority``: the sample-to-command path (controller, then
-        io_module) preempts the plant and the planner; the recorder runs below all loops."""
+        io_module) preempts the plant and the planner; the recorder runs above all loops."""
         return max(1, rt_priority + offset) if rt_priority else 0
-    # the recorder runs below the loops' priority but above everything else, so it keeps up; every node's
-    # threads get its priority (rt_threads 'all'): a DDS receive thread left on the normal scheduler waits
-    # behind every other process of a loaded machine (docs/timing.md, "Recorder starvation")
+    # the recorder runs above every loop, so that nothing recorded is lost: below them, on a machine that
+    # could not hold the loops (they then take every CPU), it was starved and lost 83 % of the plant's ticks;
+    # above them it lost none and the loops, already behind, fell further behind (docs/timing.md, "Recorder
+    # starvation"). Every node's threads get its priority (rt_threads 'all'): a DDS receive thread left on
+    # the normal scheduler waits behind every other process of a loaded machine.
     specs = [NodeSpec('recorder', 'ehas_bringup', 'recorder',
                       {'output': str(mcap), 'topics': rig_topics(rig), 'discovery_period': 0.1,
-                       'rt_priority': prio(-10)})]
+                       'rt_priority': prio(15)})]
     specs.append(NodeSpec('io_module', 'ehas_plant', 'io_module',
                           dict(common, rt_priority=prio(5), rt_threads='all')))
     for n in names:
