@@ -162,14 +162,16 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     common = {'mode': mode, 'ticks': ticks if mode == 'lockstep' else 0, 'rt_priority': rt_priority}
 
     def prio(offset: int) -> int:
-        """SCHED_FIFO priorities around ``rt_priority``: the sample-to-command path (controller, then
-        io_module) preempts the plant and the planner; the recorder runs above all loops."""
+        """SCHED_FIFO priorities around ``rt_priority``, highest first: the plant (the physical world keeps
+        time), the recorder (nothing recorded is lost), then the sample-to-command path (controller, then
+        io_module), the planner, forward_kinematics."""
         return max(1, rt_priority + offset) if rt_priority else 0
-    # the recorder runs above every loop, so that nothing recorded is lost: below them, on a machine that
-    # could not hold the loops (they then take every CPU), it was starved and lost 83 % of the plant's ticks;
-    # above them it lost none and the loops, already behind, fell further behind (docs/timing.md, "Recorder
-    # starvation"). Every node's threads get its priority (rt_threads 'all'): a DDS receive thread left on
-    # the normal scheduler waits behind every other process of a loaded machine.
+    # measured on a machine that could not hold every loop (docs/timing.md, "Recorder starvation"): with the
+    # plant the lowest loop, the io_module and controller above it kept answering at 1 kHz and the plant fell
+    # to 0.09x real time; with the recorder below the loops it lost 83 % of the ticks; with the plant on top
+    # and the recorder next, the plant kept 0.95x and the recording every tick (the controller, the rig under
+    # test, is what falls behind, as it would on a real rig). Every node's threads get its priority
+    # (rt_threads 'all'): a DDS receive thread on the normal scheduler waits behind every other process.
     specs = [NodeSpec('recorder', 'ehas_bringup', 'recorder',
                       {'output': str(mcap), 'topics': rig_topics(rig), 'discovery_period': 0.1,
                        'rt_priority': prio(15)})]
@@ -195,7 +197,7 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     if mode == 'lockstep':
         wait['/clock'] = 1 + 2 + n_ctl  # recorder, planner, io, controllers, fk (each node's time source too)
     specs.append(NodeSpec('plant', 'ehas_plant', 'plant',
-                          dict(common, ticks=ticks, rt_threads='all',
+                          dict(common, ticks=ticks, rt_priority=prio(20), rt_threads='all',
                                wait_topics=[f'{t}={n}' for t, n in wait.items()])))
     return specs
 
