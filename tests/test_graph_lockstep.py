@@ -118,13 +118,11 @@ def arranged_run(request, tmp_path_factory):
     return rig, arrangement, res
 
 
-def test_every_arrangement_records_the_simulator_sample_for_sample(arranged_run):
-    """2 cycles at 1 Hz, one process per node or composed: each rig topic has one message per tick, every
-    recorded value bit for bit ehas sim's (the composed container's in-process hops change no number)."""
-    rig, _arrangement, res = arranged_run
+def assert_records_the_simulator(rig, mcap):
+    """Each rig topic of a lockstep recording has one message per tick, every value bit for bit ehas sim's."""
     sim = simulate(rig)
     n = len(sim)
-    data = _read(res.mcap)
+    data = _read(mcap)
     for topic, cols in _sim_columns(rig).items():
         msgs = data[topic]
         assert len(msgs) == n, f'{topic}: {len(msgs)} messages for {n} ticks'
@@ -133,6 +131,13 @@ def test_every_arrangement_records_the_simulator_sample_for_sample(arranged_run)
         for j, c in enumerate(cols):
             if c is not None:
                 assert np.array_equal(values[:, j], sim[c]), f'{topic} channel {j} ({c}) differs from ehas sim'
+
+
+def test_every_arrangement_records_the_simulator_sample_for_sample(arranged_run):
+    """2 cycles at 1 Hz, one process per node or composed: each rig topic has one message per tick, every
+    recorded value bit for bit ehas sim's (the composed container's in-process hops change no number)."""
+    rig, _arrangement, res = arranged_run
+    assert_records_the_simulator(rig, res.mcap)
 
 
 def test_every_arrangement_runs_the_same_nodes_and_exits_cleanly(arranged_run):

@@ -19,14 +19,12 @@ import os
 import threading
 import time
 
-import numpy as np
 import pytest
 from ehas_bringup.bringup import run_graph
 from ehas_bringup.hosts import LocalSplit, can_make_namespaces, coil_after_last_command
 from ehas_bringup.mcap_reader import is_complete
-from ehas_bringup.simulator import simulate
 from ehas_plant.rig import load_rig
-from test_graph_lockstep import _read, _sim_columns
+from test_graph_lockstep import assert_records_the_simulator
 
 WHY_NOT = can_make_namespaces() if os.environ.get('AMENT_PREFIX_PATH') else 'needs the ./ehas environment'
 pytestmark = pytest.mark.skipif(WHY_NOT is not None, reason=str(WHY_NOT))
@@ -100,17 +98,7 @@ def test_a_split_lockstep_run_records_the_simulator_sample_for_sample(split_lock
     rig, res, _split_, _watch, _b, _a = split_lockstep
     assert res.ok, res.problems
     assert all(c == 0 for c in res.exit_codes.values()), res.exit_codes
-    sim = simulate(rig)
-    n = len(sim)
-    data = _read(res.mcap)
-    for topic, cols in _sim_columns(rig).items():
-        msgs = data[topic]
-        assert len(msgs) == n, f'{topic}: {len(msgs)} messages for {n} ticks'
-        assert np.array_equal(np.array([s for s, _ in msgs]), np.arange(n) * 1_000_000), topic
-        values = np.array([list(m.position) for _, m in msgs])
-        for j, c in enumerate(cols):
-            if c is not None:
-                assert np.array_equal(values[:, j], sim[c]), f'{topic} channel {j} ({c}) differs from ehas sim'
+    assert_records_the_simulator(rig, res.mcap)
 
 
 def test_each_node_ran_in_its_namespace_without_shared_memory(split_lockstep):
