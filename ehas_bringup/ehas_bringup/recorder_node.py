@@ -35,11 +35,12 @@ into the rosbag2 metadata's ``custom_data``.
 ``metadata.yaml`` beside the file (the folder is then a rosbag2 bag).
 ``rt_priority`` (int 0-99, default 0, read-only): SCHED_FIFO priority of every
 thread of the recorder, its DDS receive threads included (0: the normal
-scheduler; root only). The bringup gives it 15 above the rig's loops in a
-realtime run, so that nothing recorded is lost: with the loops at real-time
-priority and the recorder on the normal scheduler or below them, a machine that
-could not hold the loops starved the recorder for seconds and its reader queues
-overflowed (docs/timing.md, "Recorder starvation").
+scheduler; root only). In a realtime run the bringup gives it the second
+place, below the plant and above the controllers, the io_module and the planner,
+so that nothing recorded is lost: with the loops at real-time priority and the
+recorder on the normal scheduler or below them, a machine that could not hold
+the loops starved the recorder for seconds and its reader queues overflowed
+(docs/timing.md, "Recorder starvation", "The plant on top").
 ``rt_threads`` ('all' | 'main', default 'all', read-only): which threads get it.
 ``drain`` (int, default 64): after a message, take up to this many more
 already queued on the same subscription in the same callback (0: one

@@ -135,10 +135,9 @@ class IONode(RigNode):
         self.sample_stamps.append(stamp_ns)
         self.known_stamps.add(stamp_ns)
 
-    def _command_value(self, i: int, name: str, msg: JointState) -> float | None:
-        """The voltage of a command that passes the checks, else None (counted)."""
+    def _command_value(self, i: int, name: str, msg: JointState, stamp: int) -> float | None:
+        """The voltage of a command (stamped ``stamp`` ns) that passes the checks, else None (counted)."""
         topic = command_topic(name)
-        stamp = ns_of(msg.header.stamp)
         try:
             v = self.guard.values(msg, self.ch_cmd[name], topic)[_VOLTAGE]
             if self.mode == 'realtime':
@@ -158,10 +157,10 @@ class IONode(RigNode):
         return v
 
     def _on_command(self, i: int, name: str, msg: JointState, info: object = None) -> None:
-        v = self._command_value(i, name, msg)
+        stamp = ns_of(msg.header.stamp)
+        v = self._command_value(i, name, msg, stamp)
         if v is None:
             return
-        stamp = ns_of(msg.header.stamp)
         if self.mode == 'realtime':
             # sample-to-command latency: DDS reception time of the command minus the sample it answers
             received = _received_ns(info) or time.time_ns()
