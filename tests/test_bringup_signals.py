@@ -63,6 +63,7 @@ def test_no_node_outlives_the_bringup(request, tmp_path, path, sig):
         assert res['exit_codes'] == {n: 0 for n in res['exit_codes']}, (res['exit_codes'], err)
         assert len(res['exit_codes']) == 5
         assert is_complete(run_dir / 'run.mcap')
+        assert 'analysis' in res, res['problems']
         assert res['analysis']['ticks'] > 0, res['problems']   # (how many depends on the machine's load)
     finally:
         if proc.poll() is None:

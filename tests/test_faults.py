@@ -57,3 +57,40 @@ def test_a_stalled_controller_trips_the_watchdog_and_the_run_recovers(tmp_path):
     _realtime_held(r)
     assert r.ok, r.problems
     assert r.ticks_to_safe == RIG.io.watchdog_ticks, (r.ticks_to_safe, r.notes)
+
+
+def test_the_fault_reaches_the_named_node_only(tmp_path):
+    """The plant's process, not the io_module's (whose path holds 'ehas_plant'), nor a ``ros2 run`` wrapper;
+    a controller by its ``__node:=`` name. Stand-in processes with the nodes' command lines."""
+    import subprocess
+    import sys
+
+    from ehas_bringup.faults import node_processes
+    run = tmp_path / 'run'
+    run.mkdir()
+    lib = tmp_path / 'install' / 'ehas_plant' / 'lib' / 'ehas_plant'
+    lib.mkdir(parents=True)
+    args = ['--ros-args', '--params-file', str(run / 'params.yaml')]
+    procs = {}
+    try:
+        for name in ('plant', 'io_module'):
+            (lib / name).write_text('import time\ntime.sleep(60)\n')
+            procs[name] = subprocess.Popen([sys.executable, str(lib / name), *args])
+        ctl = lib.parent.parent.parent / 'ehas_control' / 'lib' / 'ehas_control'
+        ctl.mkdir(parents=True)
+        (ctl / 'valve_controller').write_text('import time\ntime.sleep(60)\n')
+        procs['valve_controller_lower'] = subprocess.Popen(
+            [sys.executable, str(ctl / 'valve_controller'), *args, '-r', '__node:=valve_controller_lower'])
+        procs['wrapper'] = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(60)', 'ros2', 'run',
+                                             'ehas_plant', 'plant', *args])
+        import time
+        time.sleep(0.5)
+        assert node_processes('plant', run) == [procs['plant'].pid]
+        assert node_processes('io_module', run) == [procs['io_module'].pid]
+        assert node_processes('valve_controller_lower', run) == [procs['valve_controller_lower'].pid]
+        assert node_processes('valve_controller', run) == []
+        assert node_processes('plant', tmp_path / 'other') == []
+    finally:
+        for p in procs.values():
+            p.kill()
+            p.wait()

@@ -272,3 +272,22 @@ def test_second_node_of_the_same_name_is_refused(client, run_params):
     finally:
         out = _stop(first)
     assert 'already running' not in out
+
+
+def test_the_clock_waits_for_every_loop_and_names_the_missing_one(client, run_params):
+    """Readers matched are not enough: the plant waits for /ehas/ready from each node of ``wait_ready``. Here
+    an io_module runs its loop and no planner exists: the plant never starts the clock and says whom it waits
+    for, then gives up naming it."""
+    _rig, params = run_params
+    io = _start('io_module', params)
+    try:
+        plant = subprocess.run(_cmd('plant', params, '-p', 'wait_topics:=["/ehas/sensors=1"]',
+                                    '-p', 'wait_ready:=["io_module","motion_planner"]', '-p', 'graph_timeout:=15.0'),
+                               capture_output=True, text=True, timeout=180, env=_env())
+    finally:
+        _stop(io)
+    out = plant.stdout + plant.stderr
+    assert plant.returncode == 2, out
+    assert 'starting the clock' not in out
+    assert "no publisher of /ehas/ready (a running loop) in ['motion_planner']" in out, out
+    assert "loops not yet running ['motion_planner']" in out, out

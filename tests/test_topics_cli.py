@@ -99,6 +99,7 @@ def test_list_names_every_topic_of_the_rig_with_its_type(rig):
     want = {'/diagnostics': '[diagnostic_msgs/msg/DiagnosticArray]',
             '/ehas/coil': js, '/ehas/cylinder/command': js, '/ehas/demand': js, '/ehas/measurements': js,
             '/ehas/plant/state': js, '/ehas/sensors': js, '/ehas/rig_description': '[std_msgs/msg/String]',
+            '/ehas/ready': '[std_msgs/msg/String]',
             '/parameter_events': '[rcl_interfaces/msg/ParameterEvent]', '/rosout': '[rcl_interfaces/msg/Log]'}
     assert got == want
     assert list(got) == sorted(got)

@@ -198,7 +198,8 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
         wait['/clock'] = 1 + 2 + n_ctl  # recorder, planner, io, controllers, fk (each node's time source too)
     specs.append(NodeSpec('plant', 'ehas_plant', 'plant',
                           dict(common, ticks=ticks, rt_priority=prio(20), rt_threads='all',
-                               wait_topics=[f'{t}={n}' for t, n in wait.items()])))
+                               wait_topics=[f'{t}={n}' for t, n in wait.items()],
+                               wait_ready=[s.name for s in specs if s.package != 'ehas_bringup'])))
     return specs
 
 

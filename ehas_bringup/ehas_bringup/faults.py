@@ -27,7 +27,6 @@ is gone) or SIGSTOP for ``pause`` s then SIGCONT (a stalled node). For each, fro
 from __future__ import annotations
 
 import signal
-import subprocess
 import threading
 import time
 from dataclasses import dataclass, field
@@ -69,6 +68,39 @@ class FaultResult:
         return dict(self.__dict__)
 
 
+def node_processes(node: str, run_dir: Path) -> list[int]:
+    """The pids of ``node``'s own process in the run under ``run_dir`` (not its ``ros2 run`` wrapper).
+
+    A node's process runs the executable named after it (``.../lib/<package>/<node>``) or carries
+    ``__node:=<node>`` (a controller of a several-valve rig), with the run's params file on its command line. A
+    pattern such as ``plant.*<run_dir>`` would also match ``.../ehas_plant/lib/ehas_plant/io_module``; the
+    wrapper (``ros2 run <package> <node>``) names the node without a path, so it is not matched."""
+    found = []
+    here = str(run_dir)
+    for proc in Path('/proc').iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            argv = (proc / 'cmdline').read_bytes().decode(errors='replace').split('\0')
+        except OSError:
+            continue
+        if not any(here in a for a in argv) or (len(argv) > 2 and 'run' in argv and 'ros2' in ' '.join(argv[:2])):
+            continue
+        named = f'__node:={node}' in argv
+        executable = any('/' in a and a.rsplit('/', 1)[1] == node for a in argv[:2])
+        if named or (executable and not any(a.startswith('__node:=') for a in argv)):
+            found.append(int(proc.name))
+    return found
+
+
+def _signal(pid: int, sig: int) -> None:
+    import os
+    try:
+        os.kill(pid, sig)
+    except ProcessLookupError:
+        pass
+
+
 def _send_after_start(run_root: Path, node: str, sig: str, delay: float, pause: float, out: dict) -> threading.Thread:
     """A thread that signals ``node``'s process of the run under ``run_root`` once the plant started its clock."""
     def act() -> None:
@@ -77,14 +109,16 @@ def _send_after_start(run_root: Path, node: str, sig: str, delay: float, pause: 
             for log in run_root.glob('*/logs/*.log'):
                 if log.name in ('plant.log', 'rig_container.log') and b'starting the clock' in log.read_bytes():
                     time.sleep(delay)
-                    pattern = f'{node}.*{log.parent.parent}'
+                    pids = node_processes(node, log.parent.parent)
                     out['t_ns'] = time.time_ns()
-                    flag = '-KILL' if sig == 'KILL' else '-STOP'
-                    subprocess.run(['pkill', flag, '-f', pattern], check=False)
+                    out['pids'] = pids
+                    for pid in pids:
+                        _signal(pid, signal.SIGKILL if sig == 'KILL' else signal.SIGSTOP)
                     if sig == 'STOP':
                         time.sleep(pause)
-                        subprocess.run(['pkill', '-CONT', '-f', pattern], check=False)
-                    out['done'] = True
+                        for pid in pids:
+                            _signal(pid, signal.SIGCONT)
+                    out['done'] = bool(pids)
                     return
             time.sleep(0.05)
     t = threading.Thread(target=act, daemon=True)
@@ -160,7 +194,8 @@ def run_fault(rig: Rig, node: str, sig: str, mode: str, run_root: Path, *, delay
     res = run_graph(rig, mode=mode, run_root=run_root, progress=False,
                     duration=seconds if mode == 'realtime' else None)
     t.join(timeout=5)
-    notes = [] if out.get('done') else ['the signal was not sent (the clock did not start in time)']
+    notes = [] if out.get('done') else ["the signal was not sent (the clock did not start in time, or no process of "
+                                        f"{node!r} was found)"]
     complete = res.mcap.exists() and is_complete(res.mcap)
     repaired = False
     if res.mcap.exists() and not complete:

@@ -48,8 +48,7 @@ class ForwardKinematicsNode(RigNode):
 def _spin(node: ForwardKinematicsNode) -> None:
     """Message-driven; in a realtime run at the node's ``rt_priority`` (below the control path's), so that
     a loaded machine does not starve it and the measured task topic keeps one message per sample."""
-    if node.mode == 'realtime':
-        enter_loop(node, 'forward kinematics')
+    enter_loop(node, 'forward kinematics')     # lockstep: rt_priority 0, the normal scheduler
     spin_forever(node)
 
 

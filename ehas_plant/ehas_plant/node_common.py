@@ -32,7 +32,8 @@ from .topics import parameters_to_raw
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
            'enter_realtime', 'param_or', 'node_mode', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode',
-           'RigNode', 'running', 'request_stop', 'stop_reason', 'Host', 'TICK', 'FLUSH', 'run_hosted', 'run_nodes']
+           'RigNode', 'running', 'request_stop', 'stop_reason', 'Host', 'TICK', 'FLUSH', 'run_hosted', 'run_nodes',
+           'READY_QOS', 'announce_ready']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample, and transient-local
@@ -45,6 +46,9 @@ LOCKSTEP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliabili
 # writer from blocking (Fast DDS: up to 100 ms) when a reader such as the recorder lags for a moment.
 REALTIME_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
+# /ehas/ready: one message per node, kept for a reader that matches later (the plant waiting for the graph)
+READY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def ns_of(stamp: Time) -> int:
@@ -325,6 +329,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                 f'container of {len(nodes)} nodes ({", ".join(n.get_name() for n in nodes)}): '
                 + enter_realtime(nodes[0], prio, cpus.pop() if len(cpus) == 1 else -1, every_thread=every))
         host = Host(nodes, order=order)
+        for n in nodes:                     # built and served from here on, loop or none
+            announce_ready(n)
         host.run()
         nodes[0].get_logger().info(f'container {host.profile()}')
         if host.ended is not None:
@@ -871,12 +877,29 @@ class RigNode(Node):
 
 
 def enter_loop(node: Node, label: str) -> None:
-    """Log and apply the loop's scheduling (parameter ``rt_priority``, default 0: normal); a node hosted in a
-    container (:func:`run_nodes`) only logs: its process's scheduling was set once for all its nodes."""
+    """Log and apply the loop's scheduling (parameter ``rt_priority``, default 0: normal), then
+    :func:`announce_ready`; a node hosted in a container (:func:`run_nodes`) only logs: its process's
+    scheduling was set once for all its nodes."""
     if getattr(node, 'hosted', False):
         node.get_logger().info(f'{label}: in the container\'s loop')
+    else:
+        node.get_logger().info(f'{label}: {enter_realtime(node, int(param_or(node, "rt_priority", 0)))}')
+    announce_ready(node)
+
+
+def announce_ready(node: Node) -> None:
+    """Say on ``/ehas/ready`` (std_msgs/String, :data:`READY_QOS`) that ``node`` serves its topics now, once.
+
+    Subscriptions matched are not a node ready: on a loaded machine a node built on the normal scheduler was
+    seen to take seconds more before its loop ran at its real-time priority, and a clock started on the
+    matches alone ran those seconds without its commands. The plant starts the clock when every node of its
+    ``wait_ready`` has this publisher: it reads the graph (as for its topics' readers), not the message,
+    whose transient-local delivery to a reader that matched later was seen to fail now and then."""
+    if getattr(node, 'ready_pub', None) is not None:
         return
-    node.get_logger().info(f'{label}: {enter_realtime(node, int(param_or(node, "rt_priority", 0)))}')
+    from std_msgs.msg import String
+    node.ready_pub = node.create_publisher(String, TOPIC_READY, READY_QOS)
+    safe_publish(node.ready_pub, String(data=node.get_name()))
 
 
 def diagnostic_array(node: Node, level: int, name: str, message: str, hardware_id: str = '',

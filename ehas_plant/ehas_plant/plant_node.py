@@ -29,7 +29,8 @@ from rclpy.parameter import Parameter
 from .errors import ConfigError, RigError
 from .message_guard import MessageGuard, Rejected
 from .node_parameters import GUARD_PARAMETERS, WAIT_REPORT_PERIOD, NodeParam, Throttle
-from .node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_SENSORS, RigNode,
+from .node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_READY,
+                          TOPIC_SENSORS, RigNode,
                           channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of, param_or,
                           plant_state_channels, run_hosted, run_node, running, safe_publish, sensor_channels,
                           stamp_of)
@@ -46,6 +47,8 @@ class PlantNode(RigNode):
     NODE_PARAMETERS = (
         NodeParam('wait_topics', Parameter.Type.STRING_ARRAY, "readers each topic needs before the clock starts, "
                   "'topic=count' (the bringup lists every rig topic)"),
+        NodeParam('wait_ready', Parameter.Type.STRING_ARRAY, "nodes whose loop must run before the clock starts "
+                  "(each publishes /ehas/ready from then on; the bringup lists every node of the rig)"),
         NodeParam('graph_timeout', 60.0, 'how long to wait for the graph before giving up', unit='s', minimum=0.0),
         NodeParam('settle_time', 0.5, 'wait after the graph is up, before tick 0', unit='s', minimum=0.0),
         NodeParam('stall_timeout', 30.0, 'lockstep: end the run when no coil voltage came for this long', unit='s',
@@ -164,11 +167,13 @@ class PlantNode(RigNode):
                 self._publish_tick()
 
     def _wait_for_graph(self):
-        """Block until every topic in ``wait_topics`` ('topic=N') has N subscribers, then settle.
+        """Block until every topic in ``wait_topics`` ('topic=N') has N subscribers and every node in
+        ``wait_ready`` publishes /ehas/ready (it creates that publisher when its loop runs), then settle.
 
         The bringup lists each rig topic with the number of readers the graph will
         have (controllers, io_module, recorder, ...), so the clock starts only when
-        every message of tick 0 has somewhere to go.
+        every message of tick 0 has somewhere to go, and every node, so that it starts
+        only when each is there to answer it.
         """
         need: dict[str, int] = {}
         for item in self._param('wait_topics', []) or []:
@@ -177,21 +182,25 @@ class PlantNode(RigNode):
                 need[topic] = int(n)
             except ValueError:
                 raise ConfigError(f"parameter 'wait_topics': {item!r} is not 'topic=count'") from None
+        ready = [str(n) for n in self._param('wait_ready', []) or []]
         start = time.monotonic()
         timeout = float(self._param('graph_timeout', 60.0))
         report = Throttle(WAIT_REPORT_PERIOD)
         while running():
             yield 0.05
             missing = {t: (self.count_subscribers(t), n) for t, n in need.items() if self.count_subscribers(t) < n}
-            if not missing and self.sub_coil.get_publisher_count() >= 1:
+            unready = sorted(set(ready) - {i.node_name for i in self.get_publishers_info_by_topic(TOPIC_READY)})
+            if not missing and not unready and self.sub_coil.get_publisher_count() >= 1:
                 break
             if report():   # a plant started alone says what it waits for
                 self.get_logger().info(
                     f'waiting for the graph ({time.monotonic() - start:.0f} of {timeout:g} s): '
                     + (f'topics short of readers (have, need) {missing}' if missing else 'every topic has its readers')
+                    + (f'; loops not yet running {unready}' if unready else '')
                     + ('' if self.sub_coil.get_publisher_count() >= 1 else f'; no publisher of {TOPIC_COIL} yet'))
             if time.monotonic() - start > timeout:
-                raise RigError(f'graph not up after {timeout:g} s: subscribers (have, need) {missing}')
+                raise RigError(f'graph not up after {timeout:g} s: subscribers (have, need) {missing}'
+                               + (f'; no publisher of {TOPIC_READY} (a running loop) in {unready}' if unready else ''))
         settle = time.monotonic() + float(self._param('settle_time', 0.5))
         while running() and time.monotonic() < settle:
             yield 0.05

@@ -13,7 +13,7 @@ from .errors import ConfigError
 from .schema import flatten, unflatten
 
 __all__ = ['TOPIC_SENSORS', 'TOPIC_MEASUREMENTS', 'TOPIC_DEMAND', 'TOPIC_COIL', 'TOPIC_PLANT_STATE',
-           'TOPIC_TASK_DEMAND', 'TOPIC_TASK_MEASURED',
+           'TOPIC_TASK_DEMAND', 'TOPIC_TASK_MEASURED', 'TOPIC_READY',
            'command_topic', 'COMMAND_FIELDS', 'sensor_channels', 'measurement_channels', 'demand_channels',
            'command_channels', 'coil_channels', 'plant_state_channels', 'rig_to_parameters', 'parameters_to_raw']
 
@@ -24,6 +24,7 @@ TOPIC_COIL = '/ehas/coil'                   # io_module -> plant, coil voltages 
 TOPIC_PLANT_STATE = '/ehas/plant/state'    # plant: the true state, for analysis (one topic: one publish per tick)
 TOPIC_TASK_DEMAND = '/ehas/task/demand'     # motion_planner: the task-space demand (the leg's foot), SI
 TOPIC_TASK_MEASURED = '/ehas/task/measured' # forward_kinematics: the task space of the measured strokes, SI
+TOPIC_READY = '/ehas/ready'                 # each node's name once its loop runs (std_msgs/String, latched)
 
 
 def command_topic(actuator: str) -> str:
