@@ -59,12 +59,12 @@ def test_clean_reading_needs_no_derivative_gain(rig):
 
 
 def test_thesis_pid_gains_closed_loop_is_bounded(rig):
-    cl = L.leg_closed_loop(rig, 'pid', *L.THESIS_GAINS['pid'], settle_time=2.0)
+    cl = L.leg_closed_loop(rig, 'pid', *L.thesis_gains(rig, 'pid'), settle_time=2.0)
     assert cl.failure is None and cl.bounded and not cl.oscillating and not cl.saturating
     for a in cl.actuators.values():
         assert a['max_abs_error'] < 0.8 * a['amplitude'] and a['stop_contact_ticks'] == 0   # measured 0.44, 0.74
-    clean = L.leg_threshold(rig, *L.THESIS_GAINS['pid'])
-    thesis = L.leg_threshold(rig, *L.THESIS_GAINS['pid'], reading='thesis')
+    clean = L.leg_threshold(rig, *L.thesis_gains(rig, 'pid'))
+    thesis = L.leg_threshold(rig, *L.thesis_gains(rig, 'pid'), reading='thesis')
     assert agreement(clean['stable'], cl)['verdict'] == 'agree (stable)'
     assert agreement(thesis['stable'], cl)['verdict'] == 'conservative'
     js = cl.to_json()

@@ -48,7 +48,7 @@ from .simulator import simulate
 from .stability_check import DEFAULT_THRESHOLDS, Thresholds, agreement, oscillation_metrics
 
 __all__ = ['PRESSURE_LIMIT_FACTOR', 'LEG_THRESHOLDS', 'demand_velocities', 'leg_threshold', 'LegClosedLoop',
-           'leg_closed_loop', 'kd_sweep_values', 'THESIS_GAINS']
+           'leg_closed_loop', 'kd_sweep_values', 'LEG_LAWS', 'thesis_gains']
 
 #: a chamber above this multiple of the relief setting counts as a pressure excursion [A] (the rod side of a
 #: 25/12 mm cylinder intensifies the supply by A_c/A_r = 1.3 when the cap side is blocked)
@@ -56,8 +56,18 @@ PRESSURE_LIMIT_FACTOR = 2.0
 #: the bench's thresholds; the leg scores its plan after half a cycle (the plan starts from the held rest pose,
 #: its start-up transient is shorter than the bench's start on the stop), so 2-cycle runs keep 1.5 scored cycles
 LEG_THRESHOLDS = dataclasses.replace(DEFAULT_THRESHOLDS, settle_cycles=0.5)
-#: spec 3.5: the thesis' gains for both valves (RCGA, 70 mm vertical at 0.5 Hz)
-THESIS_GAINS = {'pid': (27.0, 10.5, 0.22), 'osffpid': (9.5, 3.8, 0.14)}
+#: the leg's control laws with a thesis gain set (spec 3.5)
+LEG_LAWS = ('pid', 'osffpid')
+
+
+def thesis_gains(rig, law: str) -> tuple[float, float, float]:
+    """(K_P, K_I, K_D) of ``law`` from the rig's ``controller.gain_sets`` (spec 3.5: the thesis' RCGA gains for
+    both valves, 70 mm vertical at 0.5 Hz), the one description of them."""
+    sets = rig.controller.gain_sets
+    g = getattr(sets, law, None) if sets is not None else None
+    if g is None:
+        raise ConfigError(f'rig {rig.name!r}: controller.gain_sets has no set for {law!r}')
+    return (g.kp, g.ki, g.kd)
 
 
 def _plan_rig(rig, controller: str | None, plan: str | None, frequency: float | None, cycles: float | None,
@@ -353,12 +363,12 @@ def run_cli(args, rig) -> tuple[dict[str, Any], str]:
     """``ehas stability`` on a leg rig (called by ``cli.cmd_stability``): options controller (pid | osffpid,
     default both), kp/ki/kd (default the thesis' per controller, spec 3.5), plan, freq (one value; default the
     thesis' tuning plan, vertical 0.5 Hz), reading, no_closed_loop, no_sweep, settle."""
-    if args.controller is not None and args.controller not in THESIS_GAINS:
-        raise ConfigError(f'--controller {args.controller!r}: a leg rig runs {sorted(THESIS_GAINS)}')
+    if args.controller is not None and args.controller not in LEG_LAWS:
+        raise ConfigError(f'--controller {args.controller!r}: a leg rig runs {list(LEG_LAWS)}')
     controllers = [args.controller] if args.controller else ['pid', 'osffpid']
     gains = {}
     for c in controllers:
-        kp, ki, kd = THESIS_GAINS[c]
+        kp, ki, kd = thesis_gains(rig, c)
         gains[c] = (args.kp if args.kp is not None else kp, args.ki if args.ki is not None else ki,
                     args.kd if args.kd is not None else kd)
     freq = None
