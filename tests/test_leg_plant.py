@@ -8,7 +8,8 @@ extending, A_r retracting; y'_d from the leg's inverse kinematics of the circle)
 sampled at each tick's start and held over it like a D/A output. The compiled plant
 at the rig file's substep must stay within 1 um (strokes), 0.1 MPa (chamber
 pressures) and 2 um (foot) of the independent Radau solution (reference_leg.py,
-rtol 1e-10), at every tick. The reference takes about 5 minutes (Radau on 2000 held ticks).
+rtol 1e-10), at every tick. The reference takes about 5 minutes (Radau on 2000 held ticks): its solution is
+stored by ``reference_cache`` and solved again whenever anything it depends on changes.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ import dataclasses
 import functools
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,6 +28,9 @@ from ehas_plant.physics import make_plant
 from ehas_plant.physics.plant import BenchPlant, CoupledPlant
 from ehas_plant.rig import load_rig
 
+import reference_leg
+import scipy
+from reference_cache import cached
 from reference_leg import ROW, LegRef, ReferenceLeg, jacobians
 
 TICK = 1e-3
@@ -87,21 +92,30 @@ def kernel_run(substep: float):
 
 @functools.lru_cache(maxsize=None)
 def reference_run():
+    """(rows, solve seconds, stored): the Radau solution of the circle drive, stored by reference_cache (keyed
+    by the reference's source, its parameters, the kernel's rest state and the voltages)."""
     rig = _rig()
     plant = make_plant(rig)
     volts = circle_voltages(rig, plant)
-    ref = ReferenceLeg(LegRef.from_rig(rig), plant.x0, plant.rest_pump_pressure, rtol=1e-10)
-    rows = []
-    start = time.perf_counter()
+    params = LegRef.from_rig(rig)
+    x0, pp0 = np.asarray(plant.x0, dtype=float), float(plant.rest_pump_pressure)
 
-    def grab():
-        o = ref.outputs()
-        rows.append(np.concatenate([o['y'], o['pc'], o['pr'], o['foot'], [o['pp']]]))
-    grab()
-    for k in range(N_TICKS):
-        ref.advance(volts[k], TICK)
+    def solve():
+        ref = ReferenceLeg(params, x0, pp0, rtol=1e-10)
+        rows = []
+        start = time.perf_counter()
+
+        def grab():
+            o = ref.outputs()
+            rows.append(np.concatenate([o['y'], o['pc'], o['pr'], o['foot'], [o['pp']]]))
         grab()
-    return np.array(rows), time.perf_counter() - start
+        for k in range(N_TICKS):
+            ref.advance(volts[k], TICK)
+            grab()
+        return {'rows': np.array(rows)}, time.perf_counter() - start
+    out, seconds, stored = cached('leg_circle', [Path(reference_leg.__file__), repr(params), x0, pp0, volts, TICK,
+                                                 1e-10, scipy.__version__, np.__version__], solve)
+    return out['rows'], seconds, stored
 
 
 def errors(substep: float) -> dict[str, float]:
@@ -115,7 +129,7 @@ def errors(substep: float) -> dict[str, float]:
 def test_leg_kernel_matches_radau_reference_on_the_circle():
     """Compiled leg plant vs the Radau reference: strokes 1 um, pressures 0.1 MPa, foot 2 um (1 Hz circle, 2 cycles)."""
     rig = _rig()
-    ref, seconds = reference_run()
+    ref, seconds, stored = reference_run()
     # the scenario does what it is meant to: the foot travels round a loop of about the circle's size
     span_x = ref[:, 6].max() - ref[:, 6].min()
     span_z = ref[:, 7].max() - ref[:, 7].min()
@@ -126,7 +140,7 @@ def test_leg_kernel_matches_radau_reference_on_the_circle():
     print(f'\n[leg circle 1 Hz] substep {rig.timing.plant_substep:g} s: max |dy| = {e["stroke"]:.3g} m '
           f'(tick {e["worst_tick"]}), max |dP_c|, |dP_r| = {e["pressure"]:.3g} Pa, |dP_p| = {e["pump"]:.3g} Pa, '
           f'|d foot| = {e["foot"]:.3g} m; foot span {span_x * 1e3:.1f} x {span_z * 1e3:.1f} mm; '
-          f'reference {seconds:.1f} s')
+          f'reference {seconds:.1f} s' + (' (stored solution, tests/reference_cache.py)' if stored else ''))
     assert e['stroke'] <= STROKE_BOUND, e
     assert e['pressure'] <= PRESSURE_BOUND, e
     assert e['foot'] <= FOOT_BOUND, e

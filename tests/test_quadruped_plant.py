@@ -17,6 +17,7 @@ import functools
 import math
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,6 +28,12 @@ from ehas_plant.physics.plant import CoupledPlant
 from ehas_plant.physics.quadruped_body import QUADRUPED_CHANNELS
 from ehas_plant.rig import load_rig
 
+import reference_leg
+import reference_quadruped
+import scipy
+import yaml
+from ehas_bringup.bringup import effective_raw
+from reference_cache import cached
 from reference_quadruped import QuadRef, ReferenceQuadruped
 
 HOLD = 0.010                     # s, D/A update of the acceptance drive
@@ -117,18 +124,28 @@ def reference_heave(first: int, holds: int):
     volts = kernel_heave()[0]
     for k in range(first):
         plant.advance(volts[k], HOLD)
-    ref = ReferenceQuadruped(QuadRef(rig), plant.x.copy(), plant.aux[0], rtol=1e-10)
-    start = time.perf_counter()
-    rows = []
+    x0, aux0 = plant.x.copy(), float(plant.aux[0])
+    window = np.asarray(volts[first:first + holds], dtype=float)
 
-    def grab():
-        o = ref.outputs()
-        rows.append(np.concatenate([o['y'], [o['body'][2]]]))
-    grab()
-    for v in volts[first:first + holds]:
-        ref.advance(v, HOLD)
+    def solve():
+        ref = ReferenceQuadruped(QuadRef(rig), x0.copy(), aux0, rtol=1e-10)
+        start = time.perf_counter()
+        rows = []
+
+        def grab():
+            o = ref.outputs()
+            rows.append(np.concatenate([o['y'], [o['body'][2]]]))
         grab()
-    return np.array(rows), time.perf_counter() - start, ref.nfev
+        for v in window:
+            ref.advance(v, HOLD)
+            grab()
+        return {'rows': np.array(rows), 'nfev': np.int64(ref.nfev)}, time.perf_counter() - start
+    # stored by reference_cache, keyed by the references' sources, the rig as resolved, the start and the drive
+    out, seconds, stored = cached(f'quadruped_heave_{first}_{holds}', [
+        Path(reference_quadruped.__file__), Path(reference_leg.__file__),
+        yaml.safe_dump(effective_raw(rig), sort_keys=True), x0, aux0, window, HOLD, 1e-10, scipy.__version__,
+        np.__version__], solve)
+    return out['rows'], seconds, int(out['nfev']), stored
 
 
 # ------------------------------------------------------------------ the rig and the rest
@@ -345,11 +362,12 @@ def test_quadruped_kernel_matches_radau_reference_on_the_heave():
     assert -0.045 < dz.min() < -0.035 and abs(dz[-1]) < 0.002, (dz.min(), dz[-1])
     assert np.all(ker[:, :12] > 0.002) and np.all(ker[:, :12] < 0.058)
     first, holds = (0, N_HOLDS) if os.environ.get('EHAS_QUADRUPED_FULL_CYCLE') == '1' else WINDOW
-    ref, seconds, nfev = reference_heave(first, holds)
+    ref, seconds, nfev, stored = reference_heave(first, holds)
     e = np.abs(ker[first:first + holds + 1] - ref)
     print(f'\n[quadruped heave 0.1 Hz] substep {_rig().timing.plant_substep:g} s, t = {first * HOLD:.2f}-'
           f'{(first + holds) * HOLD:.2f} s: max |dy| = {e[:, :12].max():.3g} m, max |dZ_body| = {e[:, 12].max():.3g} m; '
           f'body travel {dz.min() * 1e3:.2f} mm over the cycle; tracking max |y_d - y| '
-          f'{np.abs(dem - ker[:, :12]).max() * 1e3:.2f} mm; reference {seconds:.0f} s, {nfev} evaluations')
+          f'{np.abs(dem - ker[:, :12]).max() * 1e3:.2f} mm; reference {seconds:.0f} s, {nfev} evaluations'
+          + (' (stored solution, tests/reference_cache.py)' if stored else ''))
     assert e[:, :12].max() <= STROKE_BOUND
     assert e[:, 12].max() <= HEIGHT_BOUND

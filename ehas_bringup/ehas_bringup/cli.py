@@ -275,6 +275,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
         rep = soak(load_rig(args.rig), args.soak, root)
         _emit(rep.as_dict(), args.json, format_soak(rep) + f'\n(recording under {root})')
         return 0 if rep.verdict == 'ok' else 1
+    if args.inspection:
+        import tempfile
+        from .inspection import inspection_bench
+        from ehas_plant.rig import load_rig
+        root = Path(tempfile.mkdtemp(prefix='ehas-inspection-'))
+        res = inspection_bench(load_rig(args.rig), float(args.graph_seconds), root, repeats=args.inspection_repeats,
+                               progress=not args.json)
+        _emit(res, args.json, res['text'] + f'\n(recordings under {root})')
+        return 0
     if args.stress_starts:
         from .stress import run_stress
         res = run_stress(args.stress_starts, rig_name=args.rig, duration=args.stress_duration,
@@ -584,6 +593,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help='instead: one realtime run of MINUTES with recording; memory per node and the recording '
                         'every minute, missed ticks and max gap per minute (issue 12)')
     p.add_argument('--soak-dir', help='where the soak run goes (default: a temporary folder, kept)')
+    p.add_argument('--inspection', action='store_true',
+                   help='instead: realtime runs (--graph-seconds) without and with the genuine `ros2 topic hz` and '
+                        '`ros2 topic echo` on the 1 kHz topics; max gap and missed ticks of each loop (issue 11)')
+    p.add_argument('--inspection-repeats', type=int, default=2, help='--inspection: runs each way (2)')
     p.add_argument('--scaling', metavar='N,N,...',
                    help='only the graph scaling table: bench_bank with these valve counts (e.g. 1,2,4,8,12), '
                         'realtime (--graph-seconds) and lockstep (--lockstep-seconds) in each arrangement')
