@@ -1,5 +1,9 @@
 """Shared fixtures of the test suite.
 
+``graph``: the marker of the tests that start ROS 2 nodes (the modules in :data:`GRAPH_MODULES`). ``./ehas test``
+runs the other tests first, on every core (pytest-xdist, a module per worker), then these one at a time: a
+realtime graph measures itself against the wall clock and must not share the machine with the suite.
+
 ``ros2cli_bin``: the genuine ROS 2 Jazzy command line (ros2cli 0.32.2, from ``../shared/vendor``), installed
 once per session into a temporary environment layered on the project's: a bare venv of the same base
 interpreter whose ``.pth`` puts this environment's site-packages (rclpy, the message packages, ...) on its
@@ -20,6 +24,24 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 VENDOR = ROOT.parent / 'shared' / 'vendor'
+
+#: the test modules that start ROS 2 nodes (a graph, a node alone, the recorder, the CLI tools)
+GRAPH_MODULES = frozenset({
+    'test_bringup_signals', 'test_container', 'test_faults', 'test_graph_bad_messages', 'test_graph_condition',
+    'test_graph_faults', 'test_graph_leg', 'test_graph_lockstep', 'test_graph_realtime', 'test_mcap_writer',
+    'test_node_lifecycle', 'test_node_parameters', 'test_recordings', 'test_replay', 'test_ros2cli',
+    'test_topics_cli', 'test_two_hosts'})
+
+
+def pytest_configure(config) -> None:
+    config.addinivalue_line('markers', 'graph: starts ROS 2 nodes; ./ehas test runs these one at a time, after the '
+                                       'rest (tests/conftest.py)')
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    for item in items:
+        if item.module is not None and item.module.__name__.rsplit('.', 1)[-1] in GRAPH_MODULES:
+            item.add_marker(pytest.mark.graph)
 
 
 def path_without_ros2(path: str) -> str:

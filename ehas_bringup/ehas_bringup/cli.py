@@ -508,14 +508,31 @@ def cmd_faults(args: argparse.Namespace) -> int:
 
 
 def cmd_test(args: argparse.Namespace) -> int:
-    """Run the test suite (pytest) with the bootstrapped environment."""
+    """Run the test suite (pytest) with the bootstrapped environment.
+
+    Bare ``./ehas test``: two passes. The tests that start no ROS node, on every core (pytest-xdist, one
+    module per worker; ``EHAS_TEST_WORKERS`` sets how many, 1 for none), then the ``graph`` tests
+    (tests/conftest.py) one at a time, alone on the machine. With pytest arguments: one pass, as given."""
+    import os
     extra = list(args.pytest_args)
     # the suite unless a test path is named (an option's value such as '-k name' is not a path)
     named = any(not a.startswith('-') and (repo_root() / a.split('::')[0]).exists() for a in extra)
     targets = [] if named else [str(repo_root() / 'tests')]
     quiet = [] if any(a.startswith(('-q', '-v')) for a in extra) else ['-q']
-    cmd = [sys.executable, '-m', 'pytest', *quiet, *targets, *extra]
-    return subprocess.call(cmd, cwd=repo_root())
+    pytest = [sys.executable, '-m', 'pytest', *quiet, *targets]
+    if extra:
+        return subprocess.call(pytest + extra, cwd=repo_root())
+    workers = int(os.environ.get('EHAS_TEST_WORKERS', str(min(2, os.cpu_count() or 1))))
+    par = ['-n', str(workers), '--dist', 'loadfile'] if workers > 1 else []
+    codes = []
+    for label, cmd in (('tests without ROS nodes' + (f', {workers} workers' if par else ''),
+                        pytest + par + ['-m', 'not graph']),
+                       ('graph tests, one at a time', pytest + ['-m', 'graph'])):
+        sys.stderr.write(f'ehas test: {label}\n')
+        sys.stderr.flush()
+        codes.append(subprocess.call(cmd, cwd=repo_root()))
+    # pytest exit 5: nothing collected in a pass (e.g. -m graph in a checkout without graph tests)
+    return next((c for c in codes if c not in (0, 5)), 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
