@@ -20,6 +20,7 @@ import dataclasses
 import functools
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +29,9 @@ from ehas_plant import cylinder_plant as cp
 from ehas_plant.cylinder_plant import CylinderPlant
 from ehas_plant.rig import load_rig
 
+import reference_plant
+import scipy
+from reference_cache import cached
 from reference_plant import RefParams, ReferencePlant, algebraic, rhs
 
 TICK = 1e-3
@@ -64,15 +68,25 @@ def _model(clc: float):
 
 @functools.lru_cache(maxsize=None)
 def reference_run(mode: str, clc: float = 0.0):
-    """Reference outputs (y, v, P_c, P_r, P_p) at every tick boundary, its segment log, run time."""
+    """Reference outputs (y, v, P_c, P_r, P_p) at every tick boundary, its segment log, solve time; stored by
+    reference_cache, keyed by the reference's source, its parameters and the drive."""
     _, act = _rig()
-    ref = ReferencePlant(RefParams.from_rig(_model(clc), act.effects, mode), rtol=1e-10)
-    start = time.perf_counter()
-    out = [ref.outputs()]
-    for k in range(N_TICKS):
-        ref.advance(voltage(k), TICK)
-        out.append(ref.outputs())
-    return np.array(out), tuple(ref.log), time.perf_counter() - start
+    params = RefParams.from_rig(_model(clc), act.effects, mode)
+    volts = np.array([voltage(k) for k in range(N_TICKS)])
+
+    def solve():
+        ref = ReferencePlant(params, rtol=1e-10)
+        start = time.perf_counter()
+        out = [ref.outputs()]
+        for k in range(N_TICKS):
+            ref.advance(volts[k], TICK)
+            out.append(ref.outputs())
+        log = list(ref.log)
+        return ({'rows': np.array(out), 'log_t': np.array([t for t, _ in log], dtype=float),
+                 'log_kind': np.array([k for _, k in log], dtype=str)}, time.perf_counter() - start)
+    got, seconds, _stored = cached(f'bench_{mode}_{clc:g}', [Path(reference_plant.__file__), repr(params), volts,
+                                                             TICK, 1e-10, scipy.__version__, np.__version__], solve)
+    return got['rows'], tuple(zip(got['log_t'].tolist(), got['log_kind'].tolist())), seconds
 
 
 def kernel_run(mode: str, substep: float, clc: float = 0.0):

@@ -148,14 +148,14 @@ def cut_realtime(request, tmp_path_factory):
 
 
 def _held_before(rig, mcap, t_ns):
-    """Skip when the machine did not hold the rig at 1 kHz before the cut (the recording kept under 90 % of the
-    ticks: other processes' load); the watchdog's figure would then describe the load, not the rig."""
-    from ehas_bringup.faults import _stamps
-    from ehas_plant.topics import TOPIC_SENSORS
-    sens = [s for s, _ in _stamps(mcap, TOPIC_SENSORS) if s < t_ns]
-    held = (len(sens) - 1) / max(1.0, (sens[-1] - sens[0]) / (rig.timing.tick * 1e9)) if len(sens) > 1 else 0.0
+    """Skip when the machine did not hold the rig at 1 kHz before the cut (the plant's or the I/O module's loop
+    recorded under 90 % of its ticks: load, or the split's UDP traffic on two cores); the watchdog, which
+    counts the I/O module's loops, would then describe the load, not the rig."""
+    from ehas_bringup.faults import held_rate
+    held = held_rate(mcap, rig.timing.tick, t_ns) or 0.0
     if held < 0.9:
-        pytest.skip(f'the machine did not hold the rig at 1 kHz before the cut ({held:.2f} of the ticks recorded)')
+        pytest.skip(f'the machine did not hold the rig at 1 kHz before the cut ({held:.2f} of the ticks of the '
+                    f'slower loop recorded)')
 
 
 def test_a_cut_link_puts_every_valve_at_0_V_within_the_watchdog(cut_realtime):

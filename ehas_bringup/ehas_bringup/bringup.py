@@ -339,22 +339,42 @@ class _StopSignals:
         return signal.Signals(self.received[0]).name if self.received else None
 
 
+def _pid_alive(pid: int) -> bool:
+    """Whether ``pid`` runs (not gone, not a zombie waiting to be reaped)."""
+    try:
+        return Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()[0] != 'Z'
+    except (OSError, IndexError):
+        return False
+
+
 def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float = 5.0,
-          hurry: Any = None) -> None:
+          hurry: Any = None, node_pids: dict[str, int] | None = None) -> None:
     """SIGINT each node's process group, then SIGTERM, then SIGKILL, each wait bounded.
 
+    Under ``ros2 run`` the started process is the wrapper, which forwards SIGINT only, and the node runs in
+    a session of its own: SIGTERM and SIGKILL also go to the node's own process (``node_pids``), and a node
+    counts as stopped when both are gone (a node hung in its teardown outlived its killed wrapper).
     ``hurry()`` true (a second stop signal to the bringup) ends the current wait at once."""
+    own = {n: pid for n, pid in (node_pids or {}).items() if n in procs and pid != procs[n].pid}
+
+    def alive(n: str) -> bool:
+        return procs[n].poll() is None or (n in own and _pid_alive(own[n]))
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-        alive = [n for n in order if procs[n].poll() is None]
-        if not alive:
+        up = [n for n in order if alive(n)]
+        if not up:
             return
-        for n in alive:
+        for n in up:
             try:
                 os.killpg(procs[n].pid, sig)
             except ProcessLookupError:
                 pass
+            if sig != signal.SIGINT and n in own:
+                try:
+                    os.kill(own[n], sig)
+                except ProcessLookupError:
+                    pass
         end = time.monotonic() + wait
-        while time.monotonic() < end and any(procs[n].poll() is None for n in alive):
+        while time.monotonic() < end and any(alive(n) for n in up):
             if hurry is not None and hurry() and sig != signal.SIGKILL:
                 break
             time.sleep(0.02)
@@ -486,8 +506,11 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             # interpreter teardown took seconds, and a SIGTERM arriving then finds Python's default handler
             # back: the stress check saw a recorder end -15 after writing everything); the recorder
             # flushes and indexes its file, so it gets longer
-            _stop(procs, [n for n in order if n != 'recorder' and n in procs], timeout=10.0, hurry=hurry)
-            _stop(procs, [n for n in order if n == 'recorder' and n in procs], timeout=30.0, hurry=hurry)
+            pids = node_pids.update()
+            _stop(procs, [n for n in order if n != 'recorder' and n in procs], timeout=10.0, hurry=hurry,
+                  node_pids=pids)
+            _stop(procs, [n for n in order if n == 'recorder' and n in procs], timeout=30.0, hurry=hurry,
+                  node_pids=pids)
         finally:
             stops.__exit__()
             for f in logs.values():

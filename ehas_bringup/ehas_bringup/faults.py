@@ -36,7 +36,7 @@ from typing import Any
 from ehas_plant.rig import Rig
 from ehas_plant.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_SENSORS, command_topic
 
-__all__ = ['DEFAULT_FAULTS', 'FaultResult', 'run_fault', 'measure', 'fault_table', 'format_table']
+__all__ = ['DEFAULT_FAULTS', 'FaultResult', 'run_fault', 'measure', 'fault_table', 'format_table', 'held_rate']
 
 #: (node, signal, mode) tried by default
 DEFAULT_FAULTS: tuple[tuple[str, str, str], ...] = tuple(
@@ -59,8 +59,8 @@ class FaultResult:
     messages_kept: int
     repaired: bool = False
     notes: list[str] = field(default_factory=list)
-    #: realtime: recorded sensor samples before the fault over the ticks the wall time spanned (1.0: the
-    #: plant held 1 kHz and the recorder kept every sample; well below: an overloaded machine, where the
+    #: realtime: :func:`held_rate` before the fault, the worse of the plant's and the I/O module's loops (1.0:
+    #: both held 1 kHz and the recorder kept every sample; well below: an overloaded machine, where the
     #: watchdogs' figures say more about the load than about the rig)
     held_rate: float | None = None
 
@@ -132,6 +132,19 @@ def _stamps(mcap: Path, topic: str) -> list[tuple[int, list[float]]]:
     for _t, _ty, _lt, msg in read_messages(mcap, [topic]):
         out.append((msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, list(msg.position)))
     return out
+
+
+def held_rate(mcap: Path, tick: float, before_ns: int) -> float | None:
+    """How well the rig held real time before ``before_ns`` (a fault): for the plant's loop (``/ehas/sensors``)
+    and the I/O module's (``/ehas/measurements``), the samples recorded over the ticks their span holds; the
+    smaller of the two (1.0: both loops kept every tick and the recorder every sample). None: too few samples."""
+    rates = []
+    for topic in (TOPIC_SENSORS, TOPIC_MEASUREMENTS):
+        st = [s for s, _ in _stamps(mcap, topic) if s < before_ns]
+        if len(st) < 2:
+            return None
+        rates.append((len(st) - 1) / max(1.0, (st[-1] - st[0]) / (tick * 1e9)))
+    return min(rates)
 
 
 def _first_zero_after(msgs: list[tuple[int, list[float]]], after: int, n: int | None = None) -> int | None:
@@ -208,11 +221,8 @@ def run_fault(rig: Rig, node: str, sig: str, mode: str, run_root: Path, *, delay
         mcap = res.mcap
     kept = summary(mcap)['message_count'] if mcap.exists() else 0
     ticks, by, more = measure(rig, mcap, node, mode) if mcap.exists() else (None, '', ['no recording'])
-    held = None
-    if mode == 'realtime' and mcap.exists() and out.get('t_ns'):
-        sens = [s for s, _ in _stamps(mcap, TOPIC_SENSORS) if s < out['t_ns']]
-        if len(sens) > 1:
-            held = (len(sens) - 1) / max(1.0, (sens[-1] - sens[0]) / (rig.timing.tick * 1e9))
+    held = held_rate(mcap, rig.timing.tick, out['t_ns']) if mode == 'realtime' and mcap.exists() and out.get('t_ns') \
+        else None
     return FaultResult(node, sig, mode, res.ok, list(res.problems), ticks, by, complete, kept, repaired,
                        notes + more, held)
 

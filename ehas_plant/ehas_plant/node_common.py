@@ -222,6 +222,32 @@ def _safe_state(node: Node | None, reason: str) -> None:
         sys.stderr.write(f'[error] while putting {node.get_name()} in its safe state: {exc}\n')
 
 
+#: seconds the middleware's teardown (``destroy_node``, ``rclpy.try_shutdown``) may take before the process
+#: exits without it (:func:`_teardown_guard`). Fast DDS 2.14 was seen to spin for good in the participant's
+#: destruction (``DomainParticipant::set_listener`` waiting for a discovery callback that never returned: one
+#: core at 100 % for 20 minutes after its run, outliving the run under ``ros2 run``); a clean teardown takes
+#: well under a second, a few seconds on a loaded machine, and the bringup's SIGINT grace is 10 s.
+TEARDOWN_TIMEOUT = 5.0
+
+
+def _teardown_guard(code: int, what: str) -> Any:
+    """A started daemon timer that ends the process with ``code`` (``os._exit``) if the teardown is not done
+    within :data:`TEARDOWN_TIMEOUT`; ``cancel()`` it when the teardown returned. Everything the node owns
+    (its outputs' safe state, the recorder's file) is finished before the teardown starts."""
+    import os
+    import threading
+
+    def give_up() -> None:
+        sys.stderr.write(f'[error] {what}: the middleware teardown did not finish within {TEARDOWN_TIMEOUT:g} s '
+                         f'(rmw participant destruction); exiting without it\n')
+        sys.stderr.flush()
+        os._exit(code)
+    t = threading.Timer(TEARDOWN_TIMEOUT, give_up)
+    t.daemon = True
+    t.start()
+    return t
+
+
 def _start_process(argv: list[str]) -> int | None:
     """A node process's start: rclpy without its signal handlers (ours set a stop flag), or the exit code
     when it must not start: 2 for a params file rcl refuses (said in a sentence), 0 when the parent or the
@@ -285,8 +311,11 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
                 except Exception as exc:  # noqa: BLE001 - report and keep shutting down
                     sys.stderr.write(f'[error] while closing: {exc}\n')
                     code = code or 1
+        guard = _teardown_guard(code, node.get_name() if node is not None else 'node')
+        if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        guard.cancel()
     return code
 
 
@@ -375,8 +404,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                 except Exception as exc:  # noqa: BLE001 - report and keep shutting down
                     sys.stderr.write(f'[error] while closing {n.get_name()}: {exc}\n')
                     code = code or 1
+        guard = _teardown_guard(code, 'container')
+        for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+        guard.cancel()
     return code
 
 
