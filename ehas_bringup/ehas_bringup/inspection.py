@@ -3,8 +3,8 @@ and ``ros2 topic echo`` on its 1 kHz topics (issue 11).
 
 ``./ehas bench --inspection`` (``ros2`` on PATH: the genuine ros2cli) runs the rig realtime ``repeats`` times
 each way, alternating, so that both see the same machine. The tools start when the plant starts its clock,
-each in the run's domain like a user's terminal: ``ros2 topic hz /ehas/sensors`` and ``ros2 topic echo
-/ehas/measurements`` (its output read and dropped, as a terminal would take it). From each recording, for
+each in the run's domain like a user's terminal: ``ros2 topic hz /ehas/sensors`` (which starts the domain's
+``ros2`` daemon, stopped after the run) and ``ros2 topic echo /ehas/measurements`` (its output dropped). From each recording, for
 the plant's loop (``/ehas/sensors`` stamps) and the I/O module's loop (``/ehas/measurements``): the largest
 gap between consecutive samples and the missed ticks (expected over the recorded span minus recorded), with
 the plant's own real-time factor and overruns (its ``run complete`` status). The targets (issue 11): with the
@@ -31,7 +31,9 @@ from ehas_plant.topics import TOPIC_MEASUREMENTS, TOPIC_SENSORS
 __all__ = ['TOOLS', 'loop_figures', 'inspection_bench', 'format_inspection', 'MAX_GAP_MS', 'MAX_MISSED_PCT']
 
 #: the commands a user inspecting the rig runs (ros2cli 0.32.2), the topic last
-TOOLS = (('topic', 'hz', TOPIC_SENSORS), ('topic', 'echo', '--no-lost-messages', TOPIC_MEASUREMENTS))
+TOOLS = (('topic', 'hz', TOPIC_SENSORS),
+         ('topic', 'echo', '--no-daemon', '--spin-time', '3', '--no-lost-messages', TOPIC_MEASUREMENTS,
+          'sensor_msgs/msg/JointState'))
 #: issue 11: a realtime run with the tools keeps these
 MAX_GAP_MS = 3.0
 MAX_MISSED_PCT = 0.5
@@ -107,6 +109,8 @@ def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str |
             os.environ['ROS_DOMAIN_ID'] = old
         th.join(timeout=5) if with_tools else None
         codes = _stop_tools(tools)
+        if with_tools:      # `ros2 topic hz` has no --no-daemon: it started the domain's daemon; stop it
+            subprocess.run([ros2, 'daemon', 'stop'], env=env, capture_output=True, timeout=60)
     out: dict[str, Any] = {'tools': with_tools, 'run_dir': str(res.run_dir), 'problems': list(res.problems),
                            'tools_started': len(tools), 'tool_exit_codes': codes}
     if res.mcap.exists():
