@@ -134,7 +134,10 @@ def inspection_bench(rig: Rig, seconds: float, root: Path, repeats: int = 2, pro
             if progress:
                 sys.stderr.write(f'inspection: run {len(runs) + 1} of {2 * repeats} '
                                  f'({"with" if with_tools else "without"} ros2 topic hz/echo, {seconds:g} s) ...\n')
-            runs.append(_one_run(rig, seconds, root, with_tools, ros2))
+            # each run its own folder: the watcher starts the tools on this run's clock, not an earlier one's
+            sub = root / f'{len(runs) + 1:02d}_{"tools" if with_tools else "alone"}'
+            sub.mkdir(parents=True, exist_ok=True)
+            runs.append(_one_run(rig, seconds, sub, with_tools, ros2))
     load = os.getloadavg()
     return {'rig': rig.name, 'seconds': seconds, 'repeats': repeats, 'runs': runs, 'load_average': load[:2],
             'targets': {'max_gap_ms': MAX_GAP_MS, 'missed_pct': MAX_MISSED_PCT}, 'text': format_inspection(runs)}
