@@ -152,7 +152,8 @@ def _held_before(rig, mcap, t_ns):
     recorded under 90 % of its ticks: load, or the split's UDP traffic on two cores); the watchdog, which
     counts the I/O module's loops, would then describe the load, not the rig."""
     from ehas_bringup.faults import held_rate
-    held = held_rate(mcap, rig.timing.tick, t_ns) or 0.0
+    from ehas_plant.topics import TOPIC_MEASUREMENTS, TOPIC_SENSORS
+    held = held_rate(mcap, rig.timing.tick, t_ns, (TOPIC_SENSORS, TOPIC_MEASUREMENTS)) or 0.0
     if held < 0.9:
         pytest.skip(f'the machine did not hold the rig at 1 kHz before the cut ({held:.2f} of the ticks of the '
                     f'slower loop recorded)')

@@ -59,9 +59,9 @@ class FaultResult:
     messages_kept: int
     repaired: bool = False
     notes: list[str] = field(default_factory=list)
-    #: realtime: :func:`held_rate` before the fault, the worse of the plant's and the I/O module's loops (1.0:
-    #: both held 1 kHz and the recorder kept every sample; well below: an overloaded machine, where the
-    #: watchdogs' figures say more about the load than about the rig)
+    #: realtime: :func:`held_rate` of the plant's loop before the fault (1.0: it held 1 kHz and the recorder
+    #: kept every sample; well below: an overloaded machine, where the watchdogs' figures say more about the
+    #: load than about the rig)
     held_rate: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
@@ -134,12 +134,16 @@ def _stamps(mcap: Path, topic: str) -> list[tuple[int, list[float]]]:
     return out
 
 
-def held_rate(mcap: Path, tick: float, before_ns: int) -> float | None:
-    """How well the rig held real time before ``before_ns`` (a fault): for the plant's loop (``/ehas/sensors``)
-    and the I/O module's (``/ehas/measurements``), the samples recorded over the ticks their span holds; the
-    smaller of the two (1.0: both loops kept every tick and the recorder every sample). None: too few samples."""
+def held_rate(mcap: Path, tick: float, before_ns: int, topics: tuple[str, ...] = (TOPIC_SENSORS,)) -> float | None:
+    """How well the rig held real time before ``before_ns`` (a fault): per loop of ``topics`` (the plant's
+    ``/ehas/sensors``; the I/O module's ``/ehas/measurements``), the samples recorded over the ticks their span
+    holds; the smallest (1.0: the loops kept every tick and the recorder every sample). None: too few samples.
+
+    The watchdogs' tick counts (what :func:`measure` reads) are the counting loop's own, right however fast it
+    runs: the faults need the plant to hold (its sensor stream is what stops). A figure in wall time between
+    stamps (the cut link's) needs the counting loop, the I/O module's, to hold too."""
     rates = []
-    for topic in (TOPIC_SENSORS, TOPIC_MEASUREMENTS):
+    for topic in topics:
         st = [s for s, _ in _stamps(mcap, topic) if s < before_ns]
         if len(st) < 2:
             return None
