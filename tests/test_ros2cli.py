@@ -183,11 +183,17 @@ def test_ros2_topic_hz(rig):
     assert len(rates) >= 2 and all(r > 0 for r in rates), lines
 
 
+def _answer(out: str) -> list[str]:
+    """The tool's answer lines: without Fast DDS's own log lines (e.g. a shared-memory port of a killed process:
+    '[RTPS_TRANSPORT_SHM Error] Failed init_port ...', printed on stdout by the middleware, not by ros2cli)."""
+    return [ln for ln in out.strip().splitlines() if 'RTPS_' not in ln]
+
+
 def test_ros2_param_get(rig):
     out = _run(rig, 'ros2', 'param', 'get', '/plant', 'mode', '--no-daemon', '--spin-time', '3')
-    assert out.strip() == 'String value is: realtime'
+    assert _answer(out) == ['String value is: realtime'], out
     out = _run(rig, 'ros2', 'param', 'get', '/valve_controller', 'actuator', '--no-daemon', '--spin-time', '3')
-    assert out.strip() == 'String value is: cylinder'
+    assert _answer(out) == ['String value is: cylinder'], out
 
 
 def test_realtime_rig_through_ros2_run_stops_cleanly_with_cpu_per_node(rig):
