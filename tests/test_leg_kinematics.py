@@ -271,7 +271,10 @@ def test_foot_jacobian_is_the_derivative_of_fk(y_l, y_u):
         cols.append([(hi.x_f - lo.x_f) / (2 * h), (hi.z_f - lo.z_f) / (2 * h)])
     assert np.allclose(jac, np.array(cols).T, atol=1e-6)
     many = foot_jacobian(GEOM, np.array([y_l, y_u]), np.array([y_u, y_l]))
-    assert many.shape == (2, 2, 2) and np.allclose(many[0], jac, rtol=1e-14, atol=0)
+    # the array path and the scalar path agree to rounding (numpy's vectorised trigonometry is not libm's
+    # bit for bit: a small entry that comes from a cancellation may differ by more than 1e-14 of itself)
+    assert many.shape == (2, 2, 2)
+    assert np.allclose(many[0], jac, rtol=1e-13, atol=1e-13 * np.abs(jac).max())
 
 
 @settings(max_examples=100, deadline=None)

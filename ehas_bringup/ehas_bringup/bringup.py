@@ -55,6 +55,9 @@ __all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executab
 #: process in both (docs/timing.md, "Composition")
 ARRANGEMENTS = ('process-per-node', 'composed')
 DEFAULT_ARRANGEMENT = 'process-per-node'
+#: how the rig's nodes read and write their named-channel topics (node parameter ``message_path``): serialized
+#: CDR (:mod:`ehas_plant.channel_codec`, the default) or ``sensor_msgs/JointState`` objects (the baseline)
+MESSAGE_PATHS = ('cdr', 'typed')
 
 
 class BringupError(RigError):
@@ -382,8 +385,13 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
 
 def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
               duration: float | None = None, progress: bool = True, rt_priority: int | None = None,
-              stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None) -> RunResult:
+              stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None,
+              message_path: str | None = None) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return.
+
+    ``message_path`` (:data:`MESSAGE_PATHS`, default the nodes' own: cdr): how the rig's nodes read and write
+    their named-channel topics, serialized bytes or message objects (the baseline, ``./ehas bench
+    --message-path``); the topics' bytes are the same either way.
 
     ``arrangement`` (:data:`ARRANGEMENTS`, default :data:`DEFAULT_ARRANGEMENT`): a process per node, or the
     rig's nodes composed in one ``rig_container``; the result's exit codes and CPU are per process.
@@ -411,6 +419,12 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
     specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority)
     specs[-1].params['stall_timeout'] = float(stall_timeout)   # the plant ends a stalled lockstep run
+    if message_path is not None:
+        if message_path not in MESSAGE_PATHS:
+            raise BringupError(f'message path {message_path!r}; valid choices are {list(MESSAGE_PATHS)}')
+        for s in specs:
+            if s.package != 'ehas_bringup':    # the rig's nodes; the recorder takes bytes in any case
+                s.params['message_path'] = message_path
     raw = effective_raw(rig)
     # the recorder puts the resolved rig and the run information (version, command line) into the MCAP
     from .mcap_writer import run_info

@@ -19,9 +19,12 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
+from collections.abc import Sequence
+
+from ehas_plant.channel_codec import ChannelCodec
 from ehas_plant.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode,
-                                    channels_msg, command_channels, command_topic, demand_channels,
-                                    diagnostic_array, enter_loop, measurement_channels, ns_of, param_or, run_node,
+                                    command_channels, command_topic, demand_channels,
+                                    diagnostic_array, enter_loop, measurement_channels, param_or, run_node,
                                     safe_publish, spin_forever)
 from ehas_plant.message_guard import MessageGuard, Rejected
 from ehas_plant.node_parameters import GUARD_PARAMETERS, STAMP_FUTURE_TICKS, LiveGains, NodeParam
@@ -72,13 +75,13 @@ class ValveControllerNode(RigNode):
         # not on the first tick; reset() then restores the initial state exactly
         self.controller.update((0.0, 0.0, 0.0, 0.0), 0.0)
         self.controller.reset()
-        self.pub = self.create_publisher(JointState, command_topic(self.actuator), self.qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.ch_meas = measurement_channels(names)
-        self.ch_dem = demand_channels(names)
         self.ch_cmd = command_channels(self.actuator)
-        self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_measurement, self.qos)
-        self.create_subscription(JointState, TOPIC_DEMAND, self._on_demand, self.qos)
+        self.pub = self.channel_publisher(command_topic(self.actuator), self.ch_cmd)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.codec_meas = ChannelCodec(measurement_channels(names), TOPIC_MEASUREMENTS)
+        self.codec_dem = ChannelCodec(demand_channels(names), TOPIC_DEMAND)
+        self.channel_subscription(TOPIC_MEASUREMENTS, self._on_measurement)
+        self.channel_subscription(TOPIC_DEMAND, self._on_demand)
         self.meas: dict[int, float] = {}
         self.dem: dict[int, tuple[float, float, float, float]] = {}
         self.latest_demand: tuple[float, float, float, float] | None = None
@@ -101,11 +104,11 @@ class ValveControllerNode(RigNode):
             self.monitor = GatedMonitor(self.monitor, int(param_or(self, 'monitor_stale_ticks', DEFAULT_STALE_TICKS)))
         self.get_logger().info(f'{self.rig.controller.type} on {self.actuator!r}, mode {self.mode}')
 
-    def _checked(self, msg: JointState, channels: list[str], topic: str, pending: dict) -> list[float] | None:
-        """The values of an input that passes the checks, else None (counted, reported)."""
-        stamp = ns_of(msg.header.stamp)
+    def _checked(self, msg: bytes | JointState, codec: ChannelCodec, topic: str,
+                 pending: dict) -> tuple[int, Sequence[float]] | None:
+        """(stamp [ns], values) of an input that passes the checks, else None (counted, reported)."""
         try:
-            values = self.guard.values(msg, channels, topic)
+            stamp, values = self.guard.sample(codec, msg, topic)
             if self.mode == 'realtime':
                 MessageGuard.wall_window(topic, stamp, self.get_clock().now().nanoseconds, self.max_age,
                                          self.max_lead)
@@ -121,14 +124,14 @@ class ValveControllerNode(RigNode):
                 safe_publish(self.pub_diag, diagnostic_array(self, 1, f'valve_controller/{self.actuator}', text,
                                                              controller=self.rig.controller.type, **vals))
             return None
-        return values
+        return stamp, values
 
-    def _on_measurement(self, msg: JointState) -> None:
-        values = self._checked(msg, self.ch_meas, TOPIC_MEASUREMENTS, self.meas)
-        if values is None:
+    def _on_measurement(self, msg: bytes | JointState) -> None:
+        checked = self._checked(msg, self.codec_meas, TOPIC_MEASUREMENTS, self.meas)
+        if checked is None:
             return
+        stamp, values = checked
         y = values[self.index]
-        stamp = ns_of(msg.header.stamp)
         if self.mode == 'realtime':
             if isinstance(self.monitor, GatedMonitor):
                 self.monitor.sample(values)
@@ -145,7 +148,7 @@ class ValveControllerNode(RigNode):
                             f'{self.actuator}: no demand for {self.rig.io.watchdog_ticks} ticks; commanding 0 V',
                             watchdog='demand', ticks=self.demand_age - 1, last_input_ns=self.latest_demand_ns,
                             stamp_ns=stamp))
-                    safe_publish(self.pub, channels_msg(self.ch_cmd, [0.0] * len(self.ch_cmd), stamp))
+                    self.pub.publish([0.0] * len(self.ch_cmd), stamp)
                     return
                 if self.demand_lost:
                     self.demand_lost = False
@@ -156,18 +159,19 @@ class ValveControllerNode(RigNode):
         self.meas[k] = y
         self._try(k)
 
-    def _on_demand(self, msg: JointState) -> None:
-        values = self._checked(msg, self.ch_dem, TOPIC_DEMAND, self.dem)
-        if values is None:
+    def _on_demand(self, msg: bytes | JointState) -> None:
+        checked = self._checked(msg, self.codec_dem, TOPIC_DEMAND, self.dem)
+        if checked is None:
             return
+        stamp, values = checked
         v = values[4 * self.index:4 * self.index + 4]
         d = (v[0], v[1], v[2], v[3])
         if self.mode == 'realtime':
             self.latest_demand = d
-            self.latest_demand_ns = ns_of(msg.header.stamp)
+            self.latest_demand_ns = stamp
             self.demand_age = 0
             return
-        k = ns_of(msg.header.stamp) // self.tick_ns
+        k = stamp // self.tick_ns
         self.dem[k] = d
         self._try(k)
 
@@ -186,9 +190,9 @@ class ValveControllerNode(RigNode):
         except RigError as exc:
             # a NaN input: command 0 V (the io_module forwards it) and say why
             self._diag(2, f'{self.actuator}: {exc}; commanding 0 V')
-            safe_publish(self.pub, channels_msg(self.ch_cmd, [0.0] * len(self.ch_cmd), stamp_ns))
+            self.pub.publish([0.0] * len(self.ch_cmd), stamp_ns)
             return
-        safe_publish(self.pub, channels_msg(self.ch_cmd, cmd, stamp_ns))
+        self.pub.publish(cmd, stamp_ns)
         if self.monitor is not None:
             dem = self.rig.demand
             status = self.monitor.update(stamp_ns * 1e-9, demand_phase(demand, dem.amplitude, dem.frequency), cmd)
@@ -213,7 +217,7 @@ class ValveControllerNode(RigNode):
         """Fatal error: command 0 V for the newest sample taken; :func:`run_node` calls it before exiting."""
         stamp = max(self.meas, default=self.last_answered) * self.tick_ns if self.mode == 'lockstep' \
             else self.last_stamp_ns
-        safe_publish(self.pub, channels_msg(self.ch_cmd, [0.0] * len(self.ch_cmd), stamp))
+        self.pub.publish([0.0] * len(self.ch_cmd), stamp)
         self.get_logger().error(f'{reason}: commanding 0 V')
 
     def _diag(self, level: int, message: str) -> None:

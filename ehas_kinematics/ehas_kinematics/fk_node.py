@@ -10,9 +10,10 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
-from ehas_plant.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, channel_values, channels_msg,
-                                    diagnostic_array, enter_loop, measurement_channels, ns_of, run_node, safe_publish,
-                                    spin_forever)
+from ehas_plant.channel_codec import ChannelCodec
+from ehas_plant.message_guard import MessageGuard, Rejected
+from ehas_plant.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, diagnostic_array, enter_loop,
+                                    measurement_channels, run_node, safe_publish, spin_forever)
 from sensor_msgs.msg import JointState
 
 from .motion import make_task_kinematics
@@ -28,21 +29,22 @@ class ForwardKinematicsNode(RigNode):
         self.fk = make_task_kinematics(self.rig)
         if self.fk is None:
             raise ConfigError(f'rig {self.rig.name!r} (mechanism {self.rig.mechanism_type!r}) has no task space')
-        self.ch_meas = measurement_channels(self.names)
+        self.codec_meas = ChannelCodec(measurement_channels(self.names), TOPIC_MEASUREMENTS)
         self.channels = list(self.fk.channels)
         self.n = len(self.names)
-        self.pub = self.create_publisher(JointState, TOPIC_TASK_MEASURED, self.qos)
+        self.guard = MessageGuard()
+        self.pub = self.channel_publisher(TOPIC_TASK_MEASURED, self.channels)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_measurement, self.qos)
+        self.channel_subscription(TOPIC_MEASUREMENTS, self._on_measurement)
 
-    def _on_measurement(self, msg: JointState) -> None:
+    def _on_measurement(self, msg: bytes | JointState) -> None:
         try:
-            y = channel_values(msg, self.ch_meas, TOPIC_MEASUREMENTS)[:self.n]
-            foot = self.fk.forward(y, ns_of(msg.header.stamp) // self.tick_ns)   # tick k, as the simulator's
-        except RigError as exc:
+            stamp, vals = self.guard.sample(self.codec_meas, msg, TOPIC_MEASUREMENTS)
+            foot = self.fk.forward(list(vals[:self.n]), stamp // self.tick_ns)   # tick k, as the simulator's
+        except (Rejected, RigError) as exc:
             safe_publish(self.pub_diag, diagnostic_array(self, 2, 'forward_kinematics', str(exc), self.rig.name))
             return
-        safe_publish(self.pub, channels_msg(self.channels, foot, ns_of(msg.header.stamp)))
+        self.pub.publish(foot, stamp)
 
 
 def _spin(node: ForwardKinematicsNode) -> None:

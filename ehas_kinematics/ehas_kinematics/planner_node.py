@@ -12,8 +12,8 @@ from __future__ import annotations
 import time
 
 from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TICK, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
-                                    TOPIC_TASK_DEMAND, RigNode, channels_msg, demand_channels, enter_loop, ns_of,
-                                    run_node, running, safe_publish, spin_by_mode)
+                                    TOPIC_TASK_DEMAND, RigNode, demand_channels, enter_loop, ns_of,
+                                    run_node, running, spin_by_mode)
 from ehas_plant.node_parameters import WAIT_REPORT_PERIOD, LiveDemand, Throttle
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -34,9 +34,9 @@ class PlannerNode(RigNode):
         super().__init__('motion_planner', **kwargs)
         self.motion = make_motion_plan(self.rig)
         self.channels = demand_channels(self.names)
-        self.pub = self.create_publisher(JointState, TOPIC_DEMAND, self.qos)
+        self.pub = self.channel_publisher(TOPIC_DEMAND, self.channels)
         self.task_channels = list(self.motion.task_channels)
-        self.pub_task = self.create_publisher(JointState, TOPIC_TASK_DEMAND, self.qos) if self.task_channels else None
+        self.pub_task = self.channel_publisher(TOPIC_TASK_DEMAND, self.task_channels) if self.task_channels else None
         self.live = False
         self.next_k: int | None = None   # lockstep: the next tick whose demand is still to publish
         if self.mode == 'lockstep':
@@ -44,14 +44,14 @@ class PlannerNode(RigNode):
         else:
             # realtime: the demand's t = 0 is the rig's first measurement (the plant starts after the graph is up)
             self.first_sub = self.create_subscription(JointState, TOPIC_MEASUREMENTS, self._on_first_measurement,
-                                                      REALTIME_QOS)
+                                                      REALTIME_QOS, raw=True)
 
     def publish(self, k: int, stamp_ns: int) -> None:
         """Publish the demands of t_k = k * tick (the simulator's t), stamped ``stamp_ns``."""
         dem, task = self.motion.sample(k * self.tick)
-        safe_publish(self.pub, channels_msg(self.channels, dem, stamp_ns))
+        self.pub.publish(dem, stamp_ns)
         if self.pub_task is not None:
-            safe_publish(self.pub_task, channels_msg(self.task_channels, task, stamp_ns))
+            self.pub_task.publish(task, stamp_ns)
 
     def _on_clock(self, msg: Clock) -> None:
         """Tick t_k: publish the demand of t_{k+1} (and, on the first tick, of t_k too).
@@ -66,7 +66,7 @@ class PlannerNode(RigNode):
             self.publish(self.next_k, self.next_k * self.tick_ns)
             self.next_k += 1
 
-    def _on_first_measurement(self, _msg: JointState) -> None:
+    def _on_first_measurement(self, _msg: bytes) -> None:
         self.live = True
 
     def loop(self):

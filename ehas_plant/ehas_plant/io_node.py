@@ -24,9 +24,10 @@ from .errors import RigError
 from .node_parameters import GUARD_PARAMETERS
 from .io_module import RigIO
 from .message_guard import MessageGuard, Rejected
-from .node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode, channels_msg, coil_channels, command_channels, command_topic,
-                          diagnostic_array, enter_loop, measurement_channels, ns_of, run_node, running, safe_publish,
-                          sensor_channels, spin_by_mode)
+from .channel_codec import ChannelCodec
+from .node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode,
+                          coil_channels, command_channels, command_topic, diagnostic_array, enter_loop,
+                          measurement_channels, run_node, running, safe_publish, sensor_channels, spin_by_mode)
 
 __all__ = ['IONode', 'main']
 
@@ -58,17 +59,17 @@ class IONode(RigNode):
         super().__init__('io_module', **kwargs)
         self.rig_io = RigIO(self.rig.io, self.rig.actuators)   # the simulator's object: the same arithmetic
         self.io = self.rig_io.modules
-        self.pub_meas = self.create_publisher(JointState, TOPIC_MEASUREMENTS, self.qos)
-        self.pub_coil = self.create_publisher(JointState, TOPIC_COIL, self.qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(JointState, TOPIC_SENSORS, self._on_sensors, self.qos)
         self.ch_sensors = sensor_channels(self.names)
         self.ch_meas = measurement_channels(self.names)
         self.ch_coil = coil_channels(self.names)
-        self.ch_cmd = {n: command_channels(n) for n in self.names}
+        self.pub_meas = self.channel_publisher(TOPIC_MEASUREMENTS, self.ch_meas)
+        self.pub_coil = self.channel_publisher(TOPIC_COIL, self.ch_coil)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.codec_sensors = ChannelCodec(self.ch_sensors, TOPIC_SENSORS)
+        self.channel_subscription(TOPIC_SENSORS, self._on_sensors)
+        self.codec_cmd = {n: ChannelCodec(command_channels(n), command_topic(n)) for n in self.names}
         for i, n in enumerate(self.names):
-            self.create_subscription(JointState, command_topic(n),
-                                     lambda m, info, i=i, n=n: self._on_command(i, n, m, info), self.qos)
+            self.channel_subscription(command_topic(n), lambda m, info, i=i, n=n: self._on_command(i, n, m, info))
         self.commands: dict[int, dict[int, float]] = {}     # lockstep: tick -> valve index -> voltage
         self.latest_sensors: list[float] | None = None      # realtime: newest checked sample (volts)
         self.latest_cmd: list[tuple[float, int] | None] = [None] * len(self.names)
@@ -105,10 +106,9 @@ class IONode(RigNode):
             self.diagnostics(2, f'bad sensor sample: {exc}')
             return None
 
-    def _on_sensors(self, msg: JointState) -> None:
-        stamp = ns_of(msg.header.stamp)
+    def _on_sensors(self, msg: bytes | JointState) -> None:
         try:
-            vals = self.guard.values(msg, self.ch_sensors, TOPIC_SENSORS)
+            stamp, vals = self.guard.sample(self.codec_sensors, msg, TOPIC_SENSORS)
             if self.mode == 'realtime':
                 MessageGuard.wall_window(TOPIC_SENSORS, stamp, time.time_ns(), self.max_age, self.max_lead)
             else:
@@ -126,7 +126,7 @@ class IONode(RigNode):
         if meas is not None:
             self.last_sample_ns = stamp
             self.last_sample_k = stamp // self.tick_ns
-            safe_publish(self.pub_meas, channels_msg(self.ch_meas, meas, self.last_sample_ns))
+            self.pub_meas.publish(meas, self.last_sample_ns)
 
     def _published_sample(self, stamp_ns: int) -> None:
         """Realtime: remember a published sample's stamp (the commands must answer one of them)."""
@@ -135,11 +135,12 @@ class IONode(RigNode):
         self.sample_stamps.append(stamp_ns)
         self.known_stamps.add(stamp_ns)
 
-    def _command_value(self, i: int, name: str, msg: JointState, stamp: int) -> float | None:
-        """The voltage of a command (stamped ``stamp`` ns) that passes the checks, else None (counted)."""
+    def _command_value(self, i: int, name: str, msg: bytes | JointState) -> tuple[float, int] | None:
+        """(voltage, stamp [ns]) of a command that passes the checks, else None (counted)."""
         topic = command_topic(name)
         try:
-            v = self.guard.values(msg, self.ch_cmd[name], topic)[_VOLTAGE]
+            stamp, vals = self.guard.sample(self.codec_cmd[name], msg, topic)
+            v = vals[_VOLTAGE]
             if self.mode == 'realtime':
                 if stamp not in self.known_stamps:
                     raise Rejected('unknown_sample', f'{topic}: stamp {stamp} answers no sample of the last '
@@ -154,13 +155,13 @@ class IONode(RigNode):
         except Rejected as exc:
             self._rejected(topic, exc)
             return None
-        return v
+        return v, stamp
 
-    def _on_command(self, i: int, name: str, msg: JointState, info: object = None) -> None:
-        stamp = ns_of(msg.header.stamp)
-        v = self._command_value(i, name, msg, stamp)
-        if v is None:
+    def _on_command(self, i: int, name: str, msg: bytes | JointState, info: object = None) -> None:
+        checked = self._command_value(i, name, msg)
+        if checked is None:
             return
+        v, stamp = checked
         if self.mode == 'realtime':
             # sample-to-command latency: DDS reception time of the command minus the sample it answers
             received = _received_ns(info) or time.time_ns()
@@ -179,13 +180,13 @@ class IONode(RigNode):
             for j, io in enumerate(self.io):
                 coil.append(io.output(slot[j]))
                 self.saturations += int(io.saturated)
-            safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil + [0.0] * len(coil), k * self.tick_ns))
+            self.pub_coil.publish(coil + [0.0] * len(coil), k * self.tick_ns)
 
     def safe_state(self, reason: str) -> None:
         """Fatal error: every coil to 0 V (the cRIO's safe output), stamped with the newest sample (lockstep)
         or now (realtime); :func:`run_node` calls it before the process exits non-zero."""
         stamp = time.time_ns() if self.mode == 'realtime' else self.last_sample_ns
-        safe_publish(self.pub_coil, channels_msg(self.ch_coil, [0.0] * len(self.ch_coil), stamp))
+        self.pub_coil.publish([0.0] * len(self.ch_coil), stamp)
         self.get_logger().error(f'{reason}: every coil commanded 0 V')
 
     def diagnostics(self, level: int, message: str, **values: object) -> None:
@@ -211,7 +212,7 @@ class IONode(RigNode):
                     self.diagnostics(2, f'no sensor sample for {self.rig.io.watchdog_ticks} ticks; every coil at 0 V',
                                      watchdog='sensor', ticks=self.sample_age - 1, last_input_ns=self.latest_sensors_ns,
                                      stamp_ns=now_ns)
-                safe_publish(self.pub_coil, channels_msg(self.ch_coil, [0.0] * len(self.ch_coil), now_ns))
+                self.pub_coil.publish([0.0] * len(self.ch_coil), now_ns)
                 self.loops += 1
                 if self.ticks and self.loops >= self.ticks:
                     break
@@ -225,7 +226,7 @@ class IONode(RigNode):
                 vals = self._measure(self.latest_sensors)
                 if vals is not None:
                     self._published_sample(now_ns)
-                    safe_publish(self.pub_meas, channels_msg(self.ch_meas, vals, now_ns))
+                    self.pub_meas.publish(vals, now_ns)
                     # controllers in this process answer now, so their commands go out in this tick
                     # (alone in its process: nothing to wait for, the newest commands go out as before)
                     yield FLUSH
@@ -245,7 +246,7 @@ class IONode(RigNode):
                                          last_input_ns=self.last_cmd_stamp[i], stamp_ns=now_ns)
                     coil.append(held)
             if all(c is not None for c in coil):
-                safe_publish(self.pub_coil, channels_msg(self.ch_coil, coil + self.latency, now_ns))
+                self.pub_coil.publish(coil + self.latency, now_ns)
                 self.latency = [0.0] * len(self.names)
             self.loops += 1
             if time.monotonic() - self.last_diag > 1.0:

@@ -2,6 +2,7 @@
 
 A rig node acts only on a message that passes all of:
 
+* ``malformed``: serialized bytes that are no ``sensor_msgs/JointState`` (:mod:`ehas_plant.channel_codec`);
 * ``channels``: its channel names are the ones the rig expects on that topic (named-channel convention);
 * ``length``: one value per channel;
 * ``non_finite``: every value finite (NaN and +-inf are refused, never clamped into a voltage);
@@ -28,7 +29,7 @@ from typing import Any
 
 __all__ = ['REJECTION_KINDS', 'MessageGuard', 'Rejected']
 
-REJECTION_KINDS = ('channels', 'length', 'non_finite', 'stamp_past', 'stamp_future', 'duplicate', 'unknown_sample')
+REJECTION_KINDS = ('malformed', 'channels', 'length', 'non_finite', 'stamp_past', 'stamp_future', 'duplicate', 'unknown_sample')
 
 
 class Rejected(Exception):
@@ -63,10 +64,28 @@ class MessageGuard:
         vals = list(msg.position)
         if len(vals) != len(names):
             raise Rejected('length', f'{topic}: {len(vals)} values for {len(names)} channels')
-        for n, v in zip(names, vals):
+        self.finite(vals, names, topic)
+        return vals
+
+    def sample(self, codec: Any, data: Any, topic: str) -> tuple[int, Sequence[float]]:
+        """(stamp [ns], values in channel order) of one message a node took: serialized bytes (read by ``codec``,
+        a :class:`~ehas_plant.channel_codec.ChannelCodec`) or a message object (``message_path`` typed), or
+        :class:`Rejected` (``malformed``, ``channels``, ``length``, ``non_finite``)."""
+        if isinstance(data, (bytes, bytearray, memoryview)):
+            stamp, vals = codec.decode(data)
+            self.finite(vals, codec.names, topic)
+            return stamp, vals
+        stamp = data.header.stamp
+        return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec), self.values(data, codec.names, topic)
+
+    @staticmethod
+    def finite(values: Sequence[float], names: Sequence[str], topic: str) -> None:
+        """``non_finite`` unless every value is finite (one sum decides the common case)."""
+        if math.isfinite(sum(values)):
+            return
+        for n, v in zip(names, values):
             if not math.isfinite(v):
                 raise Rejected('non_finite', f'{topic}: channel {n!r} = {v!r}')
-        return vals
 
     @staticmethod
     def tick_window(topic: str, k: int, oldest: int, newest_known: int, future_ticks: int) -> None:

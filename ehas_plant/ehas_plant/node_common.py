@@ -24,6 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from .channel_codec import ChannelCodec
 from .errors import ConfigError, RigError
 from .rig import Rig, rig_from_dict
 from .topics import *  # noqa: F403 - re-exported for the nodes
@@ -33,7 +34,7 @@ __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
            'enter_realtime', 'param_or', 'node_mode', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode',
            'RigNode', 'running', 'request_stop', 'stop_reason', 'Host', 'TICK', 'FLUSH', 'run_hosted', 'run_nodes',
-           'READY_QOS', 'announce_ready']
+           'READY_QOS', 'announce_ready', 'ChannelPublisher']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample, and transient-local
@@ -900,12 +901,39 @@ class RigNode(Node):
         self.add_post_set_parameters_callback(post_set_callback(self, live, live_names))
         self.mode = node_mode(self)
         self.qos = LOCKSTEP_QOS if self.mode == 'lockstep' else REALTIME_QOS
+        self.raw = param_or(self, 'message_path', 'cdr') == 'cdr'   # take the channel topics as bytes
         self.ticks = int(param_or(self, 'ticks', 0))
         self.names = [a.name for a in self.rig.actuators]
         self.tick = self.rig.timing.tick
         self.tick_ns = int(round(self.tick * 1e9))
         if check_duplicate:
             refuse_duplicate_name(self, float(param_or(self, 'duplicate_check_window', 2.0)), running)
+
+
+    def channel_publisher(self, topic: str, channels: Sequence[str]) -> 'ChannelPublisher':
+        """A publisher of one named-channel topic at the node's QoS and ``message_path``."""
+        return ChannelPublisher(self, topic, channels, self.qos, typed=not self.raw)
+
+    def channel_subscription(self, topic: str, callback: Callable[..., None]) -> Any:
+        """A subscription of one named-channel topic at the node's QoS: ``callback`` gets the serialized bytes
+        (``message_path`` cdr) or the message object (typed), for ``self.guard.sample(codec, data, topic)``."""
+        return self.create_subscription(JointState, topic, callback, self.qos, raw=self.raw)
+
+
+class ChannelPublisher:
+    """Publishes one named-channel topic: ``publish(values, stamp_ns)`` sends the sample as serialized CDR built
+    by a :class:`~ehas_plant.channel_codec.ChannelCodec` (rclpy's publisher sends ``bytes`` as they are), or as a
+    ``sensor_msgs/JointState`` object with ``typed`` (the baseline). ``publisher``: the rclpy publisher."""
+
+    def __init__(self, node: Node, topic: str, channels: Sequence[str], qos: Any, typed: bool = False) -> None:
+        self.publisher = node.create_publisher(JointState, topic, qos)
+        self.codec = ChannelCodec(channels, topic)
+        self.typed = typed
+
+    def publish(self, values: Sequence[float], stamp_ns: int) -> bool:
+        if self.typed:
+            return safe_publish(self.publisher, channels_msg(self.codec.names, values, stamp_ns))
+        return safe_publish(self.publisher, self.codec.encode(stamp_ns, values))
 
 
 def enter_loop(node: Node, label: str) -> None:

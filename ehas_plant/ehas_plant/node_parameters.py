@@ -86,6 +86,9 @@ COMMON_PARAMETERS: tuple[NodeParam, ...] = (
               minimum=0, maximum=99),
     NodeParam('rt_threads', 'main', "threads given rt_priority: the loop's only (main) or every thread (all)",
               choices=('main', 'all')),
+    NodeParam('message_path', 'cdr', "how the rig's named-channel topics are read and written: cdr (serialized "
+              "bytes, ehas_plant.channel_codec) or typed (sensor_msgs/JointState objects; the baseline of ./ehas bench "
+              "--message-path)", choices=('cdr', 'typed')),
     NodeParam('cpu', -1, 'CPU to pin the process to (-1: none)', unit='1', minimum=-1),
     NodeParam('duplicate_check_window', 2.0, 'at start, how long to look for another node of the same fully '
               'qualified name in the domain (0: no check)', unit='s', minimum=0.0, maximum=60.0),

@@ -24,6 +24,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from .channel_codec import ChannelCodec
+
 from rclpy.parameter import Parameter
 
 from .errors import ConfigError, RigError
@@ -31,7 +33,7 @@ from .message_guard import MessageGuard, Rejected
 from .node_parameters import GUARD_PARAMETERS, WAIT_REPORT_PERIOD, NodeParam, Throttle
 from .node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_READY,
                           TOPIC_SENSORS, RigNode,
-                          channels_msg, coil_channels, diagnostic_array, enter_loop, ns_of, param_or,
+                          coil_channels, diagnostic_array, enter_loop, param_or,
                           plant_state_channels, run_hosted, run_node, running, safe_publish, sensor_channels,
                           stamp_of)
 from .physics.plant import make_plant
@@ -60,11 +62,15 @@ class PlantNode(RigNode):
         self.plant = make_plant(self.rig)
         self.sensors = RigSensors(self.rig.actuators)
         self.mechanism_channels = tuple(self.plant.outputs().mechanism)
-        self.pub_sensors = self.create_publisher(JointState, TOPIC_SENSORS, self.qos)
-        self.pub_state = self.create_publisher(JointState, TOPIC_PLANT_STATE, self.qos)
+        self.ch_sensors = sensor_channels(self.names)
+        self.ch_coil = coil_channels(self.names)
+        self.ch_state = plant_state_channels(self.names, self.mechanism_channels)
+        self.pub_sensors = self.channel_publisher(TOPIC_SENSORS, self.ch_sensors)
+        self.pub_state = self.channel_publisher(TOPIC_PLANT_STATE, self.ch_state)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_clock = self.create_publisher(Clock, '/clock', LOCKSTEP_QOS) if self.mode == 'lockstep' else None
-        self.sub_coil = self.create_subscription(JointState, TOPIC_COIL, self._on_coil, self.qos)
+        self.codec_coil = ChannelCodec(self.ch_coil, TOPIC_COIL)
+        self.sub_coil = self.channel_subscription(TOPIC_COIL, self._on_coil)
         self.k = 0
         self.coil = [0.0] * len(self.names)
         self.pending: dict[int, list[float]] = {}
@@ -76,21 +82,17 @@ class PlantNode(RigNode):
         self.output_tripped = False        # realtime: the valve amplifiers dropped to 0 V (no I/O module)
         self.max_age = float(self.get_parameter('stamp_max_age').value)
         self.max_lead = float(self.get_parameter('stamp_max_lead').value)
-        self.ch_sensors = sensor_channels(self.names)
-        self.ch_coil = coil_channels(self.names)
-        self.ch_state = plant_state_channels(self.names, self.mechanism_channels)
 
     def _param(self, name: str, default):
         return param_or(self, name, default)
 
     # --- messages -------------------------------------------------------------------------
-    def _on_coil(self, msg: JointState) -> None:
+    def _on_coil(self, msg: bytes | JointState) -> None:
         """A coil message that passes :class:`~ehas_plant.message_guard.MessageGuard` (channels, length, finite,
         lockstep: the tick being waited for and no second one; realtime: a fresh stamp) is taken; a refused
         one is counted on ``/diagnostics`` and the plant holds the last valid coil voltage."""
-        stamp = ns_of(msg.header.stamp)
         try:
-            values = self.guard.values(msg, self.ch_coil, TOPIC_COIL)
+            stamp, values = self.guard.sample(self.codec_coil, msg, TOPIC_COIL)
             if self.mode == 'realtime':
                 MessageGuard.wall_window(TOPIC_COIL, stamp, time.time_ns(), self.max_age, self.max_lead)
             else:
@@ -103,7 +105,7 @@ class PlantNode(RigNode):
                 text, vals = self.guard.report()
                 self.diagnostics(1, text, **vals)
             return
-        values = values[:len(self.names)]   # then the io_module's latency channels
+        values = list(values[:len(self.names)])   # then the io_module's latency channels
         if self.mode == 'realtime':
             self.coil = values
             self.coil_age = 0
@@ -124,7 +126,7 @@ class PlantNode(RigNode):
         out = self.plant.outputs()
         v = self.sensors.sample(out.position, out.pump_pressure, out.pump_flow)
         # the sensors first: they start the tick's critical path (io_module -> controller -> io_module)
-        safe_publish(self.pub_sensors, channels_msg(self.ch_sensors, v, t_ns))
+        self.pub_sensors.publish(v, t_ns)
         if self.pub_clock is not None:
             safe_publish(self.pub_clock, Clock(clock=stamp_of(t_ns)))
         state = []
@@ -132,7 +134,7 @@ class PlantNode(RigNode):
             state += [out.position[i], out.velocity[i], out.cap_pressure[i], out.rod_pressure[i], out.spool[i]]
         state += [out.pump_pressure, out.pump_flow, float(sum(out.valve_flow))]
         state += [out.mechanism[c] for c in self.mechanism_channels]
-        safe_publish(self.pub_state, channels_msg(self.ch_state, state, t_ns))
+        self.pub_state.publish(state, t_ns)
 
     def diagnostics(self, level: int, message: str, **values: object) -> None:
         safe_publish(self.pub_diag, diagnostic_array(self, level, 'plant', message, self.rig.name, **values))
@@ -253,7 +255,7 @@ class PlantNode(RigNode):
 
     def finish(self) -> None:
         """After the loop: let the readers (the recorder above all) acknowledge the last samples."""
-        for pub in (self.pub_sensors, self.pub_state, self.pub_clock, self.pub_diag):
+        for pub in (self.pub_sensors.publisher, self.pub_state.publisher, self.pub_clock, self.pub_diag):
             if pub is not None:
                 pub.wait_for_all_acked(Duration(seconds=2.0))
 
