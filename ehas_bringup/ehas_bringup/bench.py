@@ -358,8 +358,10 @@ def run_bench(args: Any) -> dict[str, Any]:
         valves = [int(v) for v in str(args.scaling).split(',') if v.strip()]
         arrs = [args.arrangement] if getattr(args, 'arrangement', None) else list(ARRANGEMENTS)
         lines: list[str] = []
+        path = getattr(args, 'message_path', None)
         res = {'scaling': graph_scaling(valves, arrs, float(args.graph_seconds), lines, plot=args.plot,
-                                        lockstep_seconds=float(getattr(args, 'lockstep_seconds', 1.0)))}
+                                        lockstep_seconds=float(getattr(args, 'lockstep_seconds', 1.0)),
+                                        message_path='cdr' if path in (None, 'both') else path)}
         res['text'] = '\n'.join(lines).strip('\n')
         return res
     rig = load_rig(args.rig)
@@ -460,28 +462,45 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
     lines += ['', 'ROS 2 graph (this machine, same run):',
               f"  baseline: stock rclpy talker -> listener at 1 kHz: talker {tl['talker_rate_hz']:.0f} Hz, "
               f"listener {tl['listener_rate_hz']:.0f} Hz, {tl['cpu_cores']:.2f} cores"]
+    from .bringup import MESSAGE_PATHS
+    chosen = getattr(args, 'message_path', None) or 'both'
+    paths = list(MESSAGE_PATHS) if chosen == 'both' else [chosen]
+    arr = getattr(args, 'arrangement', None)
     with tempfile.TemporaryDirectory(prefix='ehas-bench-') as tmp:
-        sys.stderr.write(f'bench: realtime graph with recording, {sec:g} s ...\n')
-        rt = run_graph(rig.with_options(controller='osffpi'), mode='realtime', duration=sec,
-                       run_root=Path(tmp), progress=False, arrangement=getattr(args, 'arrangement', None))
-        tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
-        res['realtime'] = {'timing': tm, 'cpu_cores_per_node': rt.cpu_per_node,
-                           'cpu_cores_total': sum(rt.cpu_per_node.values()), 'problems': rt.problems}
-        lines.append(f"  realtime graph + recorder: {tm.get('achieved_rate_hz', float('nan')):.1f} Hz, missed "
-                     f"{tm.get('missed_ticks_pct', float('nan')):.2f} % of ticks, sample-to-command latency p50 "
-                     f"{tm.get('latency_p50_ms', float('nan')):.3f} / p99 {tm.get('latency_p99_ms', float('nan')):.3f}"
-                     f" / max {tm.get('latency_max_ms', float('nan')):.3f} ms, CPU "
-                     f"{res['realtime']['cpu_cores_total']:.2f} cores ("
-                     + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_per_node.items()) + ')')
-        sys.stderr.write('bench: lockstep graph, 3 cycles at 1 Hz ...\n')
-        ls = run_graph(rig.with_options(controller='osffpi', frequency=1.0, cycles=3), mode='lockstep',
-                       run_root=Path(tmp), progress=False, arrangement=getattr(args, 'arrangement', None))
-        factor = _plant_factor(ls)
-        factor = float('nan') if factor is None else factor
-        res['lockstep'] = {'ticks': ls.ticks, 'wall_s': ls.clocked_wall_s, 'realtime_factor': factor,
-                           'cpu_cores_per_node': ls.cpu_per_node, 'problems': ls.problems}
-        lines.append(f"  lockstep graph + recorder: {factor / rig.timing.tick:.0f} ticks/s = {factor:.2f}x real "
-                     f"time (first tick to last, the plant's figure), CPU {sum(ls.cpu_per_node.values()):.2f} cores")
+        for path in paths:      # cdr first, then the typed baseline, one after the other in this run
+            sys.stderr.write(f'bench: realtime graph with recording, {sec:g} s, message path {path} ...\n')
+            rt = run_graph(rig.with_options(controller='osffpi'), mode='realtime', duration=sec,
+                           run_root=Path(tmp), progress=False, arrangement=arr, message_path=path)
+            tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
+            rt_res = {'timing': tm, 'cpu_cores_per_node': rt.cpu_per_node,
+                      'cpu_cores_total': sum(rt.cpu_per_node.values()), 'problems': rt.problems}
+            lines.append(f"  realtime graph + recorder [{path}]: {tm.get('achieved_rate_hz', float('nan')):.1f} Hz, "
+                         f"missed {tm.get('missed_ticks_pct', float('nan')):.2f} % of ticks, sample-to-command "
+                         f"latency p50 {tm.get('latency_p50_ms', float('nan')):.3f} / p99 "
+                         f"{tm.get('latency_p99_ms', float('nan')):.3f} / max {tm.get('latency_max_ms', float('nan')):.3f}"
+                         f" ms, CPU {rt_res['cpu_cores_total']:.2f} cores ("
+                         + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_per_node.items()) + ')')
+            sys.stderr.write(f'bench: lockstep graph, 3 cycles at 1 Hz, message path {path} ...\n')
+            ls = run_graph(rig.with_options(controller='osffpi', frequency=1.0, cycles=3), mode='lockstep',
+                           run_root=Path(tmp), progress=False, arrangement=arr, message_path=path)
+            factor = _plant_factor(ls)
+            factor = float('nan') if factor is None else factor
+            ls_res = {'ticks': ls.ticks, 'wall_s': ls.clocked_wall_s, 'realtime_factor': factor,
+                      'cpu_cores_per_node': ls.cpu_per_node, 'problems': ls.problems}
+            lines.append(f"  lockstep graph + recorder [{path}]: {factor / rig.timing.tick:.0f} ticks/s = {factor:.2f}x "
+                         f"real time (first tick to last, the plant's figure), CPU "
+                         f"{sum(ls.cpu_per_node.values()):.2f} cores")
+            res[path] = {'realtime': rt_res, 'lockstep': ls_res}
+    first = res[paths[0]]
+    res['realtime'], res['lockstep'] = first['realtime'], first['lockstep']   # the default path's, as before
+    if len(paths) == 2:
+        a, b = (res[p] for p in paths)
+        ratio = {'realtime_cpu_cores': a['realtime']['cpu_cores_total'] / b['realtime']['cpu_cores_total']
+                 if b['realtime']['cpu_cores_total'] else float('nan'),
+                 'lockstep_realtime_factor': a['lockstep']['realtime_factor'] / b['lockstep']['realtime_factor']}
+        res['ratio_cdr_over_typed'] = ratio
+        lines.append(f"  cdr / typed: realtime CPU {ratio['realtime_cpu_cores']:.2f}x, lockstep real-time factor "
+                     f"{ratio['lockstep_realtime_factor']:.2f}x")
     lines.append('  targets: realtime >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.6 cores; lockstep >= 1.0x')
     return res
 
@@ -507,12 +526,12 @@ def _container_profile(res) -> str | None:
 
 
 def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, lines: list[str],
-                  plot: str | None = None, lockstep_seconds: float = 1.0) -> dict[str, Any]:
+                  plot: str | None = None, lockstep_seconds: float = 1.0, message_path: str = 'cdr') -> dict[str, Any]:
     """bench_bank (osffpi, 1 Hz) with N valves in each arrangement: a realtime run of ``seconds`` with the
     recorder (rate, missed ticks, max gap, p99 sample-to-command latency, CPU per process and in total) and a
     lockstep run of ``lockstep_seconds`` (real-time factor: the plant's ticks over its own loop time, and over
     the bringup's clock-to-exit span). Runs interleaved per N (process-per-node is each row's baseline); the
-    1-minute load average beside each run."""
+    1-minute load average beside each run. ``message_path``: the nodes' (cdr, or the typed baseline)."""
     import os
     import tempfile
 
@@ -522,7 +541,8 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
     from .bringup import run_graph
     base = load_rig('bench_bank')
     rows: list[dict[str, Any]] = []
-    lines += ['', f'graph scaling, bench_bank osffpi 1 Hz, recorder on; realtime {seconds:g} s, lockstep '
+    lines += ['', f'graph scaling, bench_bank osffpi 1 Hz, recorder on, message path {message_path}; realtime '
+                  f'{seconds:g} s, lockstep '
                   f'{lockstep_seconds:g} s of rig time per run (load = 1-minute load average at the start / end):',
               f"  {'N':>2s} {'arrangement':16s} {'rate Hz':>8s} {'missed %':>8s} {'max gap':>8s} {'p99 ms':>7s} "
               f"{'CPU':>5s}  {'lockstep x':>10s} {'(to exit)':>9s}  load  CPU per process"]
@@ -533,7 +553,7 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
                 sys.stderr.write(f'bench: scaling N = {nv}, {arr}: realtime {seconds:g} s ...\n')
                 load0 = os.getloadavg()[0]
                 rt = run_graph(rig, mode='realtime', duration=seconds, run_root=Path(tmp), progress=False,
-                               arrangement=arr)
+                               arrangement=arr, message_path=message_path)
                 try:
                     tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
                 except RigError as exc:          # e.g. a node that never started: the row says so
@@ -542,11 +562,11 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
                 load1 = os.getloadavg()[0]
                 sys.stderr.write(f'bench: scaling N = {nv}, {arr}: lockstep {lockstep_seconds:g} s ...\n')
                 ls = run_graph(rig.with_options(cycles=lockstep_seconds), mode='lockstep', run_root=Path(tmp),
-                               progress=False, arrangement=arr)
+                               progress=False, arrangement=arr, message_path=message_path)
                 load2 = os.getloadavg()[0]
                 own = _plant_factor(ls)
                 to_exit = ls.ticks * rig.timing.tick / ls.clocked_wall_s if ls.clocked_wall_s else None
-                row = {'valves': nv, 'arrangement': arr,
+                row = {'valves': nv, 'arrangement': arr, 'message_path': message_path,
                        'realtime': {'timing': tm, 'cpu_cores_per_process': rt.cpu_per_node,
                                     'cpu_cores_total': sum(rt.cpu_per_node.values()), 'problems': rt.problems,
                                     'container_profile': _container_profile(rt),

@@ -158,15 +158,16 @@ def cmd_run(args: argparse.Namespace) -> int:
                 sys.stderr.write(f'run: --hosts {args.hosts}: {placement.describe()}\n')
             res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
                             duration=args.duration, progress=not args.json, arrangement=args.arrangement,
-                            placement=placement)
+                            placement=placement, message_path=args.message_path)
     else:
         res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
-                        duration=args.duration, progress=not args.json, arrangement=args.arrangement)
+                        duration=args.duration, progress=not args.json, arrangement=args.arrangement,
+                        message_path=args.message_path)
     if record is not None:
         import shutil
         shutil.copy(res.run_dir / 'params.yaml', res.mcap.with_suffix('.params.yaml'))
     out: dict[str, Any] = {'run_dir': str(res.run_dir), 'mcap': str(res.mcap), 'mode': args.mode,
-                           'arrangement': args.arrangement, 'hosts': args.hosts,
+                           'arrangement': args.arrangement, 'message_path': args.message_path, 'hosts': args.hosts,
                            'ros_domain_id': res.domain_id, 'exit_codes': res.exit_codes, 'problems': res.problems,
                            'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks,
                            'cpu_cores_per_node': res.cpu_per_node,
@@ -546,6 +547,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--arrangement', choices=ARRANGEMENTS, default=DEFAULT_ARRANGEMENT,
                    help='a process per node, or the rig\'s nodes composed in one rig_container process (the '
                         f'recorder stays its own); default {DEFAULT_ARRANGEMENT} (README, "Arrangements")')
+    p.add_argument('--message-path', choices=('cdr', 'typed'), default='cdr',
+                   help="how the rig's nodes read and write their topics: serialized CDR (default) or typed "
+                        "sensor_msgs/JointState objects (the baseline; the same bytes on the topics)")
     p.add_argument('--hosts', metavar='SPLIT',
                    help='split the graph across two hosts the DDS way: local-split[:ADDR/P,ADDR/P] = two network '
                         'namespaces on this machine (root; plant, io_module, recorder on one; controllers, planner '
@@ -620,6 +624,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--lockstep-seconds', type=float, default=1.0, help='--scaling: rig seconds per lockstep run')
     p.add_argument('--arrangement', choices=ARRANGEMENTS,
                    help=f'the graph measurements\' arrangement (default {DEFAULT_ARRANGEMENT}; --scaling: both)')
+    p.add_argument('--message-path', choices=('cdr', 'typed', 'both'), default='both',
+                   help="the graph measurements' message path: the nodes' serialized CDR, the typed JointState "
+                        "baseline, or both one after the other (default; with the ratio)")
     p.add_argument('--plot', nargs='?', const=str(repo_root() / 'reports' / 'bench_scaling.png'), metavar='PNG',
                    help='--scaling: write a PNG of cost against N (default reports/bench_scaling.png)')
     p.add_argument('--json', action='store_true')
