@@ -432,6 +432,59 @@ def test_killed_recorder_node_is_repaired(tmp_path):
     assert meta['custom_data']['ehas_version'] == 'v-test'
 
 
+def test_batched_recorder_keeps_every_message_at_its_reception_time(tmp_path):
+    """On the system clock the recorder takes its messages in batches (``batch_period``); each keeps its own
+    DDS reception time as log time (not the time of the batch's take), every message is written, and a
+    reader gets them in log-time order."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.duration import Duration
+    from rclpy.qos import QoSProfile
+
+    batch, n = 0.08, 300
+    output = tmp_path / 'batched.mcap'
+    params = tmp_path / 'params.yaml'
+    topics = ['/ehas/a', '/ehas/b']
+    params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
+        'output': str(output), 'topics': topics, 'batch_period': batch}}}))
+    domain = _domain_id(5)
+    proc = subprocess.Popen([sys.executable, '-m', 'ehas_bringup.recorder_node', '--ros-args', '--params-file',
+                             str(params)], env=_subprocess_env(domain), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('batch_test', context=context)
+    pubs = [node.create_publisher(JointState, t, QoSProfile(depth=n)) for t in topics]
+    try:
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not all(p.get_subscription_count() for p in pubs):
+            time.sleep(0.05)
+        subscribed = all(p.get_subscription_count() for p in pubs)
+        time.sleep(0.6)      # the recorder's subscriptions matched our publishers too
+        for i in range(n if subscribed else 0):
+            for p in pubs:
+                p.publish(JointState(name=['c'], position=[float(i)]))
+            time.sleep(1e-3)
+        for p in pubs:
+            p.wait_for_all_acked(Duration(seconds=10))
+        time.sleep(0.3)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert subscribed, out
+    assert proc.returncode == 0, out
+    raw = list(read_raw_messages(output, topics=topics))
+    assert {t: sum(r.topic == t for r in raw) for t in topics} == {t: n for t in topics}, out
+    lags = sorted(r.log_time_ns - r.publish_time_ns for r in raw)
+    assert lags[0] >= 0                                       # received after it was sent (one clock)
+    # the take of a batch comes up to batch_period after the message; its reception within a few ms
+    assert lags[len(lags) // 2] < 0.25 * batch * 1e9, lags[len(lags) // 2]
+    logs = [r.log_time_ns for r in raw]
+    assert logs == sorted(logs)                               # read in log-time order
+
+
 # --------------------------------------------------------------------------- a real run
 
 @pytest.fixture(scope='module')

@@ -47,13 +47,24 @@ already queued on the same subscription in the same callback (0: one
 message per executor wake-up). rclpy's executor costs far more per wake-up
 than a take: at 6 topics x 3 kHz (18k messages/s) on this 2-core machine the
 recorder lost about half the messages without draining and none with it.
+``batch_period`` (s, default 0.005, read-only): on the system clock (no
+``use_sim_time``), after a pass that took messages the recorder sleeps this
+long before the next, so one wake-up takes a batch of every topic (at 6
+topics x 1 kHz about 30 messages) instead of one message: a wake-up (the
+wait) costs far more than a take and a write (docs/timing.md, "The
+recorder's wake-ups"). The reader queues (``qos_depth``) hold the batch; 0:
+take each message as it comes. With ``use_sim_time`` it is not used (a log
+time is then the /clock time at the take, which batching would smear).
 
 Times. The log time of a message (MCAP ``log_time``, rosbag2's
-``recv_timestamp``) is ``self.get_clock().now()`` taken in the subscription
-callback, in integer ns: ROS time, i.e. the simulation time from ``/clock``
-when ``use_sim_time`` is true (0 until the first ``/clock`` arrives), the
-system clock otherwise. This is the time the callback ran, not the DDS
-arrival time. The publish time (MCAP ``publish_time``, rosbag2's
+``recv_timestamp``), in integer ns: on the system clock, the DDS reception
+time of the sample (``received_timestamp`` of its message info, system
+clock; the time the callback ran where the middleware gives none), so a
+batch's messages keep their own arrival times; with ``use_sim_time``,
+``self.get_clock().now()`` taken in the subscription callback: the
+simulation time from ``/clock`` (0 until the first ``/clock`` arrives).
+Within a batch the messages are written topic by topic, so log times in
+the file are not in write order; readers order them by the chunk indexes. The publish time (MCAP ``publish_time``, rosbag2's
 ``send_timestamp``) is the DDS source timestamp of the sample (publisher's
 system clock), as rosbag2 Jazzy records it.
 
@@ -123,6 +134,10 @@ class RecorderNode(Node):
         discovery_period = self.declare_parameter('discovery_period', 0.5).value
         overwrite = self.declare_parameter('overwrite', False).value
         self._drain = int(self.declare_parameter('drain', 64).value)
+        self.batch_period = self.declare_parameter('batch_period', 0.005, ParameterDescriptor(
+            description='system clock: sleep after a pass that took messages, so a wake-up takes a batch '
+                        '(s; 0: each as it comes; not with use_sim_time)', read_only=True, dynamic_typing=True)).value
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self.rt_priority = int(self.declare_parameter('rt_priority', 0, ParameterDescriptor(
             description='SCHED_FIFO priority of every recorder thread (0: normal scheduler; root only)',
             read_only=True, integer_range=[IntegerRange(from_value=0, to_value=99, step=1)])).value)
@@ -153,6 +168,10 @@ class RecorderNode(Node):
                               f"got {self.get_parameter('rt_threads').value!r}")
         if self._drain < 0:
             raise ConfigError(f'recorder.drain: must be >= 0, got {self._drain!r}')
+        if isinstance(self.batch_period, bool) or not isinstance(self.batch_period, (int, float)) \
+                or not 0.0 <= self.batch_period <= 0.1:
+            raise ConfigError(f'recorder.batch_period: must be within 0-0.1 s, got {self.batch_period!r}')
+        self.batch_period = float(self.batch_period)
         if not float(discovery_period) > 0:
             raise ConfigError(f'recorder.discovery_period: must be > 0, got {discovery_period!r}')
         try:
@@ -306,7 +325,8 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         if self._closed:
             return
-        now_ns = self.get_clock().now().nanoseconds
+        received = 0 if self._sim_time or not info else info.get('received_timestamp') or 0
+        now_ns = received if received > 0 else self.get_clock().now().nanoseconds
         source = info.get('source_timestamp') if info else None
         try:
             self._writer.write(topic, data, now_ns, source if source and source > 0 else now_ns)
@@ -400,7 +420,7 @@ def _spin(node: RecorderNode) -> None:
     readers exist), then the take-all loop."""
     if node.rt_priority:
         node.get_logger().info(f'recorder: {enter_realtime(node, node.rt_priority)}')
-    spin_forever(node, service_period=0.02)
+    spin_forever(node, service_period=0.02, pause=0.0 if node._sim_time else node.batch_period)
 
 
 if __name__ == '__main__':

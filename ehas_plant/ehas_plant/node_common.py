@@ -795,12 +795,16 @@ def run_hosted(node: Node) -> None:
         host.close()
 
 
-def spin_forever(node: Node, stop: Callable[[], bool] | None = None, service_period: float = 0.1) -> None:
-    """Spin ``node`` with :class:`FastSpin` until shutdown (or ``stop()``)."""
+def spin_forever(node: Node, stop: Callable[[], bool] | None = None, service_period: float = 0.1,
+                 pause: float = 0.0) -> None:
+    """Spin ``node`` with :class:`FastSpin` until shutdown (or ``stop()``); ``pause`` > 0: sleep that long
+    after every pass that took messages (a node that needs no low latency then takes its messages in batches,
+    one wake-up for many)."""
     spinner = FastSpin(node, service_period=service_period)
     try:
         while running() and not (stop is not None and stop()):
-            spinner.spin_once(0.1)
+            if spinner.spin_once(0.1) and pause > 0.0:
+                time.sleep(pause)
     finally:
         spinner.close()
 
