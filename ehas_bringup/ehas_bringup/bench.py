@@ -491,6 +491,17 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
                          f"real time (first tick to last, the plant's figure), CPU "
                          f"{sum(ls.cpu_per_node.values()):.2f} cores")
             res[path] = {'realtime': rt_res, 'lockstep': ls_res}
+        # the recorder's baseline: the same realtime run with it taking each message as it comes
+        sys.stderr.write(f'bench: realtime graph, {sec:g} s, message path {paths[0]}, recorder unbatched ...\n')
+        rt = run_graph(rig.with_options(controller='osffpi'), mode='realtime', duration=sec, run_root=Path(tmp),
+                       progress=False, arrangement=arr, message_path=paths[0], recorder={'batch_period': 0.0})
+        rec_batched = res[paths[0]]['realtime']['cpu_cores_per_node'].get('recorder', float('nan'))
+        rec_each = rt.cpu_per_node.get('recorder', float('nan'))
+        res['recorder_batching'] = {'batched_cores': rec_batched, 'unbatched_cores': rec_each,
+                                    'unbatched_cpu_cores_per_node': rt.cpu_per_node,
+                                    'ratio_batched_over_unbatched': rec_batched / rec_each if rec_each else float('nan')}
+        lines.append(f"  recorder [{paths[0]}]: batched (its default batch_period) {rec_batched:.2f} cores, each message as it "
+                     f"comes (batch_period 0) {rec_each:.2f} cores: {rec_batched / rec_each:.2f}x")
     first = res[paths[0]]
     res['realtime'], res['lockstep'] = first['realtime'], first['lockstep']   # the default path's, as before
     if len(paths) == 2:

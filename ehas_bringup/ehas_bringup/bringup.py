@@ -38,7 +38,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import yaml
 from ehas_plant.errors import RigError
@@ -386,8 +386,11 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
 def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
               duration: float | None = None, progress: bool = True, rt_priority: int | None = None,
               stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None,
-              message_path: str | None = None) -> RunResult:
+              message_path: str | None = None, recorder: Mapping[str, Any] | None = None) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return.
+
+    ``recorder``: parameters of the recorder node over the bringup's (e.g. ``{'batch_period': 0.0}``, the
+    unbatched baseline of ``./ehas bench``); see :mod:`ehas_bringup.recorder_node`.
 
     ``message_path`` (:data:`MESSAGE_PATHS`, default the nodes' own: cdr): how the rig's nodes read and write
     their named-channel topics, serialized bytes or message objects (the baseline, ``./ehas bench
@@ -430,6 +433,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     from .mcap_writer import run_info
     specs[0].params.update(rig_description=yaml.safe_dump(raw, sort_keys=False), run_info=yaml.safe_dump(
         run_info(mode=mode, rig=rig.name, run_dir=str(run_dir)), sort_keys=False))
+    specs[0].params.update(recorder or {})
     params = run_dir / 'params.yaml'
     _write_params(params, raw, specs)
     nodes = specs
