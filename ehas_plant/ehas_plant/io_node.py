@@ -198,6 +198,9 @@ class IONode(RigNode):
         return self.run_realtime() if self.mode == 'realtime' else None
 
     def run_realtime(self):
+        # numpy's first percentile call costs ~14 ms here (its lazy set-up; measured in the loop's 1 s timing
+        # diagnostics, a 17-24 ms stall of every realtime run): pay it before the loop starts
+        np.percentile(np.zeros(2), (50.0, 99.0))
         enter_loop(self, 'cRIO loop')
         while running():
             now_ns = time.time_ns()
