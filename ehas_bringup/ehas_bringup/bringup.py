@@ -225,6 +225,64 @@ def process_specs(specs: list[NodeSpec], arrangement: str) -> list[NodeSpec]:
     return alone + [NodeSpec('rig_container', 'ehas_bringup', 'rig_container', hosts=items)]
 
 
+#: Fast DDS transports of the rig's nodes on one host: 'udp' (UDPv4 on the loopback only; the default) or 'shm'
+#: (what rmw_fastrtps sets up itself under ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST: shared memory and UDP).
+#: Why UDP: a reader joining a running rig (`ros2 topic hz`, `ros2 topic echo`) made a rig node's DDS receive
+#: thread open the newcomer's shared-memory port inside SharedMemTransport::find_port, holding the writer's
+#: lock while it waited ~333 ms there, and the node's loop blocked in publish for that long (perf sched, with
+#: call stacks; docs/timing.md, "Inspection"); over the loopback UDP transport a one-valve graph costs the
+#: same CPU (1.33-1.36 against 1.30-1.45 cores) at the same rate and latency.
+TRANSPORTS = ('udp', 'shm')
+DEFAULT_TRANSPORT = 'udp'
+
+
+def local_udp_profile() -> str:
+    """A Fast DDS XML profile (the default participant profile) for a rig on one host: the UDPv4 transport
+    only, discovery and data on the loopback (127.0.0.1), no multicast, the initial peers on 127.0.0.1; a
+    tool in the domain with rmw_fastrtps' LOCALHOST defaults finds the rig and talks to it over UDP."""
+    return '''<?xml version="1.0" encoding="UTF-8"?>
+<!-- ehas: a rig on one host over the loopback UDPv4 transport only (no shared memory; bringup.TRANSPORTS) -->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>ehas_loopback_udpv4</transport_id>
+      <type>UDPv4</type>
+      <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+      <maxInitialPeersRange>64</maxInitialPeersRange>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="ehas_local" is_default_profile="true">
+    <rtps>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <userTransports><transport_id>ehas_loopback_udpv4</transport_id></userTransports>
+      <builtin>
+        <initialPeersList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </initialPeersList>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>
+'''
+
+
+def transport_env(env: dict[str, str], transport: str, run_dir: Path) -> dict[str, str]:
+    """The nodes' environment for ``transport`` (:data:`TRANSPORTS`): 'udp' writes
+    :func:`local_udp_profile` into the run folder and points the nodes at it (``SYSTEM_DEFAULT``, so that
+    rmw_fastrtps takes the profile as it is), unless the user chose a discovery range other than LOCALHOST or
+    a profile of their own; 'shm' leaves rmw_fastrtps' LOCALHOST defaults."""
+    if transport not in TRANSPORTS:
+        raise BringupError(f'transport {transport!r}; valid choices are {list(TRANSPORTS)}')
+    if transport == 'shm' or env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST' \
+            or env.get('FASTRTPS_DEFAULT_PROFILES_FILE') or env.get('ROS_STATIC_PEERS'):
+        return env
+    profile = Path(run_dir) / 'fastdds_local.xml'
+    profile.write_text(local_udp_profile())
+    env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile), ROS_AUTOMATIC_DISCOVERY_RANGE='SYSTEM_DEFAULT')
+    env['RMW_IMPLEMENTATION'] = env.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp'
+    return env
+
+
 def _env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id)
@@ -386,8 +444,12 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
 def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
               duration: float | None = None, progress: bool = True, rt_priority: int | None = None,
               stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None,
-              message_path: str | None = None, recorder: Mapping[str, Any] | None = None) -> RunResult:
+              message_path: str | None = None, recorder: Mapping[str, Any] | None = None,
+              transport: str | None = None) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return.
+
+    ``transport`` (:data:`TRANSPORTS`, default :data:`DEFAULT_TRANSPORT`): the nodes' Fast DDS transports on
+    one host (a ``placement`` sets its own).
 
     ``recorder``: parameters of the recorder node over the bringup's (e.g. ``{'batch_period': 0.0}``, the
     unbatched baseline of ``./ehas bench``); see :mod:`ehas_bringup.recorder_node`.
@@ -440,7 +502,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     specs = process_specs(nodes, arrangement)
     clock = next(s.name for s in specs if s.name == 'plant' or 'plant' in s.hosts)   # the process that ends a run
     domain = private_domain_id()
-    env = _env(domain)
+    env = transport_env(_env(domain), transport or DEFAULT_TRANSPORT, run_dir)
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
     problems: list[str] = []
