@@ -158,16 +158,17 @@ def cmd_run(args: argparse.Namespace) -> int:
                 sys.stderr.write(f'run: --hosts {args.hosts}: {placement.describe()}\n')
             res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
                             duration=args.duration, progress=not args.json, arrangement=args.arrangement,
-                            placement=placement, message_path=args.message_path)
+                            placement=placement, message_path=args.message_path, transport=args.transport)
     else:
         res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
                         duration=args.duration, progress=not args.json, arrangement=args.arrangement,
-                        message_path=args.message_path)
+                        message_path=args.message_path, transport=args.transport)
     if record is not None:
         import shutil
         shutil.copy(res.run_dir / 'params.yaml', res.mcap.with_suffix('.params.yaml'))
     out: dict[str, Any] = {'run_dir': str(res.run_dir), 'mcap': str(res.mcap), 'mode': args.mode,
-                           'arrangement': args.arrangement, 'message_path': args.message_path, 'hosts': args.hosts,
+                           'arrangement': args.arrangement, 'message_path': args.message_path,
+                           'transport': args.transport, 'hosts': args.hosts,
                            'ros_domain_id': res.domain_id, 'exit_codes': res.exit_codes, 'problems': res.problems,
                            'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks,
                            'cpu_cores_per_node': res.cpu_per_node,
@@ -282,7 +283,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from ehas_plant.rig import load_rig
         root = Path(tempfile.mkdtemp(prefix='ehas-inspection-'))
         res = inspection_bench(load_rig(args.rig), float(args.graph_seconds), root, repeats=args.inspection_repeats,
-                               progress=not args.json)
+                               progress=not args.json, transport=args.transport)
         _emit(res, args.json, res['text'] + f'\n(recordings under {root})')
         return 0
     if args.stress_starts:
@@ -537,7 +538,7 @@ def cmd_test(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .bringup import ARRANGEMENTS, DEFAULT_ARRANGEMENT
+    from .bringup import ARRANGEMENTS, DEFAULT_ARRANGEMENT, DEFAULT_TRANSPORT, TRANSPORTS
     ap = argparse.ArgumentParser(prog='ehas', description='Emulated electrohydraulic rigs of the OSFF thesis.')
     sub = ap.add_subparsers(dest='verb', required=True, metavar='VERB')
 
@@ -547,6 +548,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--arrangement', choices=ARRANGEMENTS, default=DEFAULT_ARRANGEMENT,
                    help='a process per node, or the rig\'s nodes composed in one rig_container process (the '
                         f'recorder stays its own); default {DEFAULT_ARRANGEMENT} (README, "Arrangements")')
+    p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
+                   help="the rig's Fast DDS transports on this host: loopback UDPv4 (default) or rmw_fastrtps' own "
+                        "shared memory + UDP (README, \"Transports\"); --hosts sets its own")
     p.add_argument('--message-path', choices=('cdr', 'typed'), default='cdr',
                    help="how the rig's nodes read and write their topics: serialized CDR (default) or typed "
                         "sensor_msgs/JointState objects (the baseline; the same bytes on the topics)")
@@ -624,6 +628,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--lockstep-seconds', type=float, default=1.0, help='--scaling: rig seconds per lockstep run')
     p.add_argument('--arrangement', choices=ARRANGEMENTS,
                    help=f'the graph measurements\' arrangement (default {DEFAULT_ARRANGEMENT}; --scaling: both)')
+    p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
+                   help="--inspection: the rig's Fast DDS transports (default udp; shm is the baseline)")
     p.add_argument('--message-path', choices=('cdr', 'typed', 'both'), default='both',
                    help="the graph measurements' message path: the nodes' serialized CDR, the typed JointState "
                         "baseline, or both one after the other (default; with the ratio)")

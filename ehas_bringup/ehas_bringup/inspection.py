@@ -79,7 +79,8 @@ def _stop_tools(procs: list[subprocess.Popen]) -> list[int | None]:
     return codes
 
 
-def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str | None) -> dict[str, Any]:
+def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str | None,
+             transport: str | None = None) -> dict[str, Any]:
     from .bringup import private_domain_id, run_graph
     from .mcap_reader import run_complete
     domain = private_domain_id()
@@ -100,7 +101,7 @@ def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str |
     old = os.environ.get('ROS_DOMAIN_ID')
     os.environ['ROS_DOMAIN_ID'] = str(domain)       # run_graph's private_domain_id() takes it
     try:
-        res = run_graph(rig, mode='realtime', run_root=root, duration=seconds, progress=False)
+        res = run_graph(rig, mode='realtime', run_root=root, duration=seconds, progress=False, transport=transport)
     finally:
         stop.set()
         if old is None:
@@ -123,8 +124,10 @@ def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str |
     return out
 
 
-def inspection_bench(rig: Rig, seconds: float, root: Path, repeats: int = 2, progress: bool = True) -> dict[str, Any]:
-    """``repeats`` realtime runs without and with the tools, alternating (see the module docstring)."""
+def inspection_bench(rig: Rig, seconds: float, root: Path, repeats: int = 2, progress: bool = True,
+                     transport: str | None = None) -> dict[str, Any]:
+    """``repeats`` realtime runs without and with the tools, alternating (see the module docstring); the rig's
+    nodes on ``transport`` (``bringup.TRANSPORTS``; the tools keep rmw_fastrtps' defaults)."""
     ros2 = shutil.which('ros2')
     if ros2 is None:
         raise RigError('--inspection needs the genuine ros2 command line on PATH (README, "The ros2 command line")')
@@ -137,9 +140,11 @@ def inspection_bench(rig: Rig, seconds: float, root: Path, repeats: int = 2, pro
             # each run its own folder: the watcher starts the tools on this run's clock, not an earlier one's
             sub = root / f'{len(runs) + 1:02d}_{"tools" if with_tools else "alone"}'
             sub.mkdir(parents=True, exist_ok=True)
-            runs.append(_one_run(rig, seconds, sub, with_tools, ros2))
+            runs.append(_one_run(rig, seconds, sub, with_tools, ros2, transport))
     load = os.getloadavg()
-    return {'rig': rig.name, 'seconds': seconds, 'repeats': repeats, 'runs': runs, 'load_average': load[:2],
+    from .bringup import DEFAULT_TRANSPORT
+    return {'rig': rig.name, 'seconds': seconds, 'repeats': repeats, 'transport': transport or DEFAULT_TRANSPORT,
+            'runs': runs, 'load_average': load[:2],
             'targets': {'max_gap_ms': MAX_GAP_MS, 'missed_pct': MAX_MISSED_PCT}, 'text': format_inspection(runs)}
 
 
