@@ -361,27 +361,35 @@ def _domain_id(offset: int) -> int:
     return 100 + (os.getpid() * 11 + offset) % 100
 
 
-def test_killed_recorder_node_is_repaired(tmp_path):
-    """The recorder node, given a rig description, publishes it latched; SIGKILLed after every message is on disk
-    (its time-based flush), the file keeps the description and ``repair`` makes it a bag again."""
+def _recorder_and_a_node(tmp_path: Path, parameters: dict, domain_offset: int, name: str):
+    """A recorder node in its own process with ``parameters`` (a params file), and an rclpy node of this test in
+    the same private domain: (process, context, node)."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-    n = 500
-    output = tmp_path / 'rec' / 'run.mcap'
     params = tmp_path / 'params.yaml'
-    params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
-        'output': str(output), 'topics': ['/ehas/joint_states'], 'flush_interval': 0.2,
-        'rig_description': RIG_YAML, 'run_info': yaml.safe_dump({'version': 'v-test', 'command_line': 'ehas run'})}}}))
-    domain = _domain_id(3)
+    params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': parameters}}))
+    domain = _domain_id(domain_offset)
     proc = subprocess.Popen([sys.executable, '-m', 'ehas_bringup.recorder_node', '--ros-args', '--params-file',
                              str(params)], env=_subprocess_env(domain), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     context = Context()
     rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node('recorder_test', context=context)
+    return proc, context, rclpy.create_node(name, context=context)
+
+
+def test_killed_recorder_node_is_repaired(tmp_path):
+    """The recorder node, given a rig description, publishes it latched; SIGKILLed after every message is on disk
+    (its time-based flush), the file keeps the description and ``repair`` makes it a bag again."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    n = 500
+    output = tmp_path / 'rec' / 'run.mcap'
+    proc, context, node = _recorder_and_a_node(tmp_path, {
+        'output': str(output), 'topics': ['/ehas/joint_states'], 'flush_interval': 0.2,
+        'rig_description': RIG_YAML, 'run_info': yaml.safe_dump({'version': 'v-test', 'command_line': 'ehas run'})},
+        3, 'recorder_test')
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     latched: list[str] = []
@@ -437,23 +445,14 @@ def test_batched_recorder_keeps_every_message_at_its_reception_time(tmp_path):
     DDS reception time as log time (not the time of the batch's take), every message is written, and a
     reader gets them in log-time order."""
     import rclpy
-    from rclpy.context import Context
     from rclpy.duration import Duration
     from rclpy.qos import QoSProfile
 
     batch, n = 0.08, 300
     output = tmp_path / 'batched.mcap'
-    params = tmp_path / 'params.yaml'
     topics = ['/ehas/a', '/ehas/b']
-    params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
-        'output': str(output), 'topics': topics, 'batch_period': batch}}}))
-    domain = _domain_id(5)
-    proc = subprocess.Popen([sys.executable, '-m', 'ehas_bringup.recorder_node', '--ros-args', '--params-file',
-                             str(params)], env=_subprocess_env(domain), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    context = Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node('batch_test', context=context)
+    proc, context, node = _recorder_and_a_node(tmp_path, {'output': str(output), 'topics': topics,
+                                                          'batch_period': batch}, 5, 'batch_test')
     pubs = [node.create_publisher(JointState, t, QoSProfile(depth=n)) for t in topics]
     try:
         end = time.monotonic() + 60

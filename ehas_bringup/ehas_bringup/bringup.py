@@ -238,32 +238,12 @@ DEFAULT_TRANSPORT = 'udp'
 
 def local_udp_profile() -> str:
     """A Fast DDS XML profile (the default participant profile) for a rig on one host: the UDPv4 transport
-    only, discovery and data on the loopback (127.0.0.1), no multicast, the initial peers on 127.0.0.1; a
-    tool in the domain with rmw_fastrtps' LOCALHOST defaults finds the rig and talks to it over UDP."""
-    return '''<?xml version="1.0" encoding="UTF-8"?>
-<!-- ehas: a rig on one host over the loopback UDPv4 transport only (no shared memory; bringup.TRANSPORTS) -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
-  <transport_descriptors>
-    <transport_descriptor>
-      <transport_id>ehas_loopback_udpv4</transport_id>
-      <type>UDPv4</type>
-      <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
-      <maxInitialPeersRange>64</maxInitialPeersRange>
-    </transport_descriptor>
-  </transport_descriptors>
-  <participant profile_name="ehas_local" is_default_profile="true">
-    <rtps>
-      <useBuiltinTransports>false</useBuiltinTransports>
-      <userTransports><transport_id>ehas_loopback_udpv4</transport_id></userTransports>
-      <builtin>
-        <initialPeersList>
-          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
-        </initialPeersList>
-      </builtin>
-    </rtps>
-  </participant>
-</profiles>
-'''
+    only, on the loopback interface, initial peers on 127.0.0.1, no multicast; a tool in the domain with
+    rmw_fastrtps' LOCALHOST defaults finds the rig and talks to it over UDP."""
+    from .hosts import fastdds_profile
+    return fastdds_profile([], 64, interfaces=['127.0.0.1'],
+                           comment='ehas: a rig on one host over the loopback UDPv4 transport only (no shared memory; '
+                                   'bringup.TRANSPORTS)')
 
 
 def transport_env(env: dict[str, str], transport: str, run_dir: Path) -> dict[str, str]:

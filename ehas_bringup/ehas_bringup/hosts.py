@@ -80,18 +80,24 @@ def host_of_node(node: str) -> str:
                      f'{", ".join(CONTROL_NODES)}, valve_controller_*)')
 
 
-def fastdds_profile(peers: list[str], max_participants: int = MAX_PARTICIPANTS_PER_HOST) -> str:
+def fastdds_profile(peers: list[str], max_participants: int = MAX_PARTICIPANTS_PER_HOST,
+                    interfaces: list[str] | None = None,
+                    comment: str = 'ehas --hosts: UDPv4 only (no shared memory), no multicast, discovery to its own '
+                                   'host and its peers only') -> str:
     """A Fast DDS XML profile (the default participant profile): UDPv4 only, no multicast, initial peers
-    127.0.0.1 and ``peers`` (the other hosts' addresses)."""
+    127.0.0.1 and ``peers`` (the other hosts' addresses); ``interfaces``: the only interfaces it uses (a
+    whitelist; None: every one). Also the one-host loopback profile (``bringup.local_udp_profile``)."""
     locators = ''.join(f'\n          <locator><udpv4><address>{a}</address></udpv4></locator>'
                        for a in ['127.0.0.1', *peers])
+    whitelist = '' if not interfaces else '\n      <interfaceWhiteList>' + ''.join(
+        f'<address>{a}</address>' for a in interfaces) + '</interfaceWhiteList>'
     return f'''<?xml version="1.0" encoding="UTF-8"?>
-<!-- ehas --hosts: UDPv4 only (no shared memory), no multicast, discovery to its own host and its peers only -->
+<!-- {comment} -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
       <transport_id>ehas_udpv4</transport_id>
-      <type>UDPv4</type>
+      <type>UDPv4</type>{whitelist}
       <maxInitialPeersRange>{int(max_participants)}</maxInitialPeersRange>
     </transport_descriptor>
   </transport_descriptors>
