@@ -43,6 +43,10 @@ def _received_ns(info: object) -> int:
     return int(getattr(info, 'received_timestamp', 0) or 0)
 
 
+#: how many of the newest command latencies the timing diagnostics summarise (p50, p99, max)
+LATENCY_WINDOW = 5000
+
+
 class IONode(RigNode):
     """Thin shell over :class:`IOModule`, one per actuator.
 
@@ -74,7 +78,9 @@ class IONode(RigNode):
         self.latest_sensors: list[float] | None = None      # realtime: newest checked sample (volts)
         self.latest_cmd: list[tuple[float, int] | None] = [None] * len(self.names)
         self.last_sample_ns = 0
-        self.latencies: list[int] = []
+        # the newest sample-to-command latencies [ns] the 1 Hz timing diagnostics summarise (bounded: a list of every
+        # command's latency grew by ~36 bytes a tick, ~65 MB in a 30-minute realtime run)
+        self.latencies: deque[int] = deque(maxlen=LATENCY_WINDOW)
         self.latency = [0.0] * len(self.names)
         self.missed_deadlines = 0
         self.loops = 0
@@ -261,7 +267,7 @@ class IONode(RigNode):
 
     def _timing_diagnostics(self) -> None:
         self.last_diag = time.monotonic()
-        lat = np.array(self.latencies[-5000:], dtype=float) / 1e6
+        lat = np.array(self.latencies, dtype=float) / 1e6
         vals = {'loops': self.loops, 'missed_deadlines': self.missed_deadlines, 'saturations': self.saturations}
         if lat.size:
             vals.update(latency_p50_ms=f'{np.percentile(lat, 50):.3f}', latency_p99_ms=f'{np.percentile(lat, 99):.3f}',
