@@ -5,7 +5,8 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 import pytest
-from ehas_bringup.bringup import BringupError, DEFAULT_TRANSPORT, TRANSPORTS, local_udp_profile, transport_env
+from ehas_bringup.bringup import (LOCAL_ANNOUNCEMENT_PERIOD, BringupError, DEFAULT_TRANSPORT, TRANSPORTS,
+                                  local_udp_profile, transport_env)
 
 NS = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
 
@@ -24,6 +25,9 @@ def test_udp_writes_a_loopback_profile_and_points_the_nodes_at_it(tmp_path):
     assert root.find('.//f:useBuiltinTransports', NS).text == 'false'
     assert [a.text for a in root.findall('.//f:interfaceWhiteList/f:address', NS)] == ['127.0.0.1']
     assert [a.text for a in root.findall('.//f:initialPeersList//f:address', NS)] == ['127.0.0.1']
+    announce = root.find('.//f:discovery_config/f:leaseAnnouncement', NS)    # tools find every rig node quickly
+    assert int(announce.find('f:sec', NS).text) + 1e-9 * int(announce.find('f:nanosec', NS).text) == \
+        LOCAL_ANNOUNCEMENT_PERIOD
 
 
 @pytest.mark.parametrize('env', [

@@ -234,6 +234,8 @@ def process_specs(specs: list[NodeSpec], arrangement: str) -> list[NodeSpec]:
 #: same CPU (1.33-1.36 against 1.30-1.45 cores) at the same rate and latency.
 TRANSPORTS = ('udp', 'shm')
 DEFAULT_TRANSPORT = 'udp'
+#: [s] how often each rig participant announces itself on the loopback (the 'udp' transport)
+LOCAL_ANNOUNCEMENT_PERIOD = 0.5
 
 
 def local_udp_profile() -> str:
@@ -241,7 +243,10 @@ def local_udp_profile() -> str:
     only, on the loopback interface, initial peers on 127.0.0.1, no multicast; a tool in the domain with
     rmw_fastrtps' LOCALHOST defaults finds the rig and talks to it over UDP."""
     from .hosts import fastdds_profile
-    return fastdds_profile([], 64, interfaces=['127.0.0.1'],
+    # a tool with the LOCALHOST defaults sends its first announcements to the first four participants' ports only;
+    # the others answer at their periodic announcement (Fast DDS: every 3 s), which a `ros2 topic list` of 2 s
+    # missed (CI: /ehas/plant/state and /ehas/rig_description not listed): announce every 0.5 s
+    return fastdds_profile([], 32, interfaces=['127.0.0.1'], announcement_period=LOCAL_ANNOUNCEMENT_PERIOD,
                            comment='ehas: a rig on one host over the loopback UDPv4 transport only (no shared memory; '
                                    'bringup.TRANSPORTS)')
 
