@@ -233,12 +233,16 @@ def run_fault(rig: Rig, node: str, sig: str, mode: str, run_root: Path, *, delay
 
 def fault_table(rig: Rig, run_root: Path, faults=DEFAULT_FAULTS, progress: bool = True) -> list[FaultResult]:
     rows = []
-    for node, sig, mode in faults:
+    for i, (node, sig, mode) in enumerate(faults):
         if progress:
             import sys
             sys.stderr.write(f'faults: {node} SIG{sig} ({mode}) ...\n')
         r = rig.with_options(cycles=60) if mode == 'lockstep' else rig
-        rows.append(run_fault(r, node, sig, mode, run_root))
+        # each fault its own folder: the signal waits for *this* run's clock (in one folder it found the first
+        # run's 'starting the clock' and every later fault went unsent)
+        sub = Path(run_root) / f'{i + 1:02d}_{node}_{sig}_{mode}'
+        sub.mkdir(parents=True, exist_ok=True)
+        rows.append(run_fault(r, node, sig, mode, sub))
     return rows
 
 
