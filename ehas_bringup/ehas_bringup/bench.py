@@ -497,11 +497,12 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
                        progress=False, arrangement=arr, message_path=paths[0], recorder={'batch_period': 0.0})
         rec_batched = res[paths[0]]['realtime']['cpu_cores_per_node'].get('recorder', float('nan'))
         rec_each = rt.cpu_per_node.get('recorder', float('nan'))
+        ratio = rec_batched / rec_each if rec_each else float('nan')
         res['recorder_batching'] = {'batched_cores': rec_batched, 'unbatched_cores': rec_each,
                                     'unbatched_cpu_cores_per_node': rt.cpu_per_node,
-                                    'ratio_batched_over_unbatched': rec_batched / rec_each if rec_each else float('nan')}
+                                    'ratio_batched_over_unbatched': ratio}
         lines.append(f"  recorder [{paths[0]}]: batched (its default batch_period) {rec_batched:.2f} cores, each message as it "
-                     f"comes (batch_period 0) {rec_each:.2f} cores: {rec_batched / rec_each:.2f}x")
+                     f"comes (batch_period 0) {rec_each:.2f} cores: {ratio:.2f}x")
     first = res[paths[0]]
     res['realtime'], res['lockstep'] = first['realtime'], first['lockstep']   # the default path's, as before
     if len(paths) == 2:

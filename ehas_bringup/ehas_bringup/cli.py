@@ -538,7 +538,7 @@ def cmd_test(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .bringup import ARRANGEMENTS, DEFAULT_ARRANGEMENT, DEFAULT_TRANSPORT, TRANSPORTS
+    from .bringup import ARRANGEMENTS, DEFAULT_ARRANGEMENT, DEFAULT_TRANSPORT, MESSAGE_PATHS, TRANSPORTS
     ap = argparse.ArgumentParser(prog='ehas', description='Emulated electrohydraulic rigs of the OSFF thesis.')
     sub = ap.add_subparsers(dest='verb', required=True, metavar='VERB')
 
@@ -551,7 +551,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
                    help="the rig's Fast DDS transports on this host: loopback UDPv4 (default) or rmw_fastrtps' own "
                         "shared memory + UDP (README, \"Transports\"); --hosts sets its own")
-    p.add_argument('--message-path', choices=('cdr', 'typed'), default='cdr',
+    p.add_argument('--message-path', choices=MESSAGE_PATHS, default=MESSAGE_PATHS[0],
                    help="how the rig's nodes read and write their topics: serialized CDR (default) or typed "
                         "sensor_msgs/JointState objects (the baseline; the same bytes on the topics)")
     p.add_argument('--hosts', metavar='SPLIT',
@@ -630,7 +630,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f'the graph measurements\' arrangement (default {DEFAULT_ARRANGEMENT}; --scaling: both)')
     p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
                    help="--inspection: the rig's Fast DDS transports (default udp; shm is the baseline)")
-    p.add_argument('--message-path', choices=('cdr', 'typed', 'both'), default='both',
+    p.add_argument('--message-path', choices=(*MESSAGE_PATHS, 'both'), default='both',
                    help="the graph measurements' message path: the nodes' serialized CDR, the typed JointState "
                         "baseline, or both one after the other (default; with the ratio)")
     p.add_argument('--plot', nargs='?', const=str(repo_root() / 'reports' / 'bench_scaling.png'), metavar='PNG',

@@ -51,10 +51,11 @@ recorder lost about half the messages without draining and none with it.
 ``use_sim_time``), after a pass that took messages the recorder sleeps this
 long before the next, so one wake-up takes a batch of every topic (at 6
 topics x 1 kHz about 30 messages) instead of one message: a wake-up (the
-wait) costs far more than a take and a write (docs/timing.md, "The
-recorder's wake-ups"). The reader queues (``qos_depth``) hold the batch; 0:
-take each message as it comes. With ``use_sim_time`` it is not used (a log
-time is then the /clock time at the take, which batching would smear).
+wait) costs far more than a take and a write (docs/timing.md, "Serialized
+CDR on the rig topics, a batching recorder"). The reader queues
+(``qos_depth``) hold the batch; 0: take each message as it comes. With
+``use_sim_time`` it is not used (a log time is then the /clock time at the
+take, which batching would smear).
 
 Times. The log time of a message (MCAP ``log_time``, rosbag2's
 ``recv_timestamp``), in integer ns: on the system clock, the DDS reception
@@ -64,9 +65,10 @@ batch's messages keep their own arrival times; with ``use_sim_time``,
 ``self.get_clock().now()`` taken in the subscription callback: the
 simulation time from ``/clock`` (0 until the first ``/clock`` arrives).
 Within a batch the messages are written topic by topic, so log times in
-the file are not in write order; readers order them by the chunk indexes. The publish time (MCAP ``publish_time``, rosbag2's
-``send_timestamp``) is the DDS source timestamp of the sample (publisher's
-system clock), as rosbag2 Jazzy records it.
+the file are not in write order; readers order them by the chunk indexes.
+The publish time (MCAP ``publish_time``, rosbag2's ``send_timestamp``) is
+the DDS source timestamp of the sample (publisher's system clock), as
+rosbag2 Jazzy records it.
 
 QoS. Each subscription is keep-last(``qos_depth``), volatile, and reliable
 unless some publisher of the topic offers only best effort (then best effort,
@@ -105,7 +107,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
 from ehas_plant.errors import ConfigError
-from ehas_plant.node_common import enter_realtime, run_node, spin_forever
+from ehas_plant.node_common import enter_realtime, received_ns, run_node, spin_forever
 
 from .mcap_reader import get_message_class
 from .mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC, RIG_DESCRIPTION_TYPE,
@@ -325,7 +327,7 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         if self._closed:
             return
-        received = 0 if self._sim_time or not info else info.get('received_timestamp') or 0
+        received = 0 if self._sim_time else received_ns(info)
         now_ns = received if received > 0 else self.get_clock().now().nanoseconds
         source = info.get('source_timestamp') if info else None
         try:

@@ -27,20 +27,13 @@ from .message_guard import MessageGuard, Rejected
 from .channel_codec import ChannelCodec
 from .node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode,
                           coil_channels, command_channels, command_topic, diagnostic_array, enter_loop,
-                          measurement_channels, run_node, running, safe_publish, sensor_channels, spin_by_mode)
+                          measurement_channels, received_ns, run_node, running, safe_publish, sensor_channels, spin_by_mode)
 
 __all__ = ['IONode', 'main']
 
 _VOLTAGE = COMMAND_FIELDS.index('voltage')
 #: realtime: how many of its newest sample stamps the I/O module accepts commands for (0.256 s at 1 kHz)
 _SAMPLE_MEMORY = 256
-
-
-def _received_ns(info: object) -> int:
-    """The reader's reception timestamp [ns] from rclpy's message info (dict or object), 0 if absent."""
-    if isinstance(info, dict):
-        return int(info.get('received_timestamp', 0) or 0)
-    return int(getattr(info, 'received_timestamp', 0) or 0)
 
 
 #: how many of the newest command latencies the timing diagnostics summarise (p50, p99, max)
@@ -170,7 +163,7 @@ class IONode(RigNode):
         v, stamp = checked
         if self.mode == 'realtime':
             # sample-to-command latency: DDS reception time of the command minus the sample it answers
-            received = _received_ns(info) or time.time_ns()
+            received = received_ns(info) or time.time_ns()
             self.latest_cmd[i] = (v, stamp)
             self.last_cmd_stamp[i] = stamp
             self.latency[i] = (received - stamp) * 1e-9

@@ -34,7 +34,7 @@ __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 
            'rig_from_node', 'run_node', 'safe_publish', 'tick_of', 'wait_until', 'FastSpin', 'spin_forever',
            'enter_realtime', 'param_or', 'node_mode', 'diagnostic_array', 'enter_loop', 'Deadlines', 'spin_by_mode',
            'RigNode', 'running', 'request_stop', 'stop_reason', 'Host', 'TICK', 'FLUSH', 'run_hosted', 'run_nodes',
-           'READY_QOS', 'announce_ready', 'ChannelPublisher']
+           'READY_QOS', 'announce_ready', 'ChannelPublisher', 'received_ns']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample, and transient-local
@@ -54,6 +54,13 @@ READY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=Rel
 
 def ns_of(stamp: Time) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def received_ns(info: object) -> int:
+    """The reader's reception timestamp [ns] from rclpy's message info (dict or object), 0 if absent."""
+    if isinstance(info, dict):
+        return int(info.get('received_timestamp', 0) or 0)
+    return int(getattr(info, 'received_timestamp', 0) or 0)
 
 
 def stamp_of(ns: int) -> Time:
