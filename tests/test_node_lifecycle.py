@@ -8,6 +8,7 @@ the same ``main`` every rig node uses.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -69,13 +70,29 @@ def _wait_up(proc: subprocess.Popen, timeout: float = 30.0) -> None:
     pytest.fail(f'probe node did not come up: {proc.stderr.read()}')
 
 
+def _communicate_or_stacks(proc: subprocess.Popen, timeout: float) -> tuple[str, str]:
+    """``proc.communicate(timeout)``; a process still alive then fails the test with its threads' native
+    stacks (gdb, where installed), so that a rare hang says where it hangs."""
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        stacks = 'gdb not installed'
+        if shutil.which('gdb'):
+            stacks = subprocess.run(['gdb', '-p', str(proc.pid), '-batch', '-ex', 'thread apply all bt 25'],
+                                    capture_output=True, text=True, timeout=60).stdout[-12000:]
+        proc.kill()
+        out, err = proc.communicate()
+        pytest.fail(f'the node did not exit within {timeout:g} s of its stop signal\nstderr:\n{err[-3000:]}\n'
+                    f'stacks:\n{stacks}')
+
+
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_stop_signal_ends_the_loop_with_exit_0(sig):
     proc = _start('run')
     _wait_up(proc)
     time.sleep(0.3)
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=20)
+    out, err = _communicate_or_stacks(proc, 20)
     assert proc.returncode == 0, err
     assert 'TAKEN' in out and int(out.split('TAKEN')[1].split()[0]) > 0
     assert 'Traceback' not in err
@@ -95,7 +112,7 @@ def test_signal_storm_never_kills_a_node_inside_take_message():
         time.sleep(rng.uniform(0.0, 0.05))
         p.send_signal(signal.SIGINT)
     for p in procs:
-        out, err = p.communicate(timeout=20)
+        out, err = _communicate_or_stacks(p, 20)
         assert p.returncode == 0, err
         assert 'Unable to convert' not in err
 

@@ -256,6 +256,20 @@ def _teardown_guard(code: int, what: str) -> Any:
     return t
 
 
+def _teardown(nodes: Sequence[Node], code: int, what: str) -> None:
+    """The middleware's part of a process's end, all of it under :func:`_teardown_guard`: destroy the nodes,
+    shut the context down and destroy it. The last step destroys the DDS participant here rather than at the
+    interpreter's exit, where no guard runs: left to the exit, it was measured to add 0-2.3 s to a quiet
+    process's end (``python`` with one node and one publisher: 1.3-3.9 s in all against 1.4-1.5 s with it)
+    and, under load, to keep a stopped node alive past its bringup's grace (issue 11)."""
+    guard = _teardown_guard(code, what)
+    for n in nodes:
+        n.destroy_node()
+    rclpy.try_shutdown()
+    rclpy.get_default_context().destroy()
+    guard.cancel()
+
+
 def _start_process(argv: list[str]) -> int | None:
     """A node process's start: rclpy without its signal handlers (ours set a stop flag), or the exit code
     when it must not start: 2 for a params file rcl refuses (said in a sentence), 0 when the parent or the
@@ -319,11 +333,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
                 except Exception as exc:  # noqa: BLE001 - report and keep shutting down
                     sys.stderr.write(f'[error] while closing: {exc}\n')
                     code = code or 1
-        guard = _teardown_guard(code, node.get_name() if node is not None else 'node')
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        guard.cancel()
+        _teardown([node] if node is not None else [], code, node.get_name() if node is not None else 'node')
     return code
 
 
@@ -412,11 +422,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                 except Exception as exc:  # noqa: BLE001 - report and keep shutting down
                     sys.stderr.write(f'[error] while closing {n.get_name()}: {exc}\n')
                     code = code or 1
-        guard = _teardown_guard(code, 'container')
-        for n in nodes:
-            n.destroy_node()
-        rclpy.try_shutdown()
-        guard.cancel()
+        _teardown(nodes, code, 'container')
     return code
 
 
