@@ -104,7 +104,7 @@ def _sim_columns(rig):
 
 
 @pytest.fixture(scope='module', params=[('single_cylinder', 1, 'composed'), ('bench_bank', 2, 'composed'),
-                                        ('bench_bank', 2, 'process-per-node')],
+                                        ('bench_bank', 2, 'composed-all'), ('bench_bank', 2, 'process-per-node')],
                 ids=lambda p: f'{p[0]}-{p[1]}-{p[2]}')
 def arranged_run(request, tmp_path_factory):
     name, valves, arrangement = request.param
@@ -142,16 +142,18 @@ def test_every_arrangement_records_the_simulator_sample_for_sample(arranged_run)
 
 def test_every_arrangement_runs_the_same_nodes_and_exits_cleanly(arranged_run):
     """Composed: two processes (recorder, rig_container hosting every rig node under its own name, as the
-    params file's sections and the container's log say); a process per node: one per node. All exit 0."""
+    params file's sections and the container's log say); composed-all: the container alone, the recorder hosted
+    too; a process per node: one per node. All exit 0."""
     rig, arrangement, res = arranged_run
     names = [a.name for a in rig.actuators]
     controllers = ['valve_controller'] if len(names) == 1 else [f'valve_controller_{a}' for a in names]
     nodes = {'io_module', 'motion_planner', 'plant', *controllers}
-    if arrangement == 'composed':
-        assert set(res.exit_codes) == {'recorder', 'rig_container'}
+    if arrangement in ('composed', 'composed-all'):
+        alone = {'recorder'} if arrangement == 'composed' else set()
+        assert set(res.exit_codes) == alone | {'rig_container'}
         log = (res.run_dir / 'logs' / 'rig_container.log').read_text()
         hosted = log.split('container of ')[1].split('(')[1].split(')')[0].split(', ')
-        assert set(hosted) == nodes
+        assert set(hosted) == nodes | ({'recorder'} - alone)
     else:
         assert set(res.exit_codes) == {'recorder', *nodes}
     assert all(c == 0 for c in res.exit_codes.values()), res.exit_codes

@@ -50,10 +50,12 @@ from ehas_plant.schema import unflatten
 __all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executable', 'rig_topics', 'ARRANGEMENTS',
            'DEFAULT_ARRANGEMENT', 'process_specs']
 
-#: how the rig's nodes map to processes: one process each (``ros2 run PKG EXE`` per node), or every rig node
-#: in one ``rig_container`` process (one loop, messages between them in process); the recorder has its own
-#: process in both (docs/timing.md, "Composition")
-ARRANGEMENTS = ('process-per-node', 'composed')
+#: how the rig's nodes map to processes: one process each (``ros2 run PKG EXE`` per node); every rig node in
+#: one ``rig_container`` process (one loop, messages between them in process) with the recorder its own
+#: process (``composed``); or the recorder in that container too (``composed-all``: no message leaves the
+#: process, which is what twelve valves at 1 kHz need: a publish read by another process costs ~45 us more
+#: than one read in process; docs/timing.md, "Composition", "Shared inputs and the recorder")
+ARRANGEMENTS = ('process-per-node', 'composed', 'composed-all')
 DEFAULT_ARRANGEMENT = 'process-per-node'
 #: how the rig's nodes read and write their named-channel topics (node parameter ``message_path``): serialized
 #: CDR (:mod:`ehas_plant.channel_codec`, the default) or ``sensor_msgs/JointState`` objects (the baseline)
@@ -159,7 +161,11 @@ def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> Non
     path.write_text(yaml.dump(doc, Dumper=_NoAliases, sort_keys=False))
 
 
-def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 0) -> list[NodeSpec]:
+def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 0,
+                shared_inputs: bool = False) -> list[NodeSpec]:
+    """The run's nodes, in start order (the plant last: it waits for the others). ``shared_inputs``: the rig's
+    nodes run in one container reading their channel topics as CDR, so each topic several of them read has
+    one reader there (:class:`ehas_plant.node_common.SharedInput`), and the plant waits for that many."""
     names = [a.name for a in rig.actuators]
     # lockstep: every clocked node stops after the run's ticks; realtime: the plant does, the bringup stops the rest
     common = {'mode': mode, 'ticks': ticks if mode == 'lockstep' else 0, 'rt_priority': rt_priority}
@@ -192,8 +198,12 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
                               {'mode': mode, 'rt_priority': prio(-5), 'rt_threads': 'all'}))
     # readers each topic must have before the clock starts (recorder included)
     n_ctl = len(names) + (1 if task else 0)
-    wait = {TOPIC_SENSORS: 2, TOPIC_MEASUREMENTS: n_ctl + 1 + (1 if mode == 'realtime' else 0),
-            TOPIC_DEMAND: len(names) + 1, TOPIC_COIL: 2, TOPIC_PLANT_STATE: 1}
+
+    def hosted(readers: int) -> int:
+        return min(readers, 1) if shared_inputs else readers
+    # measurements: the controllers and fk, the recorder, and in realtime the planner's first-sample reader
+    wait = {TOPIC_SENSORS: 2, TOPIC_MEASUREMENTS: hosted(n_ctl) + 1 + (1 if mode == 'realtime' else 0),
+            TOPIC_DEMAND: hosted(len(names)) + 1, TOPIC_COIL: 2, TOPIC_PLANT_STATE: 1}
     wait.update({command_topic(n): 2 for n in names})
     if task:
         wait.update({TOPIC_TASK_DEMAND: 1, TOPIC_TASK_MEASURED: 1})
@@ -207,8 +217,9 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
 
 
 def process_specs(specs: list[NodeSpec], arrangement: str) -> list[NodeSpec]:
-    """The processes that run ``specs`` (the nodes): each node its own (``process-per-node``), or the recorder
-    alone and every rig node in one ``rig_container`` (``composed``), in the same start order, each hosted node
+    """The processes that run ``specs`` (the nodes): each node its own (``process-per-node``), the recorder
+    alone and every rig node in one ``rig_container`` (``composed``), or every node in it (``composed-all``: the
+    recorder hosted last, so that its takes follow the chain's), in the same start order, each hosted node
     with its own name (its params file section and remaps are the same as alone)."""
     if arrangement not in ARRANGEMENTS:
         raise BringupError(f'arrangement {arrangement!r}; valid choices are {list(ARRANGEMENTS)}')
@@ -216,6 +227,8 @@ def process_specs(specs: list[NodeSpec], arrangement: str) -> list[NodeSpec]:
         return list(specs)
     alone = [s for s in specs if s.package == 'ehas_bringup']
     hosted = [s for s in specs if s.package != 'ehas_bringup']
+    if arrangement == 'composed-all':
+        hosted, alone = hosted + alone, []
     items = []
     for s in hosted:
         renamed = [r.split(':=', 1)[1] for r in s.remaps if r.startswith('__node:=')]
@@ -467,7 +480,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         # realtime: the loops ask for SCHED_FIFO like a cRIO's timed loop (root only). Lockstep keeps the
         # normal scheduler: with every DDS thread at FIFO priority a lockstep chain was seen to stall.
         rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
-    specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority)
+    specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority,
+                        shared_inputs=arrangement in ('composed', 'composed-all') and message_path != 'typed')
     specs[-1].params['stall_timeout'] = float(stall_timeout)   # the plant ends a stalled lockstep run
     if message_path is not None:
         if message_path not in MESSAGE_PATHS:

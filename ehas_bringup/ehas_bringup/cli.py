@@ -546,8 +546,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p)
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     p.add_argument('--arrangement', choices=ARRANGEMENTS, default=DEFAULT_ARRANGEMENT,
-                   help='a process per node, or the rig\'s nodes composed in one rig_container process (the '
-                        f'recorder stays its own); default {DEFAULT_ARRANGEMENT} (README, "Arrangements")')
+                   help='a process per node, the rig\'s nodes composed in one rig_container process (the '
+                        'recorder its own: composed), or every node in it (composed-all); default '
+                        f'{DEFAULT_ARRANGEMENT} (README, "Arrangements")')
     p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
                    help="the rig's Fast DDS transports on this host: loopback UDPv4 (default) or rmw_fastrtps' own "
                         "shared memory + UDP (README, \"Transports\"); --hosts sets its own")

@@ -66,9 +66,11 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import yaml
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType
 
 from ehas_plant.errors import RigError
+
+from .mcap_fast import FastWriter
 
 __all__ = [
     'RecorderError', 'Rosbag2McapWriter', 'message_definition', 'schema_for_type', 'type_description_hash',
@@ -569,7 +571,7 @@ class Rosbag2McapWriter:
         except ImportError:  # pragma: no cover
             mcap_version = '?'
         try:
-            self._mcap = Writer(self._file, chunk_size=int(chunk_size), compression=_COMPRESSION[key],
+            self._mcap = FastWriter(self._file, chunk_size=int(chunk_size), compression=_COMPRESSION[key],
                                 enable_crcs=True)
             self._mcap.start(profile=PROFILE, library=f'ehas_bringup.mcap_writer (python mcap {mcap_version})')
         except Exception as exc:

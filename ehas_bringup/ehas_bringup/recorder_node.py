@@ -214,6 +214,7 @@ class RecorderNode(Node):
             self._writer.close()
             raise ConfigError(f'recorder.output: {exc}') from exc
         self._lock = threading.Lock()
+        self.hosted = False      # run_nodes: served by a container's loop with other nodes (rig_container)
         self._closed = False
         self._subscriptions_by_topic: dict[str, object] = {}
         self._skipped: set[str] = set()
@@ -306,7 +307,7 @@ class RecorderNode(Node):
             # Drain what else is queued on this subscription now: one executor wake-up (the expensive
             # part in rclpy) then records a backlog instead of one message. Bounded, so other topics,
             # timers and the shutdown guard condition are not starved.
-            if not self._drain:
+            if not self._drain or self.hosted:   # in a container its loop takes every queue in turn
                 return
             try:
                 handle = subscription.handle

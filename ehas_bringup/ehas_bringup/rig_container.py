@@ -5,7 +5,8 @@ Usage::
     ros2 run ehas_bringup rig_container NODE[:NAME] ... [--ros-args --params-file FILE -p use_sim_time:=true]
 
 ``NODE`` is one of :data:`NODE_KINDS` (the executables of the same name: ``plant``, ``io_module``,
-``valve_controller``, ``motion_planner``, ``forward_kinematics``); ``NAME`` renames that node (its own
+``valve_controller``, ``motion_planner``, ``forward_kinematics``, and ``recorder``, whose file is closed with
+the container's end); ``NAME`` renames that node (its own
 ``-r __node:=NAME``, e.g. ``valve_controller:valve_controller_valve01``). Each hosted node is the same class
 its own executable runs, a separate rclpy node with its own name, parameters (its ``/<name>`` section of the
 params file: the process's ``--ros-args`` apply to every node, and each takes its own section), topics and
@@ -30,7 +31,7 @@ from ehas_plant.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPI
 
 __all__ = ['NODE_KINDS', 'main', 'parse_nodes', 'chain_rank']
 
-NODE_KINDS = ('plant', 'io_module', 'valve_controller', 'motion_planner', 'forward_kinematics')
+NODE_KINDS = ('plant', 'io_module', 'valve_controller', 'motion_planner', 'forward_kinematics', 'recorder')
 
 
 def _node_class(kind: str) -> type:
@@ -46,6 +47,9 @@ def _node_class(kind: str) -> type:
     if kind == 'motion_planner':
         from ehas_kinematics.planner_node import PlannerNode
         return PlannerNode
+    if kind == 'recorder':
+        from .recorder_node import RecorderNode
+        return RecorderNode
     from ehas_kinematics.fk_node import ForwardKinematicsNode
     return ForwardKinematicsNode
 
@@ -85,6 +89,8 @@ def chain_rank(sub: Any) -> int:
 def _factory(kind: str, name: str | None) -> Callable[[], Any]:
     cls = _node_class(kind)
     cli = ['--ros-args', '-r', f'__node:={name}'] if name else None
+    if kind == 'recorder':         # not a RigNode: no rig description, no duplicate check of its own
+        return lambda: cls(cli_args=cli)
     return lambda: cls(cli_args=cli, check_duplicate=False)
 
 

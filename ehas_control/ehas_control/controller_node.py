@@ -17,11 +17,13 @@ boundaries (:mod:`ehas_control.phased`), at the tick ``stamp // tick`` as in the
 """
 from __future__ import annotations
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
 from collections.abc import Sequence
 
-from ehas_plant.channel_codec import ChannelCodec
+from ehas_plant.channel_codec import ChannelCodec, shared_codec
 from ehas_plant.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode,
                                     command_channels, command_topic, demand_channels,
                                     diagnostic_array, enter_loop, measurement_channels, param_or, run_node,
@@ -78,8 +80,8 @@ class ValveControllerNode(RigNode):
         self.ch_cmd = command_channels(self.actuator)
         self.pub = self.channel_publisher(command_topic(self.actuator), self.ch_cmd)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.codec_meas = ChannelCodec(measurement_channels(names), TOPIC_MEASUREMENTS)
-        self.codec_dem = ChannelCodec(demand_channels(names), TOPIC_DEMAND)
+        self.codec_meas = shared_codec(measurement_channels(names), TOPIC_MEASUREMENTS)
+        self.codec_dem = shared_codec(demand_channels(names), TOPIC_DEMAND)
         self.channel_subscription(TOPIC_MEASUREMENTS, self._on_measurement)
         self.channel_subscription(TOPIC_DEMAND, self._on_demand)
         self.meas: dict[int, float] = {}
@@ -110,7 +112,7 @@ class ValveControllerNode(RigNode):
         try:
             stamp, values = self.guard.sample(codec, msg, topic)
             if self.mode == 'realtime':
-                MessageGuard.wall_window(topic, stamp, self.get_clock().now().nanoseconds, self.max_age,
+                MessageGuard.wall_window(topic, stamp, time.time_ns(), self.max_age,
                                          self.max_lead)
             else:
                 k = stamp // self.tick_ns

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
-from ehas_plant.channel_codec import ChannelCodec
+from ehas_plant.channel_codec import shared_codec
 from ehas_plant.message_guard import MessageGuard, Rejected
 from ehas_plant.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, diagnostic_array, enter_loop,
                                     measurement_channels, run_node, safe_publish, spin_forever)
@@ -29,7 +29,7 @@ class ForwardKinematicsNode(RigNode):
         self.fk = make_task_kinematics(self.rig)
         if self.fk is None:
             raise ConfigError(f'rig {self.rig.name!r} (mechanism {self.rig.mechanism_type!r}) has no task space')
-        self.codec_meas = ChannelCodec(measurement_channels(self.names), TOPIC_MEASUREMENTS)
+        self.codec_meas = shared_codec(measurement_channels(self.names), TOPIC_MEASUREMENTS)
         self.channels = list(self.fk.channels)
         self.n = len(self.names)
         self.guard = MessageGuard()

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Sequence
+from functools import lru_cache
 from typing import NamedTuple
 
 from .message_guard import Rejected
@@ -94,6 +95,8 @@ class ChannelCodec:
         self.size = len(self._head) + 8 * n + len(self._tail)
         self._tail_at = self._values_at + 8 * n
         self._pre = self._head[:4]
+        self._last_in: object = None          # decode's newest input (kept: its id is not reused) and result
+        self._last_out: tuple[int, tuple[float, ...]] = (0, ())
 
     def encode(self, stamp_ns: int, values: Sequence[float]) -> bytes:
         """The serialized message of one sample (``len(values)`` must be the channel count)."""
@@ -101,7 +104,17 @@ class ChannelCodec:
         return b''.join((self._pre, _STAMP.pack(sec, nsec), self._fixed_head, self._values.pack(*values), self._tail))
 
     def decode(self, data: bytes) -> tuple[int, tuple[float, ...]]:
-        """(stamp [ns], values in channel order) of a serialized JointState of this topic."""
+        """(stamp [ns], values in channel order) of a serialized JointState of this topic. The same ``bytes``
+        object a second time (the readers of a container's :class:`~ehas_plant.node_common.SharedInput`, each
+        with the codec of :func:`shared_codec`) gives the first call's result without reading it again."""
+        if data is self._last_in:
+            return self._last_out
+        out = self._decode(data)
+        if type(data) is bytes:        # immutable: the next reader of the same object gets the same values
+            self._last_in, self._last_out = data, out
+        return out
+
+    def _decode(self, data: bytes) -> tuple[int, tuple[float, ...]]:
         if (len(data) == self.size and data[:4] == self._pre
                 and data[12:self._values_at] == self._fixed_head and data[self._tail_at:] == self._tail):
             sec, nsec = _STAMP.unpack_from(data, 4)
@@ -173,3 +186,14 @@ def _parse(buf: memoryview) -> JointStateSample:
     names = [string() for _ in range(count)]
     position, velocity, effort = doubles(), doubles(), doubles()
     return JointStateSample(sec * 1_000_000_000 + nsec, frame_id, names, position, velocity, effort)
+
+
+@lru_cache(maxsize=256)
+def _shared(names: tuple[str, ...], topic: str) -> ChannelCodec:
+    return ChannelCodec(names, topic)
+
+
+def shared_codec(names: Sequence[str], topic: str = '') -> ChannelCodec:
+    """The process's one :class:`ChannelCodec` of a topic layout: the nodes of a container that read the same
+    topic decode each message once (:meth:`ChannelCodec.decode` keeps its newest result)."""
+    return _shared(tuple(str(n) for n in names), topic)

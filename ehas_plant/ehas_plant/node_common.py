@@ -362,6 +362,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     nodes: list[Node] = []
     host: Host | None = None
     code = 0
+    _HOSTED_INPUTS[:] = [{}]                # every hosted node's channel topics through one reader each
     try:
         for make in factories:
             nodes.append(make())
@@ -423,7 +424,44 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                     sys.stderr.write(f'[error] while closing {n.get_name()}: {exc}\n')
                     code = code or 1
         _teardown(nodes, code, 'container')
+        _HOSTED_INPUTS.clear()
     return code
+
+
+class SharedInput:
+    """One subscription of a named-channel topic for every node of a container that reads it as serialized CDR
+    (:meth:`RigNode.channel_subscription` inside :func:`run_nodes`, a callback of the message alone): the
+    message is taken once and handed to
+    each node's callback in turn, as a controller manager reads the hardware state once for all its
+    controllers. The first node to subscribe owns the DDS reader; the others have none (``ros2 node info``
+    lists the topic under that node only, ``ros2 topic info`` counts one reader for the container).
+
+    Why (issue 9, docs/timing.md "Shared inputs"): measured in one process, a raw publish to 12 readers that
+    are each taken costs 14.7 us + 30.2 us of takes, to one reader 4.0 + 3.0 us; 12 readers kept but never
+    taken cost 54.6 us per publish (a full KEEP_LAST queue per reader)."""
+
+    def __init__(self, topic: str) -> None:
+        self.topic = topic
+        self.members: list[tuple[Callable[[Any], None], Node]] = []
+        self.subscription: Any = None
+
+    def dispatch(self, msg: Any) -> None:
+        for callback, _node in self.members:
+            callback(msg)
+
+
+def _takes_message_info(callback: Callable[..., None]) -> bool:
+    """True for a callback of (message, message info): not callable with the message alone (rclpy's test)."""
+    import inspect
+    try:
+        inspect.signature(callback).bind(object())
+    except TypeError:
+        return True
+    return False
+
+
+#: ``[inputs by topic]`` while :func:`run_nodes` runs a container (:class:`SharedInput`); empty otherwise
+_HOSTED_INPUTS: list[dict[str, SharedInput]] = []
 
 
 class FastSpin:
@@ -476,6 +514,8 @@ class FastSpin:
         except ImportError:  # pragma: no cover - other rclpy versions
             self._impl = None
         self._subs: list[Any] = []
+        self._n_seen = 0                     # the nodes' subscriptions when _subs was built
+        self.shared: dict[int, list[tuple[Callable[[Any], None], int]]] = {}
         self._with_info: list[bool] = []
         self._owner: list[int] = []
         self._by_topic: dict[str, list[int]] = {}
@@ -500,8 +540,10 @@ class FastSpin:
 
     def _refresh(self) -> None:
         pairs = [(s, i) for i, n in enumerate(self.nodes) for s in n.subscriptions]
+        self._n_seen = len(pairs)
         if self.order is not None:
             pairs.sort(key=lambda p: self.order(p[0]))      # stable: node order within a rank
+        pairs = self._share(pairs)
         self._subs = [s for s, _ in pairs]
         self._owner = [i for _, i in pairs]
         self._refresh_kinds()
@@ -515,6 +557,32 @@ class FastSpin:
                 for pub in n.publishers:
                     if pub.topic_name in self._by_topic and id(pub) not in self._wrapped:
                         self._mark_on_publish(pub)
+
+    def _share(self, pairs: list[tuple[Any, int]]) -> list[tuple[Any, int]]:
+        """The shared inputs among ``pairs`` (:class:`SharedInput`: one subscription serving several hosted
+        nodes): ``self.shared[j]`` = the (callback, owner) pairs behind entry j, for :meth:`_take_shared`."""
+        self.shared = {}
+        index = {id(n): i for i, n in enumerate(self.nodes)}
+        for j, (sub, owner) in enumerate(pairs):
+            entry = getattr(sub.callback, '__self__', None)
+            if isinstance(entry, SharedInput):
+                self.shared[j] = [(cb, index.get(id(n), owner)) for cb, n in entry.members]
+        return pairs
+
+    def _fan_out(self, j: int, msg: Any) -> None:
+        """Entry j's message to every hosted callback that shares it, each one's time to its own node."""
+        busy, taken = self.busy_ns, self.taken
+        t = time.perf_counter_ns()
+        for callback, owner in self.shared[j]:
+            try:
+                callback(msg)
+            except Exception as exc:
+                _blame(exc, self.nodes[owner])
+                raise
+            t1 = time.perf_counter_ns()
+            busy[owner] += t1 - t
+            taken[owner] += 1
+            t = t1
 
     def _mark_on_publish(self, pub: Any) -> None:
         """``pub.publish`` also marks its topic for :meth:`flush` (a hosted node takes it)."""
@@ -532,6 +600,8 @@ class FastSpin:
                            for s in self._subs]
 
     def _take(self, j: int) -> int:
+        if j in self.shared:
+            return self._take_shared(j)
         sub, with_info = self._subs[j], self._with_info[j]
         handle, msg_type, raw, callback = sub.handle, sub.msg_type, sub.raw, sub.callback
         n = 0
@@ -557,6 +627,28 @@ class FastSpin:
             self.empty_take_ns += t1 - t0
             self.empty_takes += 1
         return n
+
+    def _take_shared(self, j: int) -> int:
+        """:meth:`_take` of a shared entry: each message taken once, then :meth:`_fan_out`; the take's own
+        time goes to the first sharer."""
+        sub = self._subs[j]
+        handle, msg_type, lead = sub.handle, sub.msg_type, self._owner[j]
+        n = 0
+        while True:
+            t0 = time.perf_counter_ns()
+            try:
+                taken = handle.take_message(msg_type, True)
+            except Exception as exc:
+                _blame(exc, self.nodes[lead])
+                raise
+            if taken is None:
+                if not n:
+                    self.empty_take_ns += time.perf_counter_ns() - t0
+                    self.empty_takes += 1
+                return n
+            self.busy_ns[lead] += time.perf_counter_ns() - t0
+            self._fan_out(j, taken[0])
+            n += 1
 
     def _take_all(self) -> int:
         n = 0
@@ -601,7 +693,7 @@ class FastSpin:
         if now >= self._next_service:
             self._next_service = now + self.service_period
             self._serve()
-            if self._ws is None or self._n_subs() != len(self._subs):
+            if self._ws is None or self._n_subs() != self._n_seen:
                 self._refresh()
         n = self.flush() if self._dirty else 0
         if not n or now >= self._next_full:
@@ -933,8 +1025,18 @@ class RigNode(Node):
 
     def channel_subscription(self, topic: str, callback: Callable[..., None]) -> Any:
         """A subscription of one named-channel topic at the node's QoS: ``callback`` gets the serialized bytes
-        (``message_path`` cdr) or the message object (typed), for ``self.guard.sample(codec, data, topic)``."""
-        return self.create_subscription(JointState, topic, callback, self.qos, raw=self.raw)
+        (``message_path`` cdr) or the message object (typed), for ``self.guard.sample(codec, data, topic)``.
+        In a container (:func:`run_nodes`) the bytes come from the container's one reader of the topic
+        (:class:`SharedInput`); the subscription returned then serves every hosted reader: not to be destroyed."""
+        if not (_HOSTED_INPUTS and self.raw) or _takes_message_info(callback):
+            return self.create_subscription(JointState, topic, callback, self.qos, raw=self.raw)
+        inputs = _HOSTED_INPUTS[0]           # in a container: one reader of the topic for all hosted nodes
+        entry = inputs.get(topic)
+        if entry is None:
+            entry = inputs[topic] = SharedInput(topic)
+            entry.subscription = self.create_subscription(JointState, topic, entry.dispatch, self.qos, raw=True)
+        entry.members.append((callback, self))
+        return entry.subscription
 
 
 class ChannelPublisher:

@@ -1,0 +1,100 @@
+"""A container's shared inputs (issue 9): a named-channel topic that several hosted nodes read as serialized
+CDR has one DDS reader in the process; :class:`~ehas_plant.node_common.FastSpin` takes each message once and
+hands the same bytes to every reader's callback in node order, each node's time counted to it; a callback
+that wants the message info keeps a reader of its own; outside a container nothing is shared."""
+from __future__ import annotations
+
+import os
+import struct
+import time
+
+import pytest
+
+pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
+
+
+@pytest.fixture()
+def ros():
+    import rclpy
+    from rclpy.context import Context
+    from run_processes import fresh_domain
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=fresh_domain())
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _nodes(ctx, n):
+    from rclpy.node import Node
+    from ehas_plant.node_common import REALTIME_QOS
+    out = []
+    for i in range(n):
+        node = Node(f'shared_probe_{i}', context=ctx)
+        node.raw, node.qos = True, REALTIME_QOS
+        out.append(node)
+    return out
+
+
+def _subscribe(node, topic, callback):
+    from ehas_plant.node_common import RigNode
+    return RigNode.channel_subscription(node, topic, callback)
+
+
+def _spin_until(spinner, cond, timeout=10.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and not cond():
+        spinner.spin_once(0.05)
+    return cond()
+
+
+def test_one_reader_per_topic_in_a_container_and_every_callback_served(ros):
+    from sensor_msgs.msg import JointState
+    from ehas_plant import node_common
+    from ehas_plant.channel_codec import shared_codec
+    from ehas_plant.node_common import REALTIME_QOS, FastSpin
+    node_common._HOSTED_INPUTS[:] = [{}]
+    try:
+        a, b, c, src = _nodes(ros, 4)
+        got = {'a': [], 'b': [], 'c': []}
+        codec = shared_codec(['x/y'], '/shared/probe')
+        sub_a = _subscribe(a, '/shared/probe', lambda m: got['a'].append(codec.decode(m)))
+        sub_b = _subscribe(b, '/shared/probe', lambda m: got['b'].append(codec.decode(m)))
+        sub_c = _subscribe(c, '/shared/probe', lambda m, info: got['c'].append(info['received_timestamp']))
+    finally:
+        node_common._HOSTED_INPUTS.clear()
+    assert sub_a is sub_b and sub_c is not sub_a
+    assert len(list(b.subscriptions)) == 0 and len(list(a.subscriptions)) == 1
+    pub = src.create_publisher(JointState, '/shared/probe', REALTIME_QOS)
+    spinner = FastSpin([a, b, c, src])
+    spinner.refresh()
+    assert _spin_until(spinner, lambda: pub.get_subscription_count() == 2)   # a's (shared) and c's own
+    for k in range(5):
+        pub.publish(codec.encode(k * 1000, [float(k)]))
+    assert _spin_until(spinner, lambda: len(got['a']) == 5 and len(got['c']) == 5)
+    assert got['a'] == got['b'] == [(k * 1000, (float(k),)) for k in range(5)]
+    # each message counted to both readers (a node's executor, serving its services, may take one too)
+    assert spinner.taken[0] == spinner.taken[1] >= 1 and spinner.busy_ns[1] > 0
+
+
+def test_nothing_is_shared_outside_a_container(ros):
+    from ehas_plant import node_common
+    assert not node_common._HOSTED_INPUTS
+    a, b = _nodes(ros, 2)
+    sub_a = _subscribe(a, '/shared/alone', lambda m: None)
+    sub_b = _subscribe(b, '/shared/alone', lambda m: None)
+    assert sub_a is not sub_b and len(list(b.subscriptions)) == 1
+
+
+def test_decode_keeps_its_newest_result_for_the_same_bytes_only():
+    from ehas_plant.channel_codec import ChannelCodec, shared_codec
+    codec = shared_codec(['a/y', 'b/y'], '/t')
+    assert shared_codec(('a/y', 'b/y'), '/t') is codec and ChannelCodec(['a/y', 'b/y'], '/t') is not codec
+    one = codec.encode(5, [1.0, 2.0])
+    assert codec.decode(one) == (5, (1.0, 2.0))
+    assert codec.decode(one) is codec.decode(one)
+    two = codec.encode(6, [3.0, 4.0])
+    assert codec.decode(two) == (6, (3.0, 4.0))
+    mutable = bytearray(two)
+    assert codec.decode(mutable) == (6, (3.0, 4.0))
+    mutable[-16:-8] = struct.pack('<d', 9.0)    # b/y, in place (the values, then two empty sequences)
+    assert codec.decode(mutable) == (6, (3.0, 9.0))
