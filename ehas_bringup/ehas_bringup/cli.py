@@ -286,6 +286,13 @@ def cmd_bench(args: argparse.Namespace) -> int:
                                progress=not args.json, transport=args.transport)
         _emit(res, args.json, res['text'] + f'\n(recordings under {root})')
         return 0
+    if args.message_costs:
+        from .message_costs import message_costs
+        lines: list[str] = []
+        res = message_costs(lines)
+        res['text'] = '\n'.join(lines).strip()
+        _emit(res, args.json, res['text'])
+        return 0
     if args.stress_starts:
         from .stress import run_stress
         res = run_stress(args.stress_starts, rig_name=args.rig, duration=args.stress_duration,
@@ -622,6 +629,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--inspection', action='store_true',
                    help='instead: realtime runs (--graph-seconds) without and with the genuine `ros2 topic hz` and '
                         '`ros2 topic echo` on the 1 kHz topics; max gap and missed ticks of each loop (issue 11)')
+    p.add_argument('--message-costs', action='store_true',
+                   help='instead: what one message costs in this process and to another (publish to 1 / 12 readers, '
+                        'to a remote one), an MCAP write, twelve controllers per tick (issue 9)')
     p.add_argument('--inspection-repeats', type=int, default=2, help='--inspection: runs each way (2)')
     p.add_argument('--scaling', metavar='N,N,...',
                    help='only the graph scaling table: bench_bank with these valve counts (e.g. 1,2,4,8,12), '
