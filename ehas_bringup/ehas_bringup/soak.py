@@ -4,7 +4,8 @@
 once a ``period`` (60 s), the resident memory (VmRSS) of every node process of the run and the recording's
 size on disk; after the run, the recording gives per minute the measurements taken, the missed ticks and the
 largest gap between samples (the I/O loop's stamps). The verdict compares the last minutes with the first:
-memory growth per node beyond ``growth_limit_mb`` over the run, or a minute with no sample (a stuck node),
+memory growth per node beyond ``growth_limit_mb`` over the run (the recorder: plus its MCAP index, which
+grows with the file by design, :data:`RECORDER_INDEX_KB_PER_MB`), or a minute with no sample (a stuck node),
 fails it. Figures go to docs/timing.md.
 """
 from __future__ import annotations
@@ -22,7 +23,7 @@ import numpy as np
 from ehas_plant.rig import Rig
 from ehas_plant.topics import TOPIC_MEASUREMENTS
 
-__all__ = ['SoakReport', 'soak', 'format_soak']
+__all__ = ['RECORDER_INDEX_KB_PER_MB', 'SoakReport', 'format_soak', 'judge', 'memory_bounds', 'soak']
 
 _NODES = ('recorder', 'io_module', 'valve_controller', 'motion_planner', 'plant', 'rig_container',
           'forward_kinematics')
@@ -53,6 +54,7 @@ class SoakReport:
     per_minute: list[dict[str, Any]] = field(default_factory=list)   # from the recording
     problems: list[str] = field(default_factory=list)
     growth_mb: dict[str, float] = field(default_factory=dict)
+    bounds_mb: dict[str, float] = field(default_factory=dict)        # each node's allowed growth (judge)
     verdict: str = ''
 
     def as_dict(self) -> dict[str, Any]:
@@ -115,17 +117,43 @@ def soak(rig: Rig, minutes: float, run_root: Path, *, period: float = 60.0,
     rep.problems = list(res.problems)
     if res.mcap.exists():
         rep.per_minute = _per_minute(res.mcap, rig.timing.tick)
-    # growth from the first sample a period into the run (the start-up's imports and compiled kernels are
-    # loaded by then) to the last
+    judge(rep, period, growth_limit_mb)
+    return rep
+
+
+#: [kB per MB recorded] the recorder's memory that grows with its file by design: the MCAP summary (one chunk
+#: index per chunk, written at close) is kept until the file is closed. Measured: 14.3 kB/MB at the default
+#: 64 KiB chunks (``Rosbag2McapWriter``, 112 MB of 250-byte messages under tracemalloc; 4.1 kB/MB at 1 MiB),
+#: 12.6-14.5 kB/MB over the 30-minute soak (docs/timing.md, "A 30-minute soak")
+RECORDER_INDEX_KB_PER_MB = 16.0
+
+
+def memory_bounds(growth_limit_mb: float, recorded_mb: float) -> dict[str, float]:
+    """The growth each node may show over a soak [MB]: ``growth_limit_mb``, and for the recorder (alone or in
+    a container that hosts it) that plus :data:`RECORDER_INDEX_KB_PER_MB` per MB recorded."""
+    index = RECORDER_INDEX_KB_PER_MB * max(0.0, recorded_mb) / 1000.0
+    return {'any': growth_limit_mb, 'recorder': growth_limit_mb + index}
+
+
+def judge(rep: SoakReport, period: float, growth_limit_mb: float) -> None:
+    """``rep.growth_mb`` (from the first sample a period into the run: the start-up's imports and compiled
+    kernels are loaded by then, to the last), ``rep.bounds_mb`` and ``rep.verdict``: a node over its bound
+    (:func:`memory_bounds`), a minute without a sample (a stuck node) or a run problem fails the soak."""
     full = [s for s in rep.samples if s['rss_mb'] and s['t_s'] >= period]
+    recorded = 0.0
     if len(full) >= 2:
         first, last = full[0]['rss_mb'], full[-1]['rss_mb']
         rep.growth_mb = {n: round(last[n] - first[n], 1) for n in first if n in last}
-    bad = [n for n, g in rep.growth_mb.items() if g > growth_limit_mb]
+        recorded = float(full[-1].get('mcap_mb', 0.0)) - float(full[0].get('mcap_mb', 0.0))
+    bounds = memory_bounds(growth_limit_mb, recorded)
+    # the process that holds the recorder's index: its own, or (composed-all) the container that hosts it
+    hosts_recorder = {'recorder'} if 'recorder' in rep.growth_mb else {'rig_container'}
+    rep.bounds_mb = {n: round(bounds['recorder'] if n in hosts_recorder else bounds['any'], 1) for n in rep.growth_mb}
+    bad = [n for n, g in rep.growth_mb.items() if g > rep.bounds_mb[n]]
     stuck = [r['minute'] for r in rep.per_minute if r['samples'] == 0]
     rep.verdict = 'ok' if not (bad or stuck or rep.problems) else \
-        f"memory growth over {growth_limit_mb:g} MB: {bad}; minutes without a sample: {stuck}; {rep.problems}"
-    return rep
+        (f"memory growth over the bound ({', '.join(f'{n} {rep.growth_mb[n]:g} > {rep.bounds_mb[n]:g} MB' for n in bad)}); "
+         f"minutes without a sample: {stuck}; {rep.problems}")
 
 
 def format_soak(rep: SoakReport) -> str:
@@ -135,5 +163,6 @@ def format_soak(rep: SoakReport) -> str:
     lines += ['', '| t [s] | recording [MB] | RSS per node [MB] |', '|---|---|---|']
     lines += [f"| {s['t_s']} | {s['mcap_mb']} | " + ', '.join(f'{n} {v}' for n, v in sorted(s['rss_mb'].items())) + ' |'
               for s in rep.samples]
-    lines.append('growth first -> last sample [MB]: ' + ', '.join(f'{n} {g:+.1f}' for n, g in rep.growth_mb.items()))
+    lines.append('growth first -> last sample [MB] (bound): ' + ', '.join(
+        f'{n} {g:+.1f} ({rep.bounds_mb.get(n, float("nan")):g})' for n, g in rep.growth_mb.items()))
     return '\n'.join(lines)
