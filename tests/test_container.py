@@ -140,7 +140,8 @@ def test_rig_container_refuses_an_unknown_node_and_a_name_given_twice():
     from ehas_bringup.rig_container import parse_nodes
     assert parse_nodes(['plant', 'valve_controller:valve_controller_v1']) == [
         ('plant', None), ('valve_controller', 'valve_controller_v1')]
-    with pytest.raises(ValueError, match="unknown node 'recorder'"):
-        parse_nodes(['recorder'])
+    assert parse_nodes(['plant', 'recorder']) == [('plant', None), ('recorder', None)]   # composed-all
+    with pytest.raises(ValueError, match="unknown node 'bag_player'"):
+        parse_nodes(['bag_player'])
     with pytest.raises(ValueError, match='given twice'):
         parse_nodes(['valve_controller', 'valve_controller'])

@@ -1,7 +1,8 @@
 """A container's shared inputs (issue 9): a named-channel topic that several hosted nodes read as serialized
 CDR has one DDS reader in the process; :class:`~ehas_plant.node_common.FastSpin` takes each message once and
-hands the same bytes to every reader's callback in node order, each node's time counted to it; a callback
-that wants the message info keeps a reader of its own; outside a container nothing is shared."""
+hands the same bytes (and the message info, to a callback that takes it) to every reader's callback in node
+order, each node's time counted to it; a node may join later (the hosted recorder); outside a container
+nothing is shared."""
 from __future__ import annotations
 
 import os
@@ -62,16 +63,24 @@ def test_one_reader_per_topic_in_a_container_and_every_callback_served(ros):
         sub_c = _subscribe(c, '/shared/probe', lambda m, info: got['c'].append(info['received_timestamp']))
     finally:
         node_common._HOSTED_INPUTS.clear()
-    assert sub_a is sub_b and sub_c is not sub_a
-    assert len(list(b.subscriptions)) == 0 and len(list(a.subscriptions)) == 1
+    assert sub_a is sub_b is sub_c
+    assert len(list(b.subscriptions)) == len(list(c.subscriptions)) == 0 and len(list(a.subscriptions)) == 1
     pub = src.create_publisher(JointState, '/shared/probe', REALTIME_QOS)
     spinner = FastSpin([a, b, c, src])
     spinner.refresh()
-    assert _spin_until(spinner, lambda: pub.get_subscription_count() == 2)   # a's (shared) and c's own
+    assert _spin_until(spinner, lambda: pub.get_subscription_count() == 1)   # the container's one reader
+    late = []                                                                # a reader that joins later
+    assert node_common.join_shared_input(src, '/shared/probe', lambda m, info: late.append(m)) is None
+    node_common._HOSTED_INPUTS[:] = [{'/shared/probe': sub_a.callback.__self__}]
+    try:
+        assert node_common.join_shared_input(src, '/shared/probe', lambda m, info: late.append(m)) is sub_a
+    finally:
+        node_common._HOSTED_INPUTS.clear()
     for k in range(5):
         pub.publish(codec.encode(k * 1000, [float(k)]))
-    assert _spin_until(spinner, lambda: len(got['a']) == 5 and len(got['c']) == 5)
+    assert _spin_until(spinner, lambda: len(got['a']) == 5 and len(got['c']) == 5 and len(late) == 5)
     assert got['a'] == got['b'] == [(k * 1000, (float(k),)) for k in range(5)]
+    assert all(t > 0 for t in got['c'])           # the info-taking reader gets each message's info
     # each message counted to both readers (a node's executor, serving its services, may take one too)
     assert spinner.taken[0] == spinner.taken[1] >= 1 and spinner.busy_ns[1] > 0
 

@@ -162,10 +162,11 @@ def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> Non
 
 
 def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 0,
-                shared_inputs: bool = False) -> list[NodeSpec]:
+                shared_inputs: bool = False, recorder_hosted: bool = False) -> list[NodeSpec]:
     """The run's nodes, in start order (the plant last: it waits for the others). ``shared_inputs``: the rig's
-    nodes run in one container reading their channel topics as CDR, so each topic several of them read has
-    one reader there (:class:`ehas_plant.node_common.SharedInput`), and the plant waits for that many."""
+    nodes run in one container reading their channel topics as CDR, so each topic they read has one reader
+    there (:class:`ehas_plant.node_common.SharedInput`); ``recorder_hosted``: the recorder is in it too and
+    joins those readers (composed-all); the plant waits for that many readers of each topic."""
     names = [a.name for a in rig.actuators]
     # lockstep: every clocked node stops after the run's ticks; realtime: the plant does, the bringup stops the rest
     common = {'mode': mode, 'ticks': ticks if mode == 'lockstep' else 0, 'rt_priority': rt_priority}
@@ -199,12 +200,16 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     # readers each topic must have before the clock starts (recorder included)
     n_ctl = len(names) + (1 if task else 0)
 
-    def hosted(readers: int) -> int:
-        return min(readers, 1) if shared_inputs else readers
+    def readers(rig_readers: int) -> int:
+        """DDS readers of a topic the rig's nodes read ``rig_readers`` times (as CDR) and the recorder once."""
+        if not shared_inputs:
+            return rig_readers + 1
+        return min(rig_readers, 1) + (0 if recorder_hosted and rig_readers else 1)
     # measurements: the controllers and fk, the recorder, and in realtime the planner's first-sample reader
-    wait = {TOPIC_SENSORS: 2, TOPIC_MEASUREMENTS: hosted(n_ctl) + 1 + (1 if mode == 'realtime' else 0),
-            TOPIC_DEMAND: hosted(len(names)) + 1, TOPIC_COIL: 2, TOPIC_PLANT_STATE: 1}
-    wait.update({command_topic(n): 2 for n in names})
+    # (a typed one, never shared); sensors: the io_module; coil: the plant; each command: the io_module
+    wait = {TOPIC_SENSORS: readers(1), TOPIC_MEASUREMENTS: readers(n_ctl) + (1 if mode == 'realtime' else 0),
+            TOPIC_DEMAND: readers(len(names)), TOPIC_COIL: readers(1), TOPIC_PLANT_STATE: readers(0)}
+    wait.update({command_topic(n): readers(1) for n in names})
     if task:
         wait.update({TOPIC_TASK_DEMAND: 1, TOPIC_TASK_MEASURED: 1})
     if mode == 'lockstep':
@@ -480,8 +485,9 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         # realtime: the loops ask for SCHED_FIFO like a cRIO's timed loop (root only). Lockstep keeps the
         # normal scheduler: with every DDS thread at FIFO priority a lockstep chain was seen to stall.
         rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
-    specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority,
-                        shared_inputs=arrangement in ('composed', 'composed-all') and message_path != 'typed')
+    shared = arrangement in ('composed', 'composed-all') and message_path != 'typed'
+    specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority, shared_inputs=shared,
+                        recorder_hosted=shared and arrangement == 'composed-all')
     specs[-1].params['stall_timeout'] = float(stall_timeout)   # the plant ends a stalled lockstep run
     if message_path is not None:
         if message_path not in MESSAGE_PATHS:

@@ -93,6 +93,7 @@ from __future__ import annotations
 
 import sys
 import threading
+from typing import Any
 
 import yaml
 
@@ -107,7 +108,7 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
 from ehas_plant.errors import ConfigError
-from ehas_plant.node_common import enter_realtime, received_ns, run_node, spin_forever
+from ehas_plant.node_common import enter_realtime, join_shared_input, received_ns, run_node, spin_forever
 
 from .mcap_reader import get_message_class
 from .mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC, RIG_DESCRIPTION_TYPE,
@@ -300,6 +301,14 @@ class RecorderNode(Node):
             self._skipped.add(topic)
             return
 
+        # in a container (composed-all): the hosted rig nodes' one reader of the topic, if they made one
+        shared = join_shared_input(self, topic, lambda data, info: self._on_message(topic, data, info)) \
+            if self._can_share(topic, msg_class, qos) else None
+        if shared is not None:
+            self._subscriptions_by_topic[topic] = shared
+            self.get_logger().info(f'recording {topic} [{type_name}] (the container\'s shared reader)')
+            return
+
         subscription = None
 
         def callback(data: bytes, info: dict) -> None:
@@ -324,6 +333,17 @@ class RecorderNode(Node):
         subscription = self.create_subscription(msg_class, topic, callback, qos, raw=True)
         self._subscriptions_by_topic[topic] = subscription
         self.get_logger().info(f'recording {topic} [{type_name}]')
+
+    @staticmethod
+    def _can_share(topic: str, msg_class: Any, qos: QoSProfile) -> bool:
+        """Whether a container's shared reader of ``topic`` serves the recorder as its own would: the same type
+        and reliability and durability (its depth is the rig nodes', ample where every pass takes it)."""
+        from ehas_plant.node_common import _HOSTED_INPUTS
+        entry = _HOSTED_INPUTS[0].get(topic) if _HOSTED_INPUTS else None
+        if entry is None or entry.subscription.msg_type is not msg_class:
+            return False
+        own = entry.subscription.qos_profile
+        return own.reliability == qos.reliability and own.durability == qos.durability
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         if self._closed:

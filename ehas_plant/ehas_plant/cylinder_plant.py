@@ -464,6 +464,17 @@ class PlantOutputs(NamedTuple):
     spool: float
 
 
+@njit(cache=True, nogil=True)
+def advance_bank(x: np.ndarray, u: np.ndarray, p: np.ndarray, h: float, n: int, aux: np.ndarray) -> int:
+    """:func:`advance` of each row of ``x``, ``p``, ``aux`` (one independent actuator each) with its coil
+    voltage ``u[i]``, in place and in row order, in one call; the first row whose state or outputs became
+    non-finite (the rows after it not advanced), else -1."""
+    for i in range(x.shape[0]):
+        if not advance(x[i], u[i], p[i], h, n, aux[i]):
+            return i
+    return -1
+
+
 def initial_state(model: HydraulicModel, pump_mode: str = 'vd') -> np.ndarray:
     """Rest at y = 0 with force-balanced chambers P_c = P_p A_r/(A_c+A_r), P_r = P_p A_c/(A_c+A_r) (spec 1.10)."""
     c, p = model.cylinder, model.pump

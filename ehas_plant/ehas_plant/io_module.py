@@ -101,11 +101,17 @@ class RigIO:
             m.reset()
 
     def measure(self, volts) -> list[float]:
-        """A/D and scaling of a sensor vector (LVDTs, pump pressure, pump flow) -> positions, P_p, Q_p (SI)."""
-        pump = (volts[-2], volts[-1])
-        out: list[float] = []
-        m = None
-        for i, mod in enumerate(self.modules):
-            m = mod.measure(SensorVoltages(volts[i], *pump))
-            out.append(m.position)
-        return out + [m.pump_pressure, m.pump_flow]
+        """A/D and scaling of a sensor vector (LVDTs, pump pressure, pump flow) -> positions, P_p, Q_p (SI):
+        each channel converted once (:meth:`IOModule.measure`'s arithmetic; the pump channels with the last
+        actuator's scaling)."""
+        mods = self.modules
+        if not math.isfinite(sum(volts)):     # name the first bad channel, in IOModule.measure's order
+            for i, mod in enumerate(mods):
+                mod.measure(SensorVoltages(volts[i], volts[-2], volts[-1]))
+        io = mods[0].io
+        b, r = io.adc_bits, io.adc_range
+        out = [lvdt_position(quantize(volts[i], b, r), mod.sensors) for i, mod in enumerate(mods)]
+        s = mods[-1].sensors
+        out.append(quantize(volts[-2], b, r) * s.pressure_range / FULL_SCALE)
+        out.append(quantize(volts[-1], b, r) * s.flow_range / FULL_SCALE)
+        return out

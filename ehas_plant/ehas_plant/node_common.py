@@ -430,24 +430,31 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
 
 class SharedInput:
     """One subscription of a named-channel topic for every node of a container that reads it as serialized CDR
-    (:meth:`RigNode.channel_subscription` inside :func:`run_nodes`, a callback of the message alone): the
-    message is taken once and handed to
-    each node's callback in turn, as a controller manager reads the hardware state once for all its
-    controllers. The first node to subscribe owns the DDS reader; the others have none (``ros2 node info``
-    lists the topic under that node only, ``ros2 topic info`` counts one reader for the container).
+    (:meth:`RigNode.channel_subscription` inside :func:`run_nodes`; the hosted recorder joins through
+    :func:`join_shared_input`): the message is taken once and handed to each node's callback in turn, the
+    message info too to a callback that takes it, as a controller manager reads the hardware state once for
+    all its controllers. The first node to subscribe owns the DDS reader; the others have none (``ros2 node
+    info`` lists the topic under that node only, ``ros2 topic info`` counts one reader for the container).
 
-    Why (issue 9, docs/timing.md "Shared inputs"): measured in one process, a raw publish to 12 readers that
-    are each taken costs 14.7 us + 30.2 us of takes, to one reader 4.0 + 3.0 us; 12 readers kept but never
-    taken cost 54.6 us per publish (a full KEEP_LAST queue per reader)."""
+    Why (issue 9; docs/timing.md "Shared inputs, the recorder in the container"; ``./ehas bench
+    --message-costs``): a raw publish to 12 readers in one process that are each taken costs about 3x the
+    publish and take of one reader; 12 readers kept but never taken cost more than either."""
 
     def __init__(self, topic: str) -> None:
         self.topic = topic
-        self.members: list[tuple[Callable[[Any], None], Node]] = []
+        #: (callback, node, whether it takes the message info), in the order the nodes subscribed
+        self.members: list[tuple[Callable[..., None], Node, bool]] = []
         self.subscription: Any = None
 
-    def dispatch(self, msg: Any) -> None:
-        for callback, _node in self.members:
-            callback(msg)
+    def add(self, callback: Callable[..., None], node: Node) -> None:
+        self.members.append((callback, node, _takes_message_info(callback)))
+
+    def dispatch(self, msg: Any, info: Any) -> None:
+        for callback, _node, with_info in self.members:
+            if with_info:
+                callback(msg, info)
+            else:
+                callback(msg)
 
 
 def _takes_message_info(callback: Callable[..., None]) -> bool:
@@ -458,6 +465,16 @@ def _takes_message_info(callback: Callable[..., None]) -> bool:
     except TypeError:
         return True
     return False
+
+
+def join_shared_input(node: Node, topic: str, callback: Callable[..., None]) -> Any:
+    """In a running container: ``callback`` joins the shared reader of ``topic`` if a hosted node made one
+    (returns its subscription, not to be destroyed); else None (the caller subscribes itself)."""
+    entry = _HOSTED_INPUTS[0].get(topic) if _HOSTED_INPUTS else None
+    if entry is None:
+        return None
+    entry.add(callback, node)
+    return entry.subscription
 
 
 #: ``[inputs by topic]`` while :func:`run_nodes` runs a container (:class:`SharedInput`); empty otherwise
@@ -515,7 +532,8 @@ class FastSpin:
             self._impl = None
         self._subs: list[Any] = []
         self._n_seen = 0                     # the nodes' subscriptions when _subs was built
-        self.shared: dict[int, list[tuple[Callable[[Any], None], int]]] = {}
+        self.shared: dict[int, SharedInput] = {}
+        self._index: dict[int, int] = {}
         self._with_info: list[bool] = []
         self._owner: list[int] = []
         self._by_topic: dict[str, list[int]] = {}
@@ -560,22 +578,27 @@ class FastSpin:
 
     def _share(self, pairs: list[tuple[Any, int]]) -> list[tuple[Any, int]]:
         """The shared inputs among ``pairs`` (:class:`SharedInput`: one subscription serving several hosted
-        nodes): ``self.shared[j]`` = the (callback, owner) pairs behind entry j, for :meth:`_take_shared`."""
+        nodes): ``self.shared[j]`` = the entry behind subscription j, for :meth:`_take_shared` (its members are
+        read at each message: a node may join it later, as the recorder does when it finds the topic)."""
         self.shared = {}
-        index = {id(n): i for i, n in enumerate(self.nodes)}
-        for j, (sub, owner) in enumerate(pairs):
+        self._index = {id(n): i for i, n in enumerate(self.nodes)}
+        for j, (sub, _owner) in enumerate(pairs):
             entry = getattr(sub.callback, '__self__', None)
             if isinstance(entry, SharedInput):
-                self.shared[j] = [(cb, index.get(id(n), owner)) for cb, n in entry.members]
+                self.shared[j] = entry
         return pairs
 
-    def _fan_out(self, j: int, msg: Any) -> None:
+    def _fan_out(self, j: int, msg: Any, info: Any) -> None:
         """Entry j's message to every hosted callback that shares it, each one's time to its own node."""
-        busy, taken = self.busy_ns, self.taken
+        busy, taken, index, lead = self.busy_ns, self.taken, self._index, self._owner[j]
         t = time.perf_counter_ns()
-        for callback, owner in self.shared[j]:
+        for callback, node, with_info in self.shared[j].members:
+            owner = index.get(id(node), lead)
             try:
-                callback(msg)
+                if with_info:
+                    callback(msg, info)
+                else:
+                    callback(msg)
             except Exception as exc:
                 _blame(exc, self.nodes[owner])
                 raise
@@ -647,7 +670,7 @@ class FastSpin:
                     self.empty_takes += 1
                 return n
             self.busy_ns[lead] += time.perf_counter_ns() - t0
-            self._fan_out(j, taken[0])
+            self._fan_out(j, taken[0], taken[1])
             n += 1
 
     def _take_all(self) -> int:
@@ -1028,14 +1051,14 @@ class RigNode(Node):
         (``message_path`` cdr) or the message object (typed), for ``self.guard.sample(codec, data, topic)``.
         In a container (:func:`run_nodes`) the bytes come from the container's one reader of the topic
         (:class:`SharedInput`); the subscription returned then serves every hosted reader: not to be destroyed."""
-        if not (_HOSTED_INPUTS and self.raw) or _takes_message_info(callback):
+        if not (_HOSTED_INPUTS and self.raw):
             return self.create_subscription(JointState, topic, callback, self.qos, raw=self.raw)
         inputs = _HOSTED_INPUTS[0]           # in a container: one reader of the topic for all hosted nodes
         entry = inputs.get(topic)
         if entry is None:
             entry = inputs[topic] = SharedInput(topic)
             entry.subscription = self.create_subscription(JointState, topic, entry.dispatch, self.qos, raw=True)
-        entry.members.append((callback, self))
+        entry.add(callback, self)
         return entry.subscription
 
 

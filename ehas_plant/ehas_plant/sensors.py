@@ -36,7 +36,14 @@ def lvdt_position(voltage: float, s: SensorParams) -> float:
 
 
 class SensorBank:
-    """The rig's three analog sensors with their seeded noise."""
+    """The rig's three analog sensors with their seeded noise.
+
+    The normals are drawn ``NOISE_BLOCK`` samples at a time (``standard_normal((NOISE_BLOCK, 3))`` gives the
+    same numbers, in the same order, as that many calls of ``standard_normal(3)``: numpy's Generator keeps
+    no state between normals; ``tests/test_sensors_noise.py``), so a sample costs no generator call."""
+
+    #: samples of noise drawn per generator call
+    NOISE_BLOCK = 1024
 
     def __init__(self, params: SensorParams, seed_offset: int = 0) -> None:
         self.params = params
@@ -46,15 +53,26 @@ class SensorBank:
     def reset(self) -> None:
         """Restart the noise sequence from the seed."""
         self._rng = np.random.default_rng(self._seed)
+        self._block: list[list[float]] = []
+        self._next = 0
+
+    def noise(self) -> list[float]:
+        """The next sample's three standard normals (LVDT, pressure, flow)."""
+        if self._next >= len(self._block):
+            self._block = self._rng.standard_normal((self.NOISE_BLOCK, 3)).tolist()
+            self._next = 0
+        n = self._block[self._next]
+        self._next += 1
+        return n
 
     def sample(self, position: float, pump_pressure: float, pump_flow: float) -> SensorVoltages:
         """Voltages for the true position [m], pump pressure [Pa] and pump flow [m^3/s]."""
         s = self.params
-        n = self._rng.standard_normal(3)
+        n = self.noise()
         return SensorVoltages(
-            lvdt_voltage(position + s.lvdt_noise * float(n[0]), s),
-            FULL_SCALE * (pump_pressure + s.pressure_noise * float(n[1])) / s.pressure_range,
-            FULL_SCALE * (pump_flow + s.flow_noise * float(n[2])) / s.flow_range,
+            lvdt_voltage(position + s.lvdt_noise * n[0], s),
+            FULL_SCALE * (pump_pressure + s.pressure_noise * n[1]) / s.pressure_range,
+            FULL_SCALE * (pump_flow + s.flow_noise * n[2]) / s.flow_range,
         )
 
 
@@ -76,11 +94,12 @@ class RigSensors:
 
     def sample(self, position, pump_pressure: float, pump_flow: float) -> list[float]:
         """Voltages for the true positions [m] (one per actuator), pump pressure [Pa] and flow [m^3/s]."""
-        out: list[float] = []
-        pump: tuple[float, float] = (0.0, 0.0)
-        for i, bank in enumerate(self.banks):
-            v = bank.sample(float(position[i]), pump_pressure, pump_flow)
-            out.append(v.lvdt)
-            if i == 0:
-                pump = (v.pump_pressure, v.pump_flow)
-        return out + list(pump)
+        banks = self.banks
+        first = banks[0].sample(float(position[0]), pump_pressure, pump_flow)
+        out = [first.lvdt]
+        for i in range(1, len(banks)):       # the other banks' pump noise is drawn (and not used) as ever
+            bank = banks[i]
+            out.append(lvdt_voltage(float(position[i]) + bank.params.lvdt_noise * bank.noise()[0], bank.params))
+        out.append(first.pump_pressure)
+        out.append(first.pump_flow)
+        return out

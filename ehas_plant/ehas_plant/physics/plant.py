@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..ageing import apply_ageing_servo
-from ..cylinder_plant import CylinderPlant
+from ..cylinder_plant import CylinderPlant, advance_bank
 from ..errors import ConfigError, SimulationError
 from .actuator import A_AC, A_AR, A_CLC, A_SIGN, A_VMAX, N_AP, pack_servo_actuator, servo_port_flows
 from .leg_links import LEG_CHANNELS, leg_accelerations, leg_outputs, pack_leg_mechanism
@@ -85,20 +85,58 @@ class BenchPlant:
         #: one :class:`CylinderPlant` per actuator (the fused valve + spring-mass + pump kernel)
         self.actuators = [CylinderPlant(a.plant, a.effects, pump_mode=rig.pump_mode, substep=self.substep,
                                         ageing=a.ageing) for a in rig.actuators]
+        # several actuators without ageing: stepped by one compiled call (advance_bank) over rows that are the
+        # actuators' own state arrays; with ageing (its parameters rewritten each tick) one call each
+        self._rows = None
+        self._bind()
 
     @property
     def time(self) -> float:
         return self.actuators[0].time
 
+    def _bind(self) -> None:
+        """Make each actuator's state, parameters and outputs a row of one array each (their values kept)."""
+        acts = self.actuators
+        if len(acts) < 2 or any(a.ageing is not None for a in acts):
+            self._rows = None
+            return
+        x, p, aux = (np.array([getattr(a, k) for a in acts]) for k in ('x', 'params', 'aux'))
+        for i, a in enumerate(acts):
+            a.x, a.params, a.aux = x[i], p[i], aux[i]
+        self._rows = (x, p, aux, np.array([a.wiring for a in acts]))
+        # load (or compile) the kernel now, not on the first tick: zero steps on copies change nothing here
+        advance_bank(x.copy(), np.zeros(len(acts)), p.copy(), self.substep, 0, aux.copy())
+
     def reset(self) -> None:
         for a in self.actuators:
             a.reset()
+        self._bind()
 
     def advance(self, coil, dt: float) -> None:
-        if len(coil) != len(self.actuators):
+        acts = self.actuators
+        if len(coil) != len(acts):
             raise ValueError(f'{len(coil)} coil voltages for the actuators {list(self.names)}')
-        for a, u in zip(self.actuators, coil):
-            a.advance(u, dt)
+        rows = self._rows
+        if rows is None or any(a.x.base is not rows[0] for a in acts):   # an actuator reset alone: rebind
+            if rows is not None:
+                self._bind()
+            if self._rows is None:
+                for a, u in zip(acts, coil):
+                    a.advance(u, dt)
+                return
+            rows = self._rows
+        n = _check_dt(dt, self.substep)
+        u = rows[3] * np.asarray(coil, dtype=float)       # CylinderPlant.advance's wiring * float(coil)
+        if not np.isfinite(u).all():         # one at a time: each actuator's own error, as ever
+            for a, c in zip(acts, coil):
+                a.advance(c, dt)
+        first_bad = advance_bank(rows[0], u, rows[1], self.substep, n, rows[2])
+        step = n * self.substep
+        for a in acts if first_bad < 0 else acts[:first_bad + 1]:
+            a.time += step
+        if first_bad >= 0:
+            a = acts[first_bad]
+            raise SimulationError(f'plant state became non-finite at t = {a.time:.6f} s: {a.x}')
 
     def outputs(self) -> PlantState:
         acts = self.actuators
