@@ -107,3 +107,18 @@ def test_decode_keeps_its_newest_result_for_the_same_bytes_only():
     assert codec.decode(mutable) == (6, (3.0, 4.0))
     mutable[-16:-8] = struct.pack('<d', 9.0)    # b/y, in place (the values, then two empty sequences)
     assert codec.decode(mutable) == (6, (3.0, 9.0))
+
+
+def test_context_ok_follows_the_default_context_through_init_and_shutdown():
+    """node_common.context_ok (the loops' and publishes' cheap rclpy.ok): the same answer as rclpy.ok()."""
+    import rclpy
+    from ehas_plant.node_common import context_ok, running
+    from run_processes import fresh_domain
+    assert context_ok() is rclpy.ok()
+    if rclpy.ok():
+        pytest.skip('another test of this process holds the default context')
+    for _ in range(2):
+        rclpy.init(domain_id=fresh_domain())
+        assert context_ok() and context_ok() and running()
+        rclpy.try_shutdown()
+        assert not context_ok() and not running() and not rclpy.ok()

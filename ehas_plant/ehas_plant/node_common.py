@@ -118,10 +118,36 @@ def _name_ros_parameter(message: str) -> str:
     return f"ROS parameter 'rig.{key}' (rig key '{key}'): {message}"
 
 
+#: [the default context watched, whether its shutdown was seen] (:func:`context_ok`)
+_WATCHED: list[Any] = [None, True]
+
+
+def _seen_shutdown() -> None:
+    _WATCHED[1] = True
+
+
+def context_ok() -> bool:
+    """``rclpy.ok()`` of the default context without its cost on every call (4.0 us measured here: a lock and
+    the handle's context manager; a loop and each publish asked it ~20 times a 1 ms tick). Once it answered
+    True, the context's own shutdown callback says when it is no longer; before that, and after it, this is
+    ``rclpy.ok()`` itself."""
+    ctx = rclpy.get_default_context()
+    w = _WATCHED
+    if w[0] is not ctx:
+        w[0], w[1] = ctx, True
+    if w[1]:
+        ok = rclpy.ok()
+        if ok:                       # (re-)initialised: watch its next shutdown (its callbacks run once)
+            ctx.on_shutdown(_seen_shutdown)
+            w[1] = False
+        return ok
+    return True
+
+
 def safe_publish(pub: Any, msg: Any) -> bool:
     """Publish unless the context is already shutting down (no 'publisher's context is invalid')."""
     try:
-        if not rclpy.ok():
+        if not context_ok():
             return False
         pub.publish(msg)
         return True
@@ -160,7 +186,7 @@ def running() -> bool:
     """True while the context is valid and no stop was requested: the condition of every node loop."""
     if not _POLLING:
         _POLLING.append(True)
-    return not _STOP and rclpy.ok()
+    return not _STOP and context_ok()
 
 
 def _install_stop_handlers() -> None:
