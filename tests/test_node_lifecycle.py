@@ -155,3 +155,32 @@ def test_node_ends_when_its_parent_dies():
         time.sleep(0.1)
     os.kill(child_pid, signal.SIGKILL)
     pytest.fail('the node outlived its parent')
+
+
+@pytest.mark.parametrize('hang, code, said', [
+    ('time.sleep(60)', 0, 'the middleware teardown did not finish within'),        # the GIL released
+    ('ctypes.PyDLL(None).sleep(60)', 1, 'Timeout'),                                  # the GIL held
+])
+def test_a_hung_teardown_ends_the_process_within_the_bringups_grace(hang, code, said):
+    """A teardown that never returns: the guard's timer ends the process with the node's exit code; where the
+    hang holds the interpreter's lock, faulthandler's watchdog ends it (exit 1, every thread's stack said)."""
+    code_text = textwrap.dedent(f'''
+        import ctypes, time
+        from rclpy.node import Node
+        from ehas_plant.node_common import run_node
+        class Hang(Node):
+            def __init__(self):
+                super().__init__('teardown_probe')
+                print('UP', flush=True)
+            def destroy_node(self):
+                {hang}
+        raise SystemExit(run_node(Hang, [], spin=lambda node: None))
+    ''')
+    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    t0 = time.monotonic()
+    proc = subprocess.Popen([sys.executable, '-c', code_text], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=env, start_new_session=True)
+    out, err = _communicate_or_stacks(proc, 30)
+    assert proc.returncode == code, err
+    assert said in err
+    assert time.monotonic() - t0 < 25

@@ -262,6 +262,8 @@ def _safe_state(node: Node | None, reason: str) -> None:
 #: core at 100 % for 20 minutes after its run, outliving the run under ``ros2 run``); a clean teardown takes
 #: well under a second, a few seconds on a loaded machine, and the bringup's SIGINT grace is 10 s.
 TEARDOWN_TIMEOUT = 5.0
+#: seconds after which a teardown still not done ends the process whatever holds the interpreter (exit 1)
+TEARDOWN_BACKSTOP = 7.0
 
 
 def _teardown_guard(code: int, what: str) -> Any:
@@ -279,7 +281,24 @@ def _teardown_guard(code: int, what: str) -> Any:
     t = threading.Timer(TEARDOWN_TIMEOUT, give_up)
     t.daemon = True
     t.start()
-    return t
+    # the timer is a Python thread: it cannot run while a hung rmw call holds the GIL. faulthandler's watchdog
+    # is a C thread that needs none: TEARDOWN_BACKSTOP later it writes every thread's Python stack to stderr
+    # (the node's log) and exits 1, still inside the bringup's SIGINT grace (10 s)
+    import faulthandler
+    faulthandler.dump_traceback_later(TEARDOWN_BACKSTOP, exit=True)
+    return _Guard(t)
+
+
+class _Guard:
+    """:func:`_teardown_guard`'s timers; ``cancel()`` both."""
+
+    def __init__(self, timer: Any) -> None:
+        self.timer = timer
+
+    def cancel(self) -> None:
+        import faulthandler
+        self.timer.cancel()
+        faulthandler.cancel_dump_traceback_later()
 
 
 def _teardown(nodes: Sequence[Node], code: int, what: str) -> None:
