@@ -122,3 +122,27 @@ def test_context_ok_follows_the_default_context_through_init_and_shutdown():
         assert context_ok() and context_ok() and running()
         rclpy.try_shutdown()
         assert not context_ok() and not running() and not rclpy.ok()
+
+
+def test_one_clock_reader_drives_every_hosted_nodes_ros_clock(ros):
+    """node_common.share_clock: with use_sim_time, the first node's time source drives the others' clocks."""
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from rosgraph_msgs.msg import Clock
+    from ehas_plant.node_common import FastSpin, share_clock
+    sim = [Parameter('use_sim_time', value=True)]
+    a, b, c = (Node(f'clock_probe_{i}', context=ros, parameter_overrides=sim) for i in range(3))
+    plain = Node('clock_probe_wall', context=ros)
+    before = [len(list(n.subscriptions)) for n in (a, b, c)]
+    assert share_clock([a, b, c, plain]) == 2
+    assert [len(list(n.subscriptions)) for n in (a, b, c)] == [before[0], before[1] - 1, before[2] - 1]
+    pub = plain.create_publisher(Clock, '/clock', 10)
+    spinner = FastSpin([a, b, c, plain])
+    spinner.refresh()
+    assert _spin_until(spinner, lambda: pub.get_subscription_count() == 1)
+    msg = Clock()
+    msg.clock.sec, msg.clock.nanosec = 12, 345
+    pub.publish(msg)
+    want = 12 * 10**9 + 345
+    assert _spin_until(spinner, lambda: all(n.get_clock().now().nanoseconds == want for n in (a, b, c)))
+    assert plain.get_clock().now().nanoseconds != want

@@ -162,11 +162,15 @@ def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> Non
 
 
 def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 0,
-                shared_inputs: bool = False, recorder_hosted: bool = False) -> list[NodeSpec]:
-    """The run's nodes, in start order (the plant last: it waits for the others). ``shared_inputs``: the rig's
-    nodes run in one container reading their channel topics as CDR, so each topic they read has one reader
-    there (:class:`ehas_plant.node_common.SharedInput`); ``recorder_hosted``: the recorder is in it too and
-    joins those readers (composed-all); the plant waits for that many readers of each topic."""
+                arrangement: str = 'process-per-node', message_path: str | None = None) -> list[NodeSpec]:
+    """The run's nodes, in start order (the plant last: it waits for the others), for ``arrangement`` and
+    ``message_path``, which decide how many readers of each topic the plant waits for: in a container each
+    channel topic the rig's nodes read as CDR has one reader (:class:`ehas_plant.node_common.SharedInput`),
+    which the recorder joins when it is hosted too (composed-all), and the hosted nodes' ROS clocks share one
+    /clock reader (:func:`ehas_plant.node_common.share_clock`)."""
+    container = arrangement in ('composed', 'composed-all')
+    shared_inputs = container and message_path != 'typed'
+    recorder_hosted = arrangement == 'composed-all'
     names = [a.name for a in rig.actuators]
     # lockstep: every clocked node stops after the run's ticks; realtime: the plant does, the bringup stops the rest
     common = {'mode': mode, 'ticks': ticks if mode == 'lockstep' else 0, 'rt_priority': rt_priority}
@@ -213,7 +217,9 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     if task:
         wait.update({TOPIC_TASK_DEMAND: 1, TOPIC_TASK_MEASURED: 1})
     if mode == 'lockstep':
-        wait['/clock'] = 1 + 2 + n_ctl  # recorder, planner, io, controllers, fk (each node's time source too)
+        # the recorder's reader, the planner's, each clocked node's time source (in a container: one for all
+        # hosted nodes, and the recorder apart has its own)
+        wait['/clock'] = 1 + 2 + n_ctl if not container else 2 + (1 if recorder_hosted else 2)
     specs.append(NodeSpec('plant', 'ehas_plant', 'plant',
                           dict(common, ticks=ticks, rt_priority=prio(20), rt_threads='all',
                                wait_topics=[f'{t}={n}' for t, n in wait.items()],
@@ -485,9 +491,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         # realtime: the loops ask for SCHED_FIFO like a cRIO's timed loop (root only). Lockstep keeps the
         # normal scheduler: with every DDS thread at FIFO priority a lockstep chain was seen to stall.
         rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
-    shared = arrangement in ('composed', 'composed-all') and message_path != 'typed'
-    specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority, shared_inputs=shared,
-                        recorder_hosted=shared and arrangement == 'composed-all')
+    specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority, arrangement=arrangement,
+                        message_path=message_path)
     specs[-1].params['stall_timeout'] = float(stall_timeout)   # the plant ends a stalled lockstep run
     if message_path is not None:
         if message_path not in MESSAGE_PATHS:

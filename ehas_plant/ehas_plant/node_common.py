@@ -301,6 +301,23 @@ class _Guard:
         faulthandler.cancel_dump_traceback_later()
 
 
+def share_clock(nodes: Sequence[Node]) -> int:
+    """With ``use_sim_time``, one /clock reader for every hosted node's ROS clock: the first such node's time
+    source drives the others' clocks and theirs stop taking /clock (each took the same message as a typed
+    ``rosgraph_msgs/Clock`` every tick: ~10 us a node). Every node's clock reads the same time at the same
+    moment as before (the time sources' readers were adjacent in a pass: /clock has one rank,
+    ``ehas_bringup.rig_container.chain_rank``). ``use_sim_time`` is read-only on the rig's nodes, so the
+    sharing holds for the process's life. Returns the readers removed. Uses rclpy's ``Node._time_source`` (rclpy 7.1); a node without it keeps its own."""
+    sim = [n for n in nodes if getattr(getattr(n, '_time_source', None), 'ros_time_is_active', False)]
+    if len(sim) < 2:
+        return 0
+    lead = sim[0]._time_source
+    for n in sim[1:]:
+        n._time_source.detach_node()        # destroys its /clock subscription
+        lead.attach_clock(n.get_clock())
+    return len(sim) - 1
+
+
 def _teardown(nodes: Sequence[Node], code: int, what: str) -> None:
     """The middleware's part of a process's end, all of it under :func:`_teardown_guard`: destroy the nodes,
     shut the context down and destroy it. The last step destroys the DDS participant here rather than at the
@@ -421,6 +438,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
             nodes[0].get_logger().info(
                 f'container of {len(nodes)} nodes ({", ".join(n.get_name() for n in nodes)}): '
                 + enter_realtime(nodes[0], prio, cpus.pop() if len(cpus) == 1 else -1, every_thread=every))
+        share_clock(nodes)
         host = Host(nodes, order=order)
         for n in nodes:                     # built and served from here on, loop or none
             announce_ready(n)
