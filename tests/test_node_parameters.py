@@ -259,9 +259,12 @@ def test_second_node_of_the_same_name_is_refused(client, run_params):
     from rclpy.node import Node
     _rig, params = run_params
     node, _ex = client
-    first = _start('plant', params, '-p', 'graph_timeout:=300.0')
+    # the first's own check (a short window) must be over before the second appears, or both see a twin
+    first = _start('plant', params, '-p', 'graph_timeout:=300.0', '-p', 'duplicate_check_window:=0.5')
     try:
         assert _spin_until(client, lambda: ('plant', '/') in Node.get_node_names_and_namespaces(node), 60.0)
+        time.sleep(2.0)
+        assert first.poll() is None
         second = subprocess.run(_cmd('plant', params, '-p', 'duplicate_check_window:=10.0'), capture_output=True,
                                 text=True, timeout=120, env=_env())
         assert second.returncode == 2
