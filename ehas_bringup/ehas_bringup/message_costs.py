@@ -146,41 +146,42 @@ def message_costs(lines: list[str], count: int = 3000) -> dict[str, Any]:
 
     from ehas_plant.rig import load_rig
 
-    from .bringup import _node_specs, _write_params, effective_raw, local_udp_profile
+    from .bringup import DEFAULT_TRANSPORT, _node_specs, _write_params, effective_raw, transport_env
     res: dict[str, Any] = {}
-    with tempfile.TemporaryDirectory(prefix='ehas-message-costs-') as tmp:
-        profile = Path(tmp) / 'fastdds_local.xml'
-        profile.write_text(local_udp_profile())
-        # the rig's transport: loopback UDPv4 only (bringup.transport_env), for this process and the reader
-        saved = dict(os.environ)
-        os.environ.update(FASTRTPS_DEFAULT_PROFILES_FILE=str(profile), ROS_AUTOMATIC_DISCOVERY_RANGE='SYSTEM_DEFAULT',
-                          RMW_IMPLEMENTATION=os.environ.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp')
-        ctx = Context()
-        rclpy.init(context=ctx)
-        try:
-            sys.stderr.write('bench: message costs, publishes in one process ...\n')
-            for key, readers, take in (('local_1_taken', 1, True), ('local_12_taken', 12, True),
-                                       ('local_12_never_taken', 12, False)):
-                res[key] = _publish_costs(ctx, readers, take, False, count)
-            sys.stderr.write('bench: message costs, a publish to another process ...\n')
-            reader = subprocess.Popen([sys.executable, '-c', _SUBSCRIBER, str(10 + count * 0.002)],
-                                      stdout=subprocess.PIPE, text=True, env=dict(os.environ))
+    saved = dict(os.environ)
+    try:
+        with tempfile.TemporaryDirectory(prefix='ehas-message-costs-') as tmp:
+            # the rig's transport (the loopback UDP profile), for this process and the reader
+            base = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                                                 'LOCALHOST'))
+            os.environ.update(transport_env(base, DEFAULT_TRANSPORT, Path(tmp)))
+            ctx = Context()
+            rclpy.init(context=ctx)
             try:
-                reader.stdout.readline()
-                res['remote_1'] = _publish_costs(ctx, 0, False, True, count)
-                res['remote_1_local_1_taken'] = _publish_costs(ctx, 1, True, True, count)
+                sys.stderr.write('bench: message costs, publishes in one process ...\n')
+                for key, readers, take in (('local_1_taken', 1, True), ('local_12_taken', 12, True),
+                                           ('local_12_never_taken', 12, False)):
+                    res[key] = _publish_costs(ctx, readers, take, False, count)
+                sys.stderr.write('bench: message costs, a publish to another process ...\n')
+                reader = subprocess.Popen([sys.executable, '-c', _SUBSCRIBER, str(10 + count * 0.002)],
+                                          stdout=subprocess.PIPE, text=True, env=dict(os.environ))
+                try:
+                    reader.stdout.readline()
+                    res['remote_1'] = _publish_costs(ctx, 0, False, True, count)
+                    res['remote_1_local_1_taken'] = _publish_costs(ctx, 1, True, True, count)
+                finally:
+                    reader.kill()
+                    reader.wait()
             finally:
-                reader.kill()
-                reader.wait()
-        finally:
-            rclpy.try_shutdown(context=ctx)
-        sys.stderr.write('bench: message costs, MCAP writes and twelve controllers ...\n')
-        res['mcap_write'] = _write_costs(20 * count)
-        rig = load_rig('bench_bank').with_overrides({'bank.valves': 12}).with_options(controller='osffpi')
-        specs = _node_specs(rig, 'realtime', 0, Path(tmp) / 'x.mcap')
-        params = Path(tmp) / 'params.yaml'
-        _write_params(params, effective_raw(rig), specs)
-        res['controllers_12'] = _controller_costs(['ehas_bench', '--ros-args', '--params-file', str(params)], count)
+                rclpy.try_shutdown(context=ctx)
+            sys.stderr.write('bench: message costs, MCAP writes and twelve controllers ...\n')
+            res['mcap_write'] = _write_costs(20 * count)
+            rig = load_rig('bench_bank').with_overrides({'bank.valves': 12}).with_options(controller='osffpi')
+            specs = _node_specs(rig, 'realtime', 0, Path(tmp) / 'x.mcap')
+            params = Path(tmp) / 'params.yaml'
+            _write_params(params, effective_raw(rig), specs)
+            res['controllers_12'] = _controller_costs(['ehas_bench', '--ros-args', '--params-file', str(params)], count)
+    finally:
         os.environ.clear()
         os.environ.update(saved)
 

@@ -93,7 +93,6 @@ from __future__ import annotations
 
 import sys
 import threading
-from typing import Any
 
 import yaml
 
@@ -302,8 +301,8 @@ class RecorderNode(Node):
             return
 
         # in a container (composed-all): the hosted rig nodes' one reader of the topic, if they made one
-        shared = join_shared_input(self, topic, lambda data, info: self._on_message(topic, data, info)) \
-            if self._can_share(topic, msg_class, qos) else None
+        shared = join_shared_input(self, topic, lambda data, info: self._on_message(topic, data, info), msg_class,
+                                   qos)
         if shared is not None:
             self._subscriptions_by_topic[topic] = shared
             self.get_logger().info(f'recording {topic} [{type_name}] (the container\'s shared reader)')
@@ -333,17 +332,6 @@ class RecorderNode(Node):
         subscription = self.create_subscription(msg_class, topic, callback, qos, raw=True)
         self._subscriptions_by_topic[topic] = subscription
         self.get_logger().info(f'recording {topic} [{type_name}]')
-
-    @staticmethod
-    def _can_share(topic: str, msg_class: Any, qos: QoSProfile) -> bool:
-        """Whether a container's shared reader of ``topic`` serves the recorder as its own would: the same type
-        and reliability and durability (its depth is the rig nodes', ample where every pass takes it)."""
-        from ehas_plant.node_common import _HOSTED_INPUTS
-        entry = _HOSTED_INPUTS[0].get(topic) if _HOSTED_INPUTS else None
-        if entry is None or entry.subscription.msg_type is not msg_class:
-            return False
-        own = entry.subscription.qos_profile
-        return own.reliability == qos.reliability and own.durability == qos.durability
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         if self._closed:

@@ -322,8 +322,7 @@ def _teardown(nodes: Sequence[Node], code: int, what: str) -> None:
     """The middleware's part of a process's end, all of it under :func:`_teardown_guard`: destroy the nodes,
     shut the context down and destroy it. The last step destroys the DDS participant here rather than at the
     interpreter's exit, where no guard runs: left to the exit, it was measured to add 0-2.3 s to a quiet
-    process's end (``python`` with one node and one publisher: 1.3-3.9 s in all against 1.4-1.5 s with it)
-    and, under load, to keep a stopped node alive past its bringup's grace (issue 11)."""
+    process's end (``python`` with one node and one publisher: 1.3-3.9 s in all against 1.4-1.5 s with it)."""
     guard = _teardown_guard(code, what)
     for n in nodes:
         n.destroy_node()
@@ -530,11 +529,17 @@ def _takes_message_info(callback: Callable[..., None]) -> bool:
     return False
 
 
-def join_shared_input(node: Node, topic: str, callback: Callable[..., None]) -> Any:
-    """In a running container: ``callback`` joins the shared reader of ``topic`` if a hosted node made one
-    (returns its subscription, not to be destroyed); else None (the caller subscribes itself)."""
+def join_shared_input(node: Node, topic: str, callback: Callable[..., None], msg_type: Any = None,
+                      qos: Any = None) -> Any:
+    """In a running container: ``callback`` joins the shared reader of ``topic`` if a hosted node made one that
+    serves it as its own would (``msg_type`` that reader's type, ``qos`` its reliability and durability; the
+    depth is the rig nodes', ample where every pass takes it); returns that subscription, not to be destroyed,
+    else None (the caller subscribes itself)."""
     entry = _HOSTED_INPUTS[0].get(topic) if _HOSTED_INPUTS else None
-    if entry is None:
+    if entry is None or (msg_type is not None and entry.subscription.msg_type is not msg_type):
+        return None
+    own = entry.subscription.qos_profile
+    if qos is not None and (own.reliability != qos.reliability or own.durability != qos.durability):
         return None
     entry.add(callback, node)
     return entry.subscription
@@ -594,7 +599,6 @@ class FastSpin:
         except ImportError:  # pragma: no cover - other rclpy versions
             self._impl = None
         self._subs: list[Any] = []
-        self._n_seen = 0                     # the nodes' subscriptions when _subs was built
         self.shared: dict[int, SharedInput] = {}
         self._index: dict[int, int] = {}
         self._with_info: list[bool] = []
@@ -621,13 +625,12 @@ class FastSpin:
 
     def _refresh(self) -> None:
         pairs = [(s, i) for i, n in enumerate(self.nodes) for s in n.subscriptions]
-        self._n_seen = len(pairs)
         if self.order is not None:
             pairs.sort(key=lambda p: self.order(p[0]))      # stable: node order within a rank
-        pairs = self._share(pairs)
         self._subs = [s for s, _ in pairs]
         self._owner = [i for _, i in pairs]
         self._refresh_kinds()
+        self._share()
         self._ws = self._impl.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.node.context.handle) \
             if self._subs else None
         self._by_topic = {}
@@ -639,17 +642,16 @@ class FastSpin:
                     if pub.topic_name in self._by_topic and id(pub) not in self._wrapped:
                         self._mark_on_publish(pub)
 
-    def _share(self, pairs: list[tuple[Any, int]]) -> list[tuple[Any, int]]:
-        """The shared inputs among ``pairs`` (:class:`SharedInput`: one subscription serving several hosted
-        nodes): ``self.shared[j]`` = the entry behind subscription j, for :meth:`_take_shared` (its members are
-        read at each message: a node may join it later, as the recorder does when it finds the topic)."""
+    def _share(self) -> None:
+        """The shared inputs among the subscriptions (:class:`SharedInput`: one serving several hosted nodes):
+        ``self.shared[j]`` = the entry behind subscription j, for :meth:`_take_shared` (its members are read at
+        each message: a node may join it later, as the recorder does when it finds the topic)."""
         self.shared = {}
         self._index = {id(n): i for i, n in enumerate(self.nodes)}
-        for j, (sub, _owner) in enumerate(pairs):
+        for j, sub in enumerate(self._subs):
             entry = getattr(sub.callback, '__self__', None)
             if isinstance(entry, SharedInput):
                 self.shared[j] = entry
-        return pairs
 
     def _fan_out(self, j: int, msg: Any, info: Any) -> None:
         """Entry j's message to every hosted callback that shares it, each one's time to its own node."""
@@ -779,7 +781,7 @@ class FastSpin:
         if now >= self._next_service:
             self._next_service = now + self.service_period
             self._serve()
-            if self._ws is None or self._n_subs() != self._n_seen:
+            if self._ws is None or self._n_subs() != len(self._subs):
                 self._refresh()
         n = self.flush() if self._dirty else 0
         if not n or now >= self._next_full:

@@ -116,20 +116,16 @@ class BenchPlant:
         acts = self.actuators
         if len(coil) != len(acts):
             raise ValueError(f'{len(coil)} coil voltages for the actuators {list(self.names)}')
+        if self._rows is not None and any(a.x.base is not self._rows[0] for a in acts):
+            self._bind()                      # an actuator was reset alone: its state is a new array
         rows = self._rows
-        if rows is None or any(a.x.base is not rows[0] for a in acts):   # an actuator reset alone: rebind
-            if rows is not None:
-                self._bind()
-            if self._rows is None:
-                for a, u in zip(acts, coil):
-                    a.advance(u, dt)
-                return
-            rows = self._rows
-        n = _check_dt(dt, self.substep)
-        u = rows[3] * np.asarray(coil, dtype=float)       # CylinderPlant.advance's wiring * float(coil)
-        if not np.isfinite(u).all():         # one at a time: each actuator's own error, as ever
+        u = rows[3] * np.asarray(coil, dtype=float) if rows is not None else None   # CylinderPlant's wiring * coil
+        if u is None or not np.isfinite(u).all():
+            # ageing or one actuator: one call each; a non-finite coil: each actuator's own error, as ever
             for a, c in zip(acts, coil):
                 a.advance(c, dt)
+            return
+        n = _check_dt(dt, self.substep)
         first_bad = advance_bank(rows[0], u, rows[1], self.substep, n, rows[2])
         step = n * self.substep
         for a in acts if first_bad < 0 else acts[:first_bad + 1]:
