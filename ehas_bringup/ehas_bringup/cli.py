@@ -638,7 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
                         'realtime (--graph-seconds) and lockstep (--lockstep-seconds) in each arrangement')
     p.add_argument('--lockstep-seconds', type=float, default=1.0, help='--scaling: rig seconds per lockstep run')
     p.add_argument('--arrangement', choices=ARRANGEMENTS,
-                   help=f'the graph measurements\' arrangement (default {DEFAULT_ARRANGEMENT}; --scaling: both)')
+                   help=f'the graph measurements\' arrangement (default {DEFAULT_ARRANGEMENT}; --scaling: every one)')
     p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
                    help="--inspection: the rig's Fast DDS transports (default udp; shm is the baseline)")
     p.add_argument('--message-path', choices=(*MESSAGE_PATHS, 'both'), default='both',
