@@ -28,7 +28,7 @@ VENDOR = ROOT.parent / 'shared' / 'vendor'
 #: the test modules that start ROS 2 nodes (a graph, a node alone, the recorder, the CLI tools)
 GRAPH_MODULES = frozenset({
     'test_bringup_signals', 'test_container', 'test_faults', 'test_graph_bad_messages', 'test_graph_condition',
-    'test_graph_faults', 'test_graph_leg', 'test_graph_lockstep', 'test_graph_realtime', 'test_mcap_writer',
+    'test_graph_faults', 'test_graph_leg', 'test_graph_lockstep', 'test_graph_quadruped', 'test_graph_realtime', 'test_mcap_writer',
     'test_message_costs',
     'test_node_lifecycle', 'test_node_parameters', 'test_recordings', 'test_replay', 'test_ros2cli',
     'test_topics_cli', 'test_two_hosts'})

@@ -430,3 +430,50 @@ def test_stability_rejects_bad_input():
         servo_error_dynamics(m, [0.01], -1.0, 1.0, 0.1)
     with pytest.raises(ConfigError):
         servo_error_dynamics(m, [0.01, float('nan')], 1.0, 1.0, 0.1)
+
+
+# ----------------------------------------------------------------------------- a loop that starts holding a load
+
+@pytest.mark.parametrize('type_', ['pid', 'osffpid'])
+@pytest.mark.parametrize('form', ['plain', 'filtered'])
+def test_start_holding_gives_the_voltage_at_rest_and_survives_reset(type_, form):
+    """integral_start 'holding': at e = 0 and a demand at rest the first command is the holding voltage,
+    with the feedforward's rest part (the servo leakage voltage of 5.7b) left out of the integral; a reset
+    comes back to the same start, and the loop then runs as one started at 0 V plus the constant K_I I_0."""
+    st = leg_settings(type_, kp=25.0, ki=15.0, kd=0.2, feedback_form=form)
+    c = make_controller(st, leg_model(pp=9e6), DT)
+    c.start_holding(0.181)
+    plain = make_controller(st, leg_model(pp=9e6), DT)
+    for _ in range(2):
+        cmd = c.update((0.03, 0.0, 0.0, 0.0), 0.03)
+        assert cmd.unsaturated == pytest.approx(0.181, abs=1e-15)
+        assert cmd.v_b + cmd.v_f0 + cmd.v_fl + cmd.v_fbeta == pytest.approx(0.181, abs=1e-15)
+        ref = plain.update((0.03, 0.0, 0.0, 0.0), 0.03)
+        assert cmd.v_f0 == ref.v_f0 and cmd.v_fl == ref.v_fl and ref.v_b == 0.0
+        for e in (1e-4, 2e-4, -3e-4):
+            a, b = c.update((0.03 + e, 0.0, 0.0, 0.0), 0.03), plain.update((0.03 + e, 0.0, 0.0, 0.0), 0.03)
+            assert a.unsaturated - b.unsaturated == pytest.approx(0.181 - ref.unsaturated, abs=1e-12)
+        c.reset()
+        plain.reset()
+
+
+def test_start_holding_refusals():
+    """No integral (K_I = 0), a voltage past V_max or past the integrator clamp, and the Ch. 3 feedforward laws
+    (whose rest feedforward is not a holding voltage) are refused by name."""
+    with pytest.raises(ConfigError, match='K_I > 0'):
+        make_controller(leg_settings('pid', ki=0.0), leg_model(), DT).start_holding(0.1)
+    with pytest.raises(ConfigError, match='V_max'):
+        make_controller(leg_settings('pid'), leg_model(), DT).start_holding(11.0)
+    with pytest.raises(ConfigError, match='integrator clamp'):
+        make_controller(leg_settings('pid', integrator_clamp=0.05), leg_model(), DT).start_holding(0.1)
+    bench = load_rig('single_cylinder')
+    ctl = make_controller(bench.controller.__class__(**{**bench.controller.__dict__, 'type': 'osffpi'}),
+                          bench.controller_model(bench.actuators[0], 'osffpi'), DT)
+    with pytest.raises(ConfigError, match='servo-valve rigs'):
+        ctl.start_holding(0.1)
+
+
+def test_integral_start_holding_is_refused_on_the_bench():
+    """The bench's plant solves no rest holding voltage: 'holding' there is refused naming the key."""
+    with pytest.raises(ConfigError, match="controller.integral_start"):
+        load_rig('single_cylinder').with_overrides({'controller.integral_start': 'holding'})

@@ -333,3 +333,53 @@ def test_foot_slip_is_left_out_without_plant_feet(base):
     res = evaluate_quadruped(run)
     assert 'foot_slip_max' not in res['indices'] and any('foot_slip_max' in n for n in res['notes'])
     assert math.isfinite(res['indices']['support_margin_min'])
+
+
+# ---------------------------------------------------------------- the robot stands and heaves on its feet
+
+@pytest.fixture(scope='module')
+def heave_runs(base):
+    """One 0.2 Hz heave cycle after a 1 s hold, both laws, offline on the default rig (valve set N_tight,
+    integrals started holding the rest)."""
+    from ehas_bringup.quadruped_report import evaluate_quadruped
+    from ehas_bringup.simulator import simulate
+    out = {}
+    for law in ('pid', 'osffpid'):
+        rig = rig_of(base, controller=law, settle_time=1.0, cycles=1).with_options(frequency=0.2)
+        run = simulate(rig)
+        out[law] = (run, evaluate_quadruped(run))
+    return out
+
+
+def test_the_free_standing_robot_holds_its_pose_and_heaves_on_its_feet(heave_runs):
+    """Both laws: the body follows the 40 mm heave within 6 mm in Z with X held within 15 mm, every stroke
+    within 2 mm of its demand, every foot still (slip < 1 mm) and the supply at its relief (measured 2026-12-24:
+    Z 4.0 / 2.5 mm, X 1.4 / 6.6 mm, strokes 1.03 / 0.69 mm, slip 18 / 48 um for PID / OSFFPID; the twelve
+    valves' rest draw is 39 L/min of the pump's 58.8 under N_tight; under the leg's set C it is 57 and the
+    pump pressure collapses in the first descent, docs/quadruped_plant.md)."""
+    for law, (run, res) in heave_runs.items():
+        z = run['true/body/z']
+        assert z.min() < z[0] - 0.035, (law, z[0] - z.min())          # the body went down by about 40 mm
+        zd = run['body/z_d'] - run['body/z_d'][0] + z[0]
+        assert np.max(np.abs(z - zd)) < 6e-3, law
+        assert np.max(np.abs(run['true/body/x'] - run['true/body/x'][0])) < 15e-3, law
+        for a in run.rig.actuators:
+            assert np.max(np.abs(run[f'{a.name}/yd'] - run[f'{a.name}/true_y'])) < 2e-3, (law, a.name)
+        assert res['indices']['foot_slip_max'] < 1e-3, law
+        assert run['true_pp'].min() > 0.99 * run.rig.supply.relief_pressure, law
+
+
+def test_the_loop_starts_holding_the_rest_voltage(heave_runs):
+    """integral_start 'holding': the first command of every valve is its rest holding voltage (plant rest
+    solve) to within the first tick's measurement noise through K_P."""
+    from ehas_plant.physics.plant import rest_holding_voltages
+    run = heave_runs['pid'][0]
+    hold = rest_holding_voltages(run.rig)
+    for i, a in enumerate(run.rig.actuators):
+        assert run[f'{a.name}/voltage'][0] == pytest.approx(hold[i], abs=25.0 * 3e-5), a.name
+
+
+def test_osffpid_tracks_the_heave_better_than_pid_in_com_z(heave_runs):
+    """Issue 10 must-show (spec 5.5): OSFFPID below PID in IAE_com_z, here on one 0.2 Hz cycle (the full
+    three-cycle runs at 0.1 and 0.2 Hz are in docs/quadruped.md)."""
+    assert heave_runs['osffpid'][1]['indices']['IAE_com_z'] < heave_runs['pid'][1]['indices']['IAE_com_z']

@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from ehas_kinematics import quadruped as Q
+from ehas_plant.errors import SimulationError
 from ehas_plant.physics import make_plant
 from ehas_plant.physics.plant import CoupledPlant
 from ehas_plant.physics.quadruped_body import QUADRUPED_CHANNELS
@@ -48,7 +49,9 @@ WINDOW = (200, 30)               # holds of the default reference window: t = 2.
 
 @functools.lru_cache(maxsize=None)
 def _rig():
-    return load_rig('quadruped')
+    # the plant's numerics were measured on the leg's valve set C (the leakiest, the most damped hydraulic modes
+    # and the largest holding voltages); the rig's default N_tight is checked in tests/test_quadruped_loop.py
+    return load_rig('quadruped').with_overrides({'rig.valve_set': 'C'})
 
 
 def _with(rig, **mech):
@@ -371,3 +374,14 @@ def test_quadruped_kernel_matches_radau_reference_on_the_heave():
           + (' (stored solution, tests/reference_cache.py)' if stored else ''))
     assert e[:, :12].max() <= STROKE_BOUND
     assert e[:, 12].max() <= HEIGHT_BOUND
+
+
+def test_a_state_that_blows_up_is_reported_with_the_body_pose_it_started_from():
+    """A tick whose state becomes non-finite raises SimulationError naming the tick's start time, the body pose
+    and the strokes at its start and the pump pressure (not the 68-number state vector)."""
+    plant = make_plant(_rig())
+    plant.advance(plant.holding_voltage, 1e-3)
+    plant.x[48 + 9] = 1e200                 # the body's roll rate: w x (w x c) overflows in the first substep
+    with pytest.raises(SimulationError, match=r'in the tick from t = 0\.0010 s; the body at its start: x .* m, '
+                                              r'.*pitch .*strokes \[mm\] lower_1 .*pump 9\.\d\d MPa'):
+        plant.advance(plant.holding_voltage, 1e-3)

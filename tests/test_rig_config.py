@@ -112,3 +112,15 @@ def test_test_verb_passes_every_argument_to_pytest(monkeypatch):
     assert calls[-1][-3:] == [str(cli.repo_root() / 'tests'), '-k', 'extends']
     assert cli.main(['test', 'tests/test_rig_config.py', '-x']) == 0
     assert str(cli.repo_root() / 'tests') not in calls[-1] and calls[-1][-2:] == ['tests/test_rig_config.py', '-x']
+
+
+def test_options_survive_a_later_override_and_a_second_options_call():
+    """with_options writes what it changes into the description, so a later with_overrides or with_options
+    (both rebuild from it) keeps the law, gains, demand and pump chosen before (they were silently lost)."""
+    r = load_rig('quadruped').with_options(controller='osffpid', plan='heave').with_options(frequency=0.2)
+    assert (r.controller.type, r.plan.frequency) == ('osffpid', 0.2)
+    assert r.with_overrides({'plan.settle_time': 2.0}).controller.type == 'osffpid'
+    b = load_rig('single_cylinder').with_options(controller='cffpi', kp=500.0, frequency=0.5, pump_mode='fd')
+    b2 = b.with_overrides({'demand.cycles': 1.0})
+    assert (b2.controller.type, b2.controller.gains.kp, b2.demand.frequency, b2.demand.cycles, b2.pump_mode) == \
+        ('cffpi', 500.0, 0.5, 1.0, 'fd')

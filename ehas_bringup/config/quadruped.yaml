@@ -47,19 +47,20 @@ known:                  # common to the rig and to the controllers' models (spec
     max_voltage: 10.0               # V [T] NI 9263 / ICE input range
 
 identified:             # the controllers' models
-  osff:                 # the OSFFPID's model: catalogue areas, leakage and friction, with the valve gain of the
-                        # calibrated set C [A] (spec 3.3, 5.3): the voltages of Table 4.1 imply an effective valve
-                        # gain of ~1.5 V s/m in the experiments, so the feedforward that produced them used it (the
-                        # catalogue c_v of set N, 3.74 V s/m, over-drives the valve 2.5x; docs/assumptions.md)
+  osff:                 # the OSFFPID's model: the catalogue valve (set N, 5.7a at 9 MPa) of the plant's valve set
+                        # N_tight; areas, leakage and friction as 'known' (the leg's calibrated valve gain of set C
+                        # comes from Table 4.1's voltage levels, which the quadruped has no counterpart of)
     friction_model: coulomb   # F_c sgn + alpha_v (4.5d)
-    valve: {valve_coefficient_a: 1.5e-7, valve_coefficient_b: 1.5e-7}
 
-rig:                    # the emulated real leg
-  valve_set: C          # spec 3.3: C (calibrated: the Table 4.1 voltage levels, spec 5.3) or N (nominal)
+rig:                    # the emulated real quadruped
+  valve_set: N_tight    # docs/quadruped_plant.md "Valve set": N_tight (catalogue valve, no piston leak, thesis 2.6);
+                        # the leg's sets C and N make this rig fall at the thesis' gains (measured there)
   valve_sets:
+    N_tight:            # set N's catalogue valve with c_lc = 0 [T 2.6: leakage past the servo-grade pistons neglected]
+      cylinder: {piston_leakage_coefficient: 0.0}
     N:                  # nominal: the catalogue valve, c_lc [A] 1.2e-11 (spec 3.3)
       cylinder: {piston_leakage_coefficient: 1.2e-11}
-    C:                  # calibrated [A] (spec 3.3, 5.3): effective valve gain ~1.5 V s/m
+    C:                  # calibrated on the leg's Table 4.1 [A] (spec 3.3, 5.3): effective valve gain ~1.5 V s/m
       valve: {valve_coefficient_a: 1.5e-7, valve_coefficient_b: 1.5e-7}
       cylinder: {piston_leakage_coefficient: 3.3e-11}
   model:                # true friction, areas, volumes: as 'known'
@@ -170,6 +171,8 @@ controller:             # (issue 10, controllers) the valves' laws; the selected
     pid: {kp: 25.0, ki: 15.0, kd: 0.2}
     osffpid: {kp: 10.0, ki: 5.0, kd: 0.1}
   valve_polarity: negative_extends        # spec 0.2: v_b = -PID(e)
+  integral_start: holding                 # [A] the run starts standing under control: each integral where its valve
+                                          # holds the rest (a 0 V start sags before the integrals build; docs/quadruped.md)
   feedforward: servo                      # the servo OSFF (4.4, 4.7a-o, 5.7a-c) of OSFFPID
   phase_modes:          # per-phase laws (ehas_plant.rig.PhaseModes, ehas_control.phased; spec 3.5, 4.5, 8)
     transverse_law: pid                   # [T] spec 3.5: the transverse valves on PID only, always (they hold position)

@@ -259,6 +259,9 @@ def plot_run(run: RunData, out: Path) -> list[str]:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     out.mkdir(parents=True, exist_ok=True)
+    if run.rig.mechanism_type == 'quadruped_body':
+        from .quadruped_report import plot_quadruped_run
+        return [plot_quadruped_run(run, out)]
     if run.rig.plan is not None:
         return [plot_task_run(run, out)]
     col = run.actuator(run.rig.actuators[0].name)     # a bank's first valve (every valve alike)

@@ -284,6 +284,43 @@ def claims(res: dict[str, dict[str, Any]], runs: dict[str, Any]) -> list[dict[st
     return out
 
 
+def plot_quadruped_run(run, out) -> str:
+    """PNG of one quadruped run (``./ehas run``/``analyze``): COM x and z, demand against the FK of the LVDTs, and
+    every valve's stroke error and coil voltage, lower / upper / transverse in their own rows."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from .analysis import save_png
+    t = run['t']
+    fig, ax = plt.subplots(5, 1, figsize=(10, 12), sharex=True)
+    for a, c in zip(ax[:2], ('x', 'z')):
+        a.plot(t, run[f'com/{c}_d'] * 1e3, 'k:', lw=1.2, label='demand')
+        a.plot(t, run[f'com/{c}'] * 1e3, lw=0.9, label='measured (FK of the LVDTs)')
+        a.set_ylabel(f'COM {c} [mm]')
+        a.legend(fontsize=8)
+    kinds = ('lower', 'upper', 'transverse')
+    for a in run.rig.actuators:
+        kind = a.name.rsplit('_', 1)[0]
+        row = ax[2] if kind in ('lower', 'upper') else ax[3]
+        col = run.actuator(a.name)
+        row.plot(t, col['error'] * 1e3, lw=0.7, label=a.name)
+        ax[4].plot(t, col['coil'], lw=0.7, ls='-' if kind == kinds[0] else ('--' if kind == kinds[1] else ':'),
+                   label=a.name)
+    ax[2].set_ylabel('lower, upper error [mm]')
+    ax[3].set_ylabel('transverse error [mm]')
+    ax[4].set_ylabel('coil voltage [V]')
+    ax[4].set_xlabel('t [s] (dotted: the scored plan starts)')
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.axvline(run.rig.score_start, color='0.5', ls=':', lw=0.8)
+    for a in ax[2:]:
+        a.legend(fontsize=6, ncol=6)
+    rg = run.rig
+    freq = f' {rg.plan.frequency:g} Hz' if rg.plan.type == 'heave' else ''
+    fig.suptitle(f'{rg.name} {rg.controller.type.upper()} {rg.plan.type}{freq}')
+    return save_png(fig, out / 'run.png')
+
+
 def _plots(runs: dict[str, Any], out, plan_of) -> list[str]:
     import matplotlib
     matplotlib.use('Agg')

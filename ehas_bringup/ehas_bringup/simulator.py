@@ -104,8 +104,10 @@ def build_loop(rig: Rig) -> RigLoop:
     """Build every stage of ``rig``'s loop (the motion plan is checked at every tick first)."""
     dt = rig.timing.tick
     phases = controller_phases(rig)       # the plan's per-phase laws (the quadruped; ehas_control.phased)
-    controllers = [make_valve_controller(rig, a, phases, dt) for a in rig.actuators]
-    return RigLoop(rig, make_plant(rig), RigSensors(rig.actuators), RigIO(rig.io, rig.actuators), controllers,
+    plant = make_plant(rig)
+    holding = getattr(plant, 'holding_voltage', None)
+    controllers = [make_valve_controller(rig, a, phases, dt, holding) for a in rig.actuators]
+    return RigLoop(rig, plant, RigSensors(rig.actuators), RigIO(rig.io, rig.actuators), controllers,
                    make_motion_plan(rig), make_task_kinematics(rig), dt)
 
 

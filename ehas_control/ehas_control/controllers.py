@@ -35,6 +35,7 @@ SI units: m, s, V, Pa. No rclpy.
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from numba import njit
@@ -190,6 +191,31 @@ class ValveController:
         """One tick: demand (y_d, y_d', y_d'', y_d''') [m, m/s, m/s^2, m/s^3] and measured y [m]."""
         raise NotImplementedError
 
+    def _feedforward_at_rest(self) -> float:
+        """The law's feedforward opening [V, opening sense] for a demand at rest (y_d' = 0)."""
+        return 0.0
+
+    def start_holding(self, voltage: float) -> None:
+        """Start (and :meth:`reset` to) the loop holding ``voltage`` [V] at rest with no error.
+
+        The integral a reset starts from is set so that at e = 0 and a demand at rest the command
+        is ``voltage``: s_V (u_ff(0) + K_I I_0) = V, so I_0 = (s_V V - u_ff(0)) / K_I (3.1c, spec 0.2). For a rig
+        that starts standing under control (``ControllerSettings.integral_start = 'holding'`` [A]).
+        """
+        ki = self.feedback.gains[1]
+        if not ki > 0.0:
+            raise ConfigError(f"controller.integral_start = 'holding' needs K_I > 0 ({self.type} has K_I = {ki:g})")
+        v = float(voltage)
+        if not math.isfinite(v) or abs(v) > self.max_voltage:
+            raise ConfigError(f'holding voltage {voltage!r} V is not finite or beyond V_max = {self.max_voltage:g} V')
+        start = (self.polarity * v - self._feedforward_at_rest()) / ki
+        clamp = getattr(self.feedback, 'integrator_clamp', None)
+        if clamp is not None and abs(ki * start) > clamp:
+            raise ConfigError(f'holding voltage {v:g} V needs |K_I I| = {abs(ki * start):g} V, beyond the '
+                              f'integrator clamp controller.integrator_clamp = {clamp:g} V')
+        self.feedback.integral_start = start
+        self.reset()
+
     def _finish(self, u, vf0, vfl, vfb, vb, pp, pc, pr) -> VoltageCommand:
         """Opening-sense parts -> command: V = s_V u, saturated (module docstring)."""
         if u - u != 0.0:
@@ -225,6 +251,10 @@ class CFFPI(ValveController):
 
     type = 'cffpi'
 
+    def _feedforward_at_rest(self) -> float:
+        raise ConfigError("controller.integral_start = 'holding' is for the servo-valve rigs (pi, pid, servo osffpi/"
+                          "osffpid); the Ch. 3 feedforward laws start from 0 V")
+
     def __init__(self, settings, model, dt):
         super().__init__(settings, model, dt)
         self.feedforward = ConventionalFeedforward(model, settings, self._dt)
@@ -253,6 +283,7 @@ class OSFFPI(ValveController):
     """
 
     type = 'osffpi'
+    _feedforward_at_rest = CFFPI._feedforward_at_rest
 
     def __init__(self, settings, model, dt):
         super().__init__(settings, model, dt)
@@ -300,6 +331,10 @@ class ServoOSFFPI(ValveController):
         u0, ul, uf, pp, pc, pr = self._ff_step(yd1)
         ub = self._fb_step(yd, y_measured)
         return self._finish(u0 + ul + uf + ub, u0, ul, uf, ub, pp, pc, pr)
+
+    def _feedforward_at_rest(self) -> float:
+        u0, ul, uf = self._ff_step(0.0)[:3]
+        return u0 + ul + uf
 
 
 class ServoOSFFPID(ServoOSFFPI):

@@ -127,14 +127,18 @@ class PIDFeedback:
     Attributes
     ----------
     error, integral, derivative : float
-        e_k, integral_k and de_k of the last :meth:`step` (0 after :meth:`reset`).
+        e_k, integral_k and de_k of the last :meth:`step` (after :meth:`reset`: 0, :attr:`integral_start`, 0).
+    integral_start : float
+        The integral a :meth:`reset` starts from [m s] (0 unless the rig starts its loops holding a load:
+        ``ControllerSettings.integral_start``, :meth:`ehas_control.controllers.ValveController.start_holding`).
     """
 
-    __slots__ = ('_kp', '_ki', '_kd', '_dt', 'error', 'integral', 'derivative', '_first')
+    __slots__ = ('_kp', '_ki', '_kd', '_dt', 'error', 'integral', 'derivative', '_first', 'integral_start')
 
     def __init__(self, kp: float, ki: float = 0.0, kd: float = 0.0, *, dt: float) -> None:
         self._kp, self._ki, self._kd = validate_gains(kp, ki, kd)
         self._dt = validate_period(dt)
+        self.integral_start = 0.0
         self.reset()
 
     @property
@@ -152,9 +156,9 @@ class PIDFeedback:
         self._kp, self._ki, self._kd = validate_gains(kp, ki, kd)
 
     def reset(self) -> None:
-        """Zero the integral and forget the previous error (next de is 0)."""
+        """Integral back to :attr:`integral_start` (0 by default); forget the previous error (next de is 0)."""
         self.error = 0.0
-        self.integral = 0.0
+        self.integral = self.integral_start
         self.derivative = 0.0
         self._first = True
 

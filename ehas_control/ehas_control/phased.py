@@ -178,13 +178,24 @@ class PhasedController:
         return cmd
 
 
-def make_valve_controller(rig, actuator, phases, dt: float):
+def make_valve_controller(rig, actuator, phases, dt: float, holding=None):
     """The controller of one valve over a plan's ``phases`` ((t0, label) pairs; [(0, 'selected')] for a rig
     without phases): a plain controller when the valve has one law, else a :class:`PhasedController`
-    switching at tick round(t0 / dt)."""
+    switching at tick round(t0 / dt).
+
+    With ``rig.controller.integral_start == 'holding'`` [A] the law of tick 0 starts holding the valve's rest
+    voltage (:meth:`~ehas_control.controllers.ValveController.start_holding`): ``holding`` the plant's
+    ``holding_voltage`` (one per actuator, rig order) where the caller has built the plant, else it is solved
+    here from the same rig (:func:`ehas_plant.physics.plant.rest_holding_voltages`)."""
     segs = valve_segments(rig, actuator, phases)
     built = [(int(round(t0 / dt)), make_controller(st, rig.controller_model(actuator, st.type), dt))
              for t0, st in segs]
+    if rig.controller.integral_start == 'holding':
+        if holding is None:
+            from ehas_plant.physics.plant import rest_holding_voltages
+            holding = rest_holding_voltages(rig)
+        index = [a.name for a in rig.actuators].index(actuator.name)
+        built[0][1].start_holding(float(holding[index]))
     if len(built) == 1:
         return built[0][1]
     pm = rig.controller.phase_modes

@@ -147,6 +147,13 @@ class ControllerSettings:
                               "model's F_c and viscous coefficient", ref='manipulators spec 3.4(c), 7 V6')
     servo_load_force: float = param(0.0, unit='N', doc='F_eff = F_id/f_icp of the servo motive voltage '
                                     '(0 in every experiment)', ref='manipulators spec 3.4(a), 7 V5')
+    integral_start: str = choice('zero', choices=('zero', 'holding'),
+                                 doc="each valve's feedback integral at the run's start: 'zero' (the loop starts "
+                                     "at 0 V and builds the holding voltage itself: bench, leg) or 'holding' [A] "
+                                     "(the rig stands under control before the record: the integral starts where "
+                                     "the loop gives the plant's rest holding voltage; the quadruped, whose free "
+                                     "body falls before a 0 V start's integral builds, docs/quadruped.md)",
+                                 ref='manipulators spec 4.2, 4.5')
 
     def validate(self, path: str = '') -> None:
         if self.gains is None:
@@ -284,7 +291,21 @@ class Rig:
         mode = self.pump_mode if pump_mode is None else pump_mode
         if mode not in ('vd', 'fd'):
             raise ConfigError(f'pump_mode {mode!r}; valid choices are [\'vd\', \'fd\']')
-        return check_demand(replace(self, controller=ctl, demand=dem, pump_mode=mode))
+        # the options go into the description too, so that a later with_overrides (which rebuilds from it)
+        # keeps them: e.g. with_options(controller='osffpid').with_overrides({'plan.settle_time': 2})
+        said: dict[str, Any] = {}
+        if controller is not None:
+            said['controller'] = {'type': controller}
+        if kp is not None or ki is not None:
+            said.setdefault('controller', {})['gains'] = {k: v for k, v in (('kp', kp), ('ki', ki)) if v is not None}
+        dem_said = {k: v for k, v in (('amplitude', amplitude), ('frequency', frequency), ('cycles', cycles))
+                    if v is not None}
+        if dem_said:
+            said['demand'] = dem_said
+        if pump_mode is not None:
+            said['pump_mode'] = pump_mode
+        raw = merge(self.raw, said) if said else self.raw
+        return check_demand(replace(self, controller=ctl, demand=dem, pump_mode=mode, raw=raw))
 
     def with_overrides(self, assignments: dict[str, Any], label: str = 'override') -> Rig:
         """Copy with dotted-key overrides of the description merged in and validated like the file,
@@ -617,6 +638,7 @@ def _rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     controller = from_dict(ControllerSettings, resolve_gains(_section(data, 'controller', source)), 'controller')
     _check_phase_modes(controller, mechanism_type, source)
     _check_polarity(actuators, controller.valve_polarity)
+    _check_integral_start(controller, mechanism_type)
     return Rig(
         name=str(data.get('name', Path(source).stem)),
         description=str(data.get('description', '')),
@@ -678,6 +700,14 @@ def _check_phase_modes(controller: ControllerSettings, mechanism_type: str, sour
     if mechanism_type != 'quadruped_body' and controller.phase_modes is not None:
         raise ConfigError(f"parameter 'controller.phase_modes': only a plan with phases has per-phase laws (the "
                           f"quadruped, mechanism quadruped_body); this rig's mechanism is {mechanism_type!r}")
+
+
+def _check_integral_start(controller: ControllerSettings, mechanism_type: str) -> None:
+    """'holding' needs a rest holding voltage, which the coupled plants solve for (``CoupledPlant.rest_state``)."""
+    if controller.integral_start == 'holding' and mechanism_type not in ('leg_links', 'quadruped_body'):
+        raise ConfigError(f"parameter 'controller.integral_start' = 'holding': only a rig whose plant solves its "
+                          f"rest (mechanism leg_links or quadruped_body) has a holding voltage; this rig's "
+                          f"mechanism is {mechanism_type!r}")
 
 
 def _check_polarity(actuators: list[Actuator], polarity: str) -> None:

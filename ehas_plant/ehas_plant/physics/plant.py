@@ -188,6 +188,7 @@ class CoupledPlant:
         self._vmax = self.ap[:, A_VMAX].tolist()
         self.x0, self.holding_voltage, self.rest_pump_pressure = self.rest_state()
         self.x = self.x0.copy()
+        self._x_tick = self.x0.copy()       # the state at the start of the last tick (for a failure's message)
         self.aux = np.zeros(3)
         self.draws = np.zeros(n)
         self.coil = np.zeros(n)
@@ -298,13 +299,27 @@ class CoupledPlant:
             for i, prof in enumerate(self.ageing):
                 if prof is not None:
                     apply_ageing_servo(self.ap[i], self.baseline[i], prof, self.time)
+        self._x_tick[:] = self.x
         ok = advance_servo(self.x, c, self.ap, self.sp, self.mp, self.kind, self.substep, nsteps, self.step_limit,
                            self.aux, self.draws)
         if not ok:
             if not np.all(np.isfinite(c)):
                 raise SimulationError(f'coil voltages {list(c)}')
-            raise SimulationError(f'plant state became non-finite at t = {self.time:.6f} s: {self.x}')
+            raise SimulationError(self._failure())
         self.time += nsteps * self.substep
+
+    def _failure(self) -> str:
+        """What a tick whose state became non-finite started from, in a line a user can act on."""
+        n = len(self.names)
+        x = self._x_tick
+        where = f'plant state became non-finite in the tick from t = {self.time:.4f} s'
+        strokes = ', '.join(f'{a} {1e3 * y:.1f}' for a, y in zip(self.names, x[:n]))
+        if self.kind == MECH_QUADRUPED:
+            b = x[4 * n:4 * n + 6]
+            return (f'{where}; the body at its start: x {b[0]:.3f} m, y {b[1]:.3f} m, z {b[2]:.3f} m, roll '
+                    f'{b[3]:.3f}, pitch {b[4]:.3f}, yaw {b[5]:.3f} rad (a fall: the robot left its stance; '
+                    f'docs/quadruped_plant.md "Limits"); strokes [mm] {strokes}; pump {self.aux[0] / 1e6:.2f} MPa')
+        return f'{where}; strokes at its start [mm] {strokes}; pump {self.aux[0] / 1e6:.2f} MPa'
 
     def derivatives(self, x: np.ndarray, coil) -> tuple[np.ndarray, float]:
         """(dx/dt, P_p) of the compiled right-hand side at state ``x`` (for checks)."""
@@ -336,6 +351,20 @@ class CoupledPlant:
         m[5 * n:] = self.draws
         return PlantState(m[:n], m[n:2 * n], m[2 * n:3 * n], m[3 * n:4 * n], m[4 * n:5 * n], m[5 * n:],
                           float(self.aux[0]), float(self.aux[1]), dict(zip(self.channels, self._mech.tolist())))
+
+
+def rest_holding_voltages(rig) -> np.ndarray:
+    """The coil voltages [V] (rig actuator order) that hold a coupled rig at its rest (:meth:`CoupledPlant.rest_state`)."""
+    if rig.mechanism_type == 'spring_mass':
+        raise ConfigError('the single-cylinder bench has no rest holding voltage (its loop starts at 0 V)')
+    key = repr((rig.actuators, rig.mechanism, rig.supply, rig.timing))   # the plant's whole description
+    if key not in _HOLDING:     # one solve per description and process (twelve controllers in one container)
+        _HOLDING.clear()
+        _HOLDING[key] = CoupledPlant(rig).holding_voltage.copy()
+    return _HOLDING[key].copy()
+
+
+_HOLDING: dict[str, np.ndarray] = {}
 
 
 def make_plant(rig):

@@ -1,0 +1,105 @@
+"""The quadruped's node graph in lockstep (issue 10): the plant, the io_module, twelve valve_controllers, the
+motion_planner (body plan + the twelve strokes' IK) and the forward_kinematics node, with the recorder, all in
+one container (``--arrangement composed-all``), recorded to MCAP.
+
+Read back with ``rosbags`` (independent of our reader), every 1 kHz topic carries one message per tick, and
+every recorded channel equals ``./ehas sim`` on the same rig bit for bit, matched by its channel name.
+"""
+import os
+
+import numpy as np
+import pytest
+from ehas_bringup.analysis import analyze
+from ehas_bringup.bringup import run_graph
+from ehas_bringup.quadruped_report import evaluate_quadruped
+from ehas_bringup.simulator import simulate
+from ehas_plant.rig import load_rig
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
+
+#: channels a recording carries that ``ehas sim`` has no column for (the graph's own bookkeeping)
+GRAPH_ONLY = ('/unsaturated', '/command_latency', 'pump/valve_flow')
+
+
+def _read(mcap):
+    """topic -> (stamps [ns], channel names, values (n, channels)) of every JointState topic, by rosbags."""
+    out = {}
+    with AnyReader([mcap], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        for conn, _t, raw in reader.messages():
+            if conn.msgtype != 'sensor_msgs/msg/JointState':
+                continue
+            msg = reader.deserialize(raw, conn.msgtype)
+            s, names, v = out.setdefault(conn.topic, ([], list(msg.name), []))
+            s.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+            v.append(np.asarray(msg.position, dtype=float))
+    return {k: (np.array(s), n, np.array(v)) for k, (s, n, v) in out.items()}
+
+
+def sim_column(topic: str, name: str) -> str | None:
+    """The ``ehas sim`` column of a recorded channel (None: a graph-only channel)."""
+    if any(name.endswith(g) or name == g for g in GRAPH_ONLY):
+        return None
+    actuator, _, quantity = name.partition('/')
+    if topic == '/ehas/sensors':
+        return None                              # the raw LVDT volts: the measurements topic carries them scaled
+    if topic == '/ehas/demand':
+        return f'{actuator}/' + {'y': 'yd', 'dy': 'yd1', 'ddy': 'yd2', 'dddy': 'yd3'}[quantity]
+    if topic == '/ehas/measurements':
+        return {'pump/pressure': 'p_pump', 'pump/flow': 'q_pump'}.get(name, f'{actuator}/y')
+    if topic == '/ehas/task/demand':
+        return f'{name}_d'
+    if topic == '/ehas/plant/state':
+        if actuator == 'pump':
+            return {'pressure': 'true_pp', 'flow': 'true_qp'}[quantity]
+        plain = {'position': 'true_y', 'velocity': 'true_v', 'cap_pressure': 'true_pc', 'rod_pressure': 'true_pr',
+                 'spool': 'spool'}
+        return f'{actuator}/{plain[quantity]}' if quantity in plain and '_' in actuator and \
+            not actuator.startswith('foot') else f'true/{name}'
+    return name                                  # commands, coil, task/measured: the sim's own names
+
+
+@pytest.fixture(scope='module')
+def quadruped_run(tmp_path_factory):
+    # the 0.2 Hz heave, 0.3 s standing then a tenth of a cycle down: 800 ticks under OSFFPID (the standing
+    # hold on the plan's PID phase, then the law switch: the handover is in the comparison too)
+    rig = load_rig('quadruped').with_overrides({'plan.settle_time': 0.3}).with_options(
+        controller='osffpid', plan='heave', frequency=0.2, cycles=0.1)
+    res = run_graph(rig, mode='lockstep', run_root=tmp_path_factory.mktemp('quadruped'), progress=False,
+                    arrangement='composed-all')
+    assert res.ok, res.problems
+    return rig, res
+
+
+def test_every_1khz_topic_has_one_message_per_tick_equal_to_the_simulator(quadruped_run):
+    rig, res = quadruped_run
+    sim = simulate(rig)
+    n = len(sim)
+    data = _read(res.mcap)
+    names = [a.name for a in rig.actuators]
+    want = {'/ehas/sensors', '/ehas/measurements', '/ehas/demand', '/ehas/task/demand', '/ehas/task/measured',
+            '/ehas/coil', '/ehas/plant/state', *[f'/ehas/{a}/command' for a in names]}
+    assert want <= set(data), sorted(want - set(data))
+    compared = 0
+    for topic in sorted(want):
+        stamps, channels, values = data[topic]
+        assert len(stamps) == n, f'{topic}: {len(stamps)} messages for {n} ticks'
+        assert np.array_equal(stamps, np.arange(n) * 1_000_000), topic
+        for j, name in enumerate(channels):
+            col = sim_column(topic, name)
+            if col is None:
+                continue
+            assert col in sim.columns, f'{topic} channel {name!r}: no sim column {col!r}'
+            assert np.array_equal(values[:, j], sim[col]), f'{topic} channel {name!r} differs from ehas sim ({col})'
+            compared += 1
+    assert compared >= 12 * (4 + 1 + 9 + 1 + 5) + 30, compared     # every valve's channels and the task's
+
+
+def test_analyze_of_the_quadruped_recording_gives_the_simulator_indices(quadruped_run):
+    rig, res = quadruped_run
+    want = evaluate_quadruped(simulate(rig))['indices']
+    got = analyze(res.mcap)['indices']
+    assert set(got) == set(want)
+    for k, v in want.items():
+        assert got[k] == pytest.approx(v, rel=1e-12, abs=1e-15), k
