@@ -62,8 +62,8 @@ def sim_column(topic: str, name: str) -> str | None:
 
 @pytest.fixture(scope='module')
 def quadruped_run(tmp_path_factory):
-    # the 0.2 Hz heave, 0.3 s standing then a tenth of a cycle down: 800 ticks under OSFFPID (the standing
-    # hold on the plan's PID phase, then the law switch: the handover is in the comparison too)
+    # the 0.2 Hz heave, 0.3 s standing then a tenth of a cycle down: 800 ticks under OSFFPID, every integral
+    # started at its valve's rest holding voltage (integral_start: holding, solved in the container as in sim)
     rig = load_rig('quadruped').with_overrides({'plan.settle_time': 0.3}).with_options(
         controller='osffpid', plan='heave', frequency=0.2, cycles=0.1)
     res = run_graph(rig, mode='lockstep', run_root=tmp_path_factory.mktemp('quadruped'), progress=False,

@@ -355,8 +355,8 @@ def test_the_free_standing_robot_holds_its_pose_and_heaves_on_its_feet(heave_run
     """Both laws: the body follows the 40 mm heave within 6 mm in Z with X held within 15 mm, every stroke
     within 2 mm of its demand, every foot still (slip < 1 mm) and the supply at its relief (measured 2026-12-24:
     Z 4.0 / 2.5 mm, X 1.4 / 6.6 mm, strokes 1.03 / 0.69 mm, slip 18 / 48 um for PID / OSFFPID; the twelve
-    valves' rest draw is 39 L/min of the pump's 58.8 under N_tight; under the leg's set C it is 57 and the
-    pump pressure collapses in the first descent, docs/quadruped_plant.md)."""
+    valves' rest draw is 28.7 L/min of the pump's 58.8 under N_tight; under the leg's set C it is 57.2 and the
+    pump pressure collapses in the first descent, docs/quadruped_plant.md "Valve set")."""
     for law, (run, res) in heave_runs.items():
         z = run['true/body/z']
         assert z.min() < z[0] - 0.035, (law, z[0] - z.min())          # the body went down by about 40 mm

@@ -23,10 +23,10 @@ import numpy as np
 import pytest
 
 from ehas_kinematics import quadruped as Q
-from ehas_plant.errors import SimulationError
+from ehas_plant.errors import ConfigError, SimulationError
 from ehas_plant.physics import make_plant
 from ehas_plant.physics.plant import CoupledPlant
-from ehas_plant.physics.quadruped_body import QUADRUPED_CHANNELS
+from ehas_plant.physics.quadruped_body import MP_HOSE, QUADRUPED_CHANNELS
 from ehas_plant.rig import load_rig
 
 import reference_leg
@@ -385,3 +385,57 @@ def test_a_state_that_blows_up_is_reported_with_the_body_pose_it_started_from():
     with pytest.raises(SimulationError, match=r'in the tick from t = 0\.0010 s; the body at its start: x .* m, '
                                               r'.*pitch .*strokes \[mm\] lower_1 .*pump 9\.\d\d MPa'):
         plant.advance(plant.holding_voltage, 1e-3)
+
+
+# ---------------------------------------------------------------- the hoist of a plan that starts suspended
+
+def _hoist_rig(**mech):
+    rig = load_rig('quadruped').with_overrides({'plan.init_time': 0.2, 'plan.hold_time': 0.4,
+                                                **{f'mechanism.{k}': v for k, v in mech.items()}})
+    return rig.with_options(plan='walk_representative')
+
+
+def test_a_suspended_plan_starts_on_the_hoist_is_lowered_and_handed_to_its_feet():
+    """spec 4.5 on the hoist: the ramp with the body held level hoist_lift above its standing height, the feet
+    in the air; lowered on a half cosine to the standing height by mid-hold, arriving there to the nanometre;
+    then free on its feet while the hoist's force at C ramps from what the feet do not carry to 0 at the hold's
+    end (the plan's 0.6 s)."""
+    rig = _hoist_rig()
+    plant = make_plant(rig)
+    hoist = plant._hoist
+    geo = rig.mechanism.geometry
+    assert hoist is not None and hoist.z_top == pytest.approx(geo.anchor_height + 0.02)
+    z_stand = hoist.z_stand
+    assert z_stand == pytest.approx(geo.anchor_height - 0.234e-3, abs=2e-6)      # the standing rest's sink
+    fz = [f'foot_{j}/fz' for j in range(1, 5)]
+    z, up, load = [], [], []
+    for _ in range(700):
+        plant.advance(plant.holding_voltage, 1e-3)
+        m = plant.outputs().mechanism
+        z.append(m['body/z'])
+        up.append(plant.mp[MP_HOSE + 2])
+        load.append(sum(m[k] for k in fz))
+    z, up, load = np.array(z), np.array(up), np.array(load)
+    assert np.all(z[:200] == pytest.approx(geo.anchor_height + 0.02, abs=1e-12))   # held during the ramp
+    assert np.all(load[:200] == 0.0)                                                # the feet in the air
+    assert z[399] == pytest.approx(z_stand, abs=1e-9)                              # lowered by mid-hold (0.4 s)
+    assert np.all(np.diff(z[200:400]) <= 1e-15)                                    # going down all the way
+    # (row k: the tick from k ms) the force from the handover tick, ramped out by the release
+    assert up[:400].max() == 0.0 and up[400] > 0.0
+    assert np.all(np.diff(up[400:600]) < 0.0) and np.all(up[600:] == 0.0)
+    assert up[400] + load[399] == pytest.approx(rig.mechanism.geometry.masses.total * rig.mechanism.gravity,
+                                                rel=1e-9)
+    assert hoist.state == 'free'
+    plant.reset()
+    assert hoist.state == 'suspended' and plant.x[48 + 2] == pytest.approx(geo.anchor_height + 0.02)
+
+
+def test_no_hoist_without_suspended_phases_or_when_the_mechanism_does_not_follow_them():
+    """The heave starts standing; ``follow_plan_suspension: false`` keeps a walk standing from t = 0 (the
+    robot drags its feet through the ramp, the former behaviour); ``hoist_lift`` is checked."""
+    assert make_plant(load_rig('quadruped').with_options(plan='heave'))._hoist is None
+    plant = make_plant(_hoist_rig(follow_plan_suspension=False))
+    assert plant._hoist is None
+    assert plant.outputs().mechanism['foot_1/fz'] > 200.0
+    with pytest.raises(ConfigError, match='hoist_lift'):
+        _hoist_rig(hoist_lift=-0.01)

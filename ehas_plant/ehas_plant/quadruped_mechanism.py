@@ -13,7 +13,9 @@ Section layout::
       contact: {...}         # FootContact [A] (spec 8)
       hose: {...}            # HoseTension [A] (spec 1.2), off by default
       gravity: 9.81
-      suspended: false       # [A] the body held still (the robot hung from a crane, spec 4.5 initialisation)
+      suspended: false       # [A] the body held still for the whole run (the robot hung from a crane)
+      follow_plan_suspension: true   # [A] a plan's suspended phases (spec 4.5) on a hoist, lowered over the hold
+      hoist_lift: 0.02       # m [A] the body above its standing height while suspended (the feet clear)
 
 Actuators: the twelve of :data:`ehas_kinematics.quadruped.ACTUATOR_NAMES`, in that order (leg-major:
 lower_1, upper_1, transverse_1, lower_2, ...).
@@ -136,6 +138,14 @@ class QuadrupedMechanism:
     gravity: float = param(9.81, unit='m/s^2', doc='gravitational acceleration g (along -Z)', minimum=0)
     suspended: bool = param(False, unit='', doc='[A] the body held still in the air (a crane, spec 4.5 '
                             'initialisation): only the legs move, the feet free')
+    follow_plan_suspension: bool = param(True, unit='', doc='[A] a plan that starts suspended (the walks, spec '
+                                         "4.5) holds the body on a hoist through its initialization ramp, lowers "
+                                         'it onto the feet over the hold ("by hand") and releases it at the end '
+                                         'of the hold; false: the robot stands from t = 0 whatever the plan says',
+                                         ref='spec 4.5')
+    hoist_lift: float = param(0.02, unit='m', doc='[A] how far above its standing height the hoist holds the body '
+                              'during the initialization ramp (the feet clear of the ground, spec 4.5 "suspended in '
+                              'the air")', ref='spec 4.5', minimum=0)
 
 
 def quadruped_mechanism_from_dict(data: Any, path: str = 'mechanism', stroke: float | None = None) -> QuadrupedMechanism:
@@ -146,7 +156,8 @@ def quadruped_mechanism_from_dict(data: Any, path: str = 'mechanism', stroke: fl
     from .schema import from_dict
     if not isinstance(data, dict):
         raise ConfigError(f'{path!r}: expected a mapping, got {type(data).__name__}')
-    keys = {'type', 'geometry', 'bodies', 'contact', 'hose', 'gravity', 'suspended'}
+    keys = {'type', 'geometry', 'bodies', 'contact', 'hose', 'gravity', 'suspended', 'follow_plan_suspension',
+            'hoist_lift'}
     extra = sorted(set(data) - keys)
     if extra:
         raise ConfigError(f'{path!r}: unknown key(s) {extra}; valid keys are {sorted(keys)}')
@@ -163,15 +174,11 @@ def quadruped_mechanism_from_dict(data: Any, path: str = 'mechanism', stroke: fl
     bodies = from_dict(QuadrupedBodies, data.get('bodies') or {}, f'{path}.bodies')
     contact = from_dict(FootContact, data.get('contact') or {}, f'{path}.contact')
     hose = from_dict(HoseTension, data.get('hose') or {}, f'{path}.hose')
-    scalars = from_dict(_Scalars, {k: data[k] for k in ('gravity', 'suspended') if k in data}, path)
+    scalars = from_dict(QuadrupedMechanism, {'geometry': None, **{k: data[k] for k in (
+        'gravity', 'suspended', 'follow_plan_suspension', 'hoist_lift') if k in data}}, path)
     return QuadrupedMechanism(geometry=geometry, bodies=bodies, contact=contact, hose=hose, gravity=scalars.gravity,
-                              suspended=scalars.suspended)
-
-
-@dataclass(frozen=True, kw_only=True)
-class _Scalars:
-    gravity: float = param(9.81, unit='m/s^2', doc='gravitational acceleration g (along -Z)', minimum=0)
-    suspended: bool = param(False, unit='', doc='[A] the body held still in the air')
+                              suspended=scalars.suspended, follow_plan_suspension=scalars.follow_plan_suspension,
+                              hoist_lift=scalars.hoist_lift)
 
 
 def quadruped_mechanism_section(sec: Any, actuators, supply) -> QuadrupedMechanism:

@@ -36,7 +36,7 @@ from ..cylinder_plant import CylinderPlant, advance_bank
 from ..errors import ConfigError, SimulationError
 from .actuator import A_AC, A_AR, A_CLC, A_SIGN, A_VMAX, N_AP, pack_servo_actuator, servo_port_flows
 from .leg_links import LEG_CHANNELS, leg_accelerations, leg_outputs, pack_leg_mechanism
-from .quadruped_body import (MP_HOSE, QUADRUPED_CHANNELS, HoseProfile, pack_quadruped_mechanism,
+from .quadruped_body import (MP_HOSE, MP_SUSP, QUADRUPED_CHANNELS, HoseProfile, pack_quadruped_mechanism,
                              quadruped_outputs, rest_pose)
 from .stepper import MECH_LEG, MECH_QUADRUPED, advance_servo, servo_derivatives
 from .supply import S_FLOW, S_GRADIENT, S_RELIEF, pack_fixed_supply
@@ -170,6 +170,7 @@ class CoupledPlant:
         self.sp = pack_fixed_supply(rig.supply)
         mech = rig.mechanism
         self._hose = None
+        self._hoist = None
         if rig.mechanism_type == 'leg_links':
             self.kind = MECH_LEG
             # the floor [A] lies floor.clearance below the rest foot z_f0 (spec 8)
@@ -181,6 +182,7 @@ class CoupledPlant:
             self.mp = pack_quadruped_mechanism(mech)
             self.channels = QUADRUPED_CHANNELS
             self._hose = HoseProfile(mech.hose) if mech.hose.enabled else None
+            self._hoist = Hoist.of(rig, self.mp)
         else:
             raise ConfigError(f'mechanism {rig.mechanism_type!r} has no coupled-stepper kind')
         self._pts = np.empty((11, 2))
@@ -230,7 +232,11 @@ class CoupledPlant:
         from scipy.optimize import root
         n = len(self.names)
         if self.kind == MECH_QUADRUPED:
-            y0, force, x_mech = rest_pose(self.mp, self.rig.mechanism.geometry, n)
+            hoist = self._hoist
+            if hoist is not None:       # the rest on the hoist, the feet lift above the ground (spec 4.5)
+                self.mp[MP_SUSP] = 1.0
+            y0, force, x_mech = rest_pose(self.mp, self.rig.mechanism.geometry, n,
+                                          hoist.lift if hoist is not None else 0.0)
         else:
             y0 = np.array(self.rig.mechanism.geometry.rest_strokes(), dtype=float)
             force = self.rest_forces(y0)
@@ -280,6 +286,9 @@ class CoupledPlant:
         self.ap[:] = self.baseline
         self.coil[:] = 0.0
         self.aux[0] = self.rest_pump_pressure
+        if self._hoist is not None:
+            self.mp[MP_SUSP] = 1.0
+            self._hoist.reset()
         if self._hose is not None:
             self.mp[MP_HOSE:MP_HOSE + 3] = self._hose.force(0.0)
         advance_servo(self.x, self.coil, self.ap, self.sp, self.mp, self.kind, self.substep, 0, self.step_limit, self.aux,
@@ -295,6 +304,9 @@ class CoupledPlant:
         if self._hose is not None:
             # the hose tension [A] (spec 1.2) at the tick's start, held over it like the coil voltages
             self.mp[MP_HOSE:MP_HOSE + 3] = self._hose.force(self.time)
+        if self._hoist is not None and self._hoist.state != 'free':
+            up = self._hoist.drive(self.x, self.mp, len(c), self.time, nsteps * self.substep)
+            self.mp[MP_HOSE + 2] = (self._hose.force(self.time)[2] if self._hose is not None else 0.0) + up
         if self._ageing_active:
             for i, prof in enumerate(self.ageing):
                 if prof is not None:
@@ -353,11 +365,96 @@ class CoupledPlant:
                           float(self.aux[0]), float(self.aux[1]), dict(zip(self.channels, self._mech.tolist())))
 
 
+class Hoist:
+    """The crane of spec 4.5 [A] (``mechanism.follow_plan_suspension``, ``hoist_lift``).
+
+    * Through the initialization ramp the body is held level at ``lift`` above its standing height (the
+      kernel's ``suspended`` rows: u_b' = 0), the legs hanging, the feet clear of the ground.
+    * Over the first half of the hold it is lowered on a half cosine to its standing height ("lowered onto the
+      ground by hand"), arriving with zero velocity.
+    * Over the second half the body is free on its feet and the hoist carries what they do not: a vertical
+      force at C of (weight - the feet's load at the handover), ramped down linearly to 0 at the hold's end,
+      so the legs' integrals take the weight over seconds, not in a tick.
+
+    The lowering follows the profile at every tick boundary: the tick's vertical velocity is set to
+    (z_h(t + dt) - z(t)) / dt and held (the suspended kernel integrates p' = R v_b with R = I); the force is
+    held over each tick like the hose tension (the same slot at C)."""
+
+    __slots__ = ('lift', 'lower_from', 'lowered', 'release', 'z_top', 'z_stand', 'weight', 'state', 'carried',
+                 '_out', '_fz')
+
+    def __init__(self, lift: float, lower_from: float, release: float, z_top: float, z_stand: float,
+                 weight: float, n_channels: int, fz_index: list[int]) -> None:
+        self.lift, self.lower_from, self.release = lift, lower_from, release
+        self.lowered = lower_from + 0.5 * (release - lower_from)
+        self.z_top, self.z_stand, self.weight = z_top, z_stand, weight
+        self._out = np.empty(n_channels)
+        self._fz = fz_index
+        self.reset()
+
+    @classmethod
+    def of(cls, rig, mp: np.ndarray):
+        """The hoist of ``rig`` (None: no suspended phases, or the mechanism does not follow them)."""
+        mech, plan = rig.mechanism, rig.plan
+        if mech.suspended or not mech.follow_plan_suspension or plan is None or \
+                not getattr(plan, 'starts_suspended', False):
+            return None
+        saved = mp[MP_SUSP]
+        mp[MP_SUSP] = 0.0
+        n = len(rig.actuators)
+        z_stand = rest_pose(mp, mech.geometry, n)[2][2]       # the standing rest's body height
+        mp[MP_SUSP] = saved
+        weight = mech.geometry.masses.total * mech.gravity
+        fz = [QUADRUPED_CHANNELS.index(f'foot_{j}/fz') for j in range(1, 5)]
+        return cls(mech.hoist_lift, plan.init_time, plan.init_time + plan.hold_time,
+                   mech.geometry.anchor_height + mech.hoist_lift, z_stand, weight, len(QUADRUPED_CHANNELS), fz)
+
+    def height(self, t: float) -> float:
+        """z_h(t) [m] of the lowering: the top until the hold, then down to the standing height (half cosine)."""
+        if t <= self.lower_from:
+            return self.z_top
+        s = min((t - self.lower_from) / (self.lowered - self.lower_from), 1.0)
+        return self.z_stand + 0.5 * (self.z_top - self.z_stand) * (1.0 + math.cos(math.pi * s))
+
+    def force(self, t: float) -> float:
+        """The hoist's vertical force at C [N] while it unloads (0 before the handover and after the release)."""
+        if self.state != 'unloading':
+            return 0.0
+        return self.carried * max(0.0, (self.release - t) / (self.release - self.lowered))
+
+    def drive(self, x: np.ndarray, mp: np.ndarray, n: int, t: float, dt: float) -> float:
+        """Before the tick [t, t + dt]: hold or lower the body, or hand it to its feet; returns the hoist's
+        vertical force at C for the tick [N] (the caller adds it to the hose's)."""
+        if self.state == 'free':
+            return 0.0
+        b = 4 * n
+        if t >= self.release - 0.5 * dt:          # the tick that starts at the release (t is a sum of ticks)
+            mp[MP_SUSP] = 0.0
+            self.state = 'free'
+            return 0.0
+        if self.state == 'suspended' and t >= self.lowered - 0.5 * dt:
+            quadruped_outputs(mp, x, n, self._out)
+            self.carried = max(0.0, self.weight - sum(self._out[k] for k in self._fz))
+            mp[MP_SUSP] = 0.0
+            x[b + 6:b + 12] = 0.0
+            self.state = 'unloading'
+        if self.state == 'suspended':
+            mp[MP_SUSP] = 1.0
+            x[b + 6:b + 12] = 0.0
+            x[b + 8] = (self.height(t + dt) - x[b + 2]) / dt
+            return 0.0
+        return self.force(t)
+
+    def reset(self) -> None:
+        self.state = 'suspended'
+        self.carried = 0.0
+
+
 def rest_holding_voltages(rig) -> np.ndarray:
     """The coil voltages [V] (rig actuator order) that hold a coupled rig at its rest (:meth:`CoupledPlant.rest_state`)."""
     if rig.mechanism_type == 'spring_mass':
         raise ConfigError('the single-cylinder bench has no rest holding voltage (its loop starts at 0 V)')
-    key = repr((rig.actuators, rig.mechanism, rig.supply, rig.timing))   # the plant's whole description
+    key = repr((rig.actuators, rig.mechanism, rig.supply, rig.timing, rig.plan))   # all the plant's rest uses
     if key not in _HOLDING:     # one solve per description and process (twelve controllers in one container)
         _HOLDING.clear()
         _HOLDING[key] = CoupledPlant(rig).holding_voltage.copy()

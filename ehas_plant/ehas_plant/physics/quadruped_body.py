@@ -589,7 +589,7 @@ def mechanism_accelerations(mp: np.ndarray, x: np.ndarray, n: int, force: np.nda
     return dx
 
 
-def rest_pose(mp: np.ndarray, geometry, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rest_pose(mp: np.ndarray, geometry, n: int, lift: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(strokes y0, holding actuator forces, the body's 12 state entries) of the robot standing still.
 
     The strokes are the kinematics' rest rectangle (spec 4.2 start, 5.1: ``QuadrupedGeometry.rest_strokes``),
@@ -598,8 +598,9 @@ def rest_pose(mp: np.ndarray, geometry, n: int) -> tuple[np.ndarray, np.ndarray,
     contact springs (X = Y = yaw = 0: nothing pushes sideways). For a given (Z, roll, pitch) the stroke
     accelerations are affine in the actuator forces, acc = A F + b (as the leg's ``rest_forces``): F solves
     the 12 stroke rows, and (Z, roll, pitch) make the body's Z, roll and pitch accelerations vanish
-    (``scipy.optimize.root``). Raises ConfigError without a standing equilibrium (e.g. ``suspended``:
-    then the body is held at z_a and the legs hang: F from the stroke rows alone).
+    (``scipy.optimize.root``). Raises ConfigError without a standing equilibrium. ``suspended`` (``mp``):
+    the body is held at z_a + ``lift`` and the legs hang (the feet ``lift`` above the ground): F from the
+    stroke rows alone.
     """
     from ..errors import ConfigError
     y0 = np.array(geometry.rest_strokes(), dtype=float)
@@ -627,7 +628,7 @@ def rest_pose(mp: np.ndarray, geometry, n: int) -> tuple[np.ndarray, np.ndarray,
         return f, b, a
 
     if mp[MP_SUSP] > 0.0:
-        x = state(np.zeros(3))
+        x = state(np.array([lift, 0.0, 0.0]))
         return y0, forces(x)[0], x[4 * n:]
     weight = (mp[MP_BM] + 4.0 * (mp[MP_LINKS] + mp[MP_LINKS + 2] + mp[MP_LINKS + 4] + mp[MP_LINKS + 6]
                                  + mp[MP_LINKS + 8] + mp[MP_LINKS + 11])) * mp[MP_GRAV]
