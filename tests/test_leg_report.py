@@ -116,6 +116,14 @@ def test_plan_options_on_the_bench_are_a_clear_error(argv, capsys):
     assert 'error' in err and ('plan' in err or 'leg' in err), err
 
 
+def test_bench_on_a_coupled_rig_is_a_clear_error(capsys):
+    """`ehas bench --rig serial_leg` (its baselines are the single cylinder's): exit 2 naming where the leg's
+    figures are, instead of an AttributeError from the bench plant's packing."""
+    assert cli.main(['bench', '--rig', 'serial_leg', '--offline-only']) == 2
+    err = capsys.readouterr().err
+    assert 'single cylinder' in err and 'serial leg' in err, err
+
+
 def test_bench_sim_is_the_bench():
     """`ehas sim` on the single cylinder still gives the bench's indices (3.17a-d) with its amplitude and
     condition summary (the --plan option defaults to None and changes nothing there)."""

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 from ehas_plant.cylinder_plant import advance
 from ehas_plant.physics.stepper import advance_servo
+from ehas_plant.errors import ConfigError
 from ehas_plant.rig import load_rig
 from numba import njit
 
@@ -365,6 +366,10 @@ def run_bench(args: Any) -> dict[str, Any]:
         res['text'] = '\n'.join(lines).strip('\n')
         return res
     rig = load_rig(args.rig)
+    if rig.mechanism_type != 'spring_mass' or len(rig.actuators) != 1:
+        raise ConfigError(f"bench --rig {args.rig}: the bench's baselines are the single cylinder's (a rig with "
+                          f"mechanism spring_mass and one actuator); the serial leg's offline loops and graph are "
+                          f"in every bench run, twelve valves in --scaling")
     sec = float(args.seconds)
     sys.stderr.write('bench: baseline (interpreted plant, explicit Euler, 10 us) ...\n')
     base = _euler_baseline(rig, min(sec, 0.2))
@@ -514,7 +519,45 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
         lines.append(f"  cdr / typed: realtime CPU {ratio['realtime_cpu_cores']:.2f}x, lockstep real-time factor "
                      f"{ratio['lockstep_realtime_factor']:.2f}x")
     lines.append('  targets: realtime >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.6 cores; lockstep >= 1.0x')
+    res['serial_leg'] = _leg_graph(arr, sec, lines)
     return res
+
+
+def _leg_graph(arrangement: str | None, seconds: float, lines: list[str]) -> dict[str, Any]:
+    """The serial leg's graph (issue 8): the 0.5 Hz circle under OSFFPID realtime for ``seconds`` with recording,
+    and lockstep over a 0.5 s hold and one 1 Hz cycle; in the bench's arrangement."""
+    import tempfile
+
+    from .analysis import analyze
+    from .bringup import run_graph
+    leg = load_rig('serial_leg').with_options(controller='osffpid', plan='circle', frequency=0.5)
+    with tempfile.TemporaryDirectory(prefix='ehas-bench-leg-') as tmp:
+        sys.stderr.write(f'bench: serial leg realtime graph with recording, {seconds:g} s ...\n')
+        rt = run_graph(leg, mode='realtime', duration=seconds, run_root=Path(tmp), progress=False,
+                       arrangement=arrangement)
+        tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
+        sys.stderr.write('bench: serial leg lockstep graph, 0.5 s hold + 1 cycle at 1 Hz ...\n')
+        ls = run_graph(leg.with_overrides({'plan.settle_time': 0.5}).with_options(frequency=1.0, cycles=1),
+                       mode='lockstep', run_root=Path(tmp), progress=False, arrangement=arrangement)
+        factor = _plant_factor(ls)
+    factor = float('nan') if factor is None else factor
+    cores = sum(rt.cpu_per_node.values())
+    out = {'arrangement': arrangement or 'process-per-node', 'realtime': {
+        'timing': tm, 'cpu_cores_per_node': rt.cpu_per_node, 'cpu_cores_total': cores, 'problems': rt.problems},
+        'lockstep': {'ticks': ls.ticks, 'realtime_factor': factor, 'cpu_cores_per_node': ls.cpu_per_node,
+                     'problems': ls.problems}}
+    ok = (tm.get('achieved_rate_hz', 0.0) >= 995.0 and tm.get('missed_ticks_pct', 100.0) <= 0.5
+          and tm.get('latency_p99_ms', 1e9) <= 1.0 and cores <= 1.8)
+    out['meets_realtime_targets'] = ok
+    lines += ['', f"serial leg graph ({out['arrangement']}; circle 0.5 Hz, OSFFPID, recording on):",
+              f"  realtime: {tm.get('achieved_rate_hz', float('nan')):.1f} Hz, missed "
+              f"{tm.get('missed_ticks_pct', float('nan')):.2f} % of ticks, max gap {tm.get('max_gap_ms', float('nan')):.2f} "
+              f"ms, latency p99 {tm.get('latency_p99_ms', float('nan')):.3f} ms, CPU {cores:.2f} cores ("
+              + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_per_node.items()) + ')',
+              f"  lockstep: {factor:.2f}x real time (the plant's figure)",
+              f"  targets (issue 8): >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.8 cores: "
+              f"{'met' if ok else 'NOT met'}"]
+    return out
 
 
 # --- the graph against the number of valves, per arrangement (issue 9) ----------------------------------
