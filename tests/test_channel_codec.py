@@ -50,8 +50,8 @@ def test_encoded_bytes_are_the_message(channels, data, stamp_ns):
 @settings(max_examples=100, deadline=None)
 @given(names, st.data(), stamps, st.text(max_size=12))
 def test_the_general_reader_reads_any_joint_state(channels, data, stamp_ns, frame_id):
-    """A frame id, velocities and efforts (another writer's JointState): the general reader gets every field,
-    and the codec still gives the position values of its channels."""
+    """A frame id, velocities and efforts (another writer's JointState): the general reader gets every field as
+    rclpy's deserializer does, and the codec still gives the position values of its channels."""
     n = len(channels)
     values = data.draw(st.lists(finite, min_size=n, max_size=n))
     vel = data.draw(st.lists(finite, max_size=n))
@@ -59,8 +59,11 @@ def test_the_general_reader_reads_any_joint_state(channels, data, stamp_ns, fram
     m = _msg(channels, values, stamp_ns, velocity=vel, effort=eff, frame_id=frame_id)
     raw = serialize_message(m)
     got = parse_joint_state(raw)
+    # a ROS string is a C string: rclpy's own round trip ends it at its first NUL (hypothesis found '\x00')
+    carried = deserialize_message(raw, JointState).header.frame_id
+    assert carried == frame_id.split('\x00', 1)[0]
     assert (got.stamp_ns, got.frame_id, got.name, got.position, got.velocity, got.effort) == \
-        (stamp_ns, frame_id, list(channels), values, vel, eff)
+        (stamp_ns, carried, list(channels), values, vel, eff)
     assert ChannelCodec(channels).decode(raw) == (stamp_ns, tuple(values))
 
 

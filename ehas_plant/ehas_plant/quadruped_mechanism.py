@@ -143,7 +143,7 @@ class QuadrupedMechanism:
                                          'it onto the feet over the hold ("by hand") and releases it at the end '
                                          'of the hold; false: the robot stands from t = 0 whatever the plan says',
                                          ref='spec 4.5')
-    hoist_lift: float = param(0.02, unit='m', doc='[A] how far above its standing height the hoist holds the body '
+    hoist_lift: float = param(0.02, unit='m', doc='[A] how far above the anchor height z_a the hoist holds the body '
                               'during the initialization ramp (the feet clear of the ground, spec 4.5 "suspended in '
                               'the air")', ref='spec 4.5', minimum=0)
 

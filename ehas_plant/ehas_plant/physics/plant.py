@@ -368,8 +368,9 @@ class CoupledPlant:
 class Hoist:
     """The crane of spec 4.5 [A] (``mechanism.follow_plan_suspension``, ``hoist_lift``).
 
-    * Through the initialization ramp the body is held level at ``lift`` above its standing height (the
-      kernel's ``suspended`` rows: u_b' = 0), the legs hanging, the feet clear of the ground.
+    * Through the initialization ramp the body is held level at ``lift`` above the anchor height z_a (its
+      standing height is z_a less the contacts' 0.23 mm sink; the kernel's ``suspended`` rows: u_b' = 0), the
+      legs hanging, the feet clear of the ground.
     * Over the first half of the hold it is lowered on a half cosine to its standing height ("lowered onto the
       ground by hand"), arriving with zero velocity.
     * Over the second half the body is free on its feet and the hoist carries what they do not: a vertical
