@@ -124,3 +124,18 @@ def test_options_survive_a_later_override_and_a_second_options_call():
     b2 = b.with_overrides({'demand.cycles': 1.0})
     assert (b2.controller.type, b2.controller.gains.kp, b2.demand.frequency, b2.demand.cycles, b2.pump_mode) == \
         ('cffpi', 500.0, 0.5, 1.0, 'fd')
+
+
+def test_the_rig_file_names_its_default_arrangement():
+    """Section ``graph``: the quadruped runs composed-all unless --arrangement says otherwise (issue 10: the
+    arrangement the scaling work chose for twelve valves); the other rigs keep process-per-node; a bad value is
+    refused by name. ``config show`` documents the key."""
+    from ehas_bringup.bringup import ARRANGEMENTS, DEFAULT_ARRANGEMENT
+    from ehas_plant.node_parameters import rig_key_meta
+    assert load_rig('quadruped').graph.arrangement == 'composed-all'
+    assert load_rig('serial_leg').graph.arrangement == load_rig('single_cylinder').graph.arrangement == \
+        DEFAULT_ARRANGEMENT == 'process-per-node'
+    assert 'composed-all' in ARRANGEMENTS
+    with pytest.raises(ConfigError, match="graph.arrangement"):
+        load_rig('single_cylinder').with_overrides({'graph.arrangement': 'one-big-process'})
+    assert 'arrangement' in rig_key_meta('graph.arrangement')['doc']

@@ -163,6 +163,9 @@ actuators:              # leg-major (ehas_kinematics.quadruped.ACTUATOR_NAMES); 
   - name: upper_4
   - name: transverse_4
 
+graph:                  # how ./ehas run places the nodes (--arrangement overrides): twelve valves in one container
+  arrangement: composed-all   # (issue 9's measured choice: docs/timing.md, the scaling table)
+
 controller:             # (issue 10, controllers) the valves' laws; the selected one is --controller {pid,osffpid}
   type: pid
   gain_sets:            # [T] spec 3.5, the quadruped's sets, chosen by hand in the thesis ("lower gains give larger

@@ -44,7 +44,7 @@ import yaml
 from ehas_plant.errors import RigError
 from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
                                TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED, command_topic)
-from ehas_plant.rig import Rig, rig_from_dict
+from ehas_plant.rig import GRAPH_ARRANGEMENTS, GraphSettings, Rig, rig_from_dict
 from ehas_plant.schema import unflatten
 
 __all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executable', 'rig_topics', 'ARRANGEMENTS',
@@ -55,8 +55,9 @@ __all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executab
 #: process (``composed``); or the recorder in that container too (``composed-all``: no message leaves the
 #: process, which is what twelve valves at 1 kHz need: a publish read by another process costs ~45 us more
 #: than one read in process; docs/timing.md, "Composition", "Shared inputs and the recorder")
-ARRANGEMENTS = ('process-per-node', 'composed', 'composed-all')
-DEFAULT_ARRANGEMENT = 'process-per-node'
+ARRANGEMENTS = GRAPH_ARRANGEMENTS
+#: the arrangement of a rig whose file has no ``graph.arrangement``
+DEFAULT_ARRANGEMENT = GraphSettings().arrangement
 #: how the rig's nodes read and write their named-channel topics (node parameter ``message_path``): serialized
 #: CDR (:mod:`ehas_plant.channel_codec`, the default) or ``sensor_msgs/JointState`` objects (the baseline)
 MESSAGE_PATHS = ('cdr', 'typed')
@@ -467,14 +468,14 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     their named-channel topics, serialized bytes or message objects (the baseline, ``./ehas bench
     --message-path``); the topics' bytes are the same either way.
 
-    ``arrangement`` (:data:`ARRANGEMENTS`, default :data:`DEFAULT_ARRANGEMENT`): a process per node, or the
+    ``arrangement`` (:data:`ARRANGEMENTS`, default the rig's ``graph.arrangement``): a process per node, or the
     rig's nodes composed in one ``rig_container``; the result's exit codes and CPU are per process.
 
     ``placement`` (None: every node on this host, as before): where each node runs, e.g. a
     :class:`~ehas_bringup.hosts.LocalSplit`: ``start(name, env, run_dir)`` gives the node's command prefix and
     environment; ``check(clocked)`` (polled) the problems of a lost host, which stop the run;
     ``after_run(mcap)`` what the recording says about it."""
-    arrangement = arrangement or DEFAULT_ARRANGEMENT
+    arrangement = arrangement or rig.graph.arrangement
     if mode not in ('lockstep', 'realtime'):
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
     ticks = int(round((duration if duration is not None else rig.duration) / rig.timing.tick))

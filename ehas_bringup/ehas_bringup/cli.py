@@ -150,6 +150,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     record = Path(args.record).resolve() if args.record else None
     from .hosts import parse_hosts
     placement = parse_hosts(args.hosts)
+    args.arrangement = args.arrangement or rig.graph.arrangement
     if placement is not None and args.arrangement != 'process-per-node':
         raise RigError('--hosts needs --arrangement process-per-node (a composed container cannot be split)')
     if placement is not None:
@@ -552,10 +553,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('run', help='bring up the ROS 2 graph of a rig (ros2 run), record MCAP, analyse')
     _add_run_options(p)
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
-    p.add_argument('--arrangement', choices=ARRANGEMENTS, default=DEFAULT_ARRANGEMENT,
+    p.add_argument('--arrangement', choices=ARRANGEMENTS, default=None,
                    help='a process per node, the rig\'s nodes composed in one rig_container process (the '
-                        'recorder its own: composed), or every node in it (composed-all); default '
-                        f'{DEFAULT_ARRANGEMENT} (README, "Arrangements")')
+                        'recorder its own: composed), or every node in it (composed-all); default: the rig '
+                        f'file\'s graph.arrangement, else {DEFAULT_ARRANGEMENT} (the quadruped: composed-all; '
+                        'README, "Arrangements")')
     p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
                    help="the rig's Fast DDS transports on this host: loopback UDPv4 (default) or rmw_fastrtps' own "
                         "shared memory + UDP (README, \"Transports\"); --hosts sets its own")

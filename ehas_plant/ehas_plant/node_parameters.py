@@ -132,11 +132,12 @@ def _describe(cls: type) -> dict[str, dict[str, Any]]:
 def _section_classes() -> dict[str, tuple[type, ...]]:
     from .ageing import AgeingProfile
     from .params import HydraulicModel, IOParams, RigEffects, SensorParams, ServoEffects, SupplyParams, TimingParams
-    from .rig import ControllerSettings, DemandSettings, Gains
+    from .rig import ControllerSettings, DemandSettings, Gains, GraphSettings
     out: dict[str, tuple[type, ...]] = {
         'model': (HydraulicModel,), 'effects': (RigEffects, ServoEffects), 'sensors': (SensorParams,),
         'ageing': (AgeingProfile,), 'controller': (ControllerSettings,), 'gains': (Gains,),
-        'demand': (DemandSettings,), 'timing': (TimingParams,), 'io': (IOParams,), 'supply': (SupplyParams,)}
+        'demand': (DemandSettings,), 'timing': (TimingParams,), 'io': (IOParams,), 'supply': (SupplyParams,),
+        'graph': (GraphSettings,)}
     try:
         from ehas_kinematics.plans import FootPlanSettings
         out['plan'] = (FootPlanSettings,)
@@ -164,7 +165,7 @@ def _schema_path(parts: list[str]) -> tuple[str, list[str]] | None:
         if parts[1] in ('model', 'effects', 'sensors', 'ageing'):
             return parts[1], parts[2:]
         return None
-    if head in ('controller', 'demand', 'timing', 'io', 'supply', 'plan'):
+    if head in ('controller', 'demand', 'timing', 'io', 'supply', 'plan', 'graph'):
         return head, parts[1:]
     return None
 

@@ -101,6 +101,20 @@ class PhaseModes:
             raise ConfigError(f"missing parameter {key!r}: the transverse valves' PID gains (kp, ki, kd)")
 
 
+#: how ``./ehas run`` places a rig's nodes (``ehas_bringup.bringup``, README "Arrangements"): a process per node,
+#: the rig's nodes in one ``rig_container`` with the recorder its own process, or every node in it
+GRAPH_ARRANGEMENTS = ('process-per-node', 'composed', 'composed-all')
+
+
+@dataclass(frozen=True, kw_only=True)
+class GraphSettings:
+    """Section ``graph``: how the bringup runs this rig's node graph unless the command line says otherwise."""
+
+    arrangement: str = choice('process-per-node', choices=GRAPH_ARRANGEMENTS,
+                              doc="the rig's default --arrangement: 'process-per-node', 'composed' or "
+                                  "'composed-all' (the quadruped's twelve valves: issue 9's choice, docs/timing.md)")
+
+
 @dataclass(frozen=True, kw_only=True)
 class ControllerSettings:
     """Which control law runs on every valve, and its conventions."""
@@ -215,6 +229,8 @@ class Rig:
     mechanism: Any = None
     #: section ``supply``: the pump shared by all actuators (None: each actuator's own pump and pump_mode, the bench)
     supply: SupplyParams | None = None
+    #: section ``graph``: the bringup's defaults for this rig (:class:`GraphSettings`)
+    graph: GraphSettings = GraphSettings()
     #: section ``plan``: the task-space motion plan (``ehas_kinematics.plans.FootPlanSettings`` on the leg);
     #: None on the bench, whose actuator demand is section ``demand``
     plan: Any = None
@@ -572,7 +588,7 @@ def _rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
     if not isinstance(data, dict):
         raise ConfigError(f'{source}: a rig file must be a mapping, got {type(data).__name__}')
     allowed = {'name', 'description', 'timing', 'io', 'pump_mode', 'known', 'identified', 'rig',
-               'actuators', 'controller', 'demand', 'mechanism', 'supply', 'plan', 'bank'}
+               'actuators', 'controller', 'demand', 'mechanism', 'supply', 'plan', 'bank', 'graph'}
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise ConfigError(f'{source}: unknown section(s) {unknown}; valid sections are {sorted(allowed)}')
@@ -654,6 +670,7 @@ def _rig_from_dict(data: Any, source: str = '<dict>') -> Rig:
         mechanism=mechanism,
         supply=supply,
         plan=plan,
+        graph=from_dict(GraphSettings, data.get('graph') or {}, 'graph'),
     )
 
 
