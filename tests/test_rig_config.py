@@ -139,3 +139,13 @@ def test_the_rig_file_names_its_default_arrangement():
     with pytest.raises(ConfigError, match="graph.arrangement"):
         load_rig('single_cylinder').with_overrides({'graph.arrangement': 'one-big-process'})
     assert 'arrangement' in rig_key_meta('graph.arrangement')['doc']
+
+
+def test_a_run_directory_names_the_plan():
+    """The run directory's label: the bench's frequency, a plan with its frequency, a walk by its name (a walk's
+    directory said '0.1Hz', the heave's frequency it does not use)."""
+    from ehas_bringup.bringup import run_label
+    assert run_label(load_rig('single_cylinder').with_options(frequency=0.5)) == '0.5Hz'
+    assert run_label(load_rig('serial_leg').with_options(plan='circle', frequency=0.2)) == 'circle_0.2Hz'
+    assert run_label(load_rig('quadruped').with_options(plan='heave', frequency=0.2)) == 'heave_0.2Hz'
+    assert run_label(load_rig('quadruped').with_options(plan='static_walk')) == 'static_walk'

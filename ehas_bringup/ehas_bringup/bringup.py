@@ -80,6 +80,17 @@ def effective_raw(rig: Rig) -> dict[str, Any]:
     return raw
 
 
+def run_label(rig: Rig) -> str:
+    """What a run directory's name says of the demand: the bench's frequency, a leg or heave plan with its
+    frequency, a walk by its name (its phases time it, not a frequency)."""
+    plan = rig.plan
+    if plan is None:
+        return f'{rig.frequency:g}Hz'
+    if plan.type in ('walk_representative', 'static_walk'):
+        return plan.type
+    return f'{plan.type}_{rig.frequency:g}Hz'
+
+
 def rig_topics(rig: Rig) -> list[str]:
     """Every topic of the rig's graph (the recorder's list)."""
     names = [a.name for a in rig.actuators]
@@ -480,10 +491,10 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
     ticks = int(round((duration if duration is not None else rig.duration) / rig.timing.tick))
     stamp = time.strftime('%Y%m%d-%H%M%S')
-    run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{rig.frequency:g}Hz_{mode}'
+    run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{run_label(rig)}_{mode}'
     k = 1
     while run_dir.exists():
-        run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{rig.frequency:g}Hz_{mode}_{k}'
+        run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{run_label(rig)}_{mode}_{k}'
         k += 1
     (run_dir / 'logs').mkdir(parents=True)
     mcap = Path(record) if record is not None else run_dir / 'run.mcap'
