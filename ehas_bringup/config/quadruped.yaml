@@ -1,8 +1,8 @@
 # Quadruped (thesis ch. 2.4, 2.7, 5; spec shared/docs/model_manipulators.md 0.3, 1.2-1.4, 2.4, 2.5, 8): a rigid
 # body on four serial legs, each with a lower (knee), upper (hip pitch) and transverse (roll) cylinder,
 # 25/12 mm x 60 mm, twelve EATON SM4 zero-lap servo-proportional valves on one Dowty gear pump with its
-# relief valve at 9 MPa; the feet on the ground through stiff contacts. DRAFT (issue 10, plant): the
-# mechanism and the twelve actuators; the plans and controller modes of the quadruped are not in it yet.
+# relief valve at 9 MPa; the feet on the ground through stiff contacts. Plans heave, walk_representative and
+# static_walk (section plan), per-phase laws (controller.phase_modes); results in docs/quadruped.md.
 # SI units throughout (angles in rad). Tags: [T] thesis, [R] rebuilt from the OCR, [D] derived,
 # [A] assumption (docs/assumptions.md, docs/plant.md).
 name: quadruped
