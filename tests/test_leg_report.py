@@ -321,3 +321,16 @@ def test_pid_oscillates_at_x2_5_only(sensitivity):
     """Thesis 4.7.6: PID at x2.5 shows large oscillations, at x1 it does not."""
     rows = {(r['controller'], r['upper_kp_ratio']): r['oscillation']['upper']['oscillates'] for r in sensitivity['rows']}
     assert rows[('pid', 2.5)] and not rows[('pid', 1.0)]
+
+
+def test_a_recording_that_ends_inside_the_hold_is_a_clear_error():
+    """A leg run cut before its scored plan starts (e.g. ``./ehas run --duration`` shorter than the settling hold):
+    RigError naming the end and the hold, not numpy's 'zero-size array' from the indices."""
+    from ehas_bringup.simulator import RunData, evaluate
+    from ehas_plant.errors import RigError
+    rig = load_rig('serial_leg').with_overrides({'plan.settle_time': 0.2}).with_options(cycles=0.5, frequency=2.0)
+    run = simulate(rig)
+    cut = RunData({k: v[:150] for k, v in run.columns.items()}, run.rig)
+    with pytest.raises(RigError, match=r'ends at t = 0\.149 s, before its scored plan starts at 0\.2 s'):
+        evaluate(cut)
+    assert evaluate(run)['scored_ticks'] == 250

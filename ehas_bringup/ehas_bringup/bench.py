@@ -457,7 +457,6 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
     """(a) stock talker/listener, (b) realtime graph with recording, (c) lockstep real-time factor."""
     import tempfile
 
-    from .analysis import analyze
     from .bringup import run_graph
     res: dict[str, Any] = {}
     sec = float(args.graph_seconds)
@@ -474,27 +473,22 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix='ehas-bench-') as tmp:
         for path in paths:      # cdr first, then the typed baseline, one after the other in this run
             sys.stderr.write(f'bench: realtime graph with recording, {sec:g} s, message path {path} ...\n')
-            rt = run_graph(rig.with_options(controller='osffpi'), mode='realtime', duration=sec,
-                           run_root=Path(tmp), progress=False, arrangement=arr, message_path=path)
-            tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
-            rt_res = {'timing': tm, 'cpu_cores_per_node': rt.cpu_per_node,
-                      'cpu_cores_total': sum(rt.cpu_per_node.values()), 'problems': rt.problems}
+            rt_res = _realtime_figures(rig.with_options(controller='osffpi'), sec, Path(tmp), arrangement=arr,
+                                       message_path=path)
+            tm = rt_res['timing']
             lines.append(f"  realtime graph + recorder [{path}]: {tm.get('achieved_rate_hz', float('nan')):.1f} Hz, "
                          f"missed {tm.get('missed_ticks_pct', float('nan')):.2f} % of ticks, sample-to-command "
                          f"latency p50 {tm.get('latency_p50_ms', float('nan')):.3f} / p99 "
                          f"{tm.get('latency_p99_ms', float('nan')):.3f} / max {tm.get('latency_max_ms', float('nan')):.3f}"
                          f" ms, CPU {rt_res['cpu_cores_total']:.2f} cores ("
-                         + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_per_node.items()) + ')')
+                         + ', '.join(f'{n} {c:.2f}' for n, c in rt_res['cpu_cores_per_node'].items()) + ')')
             sys.stderr.write(f'bench: lockstep graph, 3 cycles at 1 Hz, message path {path} ...\n')
-            ls = run_graph(rig.with_options(controller='osffpi', frequency=1.0, cycles=3), mode='lockstep',
-                           run_root=Path(tmp), progress=False, arrangement=arr, message_path=path)
-            factor = _plant_factor(ls)
-            factor = float('nan') if factor is None else factor
-            ls_res = {'ticks': ls.ticks, 'wall_s': ls.clocked_wall_s, 'realtime_factor': factor,
-                      'cpu_cores_per_node': ls.cpu_per_node, 'problems': ls.problems}
+            ls_res = _lockstep_figures(rig.with_options(controller='osffpi', frequency=1.0, cycles=3), Path(tmp),
+                                       arrangement=arr, message_path=path)
+            factor = ls_res['realtime_factor']
             lines.append(f"  lockstep graph + recorder [{path}]: {factor / rig.timing.tick:.0f} ticks/s = {factor:.2f}x "
                          f"real time (first tick to last, the plant's figure), CPU "
-                         f"{sum(ls.cpu_per_node.values()):.2f} cores")
+                         f"{sum(ls_res['cpu_cores_per_node'].values()):.2f} cores")
             res[path] = {'realtime': rt_res, 'lockstep': ls_res}
         # the recorder's baseline: the same realtime run with it taking each message as it comes
         sys.stderr.write(f'bench: realtime graph, {sec:g} s, message path {paths[0]}, recorder unbatched ...\n')
@@ -523,29 +517,40 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
     return res
 
 
-def _leg_graph(arrangement: str | None, seconds: float, lines: list[str]) -> dict[str, Any]:
-    """The serial leg's graph (issue 8): the 0.5 Hz circle under OSFFPID realtime for ``seconds`` with recording,
-    and lockstep over a 0.5 s hold and one 1 Hz cycle; in the bench's arrangement."""
-    import tempfile
-
+def _realtime_figures(rig, seconds: float, run_root: Path, **graph: Any) -> dict[str, Any]:
+    """One realtime run of ``rig`` for ``seconds`` with recording (``graph``: run_graph's options): the recording's
+    timing, CPU per node and in all, the problems."""
     from .analysis import analyze
     from .bringup import run_graph
-    leg = load_rig('serial_leg').with_options(controller='osffpid', plan='circle', frequency=0.5)
+    rt = run_graph(rig, mode='realtime', duration=seconds, run_root=run_root, progress=False, **graph)
+    tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
+    return {'timing': tm, 'cpu_cores_per_node': rt.cpu_per_node, 'cpu_cores_total': sum(rt.cpu_per_node.values()),
+            'problems': rt.problems}
+
+
+def _lockstep_figures(rig, run_root: Path, **graph: Any) -> dict[str, Any]:
+    """One lockstep run of ``rig``: its ticks, wall time, the plant's real-time factor (nan if none), CPU, problems."""
+    from .bringup import run_graph
+    ls = run_graph(rig, mode='lockstep', run_root=run_root, progress=False, **graph)
+    factor = _plant_factor(ls)
+    return {'ticks': ls.ticks, 'wall_s': ls.clocked_wall_s, 'realtime_factor': float('nan') if factor is None
+            else factor, 'cpu_cores_per_node': ls.cpu_per_node, 'problems': ls.problems}
+
+
+def _leg_graph(arrangement: str | None, seconds: float, lines: list[str]) -> dict[str, Any]:
+    """The serial leg's graph (issue 8), after a 0.5 s hold: the 0.5 Hz circle under OSFFPID realtime for
+    ``seconds`` with recording, and lockstep over one 1 Hz cycle; in the bench's arrangement."""
+    import tempfile
+    # a 0.5 s hold, so that the realtime run's seconds are the circle's (the rig file's 10 s hold would fill them)
+    leg = load_rig('serial_leg').with_overrides({'plan.settle_time': 0.5}).with_options(
+        controller='osffpid', plan='circle', frequency=0.5)
     with tempfile.TemporaryDirectory(prefix='ehas-bench-leg-') as tmp:
         sys.stderr.write(f'bench: serial leg realtime graph with recording, {seconds:g} s ...\n')
-        rt = run_graph(leg, mode='realtime', duration=seconds, run_root=Path(tmp), progress=False,
-                       arrangement=arrangement)
-        tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
+        rt = _realtime_figures(leg, seconds, Path(tmp), arrangement=arrangement)
         sys.stderr.write('bench: serial leg lockstep graph, 0.5 s hold + 1 cycle at 1 Hz ...\n')
-        ls = run_graph(leg.with_overrides({'plan.settle_time': 0.5}).with_options(frequency=1.0, cycles=1),
-                       mode='lockstep', run_root=Path(tmp), progress=False, arrangement=arrangement)
-        factor = _plant_factor(ls)
-    factor = float('nan') if factor is None else factor
-    cores = sum(rt.cpu_per_node.values())
-    out = {'arrangement': arrangement or 'process-per-node', 'realtime': {
-        'timing': tm, 'cpu_cores_per_node': rt.cpu_per_node, 'cpu_cores_total': cores, 'problems': rt.problems},
-        'lockstep': {'ticks': ls.ticks, 'realtime_factor': factor, 'cpu_cores_per_node': ls.cpu_per_node,
-                     'problems': ls.problems}}
+        ls = _lockstep_figures(leg.with_options(frequency=1.0, cycles=1), Path(tmp), arrangement=arrangement)
+    tm, cores, factor = rt['timing'], rt['cpu_cores_total'], ls['realtime_factor']
+    out = {'arrangement': arrangement or leg.graph.arrangement, 'realtime': rt, 'lockstep': ls}
     ok = (tm.get('achieved_rate_hz', 0.0) >= 995.0 and tm.get('missed_ticks_pct', 100.0) <= 0.5
           and tm.get('latency_p99_ms', 1e9) <= 1.0 and cores <= 1.8)
     out['meets_realtime_targets'] = ok
@@ -553,7 +558,7 @@ def _leg_graph(arrangement: str | None, seconds: float, lines: list[str]) -> dic
               f"  realtime: {tm.get('achieved_rate_hz', float('nan')):.1f} Hz, missed "
               f"{tm.get('missed_ticks_pct', float('nan')):.2f} % of ticks, max gap {tm.get('max_gap_ms', float('nan')):.2f} "
               f"ms, latency p99 {tm.get('latency_p99_ms', float('nan')):.3f} ms, CPU {cores:.2f} cores ("
-              + ', '.join(f'{n} {c:.2f}' for n, c in rt.cpu_per_node.items()) + ')',
+              + ', '.join(f'{n} {c:.2f}' for n, c in rt['cpu_cores_per_node'].items()) + ')',
               f"  lockstep: {factor:.2f}x real time (the plant's figure)",
               f"  targets (issue 8): >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.8 cores: "
               f"{'met' if ok else 'NOT met'}"]

@@ -26,6 +26,7 @@ from ehas_kinematics.demand import SinusoidDemand
 from ehas_control.phased import PhasedController, make_valve_controller
 from ehas_kinematics.motion import controller_phases, make_motion_plan, make_task_kinematics
 from ehas_plant.cylinder_plant import CylinderPlant
+from ehas_plant.errors import RigError
 from ehas_plant.io_module import IOModule, RigIO
 from ehas_plant.physics.plant import make_plant
 from ehas_plant.rig import Actuator, Rig
@@ -255,6 +256,10 @@ def evaluate(run: RunData) -> dict[str, Any]:
     """Indices (3.17a-d) and power saved (3.17e) of a run, in the ``--json`` shape of ``ehas sim``;
     on the leg Table 4.1's indices (4.12a-g)."""
     rig = run.rig
+    if rig.plan is not None and not scored(run).any():
+        end = float(run['t'][-1]) if len(run) else 0.0
+        raise RigError(f'the run ends at t = {end:.3f} s, before its scored plan starts at {rig.score_start:g} s '
+                       f'(the settling hold plan.settle_time or the walk\'s initialization): no indices to give')
     if rig.mechanism_type == 'quadruped_body':
         from .quadruped_report import evaluate_quadruped
         return evaluate_quadruped(run)

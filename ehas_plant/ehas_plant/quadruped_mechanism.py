@@ -22,7 +22,7 @@ lower_1, upper_1, transverse_1, lower_2, ...).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from .schema import param
@@ -176,9 +176,7 @@ def quadruped_mechanism_from_dict(data: Any, path: str = 'mechanism', stroke: fl
     hose = from_dict(HoseTension, data.get('hose') or {}, f'{path}.hose')
     scalars = from_dict(QuadrupedMechanism, {'geometry': None, **{k: data[k] for k in (
         'gravity', 'suspended', 'follow_plan_suspension', 'hoist_lift') if k in data}}, path)
-    return QuadrupedMechanism(geometry=geometry, bodies=bodies, contact=contact, hose=hose, gravity=scalars.gravity,
-                              suspended=scalars.suspended, follow_plan_suspension=scalars.follow_plan_suspension,
-                              hoist_lift=scalars.hoist_lift)
+    return replace(scalars, geometry=geometry, bodies=bodies, contact=contact, hose=hose)
 
 
 def quadruped_mechanism_section(sec: Any, actuators, supply) -> QuadrupedMechanism:

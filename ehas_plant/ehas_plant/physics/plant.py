@@ -306,7 +306,8 @@ class CoupledPlant:
             self.mp[MP_HOSE:MP_HOSE + 3] = self._hose.force(self.time)
         if self._hoist is not None and self._hoist.state != 'free':
             up = self._hoist.drive(self.x, self.mp, len(c), self.time, nsteps * self.substep)
-            self.mp[MP_HOSE + 2] = (self._hose.force(self.time)[2] if self._hose is not None else 0.0) + up
+            # the hoist's force at C on top of this tick's hose tension (or alone, the slot then being its own)
+            self.mp[MP_HOSE + 2] = (self.mp[MP_HOSE + 2] if self._hose is not None else 0.0) + up
         if self._ageing_active:
             for i, prof in enumerate(self.ageing):
                 if prof is not None:
@@ -425,9 +426,7 @@ class Hoist:
 
     def drive(self, x: np.ndarray, mp: np.ndarray, n: int, t: float, dt: float) -> float:
         """Before the tick [t, t + dt]: hold or lower the body, or hand it to its feet; returns the hoist's
-        vertical force at C for the tick [N] (the caller adds it to the hose's)."""
-        if self.state == 'free':
-            return 0.0
+        vertical force at C for the tick [N] (the caller adds it to the hose's); not called once free."""
         b = 4 * n
         if t >= self.release - 0.5 * dt:          # the tick that starts at the release (t is a sum of ticks)
             mp[MP_SUSP] = 0.0
