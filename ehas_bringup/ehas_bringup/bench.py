@@ -358,6 +358,8 @@ def run_bench(args: Any) -> dict[str, Any]:
         from .bringup import ARRANGEMENTS
         valves = [int(v) for v in str(args.scaling).split(',') if v.strip()]
         arrs = [args.arrangement] if getattr(args, 'arrangement', None) else list(ARRANGEMENTS)
+        if 'composed-all' in arrs:        # beside it, its baseline: the same container through DDS
+            arrs.insert(arrs.index('composed-all') + 1, 'composed-all' + DDS_SUFFIX)
         lines: list[str] = []
         path = getattr(args, 'message_path', None)
         res = {'scaling': graph_scaling(valves, arrs, float(args.graph_seconds), lines, plot=args.plot,
@@ -567,6 +569,10 @@ def _leg_graph(arrangement: str | None, seconds: float, lines: list[str]) -> dic
 
 # --- the graph against the number of valves, per arrangement (issue 9) ----------------------------------
 
+#: a scaling row label's suffix: the arrangement with its in-process routes off, every message through DDS
+#: (``composed-all/dds``: the baseline of node_common.InProcessRoute)
+DDS_SUFFIX = '/dds'
+
 def _plant_factor(res) -> float | None:
     """The run's one real-time factor: the plant's ticks over their own wall time (first tick to last), as its
     log, the run summary and ``--json`` give it (:func:`ehas_bringup.mcap_reader.run_complete`)."""
@@ -590,8 +596,9 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
     """bench_bank (osffpi, 1 Hz) with N valves in each arrangement: a realtime run of ``seconds`` with the
     recorder (rate, missed ticks, max gap, p99 sample-to-command latency, CPU per process and in total) and a
     lockstep run of ``lockstep_seconds`` (real-time factor: the plant's ticks over its own loop time, and over
-    the bringup's clock-to-exit span). Runs interleaved per N (process-per-node is each row's baseline); the
-    1-minute load average beside each run. ``message_path``: the nodes' (cdr, or the typed baseline)."""
+    the bringup's clock-to-exit span). Runs interleaved per N (process-per-node is each row's baseline, and
+    ``composed-all/dds`` composed-all's without its in-process routes); the 1-minute load average beside each
+    run. ``message_path``: the nodes' (cdr, or the typed baseline)."""
     import os
     import tempfile
 
@@ -609,24 +616,25 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
     with tempfile.TemporaryDirectory(prefix='ehas-scaling-') as tmp:
         for nv in valves:
             rig = base.with_overrides({'bank.valves': nv}).with_options(controller='osffpi', frequency=1.0)
-            for arr in arrangements:
-                sys.stderr.write(f'bench: scaling N = {nv}, {arr}: realtime {seconds:g} s ...\n')
+            for label in arrangements:
+                arr, dds = label.removesuffix(DDS_SUFFIX), label.endswith(DDS_SUFFIX)
+                sys.stderr.write(f'bench: scaling N = {nv}, {label}: realtime {seconds:g} s ...\n')
                 load0 = os.getloadavg()[0]
                 rt = run_graph(rig, mode='realtime', duration=seconds, run_root=Path(tmp), progress=False,
-                               arrangement=arr, message_path=message_path)
+                               arrangement=arr, message_path=message_path, intra_process=not dds)
                 try:
                     tm = analyze(rt.mcap)['timing'] if rt.mcap.exists() else {}
                 except RigError as exc:          # e.g. a node that never started: the row says so
                     tm = {}
                     rt.problems.append(f'analysis: {exc}')
                 load1 = os.getloadavg()[0]
-                sys.stderr.write(f'bench: scaling N = {nv}, {arr}: lockstep {lockstep_seconds:g} s ...\n')
+                sys.stderr.write(f'bench: scaling N = {nv}, {label}: lockstep {lockstep_seconds:g} s ...\n')
                 ls = run_graph(rig.with_options(cycles=lockstep_seconds), mode='lockstep', run_root=Path(tmp),
-                               progress=False, arrangement=arr, message_path=message_path)
+                               progress=False, arrangement=arr, message_path=message_path, intra_process=not dds)
                 load2 = os.getloadavg()[0]
                 own = _plant_factor(ls)
                 to_exit = ls.ticks * rig.timing.tick / ls.clocked_wall_s if ls.clocked_wall_s else None
-                row = {'valves': nv, 'arrangement': arr, 'message_path': message_path,
+                row = {'valves': nv, 'arrangement': label, 'message_path': message_path,
                        'realtime': {'timing': tm, 'cpu_cores_per_process': rt.cpu_per_node,
                                     'cpu_cores_total': sum(rt.cpu_per_node.values()), 'problems': rt.problems,
                                     'container_profile': _container_profile(rt),
@@ -639,7 +647,7 @@ def graph_scaling(valves: list[int], arrangements: list[str], seconds: float, li
                 rows.append(row)
                 f = lambda v, spec: format(v, spec) if isinstance(v, (int, float)) else 'n/a'   # noqa: E731
                 lines.append(
-                    f"  {nv:2d} {arr:16s} {f(tm.get('achieved_rate_hz'), '8.1f')} "
+                    f"  {nv:2d} {label:16s} {f(tm.get('achieved_rate_hz'), '8.1f')} "
                     f"{f(tm.get('missed_ticks_pct'), '8.2f')} {f(tm.get('max_gap_ms'), '8.2f')} "
                     f"{f(tm.get('latency_p99_ms'), '7.3f')} {row['realtime']['cpu_cores_total']:5.2f}  "
                     f"{f(own, '10.2f')} {f(to_exit, '9.2f')}  {load0:.1f}/{load2:.1f}  "

@@ -123,7 +123,7 @@ class NodeSpec:
     executable: str
     params: dict[str, Any] = field(default_factory=dict)
     remaps: list[str] = field(default_factory=list)
-    hosts: list[str] = field(default_factory=list)     # a container: its nodes, 'KIND[:NAME]' (rig_container)
+    hosts: list[str] = field(default_factory=list)     # a container: its arguments, its nodes 'KIND[:NAME]'
 
 
 @dataclass
@@ -239,11 +239,13 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     return specs
 
 
-def process_specs(specs: list[NodeSpec], arrangement: str) -> list[NodeSpec]:
+def process_specs(specs: list[NodeSpec], arrangement: str, intra_process: bool = True) -> list[NodeSpec]:
     """The processes that run ``specs`` (the nodes): each node its own (``process-per-node``), the recorder
     alone and every rig node in one ``rig_container`` (``composed``), or every node in it (``composed-all``: the
-    recorder hosted last, so that its takes follow the chain's), in the same start order, each hosted node
-    with its own name (its params file section and remaps are the same as alone)."""
+    recorder hosted last, so that its takes follow the chain's, and the container's messages handed over in
+    process), in the same start order, each hosted node with its own name (its params file section and remaps
+    are the same as alone). ``intra_process`` False: composed-all's messages through DDS as well (the
+    baseline of ``./ehas bench --scaling``, ``./ehas run --no-intra-process``)."""
     if arrangement not in ARRANGEMENTS:
         raise BringupError(f'arrangement {arrangement!r}; valid choices are {list(ARRANGEMENTS)}')
     if arrangement == 'process-per-node':
@@ -258,7 +260,10 @@ def process_specs(specs: list[NodeSpec], arrangement: str) -> list[NodeSpec]:
         if len(renamed) != len(s.remaps):
             raise BringupError(f'node {s.name!r}: remaps {s.remaps} cannot be hosted (only __node:=NAME)')
         items.append(f'{s.executable}:{renamed[0]}' if renamed else s.executable)
-    return alone + [NodeSpec('rig_container', 'ehas_bringup', 'rig_container', hosts=items)]
+    # every reader of the rig hosted (composed-all): the messages between the nodes handed over without DDS
+    # (node_common.InProcessRoute); with the recorder apart they must reach its DDS reader from tick 0
+    flags = ['--intra-process'] if arrangement == 'composed-all' and intra_process else []
+    return alone + [NodeSpec('rig_container', 'ehas_bringup', 'rig_container', hosts=flags + items)]
 
 
 #: Fast DDS transports of the rig's nodes on one host: 'udp' (UDPv4 on the loopback only; the default) or 'shm'
@@ -466,7 +471,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
               duration: float | None = None, progress: bool = True, rt_priority: int | None = None,
               stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None,
               message_path: str | None = None, recorder: Mapping[str, Any] | None = None,
-              transport: str | None = None) -> RunResult:
+              transport: str | None = None, intra_process: bool = True) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return.
 
     ``transport`` (:data:`TRANSPORTS`, default :data:`DEFAULT_TRANSPORT`): the nodes' Fast DDS transports on
@@ -481,6 +486,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
 
     ``arrangement`` (:data:`ARRANGEMENTS`, default the rig's ``graph.arrangement``): a process per node, or the
     rig's nodes composed in one ``rig_container``; the result's exit codes and CPU are per process.
+    ``intra_process`` (composed-all only): the container's messages handed over in process (default) or, False,
+    through DDS (:func:`process_specs`).
 
     ``placement`` (None: every node on this host, as before): where each node runs, e.g. a
     :class:`~ehas_bringup.hosts.LocalSplit`: ``start(name, env, run_dir)`` gives the node's command prefix and
@@ -521,7 +528,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     params = run_dir / 'params.yaml'
     _write_params(params, raw, specs)
     nodes = specs
-    specs = process_specs(nodes, arrangement)
+    specs = process_specs(nodes, arrangement, intra_process)
     clock = next(s.name for s in specs if s.name == 'plant' or 'plant' in s.hosts)   # the process that ends a run
     domain = private_domain_id()
     env = transport_env(_env(domain), transport or DEFAULT_TRANSPORT, run_dir)

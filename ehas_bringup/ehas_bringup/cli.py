@@ -159,16 +159,19 @@ def cmd_run(args: argparse.Namespace) -> int:
                 sys.stderr.write(f'run: --hosts {args.hosts}: {placement.describe()}\n')
             res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
                             duration=args.duration, progress=not args.json, arrangement=args.arrangement,
-                            placement=placement, message_path=args.message_path, transport=args.transport)
+                            placement=placement, message_path=args.message_path, transport=args.transport,
+                            intra_process=not args.no_intra_process)
     else:
         res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
                         duration=args.duration, progress=not args.json, arrangement=args.arrangement,
-                        message_path=args.message_path, transport=args.transport)
+                        message_path=args.message_path, transport=args.transport,
+                        intra_process=not args.no_intra_process)
     if record is not None:
         import shutil
         shutil.copy(res.run_dir / 'params.yaml', res.mcap.with_suffix('.params.yaml'))
     out: dict[str, Any] = {'run_dir': str(res.run_dir), 'mcap': str(res.mcap), 'mode': args.mode,
-                           'arrangement': args.arrangement, 'message_path': args.message_path,
+                           'arrangement': args.arrangement, 'intra_process': not args.no_intra_process,
+                           'message_path': args.message_path,
                            'transport': args.transport, 'hosts': args.hosts,
                            'ros_domain_id': res.domain_id, 'exit_codes': res.exit_codes, 'problems': res.problems,
                            'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks,
@@ -558,6 +561,9 @@ def build_parser() -> argparse.ArgumentParser:
                         'recorder its own: composed), or every node in it (composed-all); default: the rig '
                         f'file\'s graph.arrangement, else {DEFAULT_ARRANGEMENT} (the quadruped: composed-all; '
                         'README, "Arrangements")')
+    p.add_argument('--no-intra-process', action='store_true',
+                   help='composed-all: the messages between the hosted nodes through DDS too (the baseline; by '
+                        'default they are handed over in process while no reader outside has matched)')
     p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
                    help="the rig's Fast DDS transports on this host: loopback UDPv4 (default) or rmw_fastrtps' own "
                         "shared memory + UDP (README, \"Transports\"); --hosts sets its own")

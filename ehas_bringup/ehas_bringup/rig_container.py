@@ -2,7 +2,7 @@
 
 Usage::
 
-    ros2 run ehas_bringup rig_container NODE[:NAME] ... [--ros-args --params-file FILE -p use_sim_time:=true]
+    ros2 run ehas_bringup rig_container [--intra-process] NODE[:NAME] ... [--ros-args --params-file FILE ...]
 
 ``NODE`` is one of :data:`NODE_KINDS` (the executables of the same name: ``plant``, ``io_module``,
 ``valve_controller``, ``motion_planner``, ``forward_kinematics``, and ``recorder``, whose file is closed with
@@ -19,6 +19,11 @@ delivered in process (Fast DDS hands them over inside ``publish``), and the node
 io_module's cRIO loop, the planner's) run cooperatively on one shared period. Stop signals, the parent's
 death, a fatal error in any hosted node (every hosted node's outputs to their safe state, exit 2 or 1) and
 the end (when the first loop ends: the plant after its ticks) are :func:`ehas_plant.node_common.run_nodes`'s.
+
+``--intra-process`` (rclcpp's ``use_intra_process_comms``): a message one hosted node publishes for others is
+handed over in process, without the DDS publish and take, while no reader outside the process has matched
+its topic (:class:`ehas_plant.node_common.InProcessRoute`); the bringup asks for it in ``composed-all``, where
+the recorder is hosted too.
 """
 from __future__ import annotations
 
@@ -101,6 +106,11 @@ def main(args: list[str] | None = None) -> int:
     if not own or any(a in ('-h', '--help') for a in own):
         sys.stderr.write(__doc__.split('\n\n')[1] + '\n' if own else 'rig_container: no nodes given\n')
         return 0 if own else 2
+    in_process = '--intra-process' in own
+    own = [a for a in own if a != '--intra-process']
+    if not own:
+        sys.stderr.write('rig_container: no nodes given\n')
+        return 2
     try:
         nodes = parse_nodes(own)
     except ValueError as exc:
@@ -109,11 +119,11 @@ def main(args: list[str] | None = None) -> int:
     factories = [_factory(k, n) for k, n in nodes]
     profile = os.environ.get('EHAS_CONTAINER_PROFILE')   # a cProfile of the whole process, for docs/timing.md
     if not profile:
-        return run_nodes(factories, argv, order=chain_rank)
+        return run_nodes(factories, argv, order=chain_rank, in_process=in_process)
     import cProfile
     prof = cProfile.Profile()
     try:
-        return prof.runcall(run_nodes, factories, argv, order=chain_rank)
+        return prof.runcall(run_nodes, factories, argv, order=chain_rank, in_process=in_process)
     finally:
         prof.dump_stats(profile)
 

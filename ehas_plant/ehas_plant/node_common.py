@@ -399,7 +399,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None, *,
-              order: Callable[[Any], int] | None = None) -> int:
+              order: Callable[[Any], int] | None = None, in_process: bool = False) -> int:
     """:func:`run_node` for several nodes in one process (a container): init once, build every node, check
     their names once for the longest ``duplicate_check_window`` of them, take the process's scheduling once
     (the highest ``rt_priority`` asked, every thread if one asks ``rt_threads: all``), serve them all with one
@@ -409,7 +409,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     The same exit codes and stop behaviour as :func:`run_node`: 0 after a normal end (the first node whose
     loop returns, e.g. the plant after its ticks) or a stop signal; on a fatal error in any hosted node
     (construction, a callback, a loop) *every* hosted node's outputs go to their safe state (the failing node
-    first), each says so on /diagnostics, and the process exits 2 (rig/configuration error) or 1."""
+    first), each says so on /diagnostics, and the process exits 2 (rig/configuration error) or 1.
+    ``in_process``: messages between the hosted nodes are handed over without DDS (:class:`InProcessRoute`)."""
     import traceback
 
     from rclpy.duration import Duration
@@ -438,7 +439,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
                 f'container of {len(nodes)} nodes ({", ".join(n.get_name() for n in nodes)}): '
                 + enter_realtime(nodes[0], prio, cpus.pop() if len(cpus) == 1 else -1, every_thread=every))
         share_clock(nodes)
-        host = Host(nodes, order=order)
+        host = Host(nodes, order=order, in_process=in_process)
         for n in nodes:                     # built and served from here on, loop or none
             announce_ready(n)
         host.run()
@@ -549,6 +550,52 @@ def join_shared_input(node: Node, topic: str, callback: Callable[..., None], msg
 _HOSTED_INPUTS: list[dict[str, SharedInput]] = []
 
 
+class InProcessRoute:
+    """A topic's messages between the nodes of one container handed over in process, without DDS (issue 9):
+    rclcpp's intra-process communication, for the rig's serialized channel topics.
+
+    A container's hosted nodes publish and read the same topics; Fast DDS hands a message to a reader of the
+    same process inside ``publish`` but still costs the publish and the take (~30-45 us a message at the rig's
+    1 kHz rhythm, docs/timing.md). On a route that is *local*, :class:`FastSpin`'s wrapped ``publish`` queues
+    the serialized bytes with a message info (source and reception time = the publish time, as the synchronous
+    delivery gives) and :meth:`FastSpin.flush` hands them to every hosted reader of the topic in the chain
+    order, each node's time counted to it. The DDS entities stay: ``ros2 topic list/info`` and ``ros2 node
+    info`` show the same graph, and a message from another process (a tool's ``ros2 topic pub``, a fault test)
+    is taken from DDS as before.
+
+    A route is local when the container asks for it (``rig_container --intra-process``; the bringup does for
+    ``composed-all``, where every reader of the rig is hosted), every hosted reader of the topic takes
+    serialized CDR (a typed reader, e.g. the time sources' /clock, keeps DDS), the publisher is reliable or
+    every reader best effort, and no reader outside the process has matched (each publisher's matched count
+    is at most the hosted readers'). It is re-decided every service period (20 ms), so a ``ros2 topic echo``
+    that joins gets the topic through DDS from then on; it misses the history a transient-local writer would
+    have kept for it before (lockstep's QoS), which the rig's own readers never need: they are all hosted.
+    A message that is not ``bytes`` (typed message path) always goes via DDS."""
+
+    __slots__ = ('topic', 'send', 'publishers', 'readers', 'local', 'queue', 'dds')
+
+    def __init__(self, topic: str, send: Callable[[Any], None]) -> None:
+        self.topic = topic
+        self.send = send                 # the first publisher's own (DDS) publish
+        self.publishers: list[Any] = []
+        self.readers: list[Any] = []     # the hosted subscriptions of the topic
+        self.local = False
+        self.queue: list[tuple[bytes, dict]] = []
+        self.dds = False                 # something went to DDS since the last flush of the topic
+
+    def decide(self, enabled: bool) -> bool:
+        from rclpy.qos import ReliabilityPolicy
+        ok = enabled and bool(self.readers) and all(getattr(s, 'raw', False) for s in self.readers)
+        if ok:
+            reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in self.publishers)
+            ok = reliable or all(s.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for s in self.readers)
+        if ok:
+            hosted = len(self.readers)
+            ok = all(p.get_subscription_count() <= hosted for p in self.publishers)
+        self.local = ok
+        return ok
+
+
 class FastSpin:
     """Serve one or several nodes' subscriptions by taking messages directly; services and timers via executors.
 
@@ -577,7 +624,8 @@ class FastSpin:
     """
 
     def __init__(self, node: Node | Sequence[Node], service_period: float = 0.1,
-                 order: Callable[[Any], int] | None = None, full_period: float = 1e-3) -> None:
+                 order: Callable[[Any], int] | None = None, full_period: float = 1e-3,
+                 in_process: bool = False) -> None:
         from rclpy.executors import SingleThreadedExecutor
         self.nodes: list[Node] = [node] if isinstance(node, Node) else list(node)
         self.node = self.nodes[0]
@@ -606,6 +654,15 @@ class FastSpin:
         self._by_topic: dict[str, list[int]] = {}
         self._dirty: list[str] = []
         self._wrapped: set[int] = set()
+        #: deliver hosted-to-hosted messages without DDS (:class:`InProcessRoute`); off: every message via DDS
+        self.in_process = in_process and len(self.nodes) > 1
+        self._routes: dict[str, InProcessRoute] = {}
+        self._topic_of: list[str] = []
+        self._local_subs: set[int] = set()   # subscriptions of local routes
+        self.route_period = 0.1              # the routes re-decided (a reader outside matched or left)
+        self._next_routes = 0.0
+        self.outside_period = 0.01           # local routes' DDS queues taken (messages from other processes)
+        self._next_outside = 0.0
         self.taken = [0] * len(self.nodes)    # messages taken per node (its callbacks run), since creation
         # perf_counter_ns counters (docs/timing.md, what a tick costs): per node the takes that brought a message
         # and its callbacks; the empty takes that end each drain or find nothing; the executors (services)
@@ -634,6 +691,7 @@ class FastSpin:
         self._ws = self._impl.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.node.context.handle) \
             if self._subs else None
         self._by_topic = {}
+        self._topic_of = [s.topic_name for s in self._subs]
         if len(self.nodes) > 1:
             for j, s in enumerate(self._subs):
                 self._by_topic.setdefault(s.topic_name, []).append(j)
@@ -641,6 +699,9 @@ class FastSpin:
                 for pub in n.publishers:
                     if pub.topic_name in self._by_topic and id(pub) not in self._wrapped:
                         self._mark_on_publish(pub)
+            for topic, route in self._routes.items():
+                route.readers = [self._subs[j] for j in self._by_topic.get(topic, ())]
+            self.update_routes()
 
     def _share(self) -> None:
         """The shared inputs among the subscriptions (:class:`SharedInput`: one serving several hosted nodes):
@@ -673,14 +734,53 @@ class FastSpin:
             t = t1
 
     def _mark_on_publish(self, pub: Any) -> None:
-        """``pub.publish`` also marks its topic for :meth:`flush` (a hosted node takes it)."""
+        """``pub.publish`` also marks its topic for :meth:`flush` (a hosted node takes it); with
+        :attr:`in_process`, a serialized message goes to the topic's :class:`InProcessRoute` instead of DDS
+        while its route is local."""
         publish, topic, dirty = pub.publish, pub.topic_name, self._dirty
+        if not self.in_process:
+            def marked(msg: Any) -> None:
+                publish(msg)
+                dirty.append(topic)
+        else:
+            route = self._routes.get(topic)
+            if route is None:
+                route = self._routes[topic] = InProcessRoute(topic, publish)
+            route.publishers.append(pub)
 
-        def marked(msg: Any) -> None:
-            publish(msg)
-            dirty.append(topic)
+            def marked(msg: Any) -> None:
+                if route.local and msg.__class__ is bytes:
+                    t = time.time_ns()
+                    route.queue.append((msg, {'source_timestamp': t, 'received_timestamp': t}))
+                else:
+                    publish(msg)
+                    route.dds = True
+                dirty.append(topic)
         pub.publish = marked
         self._wrapped.add(id(pub))
+
+    def update_routes(self) -> None:
+        """Re-decide each :class:`InProcessRoute` (local, or via DDS while a reader outside this process has
+        matched); pending messages are delivered first, so a route never changes with messages in it."""
+        if not self._routes:
+            return
+        if self._dirty:
+            self.flush()
+        for route in self._routes.values():
+            route.decide(self.in_process)
+        self._local_subs = {j for t, r in self._routes.items() if r.local for j in self._by_topic.get(t, ())}
+
+    def route_by_dds(self) -> None:
+        """Every route via DDS from now on, and what is still queued in process published to DDS (in order):
+        at a container's end or fatal error, so that the last samples and the safe-state outputs reach the
+        readers' DDS queues, which the recorder drains when it closes."""
+        self.in_process = False
+        self._local_subs = set()
+        for route in self._routes.values():
+            route.local = False
+            queued, route.queue = route.queue, []
+            for msg, _info in queued:
+                route.send(msg)
 
     def _refresh_kinds(self) -> None:
         from rclpy.subscription import Subscription
@@ -738,22 +838,65 @@ class FastSpin:
             self._fan_out(j, taken[0], taken[1])
             n += 1
 
-    def _take_all(self) -> int:
+    def _take_all(self, outside: bool = True) -> int:
+        """Take every subscription's DDS queue; ``outside`` False: not those of local in-process routes (only
+        a message from another process can be there, taken every ``outside_period``)."""
         n = 0
+        skip = () if outside else self._local_subs
         for j in range(len(self._subs)):
-            n += self._take(j)
+            if j not in skip:
+                n += self._take(j)
         return n
 
     def flush(self) -> int:
-        """Deliver what the hosted nodes published to the hosted subscribers (until nothing is left)."""
+        """Deliver what the hosted nodes published to the hosted subscribers (until nothing is left): a
+        topic's DDS queue is taken if something went to it, then its in-process messages are handed over."""
         n = 0
-        dirty, by_topic = self._dirty, self._by_topic
+        dirty, by_topic, routes, topic_of = self._dirty, self._by_topic, self._routes, self._topic_of
         while dirty:
             topics = set(dirty)
             dirty.clear()
+            batches: dict[str, list[tuple[bytes, dict]]] = {}
+            via_dds = set()
+            for t in topics:
+                route = routes.get(t)
+                if route is None:
+                    via_dds.add(t)
+                    continue
+                if route.queue:
+                    batches[t], route.queue = route.queue, []
+                if route.dds:
+                    route.dds = False
+                    via_dds.add(t)
             for j in sorted(k for t in topics for k in by_topic.get(t, ())):
-                n += self._take(j)
+                topic = topic_of[j]
+                if topic in via_dds:
+                    n += self._take(j)
+                batch = batches.get(topic)
+                if batch:
+                    n += self._deliver(j, batch)
         return n
+
+    def _deliver(self, j: int, batch: list[tuple[bytes, dict]]) -> int:
+        """In-process messages of subscription j's topic to its callback(s), as :meth:`_take` would."""
+        if j in self.shared:
+            for msg, info in batch:
+                self._fan_out(j, msg, info)
+            return len(batch)
+        callback, with_info, owner = self._subs[j].callback, self._with_info[j], self._owner[j]
+        t0 = time.perf_counter_ns()
+        try:
+            for msg, info in batch:
+                if with_info:
+                    callback(msg, info)
+                else:
+                    callback(msg)
+        except Exception as exc:
+            _blame(exc, self.nodes[owner])
+            raise
+        self.taken[owner] += len(batch)
+        self.busy_ns[owner] += time.perf_counter_ns() - t0
+        return len(batch)
 
     def _serve(self) -> None:
         """Services and timers of one node (round robin) through its executor."""
@@ -771,22 +914,44 @@ class FastSpin:
         """True when :meth:`spin_once` would also look at every subscription (messages from other processes)."""
         return time.monotonic() >= self._next_full or time.monotonic() >= self._next_service
 
-    def spin_once(self, timeout_sec: float) -> int:
-        """Dispatch every queued message; if none and ``timeout_sec`` > 0, block for the next. Returns the count."""
+    def serve_due(self) -> bool:
+        """True when the next node's services and timers are due (:meth:`serve`)."""
+        return time.monotonic() >= self._next_service
+
+    def serve_overdue(self) -> bool:
+        """True when they have waited :data:`SERVICE_OVERDUE_S` past due (a timed loop without slack)."""
+        return time.monotonic() >= self._next_service + SERVICE_OVERDUE_S
+
+    def serve(self) -> None:
+        """One node's services and timers (round robin, through its executor); the subscriptions re-read if
+        they changed, and the in-process routes re-decided every ``route_period``."""
+        now = time.monotonic()
+        self._next_service = now + self.service_period
+        self._serve()
+        if self._ws is None or self._n_subs() != len(self._subs):
+            self._refresh()
+        elif self._routes and now >= self._next_routes:
+            self._next_routes = now + self.route_period
+            self.update_routes()
+
+    def spin_once(self, timeout_sec: float, serve: bool = True) -> int:
+        """Dispatch every queued message; if none and ``timeout_sec`` > 0, block for the next. Returns the count.
+        ``serve`` False: not the services and timers even when due (a timed loop calls :meth:`serve` in its
+        period's slack instead)."""
         if self._impl is None:
             self.executors[self._service_next].spin_once(timeout_sec=timeout_sec / len(self.executors))
             self._service_next = (self._service_next + 1) % len(self.executors)
             return 0
         now = time.monotonic()
-        if now >= self._next_service:
-            self._next_service = now + self.service_period
-            self._serve()
-            if self._ws is None or self._n_subs() != len(self._subs):
-                self._refresh()
+        if serve and now >= self._next_service:
+            self.serve()
         n = self.flush() if self._dirty else 0
         if not n or now >= self._next_full:
             self._next_full = now + self.full_period
-            n += self._take_all()
+            outside = now >= self._next_outside
+            if outside:
+                self._next_outside = now + self.outside_period
+            n += self._take_all(outside)
             n += self.flush()
         if n or timeout_sec <= 0.0:
             return n
@@ -816,6 +981,12 @@ def _blame(exc: BaseException, node: Node) -> None:
             pass
 
 
+#: a timed loop serves the nodes' services and timers when this much of its period is left (an executor call
+#: costs ~0.3 ms here, docs/timing.md) ...
+SERVICE_SLACK_S = 0.4e-3
+#: ... or when they are this late (a loop with no slack still answers ``ros2 param`` within about a second)
+SERVICE_OVERDUE_S = 0.25
+
 #: yielded by a node's loop (:meth:`RigNode.loop`): wait for the next period deadline; the loop is resumed
 #: after it (and a pass over every subscription) with True, or False when the deadline was already missed
 TICK = object()
@@ -843,9 +1014,9 @@ class Host:
     """
 
     def __init__(self, nodes: Sequence[Node], order: Callable[[Any], int] | None = None,
-                 service_period: float = 0.1) -> None:
+                 service_period: float = 0.1, in_process: bool = False) -> None:
         self.nodes = list(nodes)
-        self.spinner = FastSpin(self.nodes, service_period=service_period, order=order)
+        self.spinner = FastSpin(self.nodes, service_period=service_period, order=order, in_process=in_process)
         self.spinner.refresh()
         for n in self.nodes:
             n.spinner = self.spinner       # a loop that destroys a subscription calls node.spinner.refresh()
@@ -862,6 +1033,8 @@ class Host:
             self._run(tasks, period)
         finally:
             self._end(tasks)
+            # what the last pass left in process, and everything from now on (safe states, finish), via DDS
+            self.spinner.route_by_dds()
 
     def _end(self, tasks: list[tuple[int, Any]]) -> None:
         """After a stop, resume each loop that is still there so that it sees ``running()`` False and ends as
@@ -936,11 +1109,15 @@ class Host:
                 self.wait_ns += time.perf_counter_ns() - t0
                 self.periods += 1
                 self.missed += not ok
-                sp.spin_once(0.0)
+                sp.spin_once(0.0, serve=False)
                 for t, g in ticking:
                     if not step(t, g, ok):
                         return
                     sp.flush()
+                # services and timers (~0.3 ms an executor call) in the period's slack, so that they do not
+                # push the next tick past its deadline; without slack for SERVICE_OVERDUE_S, anyway
+                if sp.serve_due() and (deadlines.slack() > SERVICE_SLACK_S or sp.serve_overdue()):
+                    sp.serve()
                 if not running():
                     return
             else:
@@ -1192,6 +1369,10 @@ class Deadlines:
     def __init__(self, period: float) -> None:
         self.period = period
         self.next = time.perf_counter()
+
+    def slack(self) -> float:
+        """Seconds left until the next deadline (after :meth:`wait`: of the period running now)."""
+        return self.next + self.period - time.perf_counter()
 
     def wait(self) -> bool:
         self.next += self.period
