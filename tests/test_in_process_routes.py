@@ -165,3 +165,15 @@ def test_off_without_in_process_and_only_composed_all_asks_for_it():
     assert '--intra-process' not in process_specs(specs, 'composed-all', intra_process=False)[-1].hosts
     specs = _node_specs(rig, 'lockstep', 10, '/tmp/x.mcap', 0, arrangement='composed')
     assert '--intra-process' not in process_specs(specs, 'composed')[-1].hosts
+
+
+def test_the_hosted_recorder_reads_sim_time_from_its_own_clock_messages():
+    """recorder_node.clock_message_ns: the time of a serialized rosgraph_msgs/Clock, as rclpy's Time."""
+    from rclpy.serialization import serialize_message
+    from rclpy.time import Time
+    from rosgraph_msgs.msg import Clock
+    from ehas_bringup.recorder_node import clock_message_ns
+    for sec, nanosec in ((0, 0), (12, 345_678), (2**31 - 1, 999_999_999)):
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = sec, nanosec
+        assert clock_message_ns(serialize_message(msg)) == Time.from_msg(msg.clock).nanoseconds

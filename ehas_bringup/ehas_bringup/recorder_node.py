@@ -63,7 +63,11 @@ time of the sample (``received_timestamp`` of its message info, system
 clock; the time the callback ran where the middleware gives none), so a
 batch's messages keep their own arrival times; with ``use_sim_time``,
 ``self.get_clock().now()`` taken in the subscription callback: the
-simulation time from ``/clock`` (0 until the first ``/clock`` arrives).
+simulation time from ``/clock`` (0 until the first ``/clock`` arrives);
+hosted in a container that serves ``/clock`` to its time sources before the
+recorder (the recorder is its last node), the same time is read from the
+recorder's own ``/clock`` messages instead (a clock read per message, ~6 us,
+was a tenth of a twelve-valve lockstep tick).
 Within a batch the messages are written topic by topic, so log times in
 the file are not in write order; readers order them by the chunk indexes.
 The publish time (MCAP ``publish_time``, rosbag2's ``send_timestamp``) is
@@ -91,6 +95,7 @@ attachments and the rig description; ``ehas repair`` rebuilds its summary, index
 """
 from __future__ import annotations
 
+import struct
 import sys
 import threading
 
@@ -215,6 +220,8 @@ class RecorderNode(Node):
             raise ConfigError(f'recorder.output: {exc}') from exc
         self._lock = threading.Lock()
         self.hosted = False      # run_nodes: served by a container's loop with other nodes (rig_container)
+        #: hosted with use_sim_time: the newest /clock time this recorder recorded (its log times), else None
+        self._sim_now: int | None = None
         self._closed = False
         self._subscriptions_by_topic: dict[str, object] = {}
         self._skipped: set[str] = set()
@@ -336,8 +343,13 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
         if self._closed:
             return
-        received = 0 if self._sim_time else received_ns(info)
-        now_ns = received if received > 0 else self.get_clock().now().nanoseconds
+        if self._sim_time:
+            if topic == '/clock' and self.hosted:
+                self._sim_now = clock_message_ns(data)
+            now_ns = self.get_clock().now().nanoseconds if self._sim_now is None else self._sim_now
+        else:
+            received = received_ns(info)
+            now_ns = received if received > 0 else self.get_clock().now().nanoseconds
         source = info.get('source_timestamp') if info else None
         try:
             self._writer.write(topic, data, now_ns, source if source and source > 0 else now_ns)
@@ -415,6 +427,13 @@ class RecorderNode(Node):
     def destroy_node(self):
         self.close()
         return super().destroy_node()
+
+
+def clock_message_ns(data: bytes) -> int:
+    """The time [ns] of a serialized ``rosgraph_msgs/Clock`` (CDR: the 4-byte encapsulation header, then
+    ``int32 sec``, ``uint32 nanosec`` in its byte order)."""
+    sec, nanosec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 def main(args=None) -> int:

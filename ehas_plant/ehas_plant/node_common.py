@@ -307,14 +307,21 @@ def share_clock(nodes: Sequence[Node]) -> int:
     ``rosgraph_msgs/Clock`` every tick: ~10 us a node). Every node's clock reads the same time at the same
     moment as before (the time sources' readers were adjacent in a pass: /clock has one rank,
     ``ehas_bringup.rig_container.chain_rank``). ``use_sim_time`` is read-only on the rig's nodes, so the
-    sharing holds for the process's life. Returns the readers removed. Uses rclpy's ``Node._time_source`` (rclpy 7.1); a node without it keeps its own."""
-    sim = [n for n in nodes if getattr(getattr(n, '_time_source', None), 'ros_time_is_active', False)]
+    sharing holds for the process's life. Returns the readers removed.
+
+    The hosted nodes then share the first one's ROS clock object as well (``get_clock()`` returns it): one
+    ``set_ros_time_override`` per /clock message instead of one per node (~2.5 us each, 17 a tick on the
+    quadruped). The rig's nodes make no timers on their ROS clock (the recorder's run on the steady clock),
+    so no timer is left on a clock that no longer moves. Uses rclpy's ``Node._time_source`` and
+    ``Node._clock`` (rclpy 7.1); a node without them keeps its own."""
+    sim = [n for n in nodes if getattr(getattr(n, '_time_source', None), 'ros_time_is_active', False)
+           and hasattr(n, '_clock')]
     if len(sim) < 2:
         return 0
-    lead = sim[0]._time_source
+    clock = sim[0].get_clock()
     for n in sim[1:]:
         n._time_source.detach_node()        # destroys its /clock subscription
-        lead.attach_clock(n.get_clock())
+        n._clock = clock
     return len(sim) - 1
 
 
@@ -648,6 +655,7 @@ class FastSpin:
             self._impl = None
         self._subs: list[Any] = []
         self.shared: dict[int, SharedInput] = {}
+        self._member_cache: dict[int, tuple[int, list[tuple[Callable[..., None], int, bool]]]] = {}
         self._index: dict[int, int] = {}
         self._with_info: list[bool] = []
         self._owner: list[int] = []
@@ -708,18 +716,28 @@ class FastSpin:
         ``self.shared[j]`` = the entry behind subscription j, for :meth:`_take_shared` (its members are read at
         each message: a node may join it later, as the recorder does when it finds the topic)."""
         self.shared = {}
+        self._member_cache = {}
         self._index = {id(n): i for i, n in enumerate(self.nodes)}
         for j, sub in enumerate(self._subs):
             entry = getattr(sub.callback, '__self__', None)
             if isinstance(entry, SharedInput):
                 self.shared[j] = entry
 
+    def _members(self, j: int) -> list[tuple[Callable[..., None], int, bool]]:
+        """Entry j's members as (callback, hosted node index, with info), rebuilt when one joined."""
+        entry = self.shared[j]
+        cached = self._member_cache.get(j)
+        if cached is None or cached[0] != len(entry.members):
+            lead = self._owner[j]
+            cached = self._member_cache[j] = (len(entry.members), [
+                (callback, self._index.get(id(node), lead), with_info) for callback, node, with_info in entry.members])
+        return cached[1]
+
     def _fan_out(self, j: int, msg: Any, info: Any) -> None:
         """Entry j's message to every hosted callback that shares it, each one's time to its own node."""
-        busy, taken, index, lead = self.busy_ns, self.taken, self._index, self._owner[j]
-        t = time.perf_counter_ns()
-        for callback, node, with_info in self.shared[j].members:
-            owner = index.get(id(node), lead)
+        busy, taken, clock = self.busy_ns, self.taken, time.perf_counter_ns
+        t = clock()
+        for callback, owner, with_info in self._members(j):
             try:
                 if with_info:
                     callback(msg, info)
@@ -728,7 +746,7 @@ class FastSpin:
             except Exception as exc:
                 _blame(exc, self.nodes[owner])
                 raise
-            t1 = time.perf_counter_ns()
+            t1 = clock()
             busy[owner] += t1 - t
             taken[owner] += 1
             t = t1
@@ -854,6 +872,18 @@ class FastSpin:
         n = 0
         dirty, by_topic, routes, topic_of = self._dirty, self._by_topic, self._routes, self._topic_of
         while dirty:
+            if len(dirty) == 1 and dirty[0] in routes:     # the common case: one topic, one route
+                t = dirty.pop()
+                route, js = routes[t], by_topic.get(t, ())
+                batch, route.queue = route.queue, []
+                via = route.dds
+                route.dds = False
+                for j in js:
+                    if via:
+                        n += self._take(j)
+                    if batch:
+                        n += self._deliver(j, batch)
+                continue
             topics = set(dirty)
             dirty.clear()
             batches: dict[str, list[tuple[bytes, dict]]] = {}
