@@ -66,10 +66,11 @@ def kill_all(procs: list[tuple[int, str]], marker: str) -> None:
 
 
 def wait_for_clock(runs_dir: Path, proc: subprocess.Popen, timeout: float = 120.0) -> Path:
-    """The run folder under ``runs_dir`` once its plant has started the clock (the graph is up)."""
+    """The run folder under ``runs_dir`` once its plant has started the clock (the graph is up); the plant's log
+    is its own or, composed, the container's."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        for log in runs_dir.glob('*/logs/plant.log'):
+        for log in [*runs_dir.glob('*/logs/plant.log'), *runs_dir.glob('*/logs/rig_container.log')]:
             if b'starting the clock' in log.read_bytes():
                 return log.parent.parent
         if proc.poll() is not None:

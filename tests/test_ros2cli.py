@@ -236,3 +236,44 @@ def test_setup_bash_in_a_clean_shell_gives_a_ros_environment(ros2cli_bin):
     assert 'IMPORTS OK' in lines
     assert 'float64[] position' in proc.stdout
     assert 'ehas_plant plant' in lines and 'ehas_plant io_module' in lines
+
+
+def test_the_tools_see_a_composed_all_rig_whose_messages_stay_in_process(ros2cli_bin, tmp_path):
+    """composed-all hands its messages over in process (node_common.InProcessRoute) while no reader outside has
+    matched: ``ros2 topic echo`` joining then gets the topic through DDS, ``ros2 param get`` is answered (the
+    services run in the timed loop's slack), and the recording still has one message per tick."""
+    from rosbags.highlevel import AnyReader
+    domain = fresh_domain()
+    env = _ros2_env(ros2cli_bin, domain)
+    proc = subprocess.Popen([str(ROOT / 'ehas'), 'run', '--mode', 'realtime', '--duration', '600', '--no-plots',
+                             '--json', '--arrangement', 'composed-all', '--runs-dir', str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            start_new_session=True)
+    state = {'env': env}
+    try:
+        run_dir = wait_for_clock(tmp_path, proc)
+        args = ['echo', '/ehas/measurements', '--once', '--no-lost-messages', '--no-daemon', '--spin-time', '3']
+        msg = yaml.safe_load(_run(state, 'ros2', 'topic', *args).split('---')[0])
+        assert msg['name'] == ['cylinder/position', 'pump/pressure', 'pump/flow'] and len(msg['position']) == 3
+        out = _run(state, 'ros2', 'param', 'get', '/io_module', 'mode', '--no-daemon', '--spin-time', '3')
+        assert _answer(out) == ['String value is: realtime'], out
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+        res = json.loads(out)
+        assert res['problems'] == ['stopped by SIGINT'], (res['problems'], err)
+        assert res['exit_codes'] == {'rig_container': 0}
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        subprocess.run(['ros2', 'daemon', 'stop'], env=env, capture_output=True, timeout=60)
+        kill_all(processes_of_run(domain, str(tmp_path)), str(tmp_path))
+    counts = {}
+    with AnyReader([run_dir / 'run.mcap']) as reader:
+        for conn in reader.connections:
+            counts[conn.topic] = conn.msgcount
+    ticks = counts['/ehas/sensors']
+    assert ticks > 500
+    for topic in ('/ehas/measurements', '/ehas/cylinder/command', '/ehas/plant/state'):
+        assert abs(counts[topic] - ticks) <= 2, counts      # the last tick's answers may follow the stop
+    assert counts['/ehas/coil'] >= ticks - 2, counts       # the cRIO loop's coil also runs before the clock
