@@ -5,7 +5,7 @@ Each case runs two small nodes in one process: ``probe_a`` has a 1 kHz loop (yie
 publishes a JointState, ``probe_b`` takes it in a callback; both have a ``safe_state``. A fatal error in
 either (in a loop or in a callback) puts *both* in their safe state, the failing one first, and exits
 non-zero (1, or 2 for a RigError); a stop signal ends both with 0; both names are on the graph; a message
-between them is delivered in the same period (in process).
+between them is delivered in the same period (in process), through DDS or, with ``in_process``, without it.
 """
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ NODES = textwrap.dedent('''
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
     from ehas_plant.errors import RigError
+    from rclpy.serialization import serialize_message
     from ehas_plant.node_common import REALTIME_QOS, TICK, channels_msg, run_nodes, running
 
     class A(Node):
@@ -37,8 +38,12 @@ NODES = textwrap.dedent('''
             k = 0
             print('UP', flush=True)
             while running():
-                self.pub.publish(channels_msg(['a/x'], [float(k)], k))
+                msg = channels_msg(['a/x'], [float(k)], k)
+                self.pub.publish(serialize_message(msg) if IN_PROCESS else msg)
                 k += 1
+                if k == 100:
+                    route = self.spinner._routes.get('/probe/x')
+                    print('ROUTE', route is not None and route.local, flush=True)
                 if MODE == 'fail_loop' and k == 200:
                     raise RuntimeError('injected fault in a loop')
                 yield TICK
@@ -51,7 +56,7 @@ NODES = textwrap.dedent('''
             super().__init__('probe_b')
             self.taken = 0
             self.same_period = 0
-            self.create_subscription(JointState, '/probe/x', self.on_msg, REALTIME_QOS)
+            self.create_subscription(JointState, '/probe/x', self.on_msg, REALTIME_QOS, raw=IN_PROCESS)
         def on_msg(self, msg):
             self.taken += 1
             if MODE == 'fail_callback' and self.taken == 200:
@@ -63,8 +68,11 @@ NODES = textwrap.dedent('''
 ''')
 
 
-def _start(mode: str, domain: int) -> subprocess.Popen:
-    code = f'MODE = {mode!r}\n' + NODES + '\nraise SystemExit(run_nodes([A, B], []))\n'
+def _start(mode: str, domain: int, in_process: bool = False) -> subprocess.Popen:
+    """``in_process``: A publishes serialized bytes, B reads them raw, and the container hands them over
+    without DDS (node_common.InProcessRoute)."""
+    code = (f'MODE = {mode!r}\nIN_PROCESS = {in_process!r}\n' + NODES
+            + f'\nraise SystemExit(run_nodes([A, B], [], in_process={in_process!r}))\n')
     env = dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     return subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, start_new_session=True)
@@ -82,9 +90,10 @@ def _wait_up(proc: subprocess.Popen, timeout: float = 60.0) -> None:
     pytest.fail(f'the container did not come up: {proc.stderr.read()}')
 
 
+@pytest.mark.parametrize('in_process', [False, True])
 @pytest.mark.parametrize('mode, code, culprit', [('fail_loop', 1, 'probe_a'), ('fail_callback', 2, 'probe_b')])
-def test_a_fatal_error_in_one_hosted_node_puts_every_node_safe(mode, code, culprit):
-    proc = _start(mode, fresh_domain())
+def test_a_fatal_error_in_one_hosted_node_puts_every_node_safe(mode, code, culprit, in_process):
+    proc = _start(mode, fresh_domain(), in_process)
     _wait_up(proc)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
@@ -95,15 +104,17 @@ def test_a_fatal_error_in_one_hosted_node_puts_every_node_safe(mode, code, culpr
     assert f'[fatal] {culprit}: ' in err, err
 
 
+@pytest.mark.parametrize('in_process', [False, True])
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_a_stop_signal_ends_every_hosted_node_with_exit_0(sig):
-    proc = _start('run', fresh_domain())
+def test_a_stop_signal_ends_every_hosted_node_with_exit_0(sig, in_process):
+    proc = _start('run', fresh_domain(), in_process)
     _wait_up(proc)
     time.sleep(0.5)
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     assert 'A ENDED' in out and 'SAFE' not in out, out
+    assert f'ROUTE {in_process}' in out, out                      # handed over in process, or through DDS
     taken = int(out.split('TAKEN')[1].split()[0])
     sent = int(out.split('A ENDED')[1].split()[0])
     # in process, every message published by one hosted node reached the other (reliable, delivered in-period)
