@@ -127,14 +127,13 @@ def test_options_survive_a_later_override_and_a_second_options_call():
 
 
 def test_the_rig_file_names_its_default_arrangement():
-    """Section ``graph``: the quadruped runs composed-all unless --arrangement says otherwise (issue 10: the
-    arrangement the scaling work chose for twelve valves); the other rigs keep process-per-node; a bad value is
-    refused by name. ``config show`` documents the key."""
+    """Section ``graph``: the quadruped and the serial leg run composed-all unless --arrangement says otherwise
+    (issues 10 and 8: twelve valves, and the leg's seven 1 kHz nodes, do not fit two cores as processes); the
+    single cylinder keeps process-per-node; a bad value is refused by name. ``config show`` documents the key."""
     from ehas_bringup.bringup import ARRANGEMENTS, DEFAULT_ARRANGEMENT
     from ehas_plant.node_parameters import rig_key_meta
-    assert load_rig('quadruped').graph.arrangement == 'composed-all'
-    assert load_rig('serial_leg').graph.arrangement == load_rig('single_cylinder').graph.arrangement == \
-        DEFAULT_ARRANGEMENT == 'process-per-node'
+    assert load_rig('quadruped').graph.arrangement == load_rig('serial_leg').graph.arrangement == 'composed-all'
+    assert load_rig('single_cylinder').graph.arrangement == DEFAULT_ARRANGEMENT == 'process-per-node'
     assert 'composed-all' in ARRANGEMENTS
     with pytest.raises(ConfigError, match="graph.arrangement"):
         load_rig('single_cylinder').with_overrides({'graph.arrangement': 'one-big-process'})

@@ -129,6 +129,10 @@ actuators:
   - name: lower         # knee cylinder C_l
   - name: upper         # hip cylinder C_u
 
+graph:                  # how ./ehas run places the nodes (--arrangement overrides): seven 1 kHz nodes in one container
+  arrangement: composed-all   # (issue 8: a process each took 1.81 cores of 2 and missed 2.6-4.5 % of its ticks;
+                              # composed-all 998.6-999.1 Hz, 0.09-0.14 %, 0.65-0.67 cores: docs/timing.md)
+
 controller:
   type: pid
   gain_sets:            # [T] spec 3.5: one set per law, both valves, RCGA minimising IAE_f on the 70 mm vertical

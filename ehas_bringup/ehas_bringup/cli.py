@@ -150,7 +150,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     record = Path(args.record).resolve() if args.record else None
     from .hosts import parse_hosts
     placement = parse_hosts(args.hosts)
-    args.arrangement = args.arrangement or rig.graph.arrangement
+    # a split runs a process per node (a container cannot be split): the default then, whatever the rig's
+    args.arrangement = args.arrangement or ('process-per-node' if placement is not None else rig.graph.arrangement)
     if placement is not None and args.arrangement != 'process-per-node':
         raise RigError('--hosts needs --arrangement process-per-node (a composed container cannot be split)')
     if placement is not None:
