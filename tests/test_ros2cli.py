@@ -81,11 +81,16 @@ def rig(ros2cli_bin, tmp_path_factory):
         state['run_dir'] = wait_for_clock(runs, proc)
         yield state
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        subprocess.run(['ros2', 'daemon', 'stop'], env=env, capture_output=True, timeout=60)
-        kill_all(processes_of_run(domain, str(runs)), str(runs))
+        _stop_rig(proc, env, domain, runs)
+
+
+def _stop_rig(proc, env, domain, runs) -> None:
+    """A rig's bringup killed if it still runs, the ros2 daemon stopped, the run's nodes gone."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    subprocess.run(['ros2', 'daemon', 'stop'], env=env, capture_output=True, timeout=60)
+    kill_all(processes_of_run(domain, str(runs)), str(runs))
 
 
 def _run(rig, *cmd, timeout=240):   # generous: a CLI start took 20-60 s at load average 14-29
@@ -263,11 +268,7 @@ def test_the_tools_see_a_composed_all_rig_whose_messages_stay_in_process(ros2cli
         assert res['problems'] == ['stopped by SIGINT'], (res['problems'], err)
         assert res['exit_codes'] == {'rig_container': 0}
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        subprocess.run(['ros2', 'daemon', 'stop'], env=env, capture_output=True, timeout=60)
-        kill_all(processes_of_run(domain, str(tmp_path)), str(tmp_path))
+        _stop_rig(proc, env, domain, tmp_path)
     counts = {}
     with AnyReader([run_dir / 'run.mcap']) as reader:
         for conn in reader.connections:

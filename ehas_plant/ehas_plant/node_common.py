@@ -735,9 +735,13 @@ class FastSpin:
 
     def _fan_out(self, j: int, msg: Any, info: Any) -> None:
         """Entry j's message to every hosted callback that shares it, each one's time to its own node."""
+        self._dispatch(self._members(j), msg, info)
+
+    def _dispatch(self, members: Sequence[tuple[Callable[..., None], int, bool]], msg: Any, info: Any) -> None:
+        """``msg`` to each (callback, hosted node index, with info) in turn, each one's time to its own node."""
         busy, taken, clock = self.busy_ns, self.taken, time.perf_counter_ns
         t = clock()
-        for callback, owner, with_info in self._members(j):
+        for callback, owner, with_info in members:
             try:
                 if with_info:
                     callback(msg, info)
@@ -909,23 +913,10 @@ class FastSpin:
 
     def _deliver(self, j: int, batch: list[tuple[bytes, dict]]) -> int:
         """In-process messages of subscription j's topic to its callback(s), as :meth:`_take` would."""
-        if j in self.shared:
-            for msg, info in batch:
-                self._fan_out(j, msg, info)
-            return len(batch)
-        callback, with_info, owner = self._subs[j].callback, self._with_info[j], self._owner[j]
-        t0 = time.perf_counter_ns()
-        try:
-            for msg, info in batch:
-                if with_info:
-                    callback(msg, info)
-                else:
-                    callback(msg)
-        except Exception as exc:
-            _blame(exc, self.nodes[owner])
-            raise
-        self.taken[owner] += len(batch)
-        self.busy_ns[owner] += time.perf_counter_ns() - t0
+        members = self._members(j) if j in self.shared else (
+            (self._subs[j].callback, self._owner[j], self._with_info[j]),)
+        for msg, info in batch:
+            self._dispatch(members, msg, info)
         return len(batch)
 
     def _serve(self) -> None:
