@@ -312,17 +312,13 @@ def share_clock(nodes: Sequence[Node]) -> int:
     The hosted nodes then share the first one's ROS clock object as well (``get_clock()`` returns it): one
     ``set_ros_time_override`` per /clock message instead of one per node (~2.5 us each, 17 a tick on the
     quadruped). The rig's nodes make no timers on their ROS clock (the recorder's run on the steady clock),
-    so no timer is left on a clock that no longer moves. Uses rclpy's ``Node._time_source`` and
-    ``Node._clock`` (rclpy 7.1); a node without them keeps its own."""
-    sim = [n for n in nodes if getattr(getattr(n, '_time_source', None), 'ros_time_is_active', False)
-           and hasattr(n, '_clock')]
+    so no timer is left on a clock that no longer moves. Uses rclpy's private time source and clock
+    (:func:`ehas_plant.rclpy_private.share_clock_of`); a node without them keeps its own."""
+    from .rclpy_private import share_clock_of
+    sim = [n for n in nodes if getattr(getattr(n, '_time_source', None), 'ros_time_is_active', False)]
     if len(sim) < 2:
         return 0
-    clock = sim[0].get_clock()
-    for n in sim[1:]:
-        n._time_source.detach_node()        # destroys its /clock subscription
-        n._clock = clock
-    return len(sim) - 1
+    return sum(share_clock_of(n, sim[0]) for n in sim[1:])
 
 
 def _teardown(nodes: Sequence[Node], code: int, what: str) -> None:
@@ -616,8 +612,9 @@ class FastSpin:
     The nodes' services (parameters) and timers are served by one
     SingleThreadedExecutor per node, one node every ``service_period / len(nodes)``
     seconds (at least 20 ms apart: one executor call costs ~0.3 ms). The wait set
-    comes from rclpy's implementation module (private API of the pinned rclpy
-    7.1); without it, everything falls back to the executors.
+    and the direct takes are private API of the pinned rclpy 7.1, gathered in
+    :mod:`ehas_plant.rclpy_private` (whose test fails when rclpy changes them);
+    without the wait set, everything falls back to the executors.
 
     Several nodes (a container, :class:`Host`): ``order(subscription) -> int`` sorts the subscriptions (the
     rig's chain order, so that one pass carries a tick through every hop), and a message one hosted node
@@ -648,11 +645,8 @@ class FastSpin:
         self.order = order
         self.full_period = full_period
         self._next_full = 0.0
-        try:
-            from rclpy.impl.implementation_singleton import rclpy_implementation
-            self._impl = rclpy_implementation if hasattr(rclpy_implementation, 'WaitSet') else None
-        except ImportError:  # pragma: no cover - other rclpy versions
-            self._impl = None
+        from .rclpy_private import wait_set_class
+        self._wait_set = wait_set_class()        # private rclpy (ehas_plant.rclpy_private); None: the executors
         self._subs: list[Any] = []
         self.shared: dict[int, SharedInput] = {}
         self._member_cache: dict[int, tuple[int, list[tuple[Callable[..., None], int, bool]]]] = {}
@@ -682,7 +676,7 @@ class FastSpin:
 
     def refresh(self) -> None:
         """Re-read the nodes' subscriptions (call after destroying one)."""
-        if self._impl is not None:
+        if self._wait_set is not None:
             self._refresh()
 
     def _n_subs(self) -> int:
@@ -696,7 +690,7 @@ class FastSpin:
         self._owner = [i for _, i in pairs]
         self._refresh_kinds()
         self._share()
-        self._ws = self._impl.WaitSet(len(self._subs), 0, 0, 0, 0, 0, self.node.context.handle) \
+        self._ws = self._wait_set(len(self._subs), 0, 0, 0, 0, 0, self.node.context.handle) \
             if self._subs else None
         self._by_topic = {}
         self._topic_of = [s.topic_name for s in self._subs]
@@ -805,9 +799,8 @@ class FastSpin:
                 route.send(msg)
 
     def _refresh_kinds(self) -> None:
-        from rclpy.subscription import Subscription
-        self._with_info = [getattr(s, '_callback_type', None) is Subscription.CallbackType.WithMessageInfo
-                           for s in self._subs]
+        from .rclpy_private import takes_message_info
+        self._with_info = [takes_message_info(s) for s in self._subs]
 
     def _take(self, j: int) -> int:
         if j in self.shared:
@@ -959,7 +952,7 @@ class FastSpin:
         """Dispatch every queued message; if none and ``timeout_sec`` > 0, block for the next. Returns the count.
         ``serve`` False: not the services and timers even when due (a timed loop calls :meth:`serve` in its
         period's slack instead)."""
-        if self._impl is None:
+        if self._wait_set is None:
             self.executors[self._service_next].spin_once(timeout_sec=timeout_sec / len(self.executors))
             self._service_next = (self._service_next + 1) % len(self.executors)
             return 0
