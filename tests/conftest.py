@@ -50,6 +50,20 @@ def path_without_ros2(path: str) -> str:
     return os.pathsep.join(d for d in path.split(os.pathsep) if d and not os.access(os.path.join(d, 'ros2'), os.X_OK))
 
 
+@pytest.fixture()
+def ros_context():
+    """An rclpy context of the test's own in this process, on a fresh ROS domain id (``(context, domain)``),
+    shut down after the test."""
+    import rclpy
+    from rclpy.context import Context
+    from run_processes import fresh_domain
+    domain = fresh_domain()
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    yield ctx, domain
+    rclpy.try_shutdown(context=ctx)
+
+
 @pytest.fixture(scope='session')
 def ros2cli_bin(tmp_path_factory) -> Path:
     """The ``bin`` directory of a temporary environment with the genuine ``ros2`` (session-scoped)."""

@@ -15,15 +15,8 @@ TOPIC = '/route/probe'
 
 
 @pytest.fixture()
-def ros():
-    import rclpy
-    from rclpy.context import Context
-    from run_processes import fresh_domain
-    domain = fresh_domain()
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    yield ctx, domain
-    rclpy.try_shutdown(context=ctx)
+def ros(ros_context):
+    return ros_context
 
 
 def _node(ctx, name):

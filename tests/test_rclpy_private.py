@@ -12,14 +12,8 @@ pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason=
 
 
 @pytest.fixture()
-def ctx():
-    import rclpy
-    from rclpy.context import Context
-    from run_processes import fresh_domain
-    c = Context()
-    rclpy.init(context=c, domain_id=fresh_domain())
-    yield c
-    rclpy.try_shutdown(context=c)
+def ctx(ros_context):
+    return ros_context[0]
 
 
 def test_every_private_part_is_there():

@@ -15,14 +15,8 @@ pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason=
 
 
 @pytest.fixture()
-def ros():
-    import rclpy
-    from rclpy.context import Context
-    from run_processes import fresh_domain
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=fresh_domain())
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+def ros(ros_context):
+    return ros_context[0]
 
 
 def _nodes(ctx, n):
