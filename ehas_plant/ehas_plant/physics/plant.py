@@ -139,9 +139,14 @@ class BenchPlant:
         # one allocation: rows position, velocity, P_c, P_r, spool, valve flow (fresh arrays per call); the
         # same numbers as CylinderPlant.outputs(): state x = [y, v, P_c, P_r, x_s, x_s'], aux = [P_p, Q_draw, Q]
         m = np.empty((6, len(acts)))
-        for i, a in enumerate(acts):
-            m[0:5, i] = a.x[0:5]
-            m[5, i] = a.aux[1]
+        rows = self._rows
+        if rows is not None and all(a.x.base is rows[0] for a in acts):    # the bound rows: two copies
+            m[0:5] = rows[0][:, 0:5].T
+            m[5] = rows[2][:, 1]
+        else:
+            for i, a in enumerate(acts):
+                m[0:5, i] = a.x[0:5]
+                m[5, i] = a.aux[1]
         aux = acts[0].aux
         # pump: each actuator has its own (one on the bench): report the first one's
         return PlantState(m[0], m[1], m[2], m[3], m[4], m[5], float(aux[0]), float(aux[2]), {})
