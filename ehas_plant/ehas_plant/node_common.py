@@ -570,7 +570,7 @@ class InProcessRoute:
     ``composed-all``, where every reader of the rig is hosted), every hosted reader of the topic takes
     serialized CDR (a typed reader, e.g. the time sources' /clock, keeps DDS), the publisher is reliable or
     every reader best effort, and no reader outside the process has matched (each publisher's matched count
-    is at most the hosted readers'). It is re-decided every service period (20 ms), so a ``ros2 topic echo``
+    is at most the hosted readers'). It is re-decided every ``FastSpin.route_period`` (0.1 s), so a ``ros2 topic echo``
     that joins gets the topic through DDS from then on; it misses the history a transient-local writer would
     have kept for it before (lockstep's QoS), which the rig's own readers never need: they are all hosted.
     A message that is not ``bytes`` (typed message path) always goes via DDS."""
@@ -587,6 +587,7 @@ class InProcessRoute:
         self.dds = False                 # something went to DDS since the last flush of the topic
 
     def decide(self, enabled: bool) -> bool:
+        """Set and return :attr:`local` from the conditions above (``enabled``: the container asks for it)."""
         from rclpy.qos import ReliabilityPolicy
         ok = enabled and bool(self.readers) and all(getattr(s, 'raw', False) for s in self.readers)
         if ok:
