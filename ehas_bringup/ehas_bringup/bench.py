@@ -516,6 +516,7 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
                      f"{ratio['lockstep_realtime_factor']:.2f}x")
     lines.append('  targets: realtime >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.6 cores; lockstep >= 1.0x')
     res['serial_leg'] = _leg_graph(arr, sec, lines)
+    res['quadruped'] = _quadruped_graph(arr, sec, lines)
     return res
 
 
@@ -542,27 +543,48 @@ def _lockstep_figures(rig, run_root: Path, **graph: Any) -> dict[str, Any]:
 def _leg_graph(arrangement: str | None, seconds: float, lines: list[str]) -> dict[str, Any]:
     """The serial leg's graph (issue 8), after a 0.5 s hold: the 0.5 Hz circle under OSFFPID realtime for
     ``seconds`` with recording, and lockstep over one 1 Hz cycle; in the bench's arrangement."""
-    import tempfile
     # a 0.5 s hold, so that the realtime run's seconds are the circle's (the rig file's 10 s hold would fill them)
     leg = load_rig('serial_leg').with_overrides({'plan.settle_time': 0.5}).with_options(
         controller='osffpid', plan='circle', frequency=0.5)
-    with tempfile.TemporaryDirectory(prefix='ehas-bench-leg-') as tmp:
-        sys.stderr.write(f'bench: serial leg realtime graph with recording, {seconds:g} s ...\n')
-        rt = _realtime_figures(leg, seconds, Path(tmp), arrangement=arrangement)
-        sys.stderr.write('bench: serial leg lockstep graph, 0.5 s hold + 1 cycle at 1 Hz ...\n')
-        ls = _lockstep_figures(leg.with_options(frequency=1.0, cycles=1), Path(tmp), arrangement=arrangement)
+    return _rig_graph(leg, 'serial leg', 'circle 0.5 Hz, OSFFPID', leg.with_options(frequency=1.0, cycles=1),
+                      '1 cycle at 1 Hz', arrangement, seconds, lines,
+                      ('issue 8', 995.0, 0.5, 1.8))
+
+
+def _quadruped_graph(arrangement: str | None, seconds: float, lines: list[str]) -> dict[str, Any]:
+    """The quadruped's graph (issues 9, 10), after a 0.5 s hold: the 0.2 Hz heave under PID realtime for
+    ``seconds`` with recording, and lockstep over one heave cycle; in the bench's arrangement."""
+    quad = load_rig('quadruped').with_overrides({'plan.settle_time': 0.5}).with_options(
+        controller='pid', plan='heave', frequency=0.2)
+    return _rig_graph(quad, 'quadruped', 'heave 0.2 Hz, PID', quad.with_options(cycles=1), '1 heave cycle',
+                      arrangement, seconds, lines, ('issue 9, twelve valves', 990.0, 1.0, 1.9))
+
+
+def _rig_graph(rig, label: str, what: str, lockstep_rig, lockstep_what: str, arrangement: str | None,
+               seconds: float, lines: list[str], targets: tuple[str, float, float, float]) -> dict[str, Any]:
+    """A rig's realtime run of ``seconds`` with recording and a lockstep run of ``lockstep_rig``, with the
+    figures against ``targets`` = (whose, rate Hz, missed %, cores; p99 <= 1 ms)."""
+    import tempfile
+    whose, rate, missed, max_cores = targets
+    with tempfile.TemporaryDirectory(prefix='ehas-bench-rig-') as tmp:
+        sys.stderr.write(f'bench: {label} realtime graph with recording, {seconds:g} s ...\n')
+        rt = _realtime_figures(rig, seconds, Path(tmp), arrangement=arrangement)
+        sys.stderr.write(f'bench: {label} lockstep graph, 0.5 s hold + {lockstep_what} ...\n')
+        ls = _lockstep_figures(lockstep_rig, Path(tmp), arrangement=arrangement)
     tm, cores, factor = rt['timing'], rt['cpu_cores_total'], ls['realtime_factor']
-    out = {'arrangement': arrangement or leg.graph.arrangement, 'realtime': rt, 'lockstep': ls}
-    ok = (tm.get('achieved_rate_hz', 0.0) >= 995.0 and tm.get('missed_ticks_pct', 100.0) <= 0.5
-          and tm.get('latency_p99_ms', 1e9) <= 1.0 and cores <= 1.8)
+    out = {'arrangement': arrangement or rig.graph.arrangement, 'realtime': rt, 'lockstep': ls}
+    ok = (tm.get('achieved_rate_hz', 0.0) >= rate and tm.get('missed_ticks_pct', 100.0) <= missed
+          and tm.get('latency_p99_ms', 1e9) <= 1.0 and cores <= max_cores)
     out['meets_realtime_targets'] = ok
-    lines += ['', f"serial leg graph ({out['arrangement']}; circle 0.5 Hz, OSFFPID, recording on):",
-              f"  realtime: {tm.get('achieved_rate_hz', float('nan')):.1f} Hz, missed "
-              f"{tm.get('missed_ticks_pct', float('nan')):.2f} % of ticks, max gap {tm.get('max_gap_ms', float('nan')):.2f} "
-              f"ms, latency p99 {tm.get('latency_p99_ms', float('nan')):.3f} ms, CPU {cores:.2f} cores ("
+    nan = float('nan')
+    lines += ['', f"{label} graph ({out['arrangement']}; {what}, recording on):",
+              f"  realtime: {tm.get('achieved_rate_hz', nan):.1f} Hz, missed {tm.get('missed_ticks_pct', nan):.2f} % "
+              f"of ticks, max gap {tm.get('max_gap_ms', nan):.2f} ms, latency p99 {tm.get('latency_p99_ms', nan):.3f} "
+              f"ms, CPU {cores:.2f} cores ("
               + ', '.join(f'{n} {c:.2f}' for n, c in rt['cpu_cores_per_node'].items()) + ')',
-              f"  lockstep: {factor:.2f}x real time (the plant's figure)",
-              f"  targets (issue 8): >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.8 cores: "
+              f"  lockstep: {factor:.2f}x real time (the plant's figure)" if factor is not None
+              else '  lockstep: no figure',
+              f"  targets ({whose}): >= {rate:g} Hz, <= {missed:g} % missed, p99 <= 1 ms, <= {max_cores:g} cores: "
               f"{'met' if ok else 'NOT met'}"]
     return out
 
