@@ -582,8 +582,7 @@ def _rig_graph(rig, label: str, what: str, lockstep_rig, lockstep_what: str, arr
               f"of ticks, max gap {tm.get('max_gap_ms', nan):.2f} ms, latency p99 {tm.get('latency_p99_ms', nan):.3f} "
               f"ms, CPU {cores:.2f} cores ("
               + ', '.join(f'{n} {c:.2f}' for n, c in rt['cpu_cores_per_node'].items()) + ')',
-              f"  lockstep: {factor:.2f}x real time (the plant's figure)" if factor is not None
-              else '  lockstep: no figure',
+              f"  lockstep: {factor:.2f}x real time (the plant's figure)",
               f"  targets ({whose}): >= {rate:g} Hz, <= {missed:g} % missed, p99 <= 1 ms, <= {max_cores:g} cores: "
               f"{'met' if ok else 'NOT met'}"]
     return out

@@ -154,19 +154,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     args.arrangement = args.arrangement or ('process-per-node' if placement is not None else rig.graph.arrangement)
     if placement is not None and args.arrangement != 'process-per-node':
         raise RigError('--hosts needs --arrangement process-per-node (a composed container cannot be split)')
+    options = dict(mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(), duration=args.duration,
+                   progress=not args.json, arrangement=args.arrangement, message_path=args.message_path,
+                   transport=args.transport, intra_process=not args.no_intra_process)
     if placement is not None:
         with placement:
             if not args.json:
                 sys.stderr.write(f'run: --hosts {args.hosts}: {placement.describe()}\n')
-            res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
-                            duration=args.duration, progress=not args.json, arrangement=args.arrangement,
-                            placement=placement, message_path=args.message_path, transport=args.transport,
-                            intra_process=not args.no_intra_process)
+            res = run_graph(rig, placement=placement, **options)
     else:
-        res = run_graph(rig, mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(),
-                        duration=args.duration, progress=not args.json, arrangement=args.arrangement,
-                        message_path=args.message_path, transport=args.transport,
-                        intra_process=not args.no_intra_process)
+        res = run_graph(rig, **options)
     if record is not None:
         import shutil
         shutil.copy(res.run_dir / 'params.yaml', res.mcap.with_suffix('.params.yaml'))
@@ -560,8 +557,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--arrangement', choices=ARRANGEMENTS, default=None,
                    help='a process per node, the rig\'s nodes composed in one rig_container process (the '
                         'recorder its own: composed), or every node in it (composed-all); default: the rig '
-                        f'file\'s graph.arrangement, else {DEFAULT_ARRANGEMENT} (the quadruped: composed-all; '
-                        'README, "Arrangements")')
+                        f'file\'s graph.arrangement, else {DEFAULT_ARRANGEMENT} (the quadruped and the serial leg: '
+                        'composed-all; with --hosts: process-per-node; README, "Arrangements")')
     p.add_argument('--no-intra-process', action='store_true',
                    help='composed-all: the messages between the hosted nodes through DDS too (the baseline; by '
                         'default they are handed over in process while no reader outside has matched)')

@@ -314,8 +314,8 @@ def share_clock(nodes: Sequence[Node]) -> int:
     quadruped). The rig's nodes make no timers on their ROS clock (the recorder's run on the steady clock),
     so no timer is left on a clock that no longer moves. Uses rclpy's private time source and clock
     (:func:`ehas_plant.rclpy_private.share_clock_of`); a node without them keeps its own."""
-    from .rclpy_private import share_clock_of
-    sim = [n for n in nodes if getattr(getattr(n, '_time_source', None), 'ros_time_is_active', False)]
+    from .rclpy_private import ros_time_active, share_clock_of
+    sim = [n for n in nodes if ros_time_active(n)]
     if len(sim) < 2:
         return 0
     return sum(share_clock_of(n, sim[0]) for n in sim[1:])
@@ -585,6 +585,12 @@ class InProcessRoute:
         self.local = False
         self.queue: list[tuple[bytes, dict]] = []
         self.dds = False                 # something went to DDS since the last flush of the topic
+
+    def pending(self) -> tuple[list[tuple[bytes, dict]], bool]:
+        """(the queued in-process messages, whether something went to DDS) since the last call; both reset."""
+        batch, self.queue = self.queue, []
+        dds, self.dds = self.dds, False
+        return batch, dds
 
     def decide(self, enabled: bool) -> bool:
         """Set and return :attr:`local` from the conditions above (``enabled``: the container asks for it)."""
@@ -872,11 +878,8 @@ class FastSpin:
         while dirty:
             if len(dirty) == 1 and dirty[0] in routes:     # the common case: one topic, one route
                 t = dirty.pop()
-                route, js = routes[t], by_topic.get(t, ())
-                batch, route.queue = route.queue, []
-                via = route.dds
-                route.dds = False
-                for j in js:
+                batch, via = routes[t].pending()
+                for j in by_topic.get(t, ()):
                     if via:
                         n += self._take(j)
                     if batch:
@@ -888,13 +891,10 @@ class FastSpin:
             via_dds = set()
             for t in topics:
                 route = routes.get(t)
-                if route is None:
-                    via_dds.add(t)
-                    continue
-                if route.queue:
-                    batches[t], route.queue = route.queue, []
-                if route.dds:
-                    route.dds = False
+                batch, via = route.pending() if route is not None else ([], True)
+                if batch:
+                    batches[t] = batch
+                if via:
                     via_dds.add(t)
             for j in sorted(k for t in topics for k in by_topic.get(t, ())):
                 topic = topic_of[j]

@@ -9,7 +9,8 @@ rig's loops instead take each subscription's queue directly and block on one reu
 * ``Subscription.handle.take_message(msg_type, raw)`` -> ``(message, info dict)`` or None, called without
   the handle's context manager (the subscriptions are destroyed in the same thread);
 * :func:`takes_message_info`: ``Subscription._callback_type`` against ``Subscription.CallbackType``;
-* :func:`share_clock_of`: ``Node._time_source`` (``detach_node()``, ``ros_time_is_active``) and ``Node._clock``.
+* :func:`ros_time_active`, :func:`share_clock_of`: ``Node._time_source`` (``detach_node()``,
+  ``ros_time_is_active``) and ``Node._clock``.
 
 Without them :class:`~ehas_plant.node_common.FastSpin` falls back to the executors (slower, same messages).
 :func:`check` says what is missing; ``tests/test_rclpy_private.py`` calls it and exercises each on real
@@ -19,7 +20,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ['wait_set_class', 'takes_message_info', 'share_clock_of', 'check']
+__all__ = ['wait_set_class', 'takes_message_info', 'ros_time_active', 'share_clock_of', 'check']
 
 
 def wait_set_class() -> Any:
@@ -36,6 +37,11 @@ def takes_message_info(subscription: Any) -> bool:
     from rclpy.subscription import Subscription
     kinds = getattr(Subscription, 'CallbackType', None)
     return kinds is not None and getattr(subscription, '_callback_type', None) is kinds.WithMessageInfo
+
+
+def ros_time_active(node: Any) -> bool:
+    """True when the node's ROS clock follows /clock (``use_sim_time``), read from its time source."""
+    return bool(getattr(getattr(node, '_time_source', None), 'ros_time_is_active', False))
 
 
 def share_clock_of(node: Any, lead: Any) -> bool:

@@ -112,7 +112,8 @@ class GraphSettings:
 
     arrangement: str = choice('process-per-node', choices=GRAPH_ARRANGEMENTS,
                               doc="the rig's default --arrangement: 'process-per-node', 'composed' or "
-                                  "'composed-all' (the quadruped's twelve valves: issue 9's choice, docs/timing.md)")
+                                  "'composed-all' (the quadruped and the serial leg: their 1 kHz nodes do not fit two cores as "
+                                  "processes, docs/timing.md)")
 
 
 @dataclass(frozen=True, kw_only=True)
