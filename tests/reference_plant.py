@@ -2,7 +2,7 @@
 
 Written from the specification (docs model_single_cylinder.md section 1) and the
 physics stated in the kernel's docstrings, in plain Python/numpy/scipy. It calls
-nothing in ``ehas_plant.cylinder_plant`` or ``ehas_plant.hydraulics``; it reads the
+nothing in ``ehas_plant.physics.cylinder_plant`` or ``ehas_plant.physics.hydraulics``; it reads the
 rig's parameter dataclasses only.
 
 Physics (state x = [y, v, P_c, P_r, x_s, x_s']):

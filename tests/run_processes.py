@@ -6,7 +6,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from ehas_bringup.stress import processes_of_run
+from ehas_bringup.checks.stress import processes_of_run
 
 ROOT = Path(__file__).resolve().parents[1]
 _DOMAINS = [0]

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ehas_plant.cylinder_plant import CylinderPlant
+from ehas_plant.physics.cylinder_plant import CylinderPlant
 from ehas_plant.errors import SimulationError
 from ehas_plant.physics.plant import BenchPlant
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 
 @pytest.fixture(scope='module')

@@ -17,7 +17,7 @@ import time
 
 import pytest
 from conftest import path_without_ros2
-from ehas_bringup.mcap_reader import is_complete
+from ehas_bringup.recording.mcap_reader import is_complete
 from run_processes import ROOT, fresh_domain, kill_all, processes_of_run, wait_for_clock, wait_no_processes
 
 pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
@@ -105,7 +105,7 @@ def test_no_node_outlives_a_bringup_killed_during_start(request, tmp_path, path)
 
 def _io_module(tmp_path, bringup_tag):
     from ehas_bringup.bringup import _write_params, effective_raw, find_executable
-    from ehas_plant.rig import load_rig
+    from ehas_plant.rig.description import load_rig
     params = tmp_path / 'params.yaml'
     _write_params(params, effective_raw(load_rig('single_cylinder')), [])
     env = dict(os.environ, ROS_DOMAIN_ID=str(fresh_domain()), EHAS_BRINGUP=bringup_tag,

@@ -14,9 +14,9 @@ from builtin_interfaces.msg import Time  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from ehas_plant.channel_codec import ChannelCodec, parse_joint_state  # noqa: E402
-from ehas_plant.message_guard import MessageGuard, Rejected  # noqa: E402
-from ehas_plant.topics import command_channels, coil_channels, sensor_channels  # noqa: E402
+from ehas_plant.runtime.channel_codec import ChannelCodec, parse_joint_state  # noqa: E402
+from ehas_plant.runtime.message_guard import MessageGuard, Rejected  # noqa: E402
+from ehas_plant.runtime.topics import command_channels, coil_channels, sensor_channels  # noqa: E402
 
 names = st.lists(st.text(alphabet='abcxyz/_0123456789', max_size=20), max_size=40)
 finite = st.floats(allow_nan=False, allow_infinity=False)

@@ -1,6 +1,6 @@
 """The compiled offline loop (issue 9) equals the Python loop bit for bit, column by column.
 
-``simulate(rig)`` runs :mod:`ehas_bringup.compiled_loop`; ``simulate(rig, compiled=False)`` the Python
+``simulate(rig)`` runs :mod:`ehas_bringup.offline.compiled_loop`; ``simulate(rig, compiled=False)`` the Python
 tick loop that the lockstep graph equals (tests/test_graph_lockstep.py). Compared by the bytes of every
 column (so -0.0 against +0.0 or one ulp anywhere fails). The stage kernels the loop uses beside the
 controllers' own (A/D quantisation, the demand table, the pre-drawn noise) are checked against the
@@ -13,13 +13,13 @@ import math
 
 import numpy as np
 import pytest
-from ehas_bringup import compiled_loop as cl
-from ehas_bringup.simulator import COLUMNS, simulate
-from ehas_control.feedback import pid_kernel
-from ehas_kinematics.demand import SinusoidDemand
+from ehas_bringup.offline import compiled_loop as cl
+from ehas_bringup.offline.simulator import COLUMNS, simulate
+from ehas_control.laws.feedback import pid_kernel
+from ehas_kinematics.plans.demand import SinusoidDemand
 from ehas_plant.errors import SimulationError
 from ehas_plant.io_module import quantize
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 BENCH = load_rig('single_cylinder')
 
@@ -68,7 +68,7 @@ def test_bench_with_ageing_equals_the_python_loop():
 
 def test_controller_state_is_left_as_the_python_loop_leaves_it():
     """After a run the loop's controller objects hold the state the Python loop would have left."""
-    from ehas_bringup.simulator import build_loop
+    from ehas_bringup.offline.simulator import build_loop
     rig = BENCH.with_options(controller='cffpi', frequency=1.0, cycles=0.5)
     cols, _wall, lp = cl.run_columns(rig)
     ref = build_loop(rig)
@@ -157,7 +157,7 @@ def test_pid_kernel_equals_the_python_law():
 
 def test_finish_kernel_compiled_equals_interpreted():
     """The controllers run finish_kernel interpreted, the loop compiled: the same floats, signed zeros included."""
-    from ehas_control.controllers import finish_kernel
+    from ehas_control.laws.controllers import finish_kernel
     r = np.random.default_rng(5)
     for _ in range(3000):
         parts = tuple(float(v) for v in r.normal(0, 8.0, 5))

@@ -7,7 +7,7 @@ import yaml
 from ehas_bringup.cli import main
 from ehas_bringup.config_show import resolved_description, show
 from ehas_plant.errors import ConfigError
-from ehas_plant.rig import available_rigs, load_rig, rig_from_dict
+from ehas_plant.rig.description import available_rigs, load_rig, rig_from_dict
 
 #: Rig fields the description determines (``raw``, ``source`` and the free text are bookkeeping)
 _COMPARED = [f.name for f in dataclasses.fields(load_rig('single_cylinder')) if f.name not in

@@ -1,5 +1,5 @@
-"""Several nodes in one process (issue 9, the composed arrangement): :func:`ehas_plant.node_common.run_nodes`
-and its :class:`~ehas_plant.node_common.Host` keep :func:`run_node`'s behaviour for every hosted node.
+"""Several nodes in one process (issue 9, the composed arrangement): :func:`ehas_plant.runtime.node_common.run_nodes`
+and its :class:`~ehas_plant.runtime.node_common.Host` keep :func:`run_node`'s behaviour for every hosted node.
 
 Each case runs two small nodes in one process: ``probe_a`` has a 1 kHz loop (yielding ``TICK``) that
 publishes a JointState, ``probe_b`` takes it in a callback; both have a ``safe_state``. A fatal error in
@@ -27,7 +27,7 @@ NODES = textwrap.dedent('''
     from sensor_msgs.msg import JointState
     from ehas_plant.errors import RigError
     from rclpy.serialization import serialize_message
-    from ehas_plant.node_common import REALTIME_QOS, TICK, channels_msg, run_nodes, running
+    from ehas_plant.runtime.node_common import REALTIME_QOS, TICK, channels_msg, run_nodes, running
 
     class A(Node):
         def __init__(self):

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from scipy.optimize import root
 
-from ehas_control.cff import ConventionalFeedforward
-from ehas_control.controllers import (CFFPI, OSFFPI, OSFFPID, PI, PID, VoltageCommand, make_controller)
-from ehas_control.feedback import PIDFeedback
-from ehas_control.osff import OrderSeparatedFeedforward, motive_gain
-from ehas_kinematics.demand import SinusoidDemand
+from ehas_control.laws.cff import ConventionalFeedforward
+from ehas_control.laws.controllers import (CFFPI, OSFFPI, OSFFPID, PI, PID, VoltageCommand, make_controller)
+from ehas_control.laws.feedback import PIDFeedback
+from ehas_control.laws.osff import OrderSeparatedFeedforward, motive_gain
+from ehas_kinematics.plans.demand import SinusoidDemand
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.rig import Gains, load_rig
+from ehas_plant.rig.description import Gains, load_rig
 
 DT = 1e-3
 
@@ -42,7 +42,7 @@ def demands(freq, cycles=1.0, a=0.02):
 
 
 def pump_curve(q, pump):
-    """(2.5a), written out independently of ehas_plant.hydraulics."""
+    """(2.5a), written out independently of ehas_plant.physics.hydraulics."""
     return pump.cutin_pressure * (2.0 + math.cosh((q - pump.nominal_flow) / pump.characteristic_flow)
                                   / math.sinh((q - pump.nominal_flow) / pump.characteristic_flow))
 

@@ -1,12 +1,12 @@
-"""Tests of the sinusoidal demand (3.12a) in ehas_kinematics.demand."""
+"""Tests of the sinusoidal demand (3.12a) in ehas_kinematics.plans.demand."""
 import math
 
 import numpy as np
 import pytest
 
-from ehas_kinematics.demand import SinusoidDemand
+from ehas_kinematics.plans.demand import SinusoidDemand
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.rig import DemandSettings, load_rig
+from ehas_plant.rig.description import DemandSettings, load_rig
 
 
 @pytest.mark.parametrize('freq', [0.1, 1.0, 4.0])

@@ -1,12 +1,12 @@
 """Faults in a running graph (issue 12): a node killed (SIGKILL) or stalled (SIGSTOP 200 ms) mid-run. The
 valves reach 0 V by the watchdog that should act, after its ticks (its own report on /diagnostics in the
 recording, with the wall time from the last input, and the 0 V output after it); the bringup names the dead node
-and stops the run; the recording reads up to the fault (ehas_bringup.faults)."""
+and stops the run; the recording reads up to the fault (ehas_bringup.checks.faults)."""
 import os
 
 import pytest
-from ehas_bringup.faults import run_fault
-from ehas_plant.rig import load_rig
+from ehas_bringup.checks.faults import run_fault
+from ehas_plant.rig.description import load_rig
 
 pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
 
@@ -65,7 +65,7 @@ def test_the_fault_reaches_the_named_node_only(tmp_path):
     import subprocess
     import sys
 
-    from ehas_bringup.faults import node_processes
+    from ehas_bringup.checks.faults import node_processes
     run = tmp_path / 'run'
     run.mkdir()
     lib = tmp_path / 'install' / 'ehas_plant' / 'lib' / 'ehas_plant'

@@ -6,7 +6,7 @@ equal the offline simulator sample for sample, one per tick.
 
 The intruder's messages are all detectably bad. A forgery with the right names, finite values and the stamp
 of the tick being waited for is indistinguishable from the genuine message without authentication (first
-valid one wins); that is not covered here, see ``ehas_plant.message_guard``.
+valid one wins); that is not covered here, see ``ehas_plant.runtime.message_guard``.
 """
 import math
 import os
@@ -16,12 +16,12 @@ import time
 import numpy as np
 import pytest
 from ehas_bringup.bringup import run_graph
-from ehas_bringup.mcap_reader import read_messages
-from ehas_bringup.simulator import simulate
-from ehas_plant.node_common import (LOCKSTEP_QOS, coil_channels, command_channels, demand_channels, measurement_channels,
+from ehas_bringup.recording.mcap_reader import read_messages
+from ehas_bringup.offline.simulator import simulate
+from ehas_plant.runtime.node_common import (LOCKSTEP_QOS, coil_channels, command_channels, demand_channels, measurement_channels,
                                     sensor_channels)
-from ehas_plant.rig import load_rig
-from ehas_plant.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_SENSORS, command_topic
+from ehas_plant.rig.description import load_rig
+from ehas_plant.runtime.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_SENSORS, command_topic
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 

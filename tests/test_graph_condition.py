@@ -7,9 +7,9 @@ with the cause named, and equal the offline replay of the same monitor over the 
 import os
 
 import pytest
-from ehas_bringup.analysis import condition_trend, load_run
+from ehas_bringup.analysis.run import condition_trend, load_run
 from ehas_bringup.bringup import run_graph
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 

@@ -7,8 +7,8 @@ import time
 
 import pytest
 from ehas_bringup.bringup import _write_params, effective_raw, find_executable, run_graph
-from ehas_bringup.mcap_reader import summary
-from ehas_plant.rig import load_rig
+from ehas_bringup.recording.mcap_reader import summary
+from ehas_plant.rig.description import load_rig
 
 pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
 

@@ -8,11 +8,11 @@ import os
 
 import numpy as np
 import pytest
-from ehas_bringup.analysis import analyze
+from ehas_bringup.analysis.run import analyze
 from ehas_bringup.bringup import run_graph
-from ehas_bringup.simulator import evaluate, simulate
-from ehas_plant.rig import load_rig
-from ehas_plant.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, command_topic
+from ehas_bringup.offline.simulator import evaluate, simulate
+from ehas_plant.rig.description import load_rig
+from ehas_plant.runtime.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, command_topic
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
@@ -163,7 +163,7 @@ def test_one_real_time_factor_per_run(lockstep_run):
     """The plant's figure (its ticks over their wall time, first tick to last) is in the recording at full
     precision and is the one its log prints; the summary, --json and the bench read it from there."""
     import re
-    from ehas_bringup.mcap_reader import run_complete
+    from ehas_bringup.recording.mcap_reader import run_complete
     rig, res = lockstep_run
     done = run_complete(res.mcap)
     assert done is not None and done['mode'] == 'lockstep'

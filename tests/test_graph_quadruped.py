@@ -9,11 +9,11 @@ import os
 
 import numpy as np
 import pytest
-from ehas_bringup.analysis import analyze
+from ehas_bringup.analysis.run import analyze
 from ehas_bringup.bringup import run_graph
-from ehas_bringup.quadruped_report import evaluate_quadruped
-from ehas_bringup.simulator import simulate
-from ehas_plant.rig import load_rig
+from ehas_bringup.reports.quadruped import evaluate_quadruped
+from ehas_bringup.offline.simulator import simulate
+from ehas_plant.rig.description import load_rig
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 

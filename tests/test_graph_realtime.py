@@ -5,9 +5,9 @@ import os
 
 import numpy as np
 import pytest
-from ehas_bringup.analysis import load_run
+from ehas_bringup.analysis.run import load_run
 from ehas_bringup.bringup import run_graph
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
 
@@ -23,8 +23,8 @@ def realtime_run(tmp_path_factory):
 def test_every_plant_tick_is_recorded(realtime_run):
     """The recorder keeps every tick the plant ran, one true-state message each (read from the file, whatever
     the control loop did)."""
-    from ehas_bringup.faults import _stamps
-    from ehas_plant.topics import TOPIC_PLANT_STATE
+    from ehas_bringup.checks.faults import _stamps
+    from ehas_plant.runtime.topics import TOPIC_PLANT_STATE
     rig, res = realtime_run
     stamps = [s for s, _ in _stamps(res.mcap, TOPIC_PLANT_STATE)]
     assert len(stamps) == len(set(stamps)) == round(rig.demand.cycles / rig.demand.frequency / rig.timing.tick)
@@ -32,8 +32,8 @@ def test_every_plant_tick_is_recorded(realtime_run):
 
 def test_analysis_scores_only_the_plant_span(realtime_run):
     rig, res = realtime_run
-    from ehas_bringup.faults import held_rate
-    from ehas_plant.topics import TOPIC_MEASUREMENTS, TOPIC_SENSORS
+    from ehas_bringup.checks.faults import held_rate
+    from ehas_plant.runtime.topics import TOPIC_MEASUREMENTS, TOPIC_SENSORS
     held = held_rate(res.mcap, rig.timing.tick, 2**62, (TOPIC_SENSORS, TOPIC_MEASUREMENTS))
     if held is None or held < 0.9:
         # the loop never closed in a 2 s run when the io_module kept well under its ticks (seen on this 2-core
@@ -47,7 +47,7 @@ def test_analysis_scores_only_the_plant_span(realtime_run):
     assert np.all(np.isfinite(run['error']))
     # one scored row per plant tick holds only where the plant kept the io_module's 1 kHz; a plant that fell
     # behind (its overruns) leaves several io samples per tick inside its span
-    from ehas_bringup.mcap_reader import run_complete
+    from ehas_bringup.recording.mcap_reader import run_complete
     done = run_complete(res.mcap)
     if done is None or done['overruns'] > 0.1 * done['ticks']:
         pytest.skip(f"the machine did not hold the plant at 1 kHz ({done and done['overruns']} overruns in "

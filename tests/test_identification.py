@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehas_bringup.simulator import simulate
+from ehas_bringup.offline.simulator import simulate
 from ehas_control import identification as idn
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 #: (3.12c) order: Fc, sigma_v, V0c, V0r, Qc, Pci -> HydraulicModel fields
 OSFF_FIELDS = (('friction', 'coulomb'), ('friction', 'viscous'), ('cylinder', 'dead_volume_cap'),
@@ -306,13 +306,13 @@ def held_problem(held_rig, held_recording):
 def test_true_parameters_predict_a_held_out_run(held_problem, held_recording, held_rig, truth):
     """On the model rig the true vector predicts a held-out run (1 Hz, not the 1.5 Hz of identification)
     down to the quantisation floor; the Table 3.3 means, 1-3 SD from the truth, do far worse."""
-    from ehas_bringup.indices import tracking_indices
+    from ehas_bringup.analysis.indices import tracking_indices
     a = held_rig.demand.amplitude
     pt = idn.predict(held_problem, truth, a)
     assert len(held_problem.voltage) == 2000 and a == 0.02
     assert pt.Is < 2.5 * held_problem.quantisation_floor          # measured 1.7x (stick on the 1 ms grid)
     assert pt.Is == pytest.approx(held_problem.cost(truth[None])[0], rel=1e-12)
-    # IAE (3.17a) of the prediction error: the normalisation of ehas_bringup.indices
+    # IAE (3.17a) of the prediction error: the normalisation of ehas_bringup.analysis.indices
     e = pt.y - held_problem.y_measured
     assert pt.IAE == pytest.approx(tracking_indices(e, e, held_problem.dt, a, 10.0)['IAE'], rel=1e-12)
     assert pt.IAE == pytest.approx(pt.Is / (a * held_problem.duration), rel=1e-12)
@@ -398,7 +398,8 @@ def test_cli_identify_validate_json(monkeypatch, capsys, tmp_path, model_rig, re
     """``ehas identify RUN --validate HELD --json`` on simulated recordings (load_run patched: no MCAP)."""
     import json
 
-    from ehas_bringup import analysis, cli
+    from ehas_bringup import cli
+    from ehas_bringup.analysis import run as analysis
     ident, held = tmp_path / 'ident' / 'run.mcap', tmp_path / 'held' / 'run.mcap'
     ident.parent.mkdir()
     held.parent.mkdir()
@@ -429,7 +430,7 @@ def test_cli_identify_validate_json(monkeypatch, capsys, tmp_path, model_rig, re
 
 def test_outputs_of_recordings_sharing_a_directory_keep_apart(tmp_path):
     """RUN/run.mcap -> RUN/identification_osff.png; DIR/a.mcap and DIR/b.mcap -> DIR/a_..., DIR/b_..."""
-    from ehas_bringup.identify_report import beside, run_label
+    from ehas_bringup.reports.identification import beside, run_label
     assert beside(tmp_path / 'r1' / 'run.mcap', 'x.png') == tmp_path / 'r1' / 'x.png'
     assert run_label(tmp_path / 'r1' / 'run.mcap') == 'r1'
     a, b = beside(tmp_path / 'a.mcap', 'x.png'), beside(tmp_path / 'b.mcap', 'x.png')
@@ -440,7 +441,7 @@ def test_outputs_of_recordings_sharing_a_directory_keep_apart(tmp_path):
 # ----------------------------------------------------------------------------- condition set (thesis sec. 4.6)
 
 def _aged(rig, **kw):
-    from ehas_plant.ageing import AgeingProfile
+    from ehas_plant.physics.ageing import AgeingProfile
     act = rig.actuators[0]
     return replace(rig, actuators=(replace(act, ageing=AgeingProfile(**kw)),))
 
@@ -522,7 +523,7 @@ def test_tied_parameters_keep_the_catalogue_ratio(problem, model_rig, truth):
 def test_aged_decision_values_only_for_a_constant_condition(model_rig):
     plant = model_rig.actuators[0].plant
     prm = idn.condition_parameters(plant)
-    from ehas_plant.ageing import AgeingProfile
+    from ehas_plant.physics.ageing import AgeingProfile
     worn = idn.aged_decision_values(prm, plant, AgeingProfile(fault_time=0.0, fault_leakage_factor=10.0,
                                                               fault_friction_factor=2.0), 2.0)
     np.testing.assert_allclose(worn, [plant.valve.valve_coefficient_a, 10 * plant.valve.leakage_coefficient_a, 0.0,
@@ -622,7 +623,8 @@ def test_cli_identify_condition_baseline_json(monkeypatch, capsys, tmp_path, rec
     1 DE run of <= 40 iterations each, so only the large piston-leak change is asserted)."""
     import json
 
-    from ehas_bringup import analysis, cli
+    from ehas_bringup import cli
+    from ehas_bringup.analysis import run as analysis
     healthy, aged = tmp_path / 'healthy' / 'run.mcap', tmp_path / 'aged' / 'run.mcap'
     healthy.parent.mkdir()
     aged.parent.mkdir()

@@ -1,4 +1,4 @@
-"""A container's in-process routes (issue 9, :class:`~ehas_plant.node_common.InProcessRoute`): with
+"""A container's in-process routes (issue 9, :class:`~ehas_plant.runtime.node_common.InProcessRoute`): with
 ``in_process``, a serialized message one hosted node publishes for others is handed to them without the DDS
 publish and take while no reader outside the process has matched; a reader outside turns the route to DDS;
 what is queued at the end goes to DDS (the recorder drains it); a typed reader keeps DDS."""
@@ -21,7 +21,7 @@ def ros(ros_context):
 
 def _node(ctx, name):
     from rclpy.node import Node
-    from ehas_plant.node_common import REALTIME_QOS
+    from ehas_plant.runtime.node_common import REALTIME_QOS
     node = Node(name, context=ctx)
     node.raw, node.qos = True, REALTIME_QOS
     return node
@@ -31,9 +31,9 @@ def _container(ctx, typed_reader=False):
     """A publisher node and two hosted readers: one through the shared input (bytes), one of its own that
     takes the message info (as the recorder's); optionally a third, typed."""
     from sensor_msgs.msg import JointState
-    from ehas_plant import node_common
-    from ehas_plant.channel_codec import ChannelCodec
-    from ehas_plant.node_common import REALTIME_QOS, FastSpin, RigNode
+    from ehas_plant.runtime import node_common
+    from ehas_plant.runtime.channel_codec import ChannelCodec
+    from ehas_plant.runtime.node_common import REALTIME_QOS, FastSpin, RigNode
     src, a, b = _node(ctx, 'route_src'), _node(ctx, 'route_a'), _node(ctx, 'route_b')
     got = {'a': [], 'b': [], 'typed': []}
     codec = ChannelCodec(['x/y'], TOPIC)
@@ -89,7 +89,7 @@ def test_a_reader_outside_the_process_turns_the_route_to_dds(ros):
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
-    from ehas_plant.node_common import REALTIME_QOS
+    from ehas_plant.runtime.node_common import REALTIME_QOS
     spinner, pub, codec, got, _subs = _container(ros[0])
     other = Context()
     rclpy.init(context=other, domain_id=ros[1])
@@ -151,7 +151,7 @@ def test_a_typed_hosted_reader_keeps_the_topic_on_dds(ros):
 
 def test_off_without_in_process_and_only_composed_all_asks_for_it():
     from ehas_bringup.bringup import _node_specs, process_specs
-    from ehas_plant.rig import load_rig
+    from ehas_plant.rig.description import load_rig
     rig = load_rig('single_cylinder')
     specs = _node_specs(rig, 'lockstep', 10, '/tmp/x.mcap', 0, arrangement='composed-all')
     assert process_specs(specs, 'composed-all')[-1].hosts[0] == '--intra-process'
@@ -165,7 +165,7 @@ def test_the_hosted_recorder_reads_sim_time_from_its_own_clock_messages():
     from rclpy.serialization import serialize_message
     from rclpy.time import Time
     from rosgraph_msgs.msg import Clock
-    from ehas_bringup.recorder_node import clock_message_ns
+    from ehas_bringup.recording.recorder_node import clock_message_ns
     for sec, nanosec in ((0, 0), (12, 345_678), (2**31 - 1, 999_999_999)):
         msg = Clock()
         msg.clock.sec, msg.clock.nanosec = sec, nanosec

@@ -3,9 +3,9 @@ import math
 
 import numpy as np
 import pytest
-from ehas_bringup.indices import power_saved, tracking_indices
+from ehas_bringup.analysis.indices import power_saved, tracking_indices
 from ehas_plant.io_module import IOModule, quantize
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 from ehas_plant.sensors import SensorBank, lvdt_position, lvdt_voltage
 
 RIG = load_rig('single_cylinder')

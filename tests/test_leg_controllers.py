@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 from scipy.optimize import root
 
-from ehas_control.controllers import (OSFFPI, OSFFPID, PID, ServoOSFFPI, ServoOSFFPID, make_controller)
-from ehas_control.feedback import FilteredPIDFeedback, PIDFeedback
-from ehas_control.osff_servo import (ServoFeedforward, ServoValveModel, feedforward_pressures, motive_gains,
+from ehas_control.laws.controllers import (OSFFPI, OSFFPID, PID, ServoOSFFPI, ServoOSFFPID, make_controller)
+from ehas_control.laws.feedback import FilteredPIDFeedback, PIDFeedback
+from ehas_control.laws.osff_servo import (ServoFeedforward, ServoValveModel, feedforward_pressures, motive_gains,
                                      piston_leakage_byproduct, thesis_leakage_voltages)
-from ehas_control.servo_steady import steady_gain, steady_opening
-from ehas_control.stability_servo import servo_error_dynamics
+from ehas_control.laws.servo_steady import steady_gain, steady_opening
+from ehas_control.stability.servo import servo_error_dynamics
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.params import HydraulicModel
-from ehas_plant.rig import ControllerSettings, load_rig
-from ehas_plant.schema import from_dict
+from ehas_plant.rig.params import HydraulicModel
+from ehas_plant.rig.description import ControllerSettings, load_rig
+from ehas_plant.rig.schema import from_dict
 
 DT = 1e-3
 CV = 5.98e-8        # set N c_vA = c_vB (spec 3.3)

@@ -1,4 +1,4 @@
-"""What the feedback must supply on the serial leg (ehas_bringup.leg_holding, issue 8): the measured voltage
+"""What the feedback must supply on the serial leg (ehas_bringup.reports.leg_holding, issue 8): the measured voltage
 statistics on synthetic columns, CE/TV -> standard deviation, the steady account's parts against the plant's
 steady law, and the steady account against a measured OSFFPID run (docs/serial_leg.md, 'Why OSFFPID loses
 below 0.5 Hz')."""
@@ -8,12 +8,12 @@ import math
 
 import numpy as np
 import pytest
-from ehas_bringup.leg_holding import (SPLIT_VARIANTS, holding_profile, holding_split, leg_rest_forces,
+from ehas_bringup.reports.leg_holding import (SPLIT_VARIANTS, holding_profile, holding_split, leg_rest_forces,
                                       voltage_std_from_indices, voltage_variation)
-from ehas_bringup.leg_report import leg_rig
-from ehas_bringup.simulator import RunData, scored, simulate
-from ehas_control.servo_steady import steady_opening
-from ehas_plant.rig import load_rig
+from ehas_bringup.reports.serial_leg import leg_rig
+from ehas_bringup.offline.simulator import RunData, scored, simulate
+from ehas_control.laws.servo_steady import steady_opening
+from ehas_plant.rig.description import load_rig
 
 LEG = load_rig('serial_leg')
 

@@ -13,14 +13,14 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from ehas_bringup.simulator import simulate
+from ehas_bringup.offline.simulator import simulate
 from ehas_control import identification as idn
 from ehas_control.identification.leg_kernel import _residuals, solve_tick
 from ehas_control.identification.leg_problem import (LEG_FRICTION_BOUNDS, leg_friction_parameters, leg_loads,
                                                      leg_problem_from_run)
 from ehas_plant.physics.actuator import pack_servo_actuator
 from ehas_plant.physics.plant import CoupledPlant
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 SETTLE = 2.0
 
@@ -157,7 +157,7 @@ def test_rcga_recovers_the_model_rig_friction(problem, truth, model_rig):
 
 def test_identify_report_on_a_leg_problem(problem, model_rig, tmp_path):
     """``ehas identify``'s leg report (DE, no plots): per parameter bounds, value, true value and rel_err."""
-    from ehas_bringup import identify_report as report
+    from ehas_bringup.reports import identification as report
     args = argparse.Namespace(mcap=str(tmp_path / 'run.mcap'), seed=0, generations=40, no_plots=True,
                               model='osff')
     out, text, identified = report.fit_report(args, 'de', 1, model_rig, problem)

@@ -10,7 +10,7 @@ from ehas_kinematics import leg_kernel as K
 from ehas_kinematics.leg import (LegGeometry, STROKE_ROUNDING, fk, foot_jacobian, ik, ik_array, infeasibility,
                                  joint_angles)
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.schema import from_dict, to_dict
+from ehas_plant.rig.schema import from_dict, to_dict
 
 MM = 1e-3
 DEG = math.pi / 180.0

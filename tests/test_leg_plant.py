@@ -23,10 +23,10 @@ import numpy as np
 import pytest
 
 from ehas_kinematics.leg import ik
-from ehas_plant.cylinder_plant import CylinderPlant
+from ehas_plant.physics.cylinder_plant import CylinderPlant
 from ehas_plant.physics import make_plant
 from ehas_plant.physics.plant import BenchPlant, CoupledPlant
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 import reference_leg
 import scipy

@@ -1,4 +1,4 @@
-"""The serial leg's report (ehas_bringup.leg_report, issue 8): Table 4.1's index definitions on a synthetic run,
+"""The serial leg's report (ehas_bringup.reports.serial_leg, issue 8): Table 4.1's index definitions on a synthetic run,
 the JSON shape, the --plan options of the CLI, the per-valve gain override, the ordering OSFFPID < PID of the
 must-show and the gain-sensitivity runs of thesis 4.7.6."""
 from __future__ import annotations
@@ -8,12 +8,12 @@ import json
 import numpy as np
 import pytest
 from ehas_bringup import cli
-from ehas_bringup.leg_report import (INDEX_NAMES, ORDERING_INDICES, OscillationThresholds, gain_sensitivity, leg_rig,
+from ehas_bringup.reports.serial_leg import (INDEX_NAMES, ORDERING_INDICES, OscillationThresholds, gain_sensitivity, leg_rig,
                                      oscillation_figure, sim_command, table_4_1)
-from ehas_bringup.simulator import RunData, evaluate, scored, simulate
-from ehas_bringup.thesis_data import TABLE_4_1, TABLE_4_1_CONDITIONS, TABLE_4_1_DOUBTS
+from ehas_bringup.offline.simulator import RunData, evaluate, scored, simulate
+from ehas_bringup.reports.thesis_data import TABLE_4_1, TABLE_4_1_CONDITIONS, TABLE_4_1_DOUBTS
 from ehas_plant.errors import ConfigError
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 LEG = load_rig('serial_leg')
 #: spec manipulators 3.5: the thesis' RCGA gains per law, both valves (the rig file must carry exactly these)
@@ -141,7 +141,7 @@ def test_per_actuator_gain_override():
     assert rig.controller_for(lower).gains.kp == 27.0
     assert rig.controller_for(upper).gains.kp == pytest.approx(67.5)
     assert rig.controller_for(upper).gains.ki == 10.5 and rig.controller_for(upper).gains.kd == 0.22
-    from ehas_bringup.simulator import build_loop
+    from ehas_bringup.offline.simulator import build_loop
     ctl = build_loop(rig).controllers
     assert ctl[0].gains[0] == 27.0 and ctl[1].gains[0] == pytest.approx(67.5)
     # the command-line gains still reach the valves without an override; the control law is the rig's
@@ -163,7 +163,7 @@ def test_each_law_runs_with_its_own_gains_by_default(law):
     assert rig.controller.type == law
     for a in rig.actuators:
         assert vars(rig.controller_for(a).gains) == THESIS_GAINS[law]
-    from ehas_bringup.simulator import build_loop
+    from ehas_bringup.offline.simulator import build_loop
     assert [c.gains for c in build_loop(rig).controllers] == [tuple(THESIS_GAINS[law].values())] * 2
     assert rig == leg_rig(LEG, law, 'vertical', rig.plan.frequency)
     assert sim_command('serial_leg', law, 'vertical', 0.5) == \
@@ -326,7 +326,7 @@ def test_pid_oscillates_at_x2_5_only(sensitivity):
 def test_a_recording_that_ends_inside_the_hold_is_a_clear_error():
     """A leg run cut before its scored plan starts (e.g. ``./ehas run --duration`` shorter than the settling hold):
     RigError naming the end and the hold, not numpy's 'zero-size array' from the indices."""
-    from ehas_bringup.simulator import RunData, evaluate
+    from ehas_bringup.offline.simulator import RunData, evaluate
     from ehas_plant.errors import RigError
     rig = load_rig('serial_leg').with_overrides({'plan.settle_time': 0.2}).with_options(cycles=0.5, frequency=2.0)
     run = simulate(rig)

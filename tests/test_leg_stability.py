@@ -1,18 +1,18 @@
 """The serial leg's K_D threshold (thesis 4.10a-g, spec manipulators 3.6) and its closed-loop check (issue 8).
 
-Threshold: ehas_bringup.leg_stability.leg_threshold (servo_error_dynamics along the plan's IK stroke
+Threshold: ehas_bringup.reports.leg_stability.leg_threshold (servo_error_dynamics along the plan's IK stroke
 velocities). Closed loop: short runs of the thesis' PID (spec 3.5) on the emulated leg, vertical plan at
 0.5 Hz, one cycle after a 2 s rest hold.
 """
 import numpy as np
 import pytest
 
-from ehas_bringup import leg_stability as L
-from ehas_bringup.stability_check import agreement
-from ehas_control.osff_servo import ServoValveModel, motive_gains
-from ehas_kinematics.plans import foot_plan
+from ehas_bringup.reports import leg_stability as L
+from ehas_bringup.reports.stability_check import agreement
+from ehas_control.laws.osff_servo import ServoValveModel, motive_gains
+from ehas_kinematics.plans.foot import foot_plan
 from ehas_plant.errors import ConfigError
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 
 @pytest.fixture(scope='module')

@@ -1,4 +1,4 @@
-"""The recorder's MCAP message path (:mod:`ehas_bringup.mcap_fast`): the same file, byte for byte, as mcap's
+"""The recorder's MCAP message path (:mod:`ehas_bringup.recording.mcap_fast`): the same file, byte for byte, as mcap's
 own ``Writer.add_message``, with any channels, sizes, times and compression; and the fast path active on
 the pinned mcap (the test fails loudly the day an mcap upgrade loses it)."""
 from __future__ import annotations
@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from ehas_bringup import mcap_fast
-from ehas_bringup.mcap_fast import FastWriter
+from ehas_bringup.recording import mcap_fast
+from ehas_bringup.recording.mcap_fast import FastWriter
 
 MESSAGES = st.lists(st.tuples(st.integers(0, 2), st.integers(0, 2**40), st.binary(max_size=700),
                               st.integers(0, 2**40), st.integers(0, 2**32 - 1)), max_size=120)

@@ -1,4 +1,4 @@
-"""MCAP recording core (ehas_bringup.mcap_writer / mcap_reader) and the recorder node.
+"""MCAP recording core (ehas_bringup.recording.mcap_writer / mcap_reader) and the recorder node.
 
 Files written here are read back independently with ``rosbags`` and the
 ``mcap`` library, and with our own reader.
@@ -32,8 +32,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout  # noqa: E402
 
 from ehas_plant.errors import RigError  # noqa: E402
-from ehas_bringup.mcap_reader import is_complete, read_messages, read_raw_messages, summary  # noqa: E402
-from ehas_bringup.mcap_writer import (  # noqa: E402
+from ehas_bringup.recording.mcap_reader import is_complete, read_messages, read_raw_messages, summary  # noqa: E402
+from ehas_bringup.recording.mcap_writer import (  # noqa: E402
     RecorderError, Rosbag2McapWriter, dump_qos_profiles, message_definition, qos_profile_to_dict,
     type_description_hash)
 
@@ -355,7 +355,7 @@ KILLED_WRITER = textwrap.dedent('''\
     import os, sys
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
-    from ehas_bringup.mcap_writer import Rosbag2McapWriter
+    from ehas_bringup.recording.mcap_writer import Rosbag2McapWriter
     path, flushed, pending = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
     w = Rosbag2McapWriter(path, chunk_size=4096, flush_interval_s=None, compression='zstd')
     w.add_topic('/ehas/joint_states', 'sensor_msgs/msg/JointState')
@@ -464,7 +464,7 @@ class _TestGraph:
 
 
 def _start_recorder(output: Path, domain_id: int, *params: str) -> subprocess.Popen:
-    cmd = [sys.executable, '-m', 'ehas_bringup.recorder_node', '--ros-args', '-p', f'output:={output}', *params]
+    cmd = [sys.executable, '-m', 'ehas_bringup.recording.recorder_node', '--ros-args', '-p', f'output:={output}', *params]
     return subprocess.Popen(cmd, env=_subprocess_env(domain_id), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
 
@@ -560,7 +560,7 @@ def test_recorder_node_discovers_ehas_namespace(tmp_path):
 
 
 def test_recorder_node_requires_output(tmp_path):
-    proc = subprocess.run([sys.executable, '-m', 'ehas_bringup.recorder_node'], env=_subprocess_env(_domain_id(2)),
+    proc = subprocess.run([sys.executable, '-m', 'ehas_bringup.recording.recorder_node'], env=_subprocess_env(_domain_id(2)),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0
     assert 'recorder.output' in proc.stderr
@@ -570,7 +570,7 @@ def test_recorder_node_refuses_a_rig_description_that_is_not_a_mapping(tmp_path)
     params = tmp_path / 'params.yaml'
     params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
         'output': str(tmp_path / 'r.mcap'), 'rig_description': '- just\n- a list\n'}}}))
-    proc = subprocess.run([sys.executable, '-m', 'ehas_bringup.recorder_node', '--ros-args', '--params-file',
+    proc = subprocess.run([sys.executable, '-m', 'ehas_bringup.recording.recorder_node', '--ros-args', '--params-file',
                            str(params)], env=_subprocess_env(_domain_id(4)), capture_output=True, text=True,
                           timeout=60)
     assert proc.returncode != 0

@@ -10,7 +10,7 @@ pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason=
 
 def test_message_costs_reports_every_figure(monkeypatch):
     from run_processes import fresh_domain
-    from ehas_bringup.message_costs import message_costs
+    from ehas_bringup.checks.message_costs import message_costs
     monkeypatch.setenv('ROS_DOMAIN_ID', str(fresh_domain()))
     before = dict(os.environ)
     lines: list[str] = []

@@ -7,15 +7,15 @@ import dataclasses
 
 import numpy as np
 import pytest
-from ehas_bringup.analysis import condition_summary, condition_trend
-from ehas_bringup.simulator import build_stages, simulate
-from ehas_control.monitoring import ERROR, OK, WARN, ConditionMonitor, demand_phase
-from ehas_plant.ageing import AgeingProfile, aged_piston_leakage, ageing_factors
-from ehas_plant.cylinder_plant import _CLA, _CLB, _CLC, _CVA, _FC, _FS
+from ehas_bringup.analysis.run import condition_summary, condition_trend
+from ehas_bringup.offline.simulator import build_stages, simulate
+from ehas_control.monitoring.monitor import ERROR, OK, WARN, ConditionMonitor, demand_phase
+from ehas_plant.physics.ageing import AgeingProfile, aged_piston_leakage, ageing_factors
+from ehas_plant.physics.cylinder_plant import _CLA, _CLB, _CLC, _CVA, _FC, _FS
 from ehas_plant.errors import ConfigError
-from ehas_plant.rig import load_rig, rig_from_dict
-from ehas_plant.schema import merge
-from ehas_plant.topics import parameters_to_raw, rig_to_parameters
+from ehas_plant.rig.description import load_rig, rig_from_dict
+from ehas_plant.rig.schema import merge
+from ehas_plant.runtime.topics import parameters_to_raw, rig_to_parameters
 
 CYCLES = 9
 FAULT_CYCLE = 4
@@ -224,7 +224,7 @@ def test_without_feedforward_pressures_a_steady_offset_is_named_ambiguously():
 
 def test_condition_table_reports_each_fault(capsys):
     """`ehas condition` rows: the healthy control is never flagged, a fault is, with its WARN cycle and cause."""
-    from ehas_bringup.condition_report import condition_table
+    from ehas_bringup.reports.condition import condition_table
     res = condition_table('single_cylinder', ('osffpi',), (1.0,),
                           {'healthy': {}, 'piston': {'fault_piston_leakage': PISTON_FAULT}}, progress=False)
     healthy, piston = res['rows']

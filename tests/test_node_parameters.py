@@ -11,7 +11,7 @@ import time
 import pytest
 import yaml
 from ehas_bringup.bringup import _node_specs, _write_params, effective_raw, find_executable, rig_topics
-from ehas_plant.rig import load_rig, rig_path
+from ehas_plant.rig.description import load_rig, rig_path
 
 pytestmark = pytest.mark.skipif(not os.environ.get('AMENT_PREFIX_PATH'), reason='needs the ./ehas environment')
 
@@ -128,8 +128,8 @@ def test_recorder_records_parameter_events(run_params):
 def test_controller_parameters_descriptors_refusals_and_live_gains(client, run_params):
     from rcl_interfaces.msg import ParameterEvent, ParameterType
     from rclpy.qos import qos_profile_parameter_events
-    from ehas_plant.node_common import LOCKSTEP_QOS, channels_msg
-    from ehas_plant.topics import TOPIC_DEMAND, TOPIC_MEASUREMENTS, command_channels, command_topic
+    from ehas_plant.runtime.node_common import LOCKSTEP_QOS, channels_msg
+    from ehas_plant.runtime.topics import TOPIC_DEMAND, TOPIC_MEASUREMENTS, command_channels, command_topic
     from sensor_msgs.msg import JointState
     rig, params = run_params
     proc = _start('valve_controller', params, '-r', '__node:=valve_controller')
@@ -193,8 +193,8 @@ def test_controller_parameters_descriptors_refusals_and_live_gains(client, run_p
 
 
 def test_planner_demand_is_live_until_the_demand_starts(client, run_params):
-    from ehas_plant.node_common import LOCKSTEP_QOS, stamp_of
-    from ehas_plant.topics import TOPIC_DEMAND
+    from ehas_plant.runtime.node_common import LOCKSTEP_QOS, stamp_of
+    from ehas_plant.runtime.topics import TOPIC_DEMAND
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     rig, params = run_params

@@ -1,13 +1,13 @@
-"""Tests of the serial leg's foot plans (spec 4.1, thesis 4.9a,b) in ehas_kinematics.plans."""
+"""Tests of the serial leg's foot plans (spec 4.1, thesis 4.9a,b) in ehas_kinematics.plans.foot."""
 import math
 
 import numpy as np
 import pytest
 
 from ehas_kinematics.leg import LegGeometry, ik, infeasibility
-from ehas_kinematics.plans import CirclePlan, FootPlanSettings, VerticalPlan, foot_plan
+from ehas_kinematics.plans.foot import CirclePlan, FootPlanSettings, VerticalPlan, foot_plan
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.schema import from_dict, to_dict
+from ehas_plant.rig.schema import from_dict, to_dict
 
 MM = 1e-3
 GEOM = LegGeometry()

@@ -1,4 +1,4 @@
-"""Physical invariants of the plant kernel (ehas_plant.cylinder_plant) on the single-cylinder rig.
+"""Physical invariants of the plant kernel (ehas_plant.physics.cylinder_plant) on the single-cylinder rig.
 
 Independent numbers (flows, pump supply, forces) come from tests/reference_plant.py,
 which re-implements the laws without calling the kernel.
@@ -12,10 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from ehas_plant import cylinder_plant as cp
-from ehas_plant.cylinder_plant import CylinderPlant
+from ehas_plant.physics import cylinder_plant as cp
+from ehas_plant.physics.cylinder_plant import CylinderPlant
 from ehas_plant.errors import SimulationError
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 from reference_plant import RefParams, flows, net_force, opening, pump_supply
 

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ehas_plant import cylinder_plant as cp
-from ehas_plant.cylinder_plant import CylinderPlant
-from ehas_plant.rig import load_rig
+from ehas_plant.physics import cylinder_plant as cp
+from ehas_plant.physics.cylinder_plant import CylinderPlant
+from ehas_plant.rig.description import load_rig
 
 import reference_plant
 import scipy

@@ -11,7 +11,7 @@ from ehas_kinematics import leg_kernel as K
 from ehas_kinematics import quadruped as Q
 from ehas_kinematics.leg import LegGeometry, ik as leg_ik
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.schema import from_dict, to_dict
+from ehas_plant.rig.schema import from_dict, to_dict
 
 MM = 1e-3
 GEO = Q.QuadrupedGeometry()

@@ -8,17 +8,17 @@ import math
 
 import numpy as np
 import pytest
-from ehas_bringup.quadruped_report import evaluate_quadruped, foot_slip, index_amplitude
-from ehas_bringup.simulator import RunData, column_names
-from ehas_control.controllers import PID
-from ehas_control.phased import PhasedController, make_valve_controller, valve_segments
-from ehas_kinematics.body_plans import PlanRefused, quadruped_plan
-from ehas_kinematics.motion import (QUADRUPED_TASK_EXTRA, QUADRUPED_TASK_MEASURED, QuadrupedMotion,
+from ehas_bringup.reports.quadruped import evaluate_quadruped, foot_slip, index_amplitude
+from ehas_bringup.offline.simulator import RunData, column_names
+from ehas_control.laws.controllers import PID
+from ehas_control.laws.phased import PhasedController, make_valve_controller, valve_segments
+from ehas_kinematics.plans.body import PlanRefused, quadruped_plan
+from ehas_kinematics.plans.motion import (QUADRUPED_TASK_EXTRA, QUADRUPED_TASK_MEASURED, QuadrupedMotion,
                                     controller_phases, make_motion_plan, make_task_kinematics)
 from ehas_kinematics.quadruped import ACTUATOR_NAMES, centre_of_mass, fk
 from ehas_kinematics.quadruped_task import pack_task, task_point
 from ehas_plant.errors import ConfigError
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 PLANS = ('heave', 'walk_representative', 'static_walk')
 
@@ -84,7 +84,7 @@ def test_an_infeasible_plan_is_refused_before_start_with_time_and_leg(base):
 def test_phase_modes_are_required_on_the_quadruped_and_refused_elsewhere(base):
     raw = dict(base.raw)
     raw['controller'] = {k: v for k, v in raw['controller'].items() if k != 'phase_modes'}
-    from ehas_plant.rig import rig_from_dict
+    from ehas_plant.rig.description import rig_from_dict
     with pytest.raises(ConfigError, match='phase_modes'):
         rig_from_dict(raw)
     with pytest.raises(ConfigError, match='phase_modes'):
@@ -341,8 +341,8 @@ def test_foot_slip_is_left_out_without_plant_feet(base):
 def heave_runs(base):
     """One 0.2 Hz heave cycle after a 1 s hold, both laws, offline on the default rig (valve set N_tight,
     integrals started holding the rest)."""
-    from ehas_bringup.quadruped_report import evaluate_quadruped
-    from ehas_bringup.simulator import simulate
+    from ehas_bringup.reports.quadruped import evaluate_quadruped
+    from ehas_bringup.offline.simulator import simulate
     out = {}
     for law in ('pid', 'osffpid'):
         rig = rig_of(base, controller=law, settle_time=1.0, cycles=1).with_options(frequency=0.2)

@@ -1,4 +1,4 @@
-"""Tests of the quadruped's plans and plan checks: ehas_kinematics.gait and body_plans (spec 4.2-4.5; thesis 2.11,
+"""Tests of the quadruped's plans and plan checks: ehas_kinematics.plans.gait and body_plans (spec 4.2-4.5; thesis 2.11,
 5.1-5.8)."""
 import dataclasses
 import math
@@ -6,12 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from ehas_kinematics import gait as G
+from ehas_kinematics.plans import gait as G
 from ehas_kinematics import quadruped as Q
-from ehas_kinematics.body_plans import (TASK_CHANNELS, PlanRefused, QuadrupedPlanSettings, quadruped_plan,
+from ehas_kinematics.plans.body import (TASK_CHANNELS, PlanRefused, QuadrupedPlanSettings, quadruped_plan,
                                         support_margin)
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.schema import from_dict, to_dict
+from ehas_plant.rig.schema import from_dict, to_dict
 
 MM = 1e-3
 GEO = Q.QuadrupedGeometry()
@@ -347,7 +347,7 @@ def test_settings_are_a_schema_section():
 def test_plan_figures(capsys):
     """The plan-check figures of docs/quadruped.md (run with -s to print them): per plan the minimum support margin
     (both kinds, both COM points) and the smallest stroke margin on the default geometry."""
-    from ehas_kinematics.body_plans import plan_figures
+    from ehas_kinematics.plans.body import plan_figures
     rows = {r['plan']: r for r in plan_figures(DT)}
     walk = rows['static_walk']
     assert walk['support_min_swing_body_line_x_body_centre_mm'] == pytest.approx(40.0, abs=1e-9)   # spec 4.4

@@ -27,7 +27,7 @@ from ehas_plant.errors import ConfigError, SimulationError
 from ehas_plant.physics import make_plant
 from ehas_plant.physics.plant import CoupledPlant
 from ehas_plant.physics.quadruped_body import MP_HOSE, QUADRUPED_CHANNELS
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 import reference_leg
 import reference_quadruped

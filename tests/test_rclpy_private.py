@@ -1,4 +1,4 @@
-"""The private rclpy API the fast spin and the containers use (:mod:`ehas_plant.rclpy_private`; issue 9):
+"""The private rclpy API the fast spin and the containers use (:mod:`ehas_plant.runtime.rclpy_private`; issue 9):
 present in the pinned rclpy, and working on real nodes, so that a change of it fails here instead of only
 slowing the rig (FastSpin would fall back to the executors)."""
 from __future__ import annotations
@@ -17,7 +17,7 @@ def ctx(ros_context):
 
 
 def test_every_private_part_is_there():
-    from ehas_plant.rclpy_private import check
+    from ehas_plant.runtime.rclpy_private import check
     assert check() == []
 
 
@@ -25,8 +25,8 @@ def test_the_wait_set_wakes_on_a_message_and_the_direct_take_returns_it_with_its
     from rclpy.node import Node
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
-    from ehas_plant.node_common import REALTIME_QOS, FastSpin
-    from ehas_plant.rclpy_private import takes_message_info, wait_set_class
+    from ehas_plant.runtime.node_common import REALTIME_QOS, FastSpin
+    from ehas_plant.runtime.rclpy_private import takes_message_info, wait_set_class
     node = Node('private_probe', context=ctx)
     plain = node.create_subscription(JointState, '/private/probe', lambda m: None, REALTIME_QOS, raw=True)
     with_info = node.create_subscription(JointState, '/private/probe', lambda m, i: None, REALTIME_QOS)
@@ -59,7 +59,7 @@ def test_the_wait_set_wakes_on_a_message_and_the_direct_take_returns_it_with_its
 def test_a_node_reads_the_lead_nodes_clock_after_sharing(ctx):
     from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from ehas_plant.rclpy_private import share_clock_of
+    from ehas_plant.runtime.rclpy_private import share_clock_of
     sim = [Parameter('use_sim_time', value=True)]
     lead, other = (Node(f'private_clock_{i}', context=ctx, parameter_overrides=sim) for i in range(2))
     subs = len(list(other.subscriptions))

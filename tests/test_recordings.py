@@ -38,10 +38,10 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
-from ehas_bringup.mcap_reader import (attachments, is_complete, read_raw_messages, rig_description,  # noqa: E402
+from ehas_bringup.recording.mcap_reader import (attachments, is_complete, read_raw_messages, rig_description,  # noqa: E402
                                       run_info as read_run_info, summary)
-from ehas_bringup.mcap_repair import repair  # noqa: E402
-from ehas_bringup.mcap_writer import (BAG_METADATA_FILE, RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC,  # noqa: E402
+from ehas_bringup.recording.mcap_repair import repair  # noqa: E402
+from ehas_bringup.recording.mcap_writer import (BAG_METADATA_FILE, RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC,  # noqa: E402
                                       RIG_DESCRIPTION_TYPE, RUN_INFO_ATTACHMENT, RecorderError, Rosbag2McapWriter,
                                       dump_qos_profiles, rig_description_qos, run_info)
 
@@ -369,7 +369,7 @@ def _recorder_and_a_node(tmp_path: Path, parameters: dict, domain_offset: int, n
     params = tmp_path / 'params.yaml'
     params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': parameters}}))
     domain = _domain_id(domain_offset)
-    proc = subprocess.Popen([sys.executable, '-m', 'ehas_bringup.recorder_node', '--ros-args', '--params-file',
+    proc = subprocess.Popen([sys.executable, '-m', 'ehas_bringup.recording.recorder_node', '--ros-args', '--params-file',
                              str(params)], env=_subprocess_env(domain), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     context = Context()
@@ -491,7 +491,7 @@ def graph_run(tmp_path_factory):
     if not os.environ.get('EHAS_ROOT'):
         pytest.skip('needs the ./ehas environment (the node graph)')
     from ehas_bringup.bringup import run_graph
-    from ehas_plant.rig import load_rig
+    from ehas_plant.rig.description import load_rig
     rig = load_rig('single_cylinder').with_options(controller='osffpi', frequency=1.0, cycles=1)
     res = run_graph(rig, mode='lockstep', run_root=tmp_path_factory.mktemp('run'), progress=False)
     assert res.ok, res.problems
@@ -500,12 +500,12 @@ def graph_run(tmp_path_factory):
 
 def test_a_run_folder_is_a_bag_that_carries_its_rig(graph_run):
     from ehas_bringup.bringup import effective_raw
-    from ehas_bringup.mcap_writer import software_version
+    from ehas_bringup.recording.mcap_writer import software_version
     rig, res = graph_run
     assert yaml.safe_load(rig_description(res.mcap)) == effective_raw(rig)
     topic = [r for r in read_raw_messages(res.mcap, topics=[RIG_DESCRIPTION_TOPIC])]
     assert len(topic) == 1
-    from ehas_bringup.mcap_reader import decode_string_cdr
+    from ehas_bringup.recording.mcap_reader import decode_string_cdr
     assert decode_string_cdr(topic[0].data) == rig_description(res.mcap)
     info = read_run_info(res.mcap)
     assert info['version'] == software_version()['version'] and info['mode'] == 'lockstep'
@@ -517,8 +517,8 @@ def test_a_run_folder_is_a_bag_that_carries_its_rig(graph_run):
 
 
 def test_analyze_and_identify_work_from_the_mcap_alone(graph_run, tmp_path, capsys):
-    from ehas_bringup import identify_report
-    from ehas_bringup.analysis import AnalysisError, analyze
+    from ehas_bringup.reports import identification as identify_report
+    from ehas_bringup.analysis.run import AnalysisError, analyze
     from ehas_bringup.cli import main
     _rig, res = graph_run
     copy = tmp_path / 'copy.mcap'
@@ -550,7 +550,7 @@ def test_analyze_and_identify_work_from_the_mcap_alone(graph_run, tmp_path, caps
 
 
 def test_software_version_without_git_is_the_package_version(tmp_path, monkeypatch):
-    from ehas_bringup.mcap_writer import software_version
+    from ehas_bringup.recording.mcap_writer import software_version
     software_version.cache_clear()
     try:
         if (REPO / '.git').exists() and shutil.which('git'):

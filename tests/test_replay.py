@@ -1,4 +1,4 @@
-"""``ehas replay`` (ehas_bringup.replay): a recording republished on its own topics, and the controller check.
+"""``ehas replay`` (ehas_bringup.recording.replay): a recording republished on its own topics, and the controller check.
 
 One short lockstep recording per module (``run_graph``, single_cylinder, 1 cycle). Then:
 
@@ -49,7 +49,7 @@ def _cli(args: list[str], domain: int, timeout: float = 300) -> subprocess.Compl
 
 
 def _by_topic(path) -> dict[str, list[bytes]]:
-    from ehas_bringup.mcap_reader import read_raw_messages
+    from ehas_bringup.recording.mcap_reader import read_raw_messages
     out: dict[str, list[bytes]] = {}
     for m in read_raw_messages(path):
         out.setdefault(m.topic, []).append(bytes(m.data))
@@ -94,7 +94,7 @@ def _reader_qos():
 def original(tmp_path_factory) -> Path:
     """A 1-cycle lockstep recording of single_cylinder (OSFFPI 1 Hz: 1000 ticks)."""
     from ehas_bringup.bringup import run_graph
-    from ehas_plant.rig import load_rig
+    from ehas_plant.rig.description import load_rig
     rig = load_rig('single_cylinder').with_options(cycles=1)
     res = run_graph(rig, mode='lockstep', run_root=tmp_path_factory.mktemp('original'), progress=False)
     assert res.ok, res.problems
@@ -106,7 +106,7 @@ def replayed(original, tmp_path_factory):
     """``ehas replay original --wait-readers 1`` at rate 1 into a recorder node (sim time) on every recorded
     topic, started first; returns (its recording, the replay's --json result)."""
     from ehas_bringup.bringup import find_executable
-    from ehas_bringup.mcap_reader import summary
+    from ehas_bringup.recording.mcap_reader import summary
     out = tmp_path_factory.mktemp('replayed') / 'replay.mcap'
     params = out.with_name('recorder.yaml')
     params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': {
@@ -173,7 +173,7 @@ def test_recording_a_replay_gives_the_original_messages(original, replayed):
 def test_replay_offers_the_recorded_qos(original, replayed):
     """Each /ehas topic and /clock is offered again with the recorded reliability and durability (the
     new recording's offered_qos_profiles are the replay's publishers')."""
-    from ehas_bringup.mcap_reader import summary
+    from ehas_bringup.recording.mcap_reader import summary
     out, _res = replayed
     qa, qb = summary(original)['topics'], summary(out)['topics']
     checked = 0
@@ -192,7 +192,7 @@ def test_replay_offers_the_recorded_qos(original, replayed):
 def test_a_sim_time_recorder_follows_the_replayed_clock(original, replayed):
     """The new recorder ran on sim time: each log time is 0 (before the first /clock) or a recorded /clock
     value, and its clock reached the end of the recording."""
-    from ehas_bringup.mcap_reader import read_messages, read_raw_messages
+    from ehas_bringup.recording.mcap_reader import read_messages, read_raw_messages
     out, _res = replayed
     clock = sorted({m.clock.sec * 10**9 + m.clock.nanosec for _t, _ty, _l, m in read_messages(original, ['/clock'])})
     logs = [m.log_time_ns for m in read_raw_messages(out) if m.topic != '/ehas/rig_description']
@@ -234,8 +234,8 @@ def test_check_controller_gives_the_offline_figure_for_a_gain_change(original):
 def _demand_only(original: Path, path: Path, realtime: bool = False) -> tuple[list[int], list[bytes]]:
     """A recording of the original's /ehas/demand alone (no /clock), its log times kept; ``realtime``: with
     the original's rig description and a run information saying mode realtime."""
-    from ehas_bringup.mcap_reader import read_raw_messages, rig_description, summary
-    from ehas_bringup.mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RUN_INFO_ATTACHMENT, Rosbag2McapWriter,
+    from ehas_bringup.recording.mcap_reader import read_raw_messages, rig_description, summary
+    from ehas_bringup.recording.mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RUN_INFO_ATTACHMENT, Rosbag2McapWriter,
                                           dump_qos_profiles)
     qos = summary(original)['topics']['/ehas/demand']['offered_qos_profiles']
     w = Rosbag2McapWriter(path, bag_metadata_file=False)
@@ -299,7 +299,7 @@ def test_clock_is_synthesised_from_the_log_times_without_a_recorded_one(original
 
 def test_loop_starts_again_until_sigint(original):
     """--loop --topics /ehas/demand: after the last demand the first one comes again; SIGINT ends it (exit 0)."""
-    from ehas_bringup.mcap_reader import read_messages
+    from ehas_bringup.recording.mcap_reader import read_messages
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec

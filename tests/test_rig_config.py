@@ -1,10 +1,10 @@
 """Rig descriptions: ``extends:`` variants state only what differs from their base (one description of a rig)."""
 import pytest
-from ehas_bringup.simulator import simulate
-from ehas_control.monitoring import ERROR, ConditionMonitor
+from ehas_bringup.offline.simulator import simulate
+from ehas_control.monitoring.monitor import ERROR, ConditionMonitor
 from ehas_plant.errors import ConfigError
-from ehas_plant.rig import load_rig, load_yaml, rig_path
-from ehas_plant.schema import flatten
+from ehas_plant.rig.description import load_rig, load_yaml, rig_path
+from ehas_plant.rig.schema import flatten
 
 
 def _write(path, text):
@@ -131,7 +131,7 @@ def test_the_rig_file_names_its_default_arrangement():
     (issues 10 and 8: twelve valves, and the leg's seven 1 kHz nodes, do not fit two cores as processes); the
     single cylinder keeps process-per-node; a bad value is refused by name. ``config show`` documents the key."""
     from ehas_bringup.bringup import ARRANGEMENTS, DEFAULT_ARRANGEMENT
-    from ehas_plant.node_parameters import rig_key_meta
+    from ehas_plant.runtime.node_parameters import rig_key_meta
     assert load_rig('quadruped').graph.arrangement == load_rig('serial_leg').graph.arrangement == 'composed-all'
     assert load_rig('single_cylinder').graph.arrangement == DEFAULT_ARRANGEMENT == 'process-per-node'
     assert 'composed-all' in ARRANGEMENTS

@@ -5,11 +5,11 @@ import math
 
 import pytest
 from ehas_bringup.cli import main
-from ehas_control.controllers import VoltageCommand
-from ehas_control.monitor_gate import GatedMonitor
-from ehas_control.monitoring import OK, ConditionMonitor
+from ehas_control.laws.controllers import VoltageCommand
+from ehas_control.monitoring.gate import GatedMonitor
+from ehas_control.monitoring.monitor import OK, ConditionMonitor
 from ehas_plant.errors import ConfigError
-from ehas_plant.rig import MIN_TICKS_PER_PERIOD, available_rigs, load_rig
+from ehas_plant.rig.description import MIN_TICKS_PER_PERIOD, available_rigs, load_rig
 
 
 def _cli(capsys, *argv):
@@ -82,7 +82,7 @@ def test_every_shipped_rig_still_loads():
         load_rig(name)
 
 
-# --- the condition monitor's gate (ehas_control.monitor_gate) -------------------------------------------
+# --- the condition monitor's gate (ehas_control.monitoring.gate) -------------------------------------------
 
 def _cmd(vb, e):
     return VoltageCommand(voltage=vb, unsaturated=vb + 1.0, v_f0=0.0, v_fl=0.0, v_fbeta=0.0, v_b=vb, error=e,
@@ -140,7 +140,8 @@ def test_gate_passes_isolated_repeats_and_reopens():
 
 def test_analysis_reads_the_rig_from_a_params_file_with_per_node_sections(tmp_path, monkeypatch):
     """The fallback for recordings without an embedded rig: the run's params.yaml, now one section per node."""
-    from ehas_bringup import analysis, mcap_reader
+    from ehas_bringup.analysis import run as analysis
+    from ehas_bringup.recording import mcap_reader
     from ehas_bringup.bringup import _node_specs, _write_params, effective_raw
     rig = load_rig('single_cylinder').with_options(controller='pi', frequency=2.0)
     _write_params(tmp_path / 'params.yaml', effective_raw(rig), _node_specs(rig, 'lockstep', 10, tmp_path / 'run.mcap'))

@@ -12,10 +12,10 @@ import math
 import numpy as np
 import pytest
 from ehas_bringup.cli import main
-from ehas_bringup.simulator import simulate
+from ehas_bringup.offline.simulator import simulate
 from ehas_plant.errors import ConfigError, RigError
-from ehas_plant.rig import load_rig
-from ehas_plant.schema import flatten
+from ehas_plant.rig.description import load_rig
+from ehas_plant.rig.schema import flatten
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 

@@ -36,9 +36,9 @@ def test_lockstep_run_through_ros2_run_equals_the_simulator(ros2cli_bin, tmp_pat
     """1 cycle at 1 Hz started with ``ros2 run``: every recorded measurement, command and coil voltage equals
     ``ehas sim``; CPU is measured on each node's own process (a ros2 run wrapper only waits: ~0 cores)."""
     from ehas_bringup.bringup import find_executable, run_graph
-    from ehas_bringup.simulator import simulate
-    from ehas_plant.rig import load_rig
-    from ehas_plant.topics import TOPIC_COIL, TOPIC_MEASUREMENTS, command_topic
+    from ehas_bringup.offline.simulator import simulate
+    from ehas_plant.rig.description import load_rig
+    from ehas_plant.runtime.topics import TOPIC_COIL, TOPIC_MEASUREMENTS, command_topic
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
     domain = fresh_domain()
@@ -122,7 +122,7 @@ def test_ros2_node_list(rig):
 
 def test_ros2_topic_list_equals_ehas_topics_list(rig):
     from ehas_bringup.bringup import rig_topics
-    from ehas_plant.rig import load_rig
+    from ehas_plant.rig.description import load_rig
     want = set(rig_topics(load_rig('single_cylinder'))) - {'/clock'} | {'/ehas/rig_description'}
 
     def complete(out):
@@ -225,7 +225,7 @@ def test_setup_bash_in_a_clean_shell_gives_a_ros_environment(ros2cli_bin):
     venv = sys.prefix
     script = (f'source {ROOT}/ros_ws/install/setup.bash && export PATH={ros2cli_bin}:$PATH && '
               'echo "DISTRO=$ROS_DISTRO" && echo "AMENT=$AMENT_PREFIX_PATH" && echo "PATH=$PATH" && '
-              'python3 -c "import ehas_bringup.bringup, ehas_plant.rig, rclpy; print(\'IMPORTS OK\')" && '
+              'python3 -c "import ehas_bringup.bringup, ehas_plant.rig.description, rclpy; print(\'IMPORTS OK\')" && '
               'ros2 interface show sensor_msgs/msg/JointState && ros2 pkg executables ehas_plant')
     proc = subprocess.run(['env', '-i', f'HOME={os.environ.get("HOME", "/root")}', 'PATH=/usr/bin:/bin',
                            'ROS_DOMAIN_ID=229', 'bash', '--noprofile', '--norc', '-c', script],

@@ -9,7 +9,7 @@ import pytest
 
 from ehas_plant.errors import SimulationError
 from ehas_plant.io_module import IOModule, RigIO
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 from ehas_plant.sensors import FULL_SCALE, RigSensors, SensorBank, SensorVoltages, lvdt_voltage
 
 

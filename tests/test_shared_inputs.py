@@ -1,5 +1,5 @@
 """A container's shared inputs (issue 9): a named-channel topic that several hosted nodes read as serialized
-CDR has one DDS reader in the process; :class:`~ehas_plant.node_common.FastSpin` takes each message once and
+CDR has one DDS reader in the process; :class:`~ehas_plant.runtime.node_common.FastSpin` takes each message once and
 hands the same bytes (and the message info, to a callback that takes it) to every reader's callback in node
 order, each node's time counted to it; a node may join later (the hosted recorder); outside a container
 nothing is shared."""
@@ -21,7 +21,7 @@ def ros(ros_context):
 
 def _nodes(ctx, n):
     from rclpy.node import Node
-    from ehas_plant.node_common import REALTIME_QOS
+    from ehas_plant.runtime.node_common import REALTIME_QOS
     out = []
     for i in range(n):
         node = Node(f'shared_probe_{i}', context=ctx)
@@ -31,7 +31,7 @@ def _nodes(ctx, n):
 
 
 def _subscribe(node, topic, callback):
-    from ehas_plant.node_common import RigNode
+    from ehas_plant.runtime.node_common import RigNode
     return RigNode.channel_subscription(node, topic, callback)
 
 
@@ -44,9 +44,9 @@ def _spin_until(spinner, cond, timeout=10.0):
 
 def test_one_reader_per_topic_in_a_container_and_every_callback_served(ros):
     from sensor_msgs.msg import JointState
-    from ehas_plant import node_common
-    from ehas_plant.channel_codec import shared_codec
-    from ehas_plant.node_common import REALTIME_QOS, FastSpin
+    from ehas_plant.runtime import node_common
+    from ehas_plant.runtime.channel_codec import shared_codec
+    from ehas_plant.runtime.node_common import REALTIME_QOS, FastSpin
     node_common._HOSTED_INPUTS[:] = [{}]
     try:
         a, b, c, src = _nodes(ros, 4)
@@ -80,7 +80,7 @@ def test_one_reader_per_topic_in_a_container_and_every_callback_served(ros):
 
 
 def test_nothing_is_shared_outside_a_container(ros):
-    from ehas_plant import node_common
+    from ehas_plant.runtime import node_common
     assert not node_common._HOSTED_INPUTS
     a, b = _nodes(ros, 2)
     sub_a = _subscribe(a, '/shared/alone', lambda m: None)
@@ -89,7 +89,7 @@ def test_nothing_is_shared_outside_a_container(ros):
 
 
 def test_decode_keeps_its_newest_result_for_the_same_bytes_only():
-    from ehas_plant.channel_codec import ChannelCodec, shared_codec
+    from ehas_plant.runtime.channel_codec import ChannelCodec, shared_codec
     codec = shared_codec(['a/y', 'b/y'], '/t')
     assert shared_codec(('a/y', 'b/y'), '/t') is codec and ChannelCodec(['a/y', 'b/y'], '/t') is not codec
     one = codec.encode(5, [1.0, 2.0])
@@ -106,7 +106,7 @@ def test_decode_keeps_its_newest_result_for_the_same_bytes_only():
 def test_context_ok_follows_the_default_context_through_init_and_shutdown():
     """node_common.context_ok (the loops' and publishes' cheap rclpy.ok): the same answer as rclpy.ok()."""
     import rclpy
-    from ehas_plant.node_common import context_ok, running
+    from ehas_plant.runtime.node_common import context_ok, running
     from run_processes import fresh_domain
     assert context_ok() is rclpy.ok()
     if rclpy.ok():
@@ -123,7 +123,7 @@ def test_one_clock_reader_drives_every_hosted_nodes_ros_clock(ros):
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
-    from ehas_plant.node_common import FastSpin, share_clock
+    from ehas_plant.runtime.node_common import FastSpin, share_clock
     sim = [Parameter('use_sim_time', value=True)]
     a, b, c = (Node(f'clock_probe_{i}', context=ros, parameter_overrides=sim) for i in range(3))
     plain = Node('clock_probe_wall', context=ros)

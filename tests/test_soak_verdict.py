@@ -2,7 +2,7 @@
 that plus its MCAP index per MB recorded (the summary grows with the file by design); a stuck minute fails."""
 from __future__ import annotations
 
-from ehas_bringup.soak import RECORDER_INDEX_KB_PER_MB, SoakReport, judge, memory_bounds
+from ehas_bringup.checks.soak import RECORDER_INDEX_KB_PER_MB, SoakReport, judge, memory_bounds
 
 
 def _report(growth: dict[str, float], recorded_mb: float, per_minute=None) -> SoakReport:

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from ehas_control import stability as S
-from ehas_control.stability import (CONDITIONS, Failure, Partials, analyze_cycle, coefficients, criterion,
+from ehas_control.stability import routh as S
+from ehas_control.stability.routh import (CONDITIONS, Failure, Partials, analyze_cycle, coefficients, criterion,
                                     model_functions, operating_points, plot_coefficients, plot_routh,
                                     routh_column, sweep, to_json)
 from ehas_plant.errors import ConfigError
-from ehas_plant.rig import load_rig
+from ehas_plant.rig.description import load_rig
 
 FREQS = (0.1, 0.5, 1.0, 2.0, 3.0)   # thesis sec. 3.8: 0.1-3 Hz
 A = 0.02                            # demand amplitude (3.12a)
@@ -337,8 +337,8 @@ def test_bad_arguments_raise_config_error(rig, models):
 
 # ----------------------------------------------------------------------------- closed-loop check (issue 4)
 
-from ehas_bringup import stability_check as SC                                       # noqa: E402
-from ehas_bringup.stability_check import (DEFAULT_THRESHOLDS, Thresholds, agreement, closed_loop_check,  # noqa: E402
+from ehas_bringup.reports import stability_check as SC  # noqa: E402
+from ehas_bringup.reports.stability_check import (DEFAULT_THRESHOLDS, Thresholds, agreement, closed_loop_check,  # noqa: E402
                                           envelope, oscillation_metrics, overall_agreement, plot_closed_loop)
 from ehas_plant.errors import SimulationError                                        # noqa: E402
 

@@ -110,7 +110,7 @@ def test_list_names_every_topic_of_the_rig_with_its_type(rig):
 def test_echo_once_gets_the_latched_rig_description(rig):
     """The recorder's transient-local /ehas/rig_description reaches a late subscriber: the run's rig."""
     from ehas_bringup.bringup import effective_raw
-    from ehas_plant.rig import load_rig
+    from ehas_plant.rig.description import load_rig
     out = _topics(rig, 'echo', '/ehas/rig_description', '--once', '--full-length')
     doc, rest = out.split('---\n', 1)
     assert rest == ''

@@ -22,8 +22,8 @@ import time
 import pytest
 from ehas_bringup.bringup import run_graph
 from ehas_bringup.hosts import LocalSplit, can_make_namespaces, coil_after_last_command
-from ehas_bringup.mcap_reader import is_complete
-from ehas_plant.rig import load_rig
+from ehas_bringup.recording.mcap_reader import is_complete
+from ehas_plant.rig.description import load_rig
 from test_graph_lockstep import assert_records_the_simulator
 
 WHY_NOT = can_make_namespaces() if os.environ.get('AMENT_PREFIX_PATH') else 'needs the ./ehas environment'
@@ -151,8 +151,8 @@ def _held_before(rig, mcap, t_ns):
     """Skip when the machine did not hold the rig at 1 kHz before the cut (the plant's or the I/O module's loop
     recorded under 90 % of its ticks: load, or the split's UDP traffic on two cores); the watchdog, which
     counts the I/O module's loops, would then describe the load, not the rig."""
-    from ehas_bringup.faults import held_rate
-    from ehas_plant.topics import TOPIC_MEASUREMENTS, TOPIC_SENSORS
+    from ehas_bringup.checks.faults import held_rate
+    from ehas_plant.runtime.topics import TOPIC_MEASUREMENTS, TOPIC_SENSORS
     held = held_rate(mcap, rig.timing.tick, t_ns, (TOPIC_SENSORS, TOPIC_MEASUREMENTS)) or 0.0
     if held < 0.9:
         pytest.skip(f'the machine did not hold the rig at 1 kHz before the cut ({held:.2f} of the ticks of the '

@@ -84,7 +84,7 @@ rig:                    # the emulated real quadruped
     noise_seed: 20240602
 
 mechanism:
-  type: quadruped_body  # ehas_plant.quadruped_mechanism, physics ehas_plant.physics.quadruped_body
+  type: quadruped_body  # ehas_plant.rig.quadruped_mechanism, physics ehas_plant.physics.quadruped_body
   geometry:             # ehas_kinematics.quadruped.QuadrupedGeometry; strokes: the cylinders'
     leg:                # the serial leg's LegGeometry (spec 1.1, Table 2.2), as serial_leg.yaml
       hk: 0.350           # m [T]
@@ -122,7 +122,7 @@ mechanism:
     anchor_height: 0.9785       # m [A] z_a
     knee_layout: all_forward    # [A] sigma_j = +1 (spec 1.4)
     roll_model: exact           # spec 2.5 (the plant's roll is always the exact rotation)
-  bodies:               # inertias [A] (ehas_plant.quadruped_mechanism.QuadrupedBodies)
+  bodies:               # inertias [A] (ehas_plant.rig.quadruped_mechanism.QuadrupedBodies)
     body_inertia_x: 1.3625      # kg m^2 [A] 60 kg box 0.8 x 0.5 x 0.15 m
     body_inertia_y: 3.3125
     body_inertia_z: 4.45
@@ -177,14 +177,14 @@ controller:             # (issue 10, controllers) the valves' laws; the selected
   integral_start: holding                 # [A] the run starts standing under control: each integral where its valve
                                           # holds the rest (a 0 V start sags before the integrals build; docs/quadruped.md)
   feedforward: servo                      # the servo OSFF (4.4, 4.7a-o, 5.7a-c) of OSFFPID
-  phase_modes:          # per-phase laws (ehas_plant.rig.PhaseModes, ehas_control.phased; spec 3.5, 4.5, 8)
+  phase_modes:          # per-phase laws (ehas_plant.rig.description.PhaseModes, ehas_control.laws.phased; spec 3.5, 4.5, 8)
     transverse_law: pid                   # [T] spec 3.5: the transverse valves on PID only, always (they hold position)
     transverse_gains: {kp: 25.0, ki: 15.0, kd: 0.2}   # [A] spec 3.5: not stated; the quadruped's PID set
     ramp_law: pid                         # [T] spec 3.5, 4.5: the initialization ramp (and the hold) on PID
     ramp_gains: current_run               # [T] spec 3.5: "with the gains of the current run" (option pid_set)
     handover: bumpless                    # [A] the integral back-calculated at a law switch (option carry)
 
-plan:                   # the body and foot plan (ehas_kinematics.body_plans.QuadrupedPlanSettings, spec 4.2-4.5);
+plan:                   # the body and foot plan (ehas_kinematics.plans.body.QuadrupedPlanSettings, spec 4.2-4.5);
                         # --plan {heave,walk_representative,static_walk}, --freq (heave), --set plan.<key>=...
   type: heave           # 40 mm body heave, all feet grounded (spec 4.2)
   heave_length: 0.040   # m [T] l_com (the body goes down 40 mm and back, spec 7 M4)

@@ -42,10 +42,10 @@ from typing import Any, Mapping
 
 import yaml
 from ehas_plant.errors import RigError
-from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
+from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
                                TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED, command_topic)
-from ehas_plant.rig import GRAPH_ARRANGEMENTS, GraphSettings, Rig, rig_from_dict
-from ehas_plant.schema import unflatten
+from ehas_plant.rig.description import GRAPH_ARRANGEMENTS, GraphSettings, Rig, rig_from_dict
+from ehas_plant.rig.schema import unflatten
 
 __all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executable', 'rig_topics', 'ARRANGEMENTS',
            'DEFAULT_ARRANGEMENT', 'process_specs']
@@ -59,7 +59,7 @@ ARRANGEMENTS = GRAPH_ARRANGEMENTS
 #: the arrangement of a rig whose file has no ``graph.arrangement``
 DEFAULT_ARRANGEMENT = GraphSettings().arrangement
 #: how the rig's nodes read and write their named-channel topics (node parameter ``message_path``): serialized
-#: CDR (:mod:`ehas_plant.channel_codec`, the default) or ``sensor_msgs/JointState`` objects (the baseline)
+#: CDR (:mod:`ehas_plant.runtime.channel_codec`, the default) or ``sensor_msgs/JointState`` objects (the baseline)
 MESSAGE_PATHS = ('cdr', 'typed')
 
 
@@ -158,7 +158,7 @@ def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> Non
     after the file, whatever the argument order. With each node's values in its own section only, a
     ``-p`` after ``--params-file`` lands in a ``/**`` entry that comes later and wins, and one before the
     file loses to it: the later argument wins, as ROS users expect."""
-    from ehas_plant.topics import rig_to_parameters
+    from ehas_plant.runtime.topics import rig_to_parameters
     rig = unflatten(rig_to_parameters(raw))
     doc: dict[str, Any] = {}
     for s in specs:
@@ -177,9 +177,9 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
                 arrangement: str = 'process-per-node', message_path: str | None = None) -> list[NodeSpec]:
     """The run's nodes, in start order (the plant last: it waits for the others), for ``arrangement`` and
     ``message_path``, which decide how many readers of each topic the plant waits for: in a container each
-    channel topic the rig's nodes read as CDR has one reader (:class:`ehas_plant.node_common.SharedInput`),
+    channel topic the rig's nodes read as CDR has one reader (:class:`ehas_plant.runtime.node_common.SharedInput`),
     which the recorder joins when it is hosted too (composed-all), and the hosted nodes' ROS clocks share one
-    /clock reader (:func:`ehas_plant.node_common.share_clock`)."""
+    /clock reader (:func:`ehas_plant.runtime.node_common.share_clock`)."""
     container = arrangement in ('composed', 'composed-all')
     shared_inputs = container and message_path != 'typed'
     recorder_hosted = arrangement == 'composed-all'
@@ -478,7 +478,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     one host (a ``placement`` sets its own).
 
     ``recorder``: parameters of the recorder node over the bringup's (e.g. ``{'batch_period': 0.0}``, the
-    unbatched baseline of ``./ehas bench``); see :mod:`ehas_bringup.recorder_node`.
+    unbatched baseline of ``./ehas bench``); see :mod:`ehas_bringup.recording.recorder_node`.
 
     ``message_path`` (:data:`MESSAGE_PATHS`, default the nodes' own: cdr): how the rig's nodes read and write
     their named-channel topics, serialized bytes or message objects (the baseline, ``./ehas bench
@@ -521,7 +521,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
                 s.params['message_path'] = message_path
     raw = effective_raw(rig)
     # the recorder puts the resolved rig and the run information (version, command line) into the MCAP
-    from .mcap_writer import run_info
+    from .recording.mcap_writer import run_info
     specs[0].params.update(rig_description=yaml.safe_dump(raw, sort_keys=False), run_info=yaml.safe_dump(
         run_info(mode=mode, rig=rig.name, run_dir=str(run_dir)), sort_keys=False))
     specs[0].params.update(recorder or {})

@@ -56,7 +56,7 @@ def _add_run_options(p: argparse.ArgumentParser, *, cycles_default: float | None
 def parse_overrides(items: list[str]) -> dict[str, Any]:
     """['a.b=1', ...] -> {'a.b': 1, ...}; the value is parsed as YAML (numbers, booleans, lists)."""
     from ehas_plant.errors import ConfigError
-    from ehas_plant.rig import parse_yaml_value
+    from ehas_plant.rig.description import parse_yaml_value
     out: dict[str, Any] = {}
     for item in items:
         key, sep, value = item.partition('=')
@@ -67,7 +67,7 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 
 def _rig_from_args(args: argparse.Namespace):
-    from ehas_plant.rig import load_rig
+    from ehas_plant.rig.description import load_rig
     rig = load_rig(args.rig).with_overrides(parse_overrides(getattr(args, 'overrides', [])), label='--set')
     return rig.with_options(controller=args.controller, frequency=args.freq, cycles=args.cycles,
                             amplitude=args.amplitude, pump_mode=args.pump, kp=args.kp, ki=args.ki,
@@ -92,7 +92,7 @@ def format_leg_result(res: dict[str, Any]) -> str:
 def format_result(res: dict[str, Any]) -> str:
     """Human-readable lines of one run's indices (mm, kW only here)."""
     if res.get('mechanism') == 'quadruped_body':
-        from .quadruped_report import format_quadruped_result
+        from .reports.quadruped import format_quadruped_result
         return format_quadruped_result(res)
     if 'plan' in res:
         return format_leg_result(res)
@@ -127,8 +127,8 @@ def format_condition(cond: dict[str, Any], too_few: bool = False) -> str:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """Offline simulation of one run; prints the thesis indices (3.17a-e)."""
-    from .analysis import condition_summary, condition_trend, monitored
-    from .simulator import evaluate, simulate
+    from .analysis.run import condition_summary, condition_trend, monitored
+    from .offline.simulator import evaluate, simulate
     rig = _rig_from_args(args)
     run = simulate(rig, progress=not args.json)
     res = evaluate(run)
@@ -144,7 +144,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Bring up the rig's node graph (ros2 run), record it to MCAP, then analyse the recording."""
-    from .analysis import analyze
+    from .analysis.run import analyze
     from .bringup import run_graph
     rig = _rig_from_args(args)
     record = Path(args.record).resolve() if args.record else None
@@ -178,7 +178,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                            'clocked_wall_s': res.clocked_wall_s}
     text = [f'run {res.run_dir.name}: {res.ticks} ticks in {res.wall_time_s:.1f} s wall; recording {res.mcap}']
     if res.mcap.exists():
-        from .mcap_reader import is_complete
+        from .recording.mcap_reader import is_complete
         if not is_complete(res.mcap):
             res.problems.append(f'the recording was not closed (no summary): ./ehas repair {res.mcap}')
         try:
@@ -188,7 +188,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             tm = ana['timing']
             text.append(f"  recorded {ana['ticks']} ticks; " + ', '.join(
                 f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in tm.items()))
-            from .mcap_reader import run_complete
+            from .recording.mcap_reader import run_complete
             done = run_complete(res.mcap)   # the plant's own figure: its ticks over their wall time
             if done is not None:
                 out['realtime_factor'] = done['realtime_factor']
@@ -200,7 +200,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 text.append('  CPU [cores]: ' + ', '.join(f'{n} {c:.2f}' for n, c in res.cpu_per_node.items())
                             + f' (total {sum(res.cpu_per_node.values()):.2f})')
             if not args.no_plots:
-                from .analysis import load_run, plot_run
+                from .analysis.run import load_run, plot_run
                 out['plots'] = plot_run(load_run(res.mcap)[0], res.run_dir)
                 text.append('  plots: ' + ', '.join(out['plots']))
         except RigError as exc:
@@ -213,7 +213,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Indices, timing figures and plots from a recorded run."""
-    from .analysis import analyze, load_run, plot_run
+    from .analysis.run import analyze, load_run, plot_run
     res = analyze(args.mcap)
     text = format_result(res) + '\n  timing: ' + ', '.join(
         f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in res['timing'].items())
@@ -227,8 +227,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_repair(args: argparse.Namespace) -> int:
-    """Rebuild the summary and index of a recording whose writer was killed (ehas_bringup.mcap_repair)."""
-    from .mcap_repair import format_result, repair
+    """Rebuild the summary and index of a recording whose writer was killed (ehas_bringup.recording.mcap_repair)."""
+    from .recording.mcap_repair import format_result, repair
     res = repair(args.mcap, args.out, force=args.force)
     _emit(res.to_json(), args.json, format_result(res))
     return 0
@@ -236,13 +236,13 @@ def cmd_repair(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Thesis Table 3.4 reproduced on the emulated rig, with Fig. 3.10 and 3.17 style plots; on a leg rig
-    Table 4.1 with Figs. 4.5-4.11 style plots, or the gain sensitivity of sec. 4.7.6 (ehas_bringup.leg_report)."""
+    Table 4.1 with Figs. 4.5-4.11 style plots, or the gain sensitivity of sec. 4.7.6 (ehas_bringup.reports.serial_leg)."""
     from ehas_plant.errors import ConfigError
-    from ehas_plant.rig import load_rig
+    from ehas_plant.rig.description import load_rig
 
-    from .leg_report import is_leg_rig, report_from_args
+    from .reports.serial_leg import is_leg_rig, report_from_args
     if load_rig(args.rig).mechanism_type == 'quadruped_body':
-        from .quadruped_report import quadruped_report
+        from .reports.quadruped import quadruped_report
         out = Path(args.out) if args.out else repo_root() / 'reports' / 'quadruped'
         res = quadruped_report(args.rig, out, overrides=parse_overrides(args.overrides), plots=not args.no_plots)
         _emit({k: v for k, v in res.items() if k != 'text'}, args.json, res['text'])
@@ -254,7 +254,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     if args.plan or args.gain_sensitivity or args.overrides or args.cycles is not None:
         raise ConfigError(f'rig {args.rig!r}: --plan, --gain-sensitivity, --cycles and --set belong to the leg report '
                           f'(a rig with a task-space plan)')
-    from .report import table_3_4
+    from .reports.single_cylinder import table_3_4
     out = Path(args.out) if args.out else repo_root() / 'reports' / 'table_3_4'
     res = table_3_4(args.rig, out, freqs=args.freqs, progress=True, plots=not args.no_plots)
     _emit(res, args.json, res['text'])
@@ -263,7 +263,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def cmd_condition(args: argparse.Namespace) -> int:
     """The condition monitor's verdicts for injected faults, per controller and frequency (thesis sec. 4.6)."""
-    from .condition_report import condition_table
+    from .reports.condition import condition_table
     res = condition_table(args.rig, tuple(args.controllers), tuple(args.freqs), progress=not args.json)
     _emit(res, args.json, res['text'])
     return 0
@@ -273,35 +273,35 @@ def cmd_bench(args: argparse.Namespace) -> int:
     """Speed figures of this machine (offline simulation; later the ROS graph)."""
     if args.soak:
         import tempfile
-        from .soak import format_soak, soak
-        from ehas_plant.rig import load_rig
+        from .checks.soak import format_soak, soak
+        from ehas_plant.rig.description import load_rig
         root = Path(args.soak_dir) if args.soak_dir else Path(tempfile.mkdtemp(prefix='ehas-soak-'))
         rep = soak(load_rig(args.rig), args.soak, root)
         _emit(rep.as_dict(), args.json, format_soak(rep) + f'\n(recording under {root})')
         return 0 if rep.verdict == 'ok' else 1
     if args.inspection:
         import tempfile
-        from .inspection import inspection_bench
-        from ehas_plant.rig import load_rig
+        from .checks.inspection import inspection_bench
+        from ehas_plant.rig.description import load_rig
         root = Path(tempfile.mkdtemp(prefix='ehas-inspection-'))
         res = inspection_bench(load_rig(args.rig), float(args.graph_seconds), root, repeats=args.inspection_repeats,
                                progress=not args.json, transport=args.transport)
         _emit(res, args.json, res['text'] + f'\n(recordings under {root})')
         return 0
     if args.message_costs:
-        from .message_costs import message_costs
+        from .checks.message_costs import message_costs
         lines: list[str] = []
         res = message_costs(lines)
         res['text'] = '\n'.join(lines).strip()
         _emit(res, args.json, res['text'])
         return 0
     if args.stress_starts:
-        from .stress import run_stress
+        from .checks.stress import run_stress
         res = run_stress(args.stress_starts, rig_name=args.rig, duration=args.stress_duration,
                          progress=not args.json)
         _emit(res, args.json, res['text'])
         return 1 if res['node_deaths'] or res['failed_starts'] else 0
-    from .bench import run_bench
+    from .checks.bench import run_bench
     res = run_bench(args)
     _emit(res, args.json, res['text'])
     return 0
@@ -309,7 +309,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Sweep the rig's uncalibrated effects (spool bandwidth, overlap) against thesis Table 3.4 IAE."""
-    from .calibration import sweep
+    from .analysis.calibration import sweep
     res = sweep(args.rig, args.bandwidths, args.overlaps)
     _emit(res, args.json, res['text'])
     return 0
@@ -342,11 +342,11 @@ def _effect_overrides(items: list[str] | None) -> dict[str, float]:
 def cmd_stability(args: argparse.Namespace) -> int:
     """Extended Routh criterion (3.15f) of the linearised error dynamics (3.14a) along demand cycles,
     set beside closed-loop simulations of the same gains on the emulated rig (unless --no-closed-loop)."""
-    from ehas_control.stability import plot_coefficients, plot_routh, sweep, to_json
-    from ehas_plant.rig import load_rig
+    from ehas_control.stability.routh import plot_coefficients, plot_routh, sweep, to_json
+    from ehas_plant.rig.description import load_rig
     rig = load_rig(args.rig)
     if rig.mechanism_type == 'leg_links':            # the servo valves' K_D threshold (spec 3.6): leg_stability
-        from .leg_stability import run_cli
+        from .reports.leg_stability import run_cli
         out, text = run_cli(args, rig)
         _emit(out, args.json, text)
         return 0
@@ -363,7 +363,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
     freqs = _freq_range(args.freq)
     effects = _effect_overrides(args.effect)
     if effects:
-        from .stability_check import with_effects
+        from .reports.stability_check import with_effects
         with_effects(rig, effects)          # reject bad overrides before any work
     results = sweep(model, rig.controller, args.controller, args.kp, args.ki, rig.demand.amplitude, freqs,
                     points=args.points)
@@ -374,7 +374,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
     closed = []
     if not args.no_closed_loop:
         from dataclasses import asdict
-        from .stability_check import DEFAULT_THRESHOLDS, agreement, closed_loop_check, overall_agreement
+        from .reports.stability_check import DEFAULT_THRESHOLDS, agreement, closed_loop_check, overall_agreement
         for f, r in zip(freqs, rows):
             if not args.json:
                 sys.stderr.write(f'\rstability: closed-loop simulation at {f:g} Hz ({args.sim_cycles:g} cycles)   ')
@@ -413,7 +413,7 @@ def cmd_stability(args: argparse.Namespace) -> int:
         out['plots'] = [plot_coefficients(results, outdir / f'coefficients_{tag}.png'),
                         plot_routh(results, outdir / f'routh_{tag}.png')]
         if closed:
-            from .stability_check import plot_closed_loop
+            from .reports.stability_check import plot_closed_loop
             out['plots'].append(plot_closed_loop(closed, outdir / f'closed_loop_{tag}.png'))
         lines.append('  plots: ' + ', '.join(out['plots']))
     _emit(out, args.json, '\n'.join(lines))
@@ -429,10 +429,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
     ``--condition`` (thesis sec. 4.6 step 2): the condition set (c_v, c_l, c_lc, F_c, sigma_v) on RUN.mcap
     and, with ``--baseline``, on the baseline recording with the same seeds and settings: per parameter the
     two estimates, the change, whether it exceeds the runs' spread and the thesis' reading.
-    The results and their text are built in :mod:`ehas_bringup.identify_report`."""
+    The results and their text are built in :mod:`ehas_bringup.reports.identification`."""
     from ehas_plant.errors import ConfigError
 
-    from . import identify_report as report
+    from .reports import identification as report
 
     method = args.method or ('de' if args.condition else 'ga')
     runs = args.runs if args.runs is not None else (5 if args.condition and method == 'de' else 50)
@@ -468,7 +468,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Republish a recording on its own topics (QoS, timing, /clock), or check a controller against it."""
-    from .replay import (ReplayError, check_controller, check_controller_offline, format_check, format_replay,
+    from .recording.replay import (ReplayError, check_controller, check_controller_offline, format_check, format_replay,
                          replay)
     rate = 0.0 if args.fast else args.rate
     if args.check_controller or args.offline:
@@ -509,7 +509,7 @@ def cmd_config(args: argparse.Namespace) -> int:
 def cmd_faults(args: argparse.Namespace) -> int:
     """Every default fault (a node killed or stalled, per mode) on the rig; the table of what it did."""
     import tempfile
-    from .faults import DEFAULT_FAULTS, fault_table, format_table
+    from .checks.faults import DEFAULT_FAULTS, fault_table, format_table
     rig = _rig_from_args(args)
     faults = [f for f in DEFAULT_FAULTS if not args.mode or f[2] == args.mode]
     with tempfile.TemporaryDirectory(prefix='ehas-faults-') as tmp:

@@ -15,9 +15,9 @@ from typing import Any
 
 import yaml
 
-from ehas_plant.node_parameters import rig_key_meta
-from ehas_plant.rig import Rig, rig_from_dict
-from ehas_plant.schema import to_dict
+from ehas_plant.runtime.node_parameters import rig_key_meta
+from ehas_plant.rig.description import Rig, rig_from_dict
+from ehas_plant.rig.schema import to_dict
 
 __all__ = ['resolved_description', 'commented_yaml', 'show']
 
@@ -28,7 +28,7 @@ _FILLED_BLOCKS = ('timing', 'io', 'demand', 'supply', 'plan')
 def resolved_description(rig: Rig) -> dict[str, Any]:
     """The rig's description with the run options applied and the defaults of the top-level blocks filled in.
 
-    Loading it (:func:`ehas_plant.rig.rig_from_dict`) gives the same rig; checked before it is returned.
+    Loading it (:func:`ehas_plant.rig.description.rig_from_dict`) gives the same rig; checked before it is returned.
     """
     from .bringup import effective_raw
     raw = effective_raw(rig)

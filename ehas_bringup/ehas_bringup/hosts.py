@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from ehas_plant.errors import RigError
-from ehas_plant.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
+from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
                                TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED)
 
 __all__ = ['HOSTS_CHOICES', 'HostsError', 'Host', 'LocalSplit', 'host_of_node', 'fastdds_profile', 'parse_hosts',
@@ -395,7 +395,7 @@ def _owner(topic: str, nodes: list[str]) -> str | None:
 def heard_until(mcap: Path, nodes: list[str]) -> dict[str, Any]:
     """From a recording: each node's last message (the recorder's log time, ns), the first tick's (the first
     plant state), and the io_module's watchdog and 0 V diagnostics (their texts, once each)."""
-    from .mcap_reader import read_messages, read_raw_messages
+    from .recording.mcap_reader import read_messages, read_raw_messages
     last: dict[str, int] = {}
     first: int | None = None
     owners: dict[str, str | None] = {}
@@ -421,9 +421,9 @@ def coil_after_last_command(mcap: Path) -> dict[str, dict[str, Any]]:
     first 0 V after it, the ticks between (stamp difference / the rig's tick, rounded), and whether the valve
     stays at 0 V to the end of the recording. ``ticks`` None: no 0 V after the last command."""
     import yaml
-    from ehas_plant.rig import rig_from_dict
+    from ehas_plant.rig.description import rig_from_dict
 
-    from .mcap_reader import read_messages, rig_description
+    from .recording.mcap_reader import read_messages, rig_description
     text = rig_description(mcap)
     if text is None:
         return {}

@@ -13,7 +13,7 @@ the sample it answers.
 Parameters: ``actuator`` (which valve; default the rig's first), ``mode``, and
 the rig's ``rig.*`` parameters (the controller type, gains and model set come
 from ``rig.controller``). On a plan with phases (the quadruped) the law changes at the phase
-boundaries (:mod:`ehas_control.phased`), at the tick ``stamp // tick`` as in the offline simulator.
+boundaries (:mod:`ehas_control.laws.phased`), at the tick ``stamp // tick`` as in the offline simulator.
 """
 from __future__ import annotations
 
@@ -23,20 +23,20 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
 from collections.abc import Sequence
 
-from ehas_plant.channel_codec import ChannelCodec, shared_codec
-from ehas_plant.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode,
+from ehas_plant.runtime.channel_codec import ChannelCodec, shared_codec
+from ehas_plant.runtime.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode,
                                     command_channels, command_topic, demand_channels,
                                     diagnostic_array, enter_loop, measurement_channels, param_or, run_node,
                                     safe_publish, spin_forever)
-from ehas_plant.message_guard import MessageGuard, Rejected
-from ehas_plant.node_parameters import GUARD_PARAMETERS, STAMP_FUTURE_TICKS, LiveGains, NodeParam
+from ehas_plant.runtime.message_guard import MessageGuard, Rejected
+from ehas_plant.runtime.node_parameters import GUARD_PARAMETERS, STAMP_FUTURE_TICKS, LiveGains, NodeParam
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from .controllers import VoltageCommand
-from .phased import PhasedController, make_valve_controller
-from .monitor_gate import DEFAULT_STALE_TICKS, GatedMonitor
-from .monitoring import ConditionMonitor, demand_phase
+from .laws.controllers import VoltageCommand
+from .laws.phased import PhasedController, make_valve_controller
+from .monitoring.gate import DEFAULT_STALE_TICKS, GatedMonitor
+from .monitoring.monitor import ConditionMonitor, demand_phase
 
 __all__ = ['ValveControllerNode', 'main']
 
@@ -45,9 +45,9 @@ if VoltageCommand._fields != COMMAND_FIELDS:  # the command topic's channel layo
 
 
 class ValveControllerNode(RigNode):
-    """Thin shell over one :class:`ehas_control.controllers.ValveController`.
+    """Thin shell over one :class:`ehas_control.laws.controllers.ValveController`.
 
-    Every incoming message passes :class:`~ehas_plant.message_guard.MessageGuard` first (channels, length,
+    Every incoming message passes :class:`~ehas_plant.runtime.message_guard.MessageGuard` first (channels, length,
     finite values, a stamp inside the mode's window, no second message for a tick); a refused one is counted
     by kind on ``/diagnostics`` and changes nothing: the controller answers the good ones only."""
 
@@ -55,7 +55,7 @@ class ValveControllerNode(RigNode):
         NodeParam('actuator', Parameter.Type.STRING, "the valve this controller drives (default: the rig's first)"),
         NodeParam('condition_monitor', True, "score each demand cycle (thesis 4.6) on /diagnostics (bench rigs)"),
         NodeParam('monitor_stale_ticks', DEFAULT_STALE_TICKS, 'realtime: identical measurements in a row that mean '
-                  'the plant is not ticking; the monitor is not fed then (ehas_control.monitor_gate)', unit='1',
+                  'the plant is not ticking; the monitor is not fed then (ehas_control.monitoring.gate)', unit='1',
                   minimum=1),
         STAMP_FUTURE_TICKS,
     ) + GUARD_PARAMETERS
@@ -70,7 +70,7 @@ class ValveControllerNode(RigNode):
         self.index = names.index(self.actuator)
         act = self.rig.actuators[self.index]
         # the plan's per-phase laws (the quadruped, spec 3.5, 4.5): switched by tick index as the simulator does
-        from ehas_kinematics.motion import controller_phases
+        from ehas_kinematics.plans.motion import controller_phases
         self.controller = make_valve_controller(self.rig, act, controller_phases(self.rig), self.rig.timing.tick)
         self.phased = isinstance(self.controller, PhasedController)
         # load the compiled kernels now (numba loads a cached function on its first call, ~0.1 s),

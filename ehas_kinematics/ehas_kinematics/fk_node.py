@@ -4,19 +4,19 @@ In: ``/ehas/measurements`` (the io_module's SI strokes). Out: ``/ehas/task/measu
 ``foot/x``, ``foot/z`` [m] in the leg frame, spec 2.2, thesis 4.8a-f; the quadruped: the body centre, the
 centre of mass and each foot relative to its anchor, ``motion.QUADRUPED_TASK_MEASURED``), stamped with the sample it
 comes from, one message per measurement (1 kHz). It is off the control path: nothing waits for it.
-Core: :func:`ehas_kinematics.motion.make_task_kinematics`.
+Core: :func:`ehas_kinematics.plans.motion.make_task_kinematics`.
 """
 from __future__ import annotations
 
 from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
-from ehas_plant.channel_codec import shared_codec
-from ehas_plant.message_guard import MessageGuard, Rejected
-from ehas_plant.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, diagnostic_array, enter_loop,
+from ehas_plant.runtime.channel_codec import shared_codec
+from ehas_plant.runtime.message_guard import MessageGuard, Rejected
+from ehas_plant.runtime.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, diagnostic_array, enter_loop,
                                     measurement_channels, run_node, safe_publish, spin_forever)
 from sensor_msgs.msg import JointState
 
-from .motion import make_task_kinematics
+from .plans.motion import make_task_kinematics
 
 __all__ = ['ForwardKinematicsNode', 'main']
 

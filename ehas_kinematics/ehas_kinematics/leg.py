@@ -29,7 +29,7 @@ the chosen branch by construction (sin(alpha + beta) has the sign of s).
   first failing time and point.
 * :func:`ik` (scalar, the 1 kHz path, plain ``math``) raises :class:`SimulationError`
   naming the point; it never returns NaN. Plans are checked before start
-  (:meth:`ehas_kinematics.plans.FootPlan.check`), so this is a programming error.
+  (:meth:`ehas_kinematics.plans.foot.FootPlan.check`), so this is a programming error.
 * :func:`fk` never raises: the LVDT strokes of a running rig may be slightly out of
   range; its acos arguments are clipped (nearest straight triangle).
 """
@@ -43,7 +43,7 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.schema import param
+from ehas_plant.rig.schema import param
 
 from . import leg_kernel as K
 

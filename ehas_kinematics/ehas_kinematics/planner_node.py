@@ -11,20 +11,20 @@ from __future__ import annotations
 
 import time
 
-from ehas_plant.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TICK, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
+from ehas_plant.runtime.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TICK, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
                                     TOPIC_TASK_DEMAND, RigNode, demand_channels, enter_loop, ns_of,
                                     run_node, running, spin_by_mode)
-from ehas_plant.node_parameters import WAIT_REPORT_PERIOD, LiveDemand, Throttle
+from ehas_plant.runtime.node_parameters import WAIT_REPORT_PERIOD, LiveDemand, Throttle
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .motion import make_motion_plan
+from .plans.motion import make_motion_plan
 
 __all__ = ['PlannerNode', 'main']
 
 
 class PlannerNode(RigNode):
-    """Thin shell over the rig's motion plan (:func:`~ehas_kinematics.motion.make_motion_plan`): the actuators'
+    """Thin shell over the rig's motion plan (:func:`~ehas_kinematics.plans.motion.make_motion_plan`): the actuators'
     demands on ``/ehas/demand`` and, on a rig with a task space (the leg), its demand on ``/ehas/task/demand``.
     A plan the leg cannot follow (reach, knee branch, stroke) is refused at start, naming its first tick."""
 

@@ -48,7 +48,7 @@ import numpy as np
 from numba import njit
 
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.schema import choice, param
+from ehas_plant.rig.schema import choice, param
 
 from . import leg_kernel as K
 from .leg import (STROKE_ROUNDING, LegGeometry, LegIK, fk as leg_fk, foot_jacobian as leg_foot_jacobian, ik as leg_ik,

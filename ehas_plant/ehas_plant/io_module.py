@@ -11,7 +11,7 @@ import math
 from typing import NamedTuple
 
 from .errors import SimulationError
-from .params import IOParams, SensorParams
+from .rig.params import IOParams, SensorParams
 from .sensors import FULL_SCALE, SensorVoltages, lvdt_position
 
 __all__ = ['quantize', 'Measurement', 'IOModule']

@@ -21,11 +21,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from .errors import RigError
-from .node_parameters import GUARD_PARAMETERS
+from .runtime.node_parameters import GUARD_PARAMETERS
 from .io_module import RigIO
-from .message_guard import MessageGuard, Rejected
-from .channel_codec import ChannelCodec
-from .node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode,
+from .runtime.message_guard import MessageGuard, Rejected
+from .runtime.channel_codec import ChannelCodec
+from .runtime.node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode,
                           coil_channels, command_channels, command_topic, diagnostic_array, enter_loop,
                           measurement_channels, received_ns, run_node, running, safe_publish, sensor_channels, spin_by_mode)
 
@@ -43,7 +43,7 @@ LATENCY_WINDOW = 5000
 class IONode(RigNode):
     """Thin shell over :class:`IOModule`, one per actuator.
 
-    Every incoming message passes :class:`~ehas_plant.message_guard.MessageGuard` first: a bad sample is
+    Every incoming message passes :class:`~ehas_plant.runtime.message_guard.MessageGuard` first: a bad sample is
     not measured (the last good one stays), a bad command is not forwarded (the valve keeps its last good
     command until the watchdog puts it at 0 V); each refusal is counted by kind on ``/diagnostics``.
     A command must answer a sample this node published (lockstep: a taken tick; realtime: one of the

@@ -24,14 +24,14 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .channel_codec import ChannelCodec
+from .runtime.channel_codec import ChannelCodec
 
 from rclpy.parameter import Parameter
 
 from .errors import ConfigError, RigError
-from .message_guard import MessageGuard, Rejected
-from .node_parameters import GUARD_PARAMETERS, WAIT_REPORT_PERIOD, NodeParam, Throttle
-from .node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_READY,
+from .runtime.message_guard import MessageGuard, Rejected
+from .runtime.node_parameters import GUARD_PARAMETERS, WAIT_REPORT_PERIOD, NodeParam, Throttle
+from .runtime.node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_READY,
                           TOPIC_SENSORS, RigNode,
                           coil_channels, diagnostic_array, enter_loop, param_or,
                           plant_state_channels, run_hosted, run_node, running, safe_publish, sensor_channels,
@@ -88,7 +88,7 @@ class PlantNode(RigNode):
 
     # --- messages -------------------------------------------------------------------------
     def _on_coil(self, msg: bytes | JointState) -> None:
-        """A coil message that passes :class:`~ehas_plant.message_guard.MessageGuard` (channels, length, finite,
+        """A coil message that passes :class:`~ehas_plant.runtime.message_guard.MessageGuard` (channels, length, finite,
         lockstep: the tick being waited for and no second one; realtime: a fresh stamp) is taken; a refused
         one is counted on ``/diagnostics`` and the plant holds the last valid coil voltage."""
         try:
@@ -245,7 +245,7 @@ class PlantNode(RigNode):
         """The run's one real-time factor: its ticks over the wall time from the first tick to the last
         (start-up and shutdown excluded), in the log and, full precision, on ``/diagnostics`` (status
         ``plant``, message ``run complete``), from which ``analyze``, the run summary, ``--json`` and the
-        bench take it (:func:`ehas_bringup.mcap_reader.run_complete`)."""
+        bench take it (:func:`ehas_bringup.recording.mcap_reader.run_complete`)."""
         factor = self.k * self.tick / wall if wall > 0 else float('nan')
         late = f', {self.overruns} overruns' if self.mode == 'realtime' else ''
         self.get_logger().info(f'run complete: {self.k} ticks in {wall:.3f} s wall ({self.k / wall:.1f} ticks/s, '

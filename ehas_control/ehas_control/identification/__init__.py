@@ -18,7 +18,7 @@ plant model to a recorded PI-only run:
 Identification model (what :class:`IdentificationProblem` simulates)
 ---------------------------------------------------------------------
 States ``y, v, P_c, P_r``; input the recorded voltage, clamped to +-V_max and held
-over each tick. Everything else as the emulated rig (``ehas_plant.cylinder_plant``)
+over each tick. Everything else as the emulated rig (``ehas_plant.physics.cylinder_plant``)
 minus the rig effects the thesis model does not have:
 
 * piston   m v' = P_c A_c - P_r A_r - (k y + F_s0) - F_f                         (2.1b)
@@ -28,7 +28,7 @@ minus the rig effects the thesis model does not have:
   fixed-step form of the rig's Karnopp stick)
 * valve    no spool lag, no overlap: opening = V (2.4c-f); leakage OSFF orifice
   (2.3c,d), CFF bell (2.3a,b); physical leakage topology of spec 1.5; the orifice
-  root is ``ehas_plant.hydraulics.orifice`` (turbulent, laminar core below
+  root is ``ehas_plant.physics.hydraulics.orifice`` (turbulent, laminar core below
   ``transition_pressure`` [A], a numerical regularisation of sqrt at zero drop)
 * chambers (2.4a,b), pressures floored at 0, volumes at 2 % of V_0 (guard); the piston
   (cross-port) leak q_lc = c_lc (P_c - P_r), laminar, out of the cap chamber's rate (2.4a)
@@ -106,7 +106,7 @@ Held-out prediction and bias (issue 4; docs/identification.md)
 identification kernel above, from rest) and scores the predicted y against the
 recorded y by Is (3.12d) and by the IAE (3.17a) of the prediction error,
 ``int |y_model - y| dt / (a n T)``, a the recording's demand amplitude (the
-normalisation of ``ehas_bringup.indices``). :func:`reference_models` gives what the
+normalisation of ``ehas_bringup.analysis.indices``). :func:`reference_models` gives what the
 identified model is compared with: the catalogue model (the rig file's Table 3.2/3.3
 means), the identification model with the rig's true values, and the rig's own
 plant model (its friction/leakage laws, without the rig effects the kernel lacks).

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ehas_plant.params import HydraulicModel
+from ehas_plant.rig.params import HydraulicModel
 
 from .decision import DecisionParameter
 from .problem import IdentificationProblem
@@ -69,7 +69,7 @@ CONDITION_BOUNDS = ConditionBounds()
 
 #: per condition parameter: the direction a wear change takes (+1 rises, -1 falls) and the thesis' reading
 #: of such a change (sec. 4.3/4.6; spec manipulators 3.7 step 3). c_v is re-estimated by the thesis but
-#: given no reading; "valve gain loss" is the ageing model's [A] (ehas_plant.ageing: worn metering).
+#: given no reading; "valve gain loss" is the ageing model's [A] (ehas_plant.physics.ageing: worn metering).
 CONDITION_READINGS: dict[str, tuple[int, str]] = {
     'c_vA': (-1, 'valve gain loss: worn metering edges (c_vA, c_vB down) [A]'),
     'c_lA': (+1, 'valve wear: leakage across the metering lands (c_lA, c_lB up)'),
@@ -127,10 +127,10 @@ def condition_problem(problem: IdentificationProblem, base_model: HydraulicModel
 
 
 def aged_model(model: HydraulicModel, profile, t: float) -> HydraulicModel:
-    """``model`` aged by an :class:`~ehas_plant.ageing.AgeingProfile` at run time ``t`` [s]: the values
-    ``ehas_plant.ageing.apply_ageing`` writes into the plant (c_lA, c_lB, F_c, F_s, c_vA, c_vB by the
+    """``model`` aged by an :class:`~ehas_plant.physics.ageing.AgeingProfile` at run time ``t`` [s]: the values
+    ``ehas_plant.physics.ageing.apply_ageing`` writes into the plant (c_lA, c_lB, F_c, F_s, c_vA, c_vB by the
     factors, c_lc by absolute terms)."""
-    from ehas_plant.ageing import aged_piston_leakage, ageing_factors
+    from ehas_plant.physics.ageing import aged_piston_leakage, ageing_factors
     lk, fr, cv = ageing_factors(profile, t)
     cv = max(cv, 1e-12)
     v, f, c = model.valve, model.friction, model.cylinder

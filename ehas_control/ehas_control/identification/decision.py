@@ -12,7 +12,7 @@ from dataclasses import dataclass
 class DecisionParameter:
     """One unknown parameter of a decision vector (3.12b,c) with its Table 3.2/3.3 row (SI units).
 
-    ``path`` is the dotted field of :class:`~ehas_plant.params.HydraulicModel`
+    ``path`` is the dotted field of :class:`~ehas_plant.rig.params.HydraulicModel`
     (``'friction.coulomb'``). ``table_scale`` converts to the table's printed unit:
     printed = SI / table_scale. ``tied``: further fields that follow this one in the
     base model's ratio (e.g. c_lB = c_lA c_lB0 / c_lA0, keeping the catalogue's 2:1 (A6)):

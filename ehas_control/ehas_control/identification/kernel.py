@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 from numba import njit, prange
 
-from ehas_plant.hydraulics import bell_leakage, orifice, orifice_and_slope, stribeck_friction
-from ehas_plant.params import HydraulicModel
+from ehas_plant.physics.hydraulics import bell_leakage, orifice, orifice_and_slope, stribeck_friction
+from ehas_plant.rig.params import HydraulicModel
 
 
 # columns of the packed model vector (numba reads module globals as compile-time constants)

@@ -27,7 +27,7 @@ search); should it not converge, by bisection on v (r3 decreases strictly in v) 
 r1, r2 in the pressures inside. Then y_k+1 = y_k + dt v_k: the quasi-static velocity is constant over the
 tick (its inputs are), so this is the exact integral, the thesis' ODE1 step being exact here. Pressures
 are not floored (no cavitation in the model [A]; the orifice root r() is signed, with the rig's laminar
-core below dp_t, :func:`ehas_plant.hydraulics.orifice_and_slope`).
+core below dp_t, :func:`ehas_plant.physics.hydraulics.orifice_and_slope`).
 
 Parameter rows are the plant's packed servo actuator rows (:func:`ehas_plant.physics.actuator.pack_servo_actuator`,
 indices ``A_*``) of the model's known values; the candidate's friction (F_c, alpha_v) is passed beside them.
@@ -39,7 +39,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ehas_plant.hydraulics import orifice_and_slope
+from ehas_plant.physics.hydraulics import orifice_and_slope
 from ehas_plant.physics.actuator import (A_AC, A_AR, A_CLA, A_CLB, A_CLC, A_CVA, A_CVB, A_DPT, A_SIGN, A_STROKE,
                                          A_VF, A_VMAX)
 

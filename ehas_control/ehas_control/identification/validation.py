@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from ehas_plant.params import HydraulicModel
+from ehas_plant.rig.params import HydraulicModel
 
 from .decision import DecisionParameter
 from .problem import IdentificationProblem
@@ -108,7 +108,7 @@ class Prediction:
     """Open-loop prediction of a recording by one model (prediction vs recorded y).
 
     Is (3.12d) [m s]; IAE (3.17a) of the prediction error, ``int |y_model - y| dt / (a n T)``
-    with the recording's demand amplitude a (the normalisation of ``ehas_bringup.indices``);
+    with the recording's demand amplitude a (the normalisation of ``ehas_bringup.analysis.indices``);
     max and RMS error [m]; ``y`` the predicted position per tick [m].
     """
 

@@ -4,7 +4,7 @@ Two valve kinds share the cylinder (chambers, friction, piston leakage, end stop
 
 * ``proportional`` (the single-cylinder bench, thesis Ch. 2/3): the overlapped
   proportional valve with its spool lag, fused with its spring-mass load and its
-  VD/FD pump in today's kernel :mod:`ehas_plant.cylinder_plant` (re-exported here
+  VD/FD pump in today's kernel :mod:`ehas_plant.physics.cylinder_plant` (re-exported here
   unchanged, so the bench's numbers are bit for bit those of before).
 * ``zero_lap_servo`` (the serial leg and the quadruped, spec manipulators 1.3, 3.2):
   the EATON SM4 servo-proportional valve, zero (critical) lap, leakage on all four
@@ -22,7 +22,7 @@ Equations (spec manipulators 3.2, 4.5d; the compressible variant of 3.2):
 * edges     g_PA = c_vA max(u,0) + c_lA,  g_AT = c_vA max(-u,0) + c_lA,
             g_PB = c_vB max(-u,0) + c_lB, g_BT = c_vB max(u,0) + c_lB                  (spec 3.2)
 * ports     q_A = g_PA r(P_p - P_c) - g_AT r(P_c),  q_B = g_BT r(P_r) - g_PB r(P_p - P_r)  (spec 3.2; 2.7a-d, 4.6a,b)
-            r() the orifice root with a laminar core below dp_t [A] (:func:`ehas_plant.hydraulics.orifice`)
+            r() the orifice root with a laminar core below dp_t [A] (:func:`ehas_plant.physics.hydraulics.orifice`)
 * draw      q_P = g_PA r(P_p - P_c) + g_PB r(P_p - P_r)  (what the valve takes from the supply line)
 * chambers  P_c' = beta (q_A - A_c v - q_lc)/(V_0c + A_c y),  P_r' = beta (A_r v - q_B + q_lc)/(V_0r - A_r y),
             q_lc = c_lc (P_c - P_r)                                    (spec 3.2 continuity, compressible variant)
@@ -37,8 +37,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .. import cylinder_plant as proportional   # noqa: F401  (the bench's fused kernel, unchanged)
-from ..hydraulics import JIT_OPTIONS, orifice, orifice_and_slope
+from . import cylinder_plant as proportional  # noqa: F401  (the bench's fused kernel, unchanged)
+from .hydraulics import JIT_OPTIONS, orifice, orifice_and_slope
 
 __all__ = ['SERVO_PARAM_NAMES', 'N_AP', 'pack_servo_actuator', 'servo_opening', 'servo_port_flows',
            'servo_draw_and_slope', 'cylinder_force', 'chamber_rates', 'proportional']

@@ -42,7 +42,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..hydraulics import JIT_OPTIONS
+from .hydraulics import JIT_OPTIONS
 
 from ehas_kinematics.leg_kernel import (G_LCCC, G_LRCP, G_SIZE, N_POINTS, P_CL, P_CU, P_F, P_H, P_K, P_LC, P_LR,
                                         P_UC, P_UR, angles_from_strokes, leg_points)
@@ -68,7 +68,7 @@ N_MP = _O + len(MECH_NAMES)
 
 def pack_leg_mechanism(g: np.ndarray, m, floor_height: float) -> np.ndarray:
     """Mechanism row: the packed geometry ``g``, then the masses, gravity and floor of a
-    :class:`ehas_plant.mechanisms.LegMechanism`; ``floor_height`` the floor's z [m]."""
+    :class:`ehas_plant.rig.mechanisms.LegMechanism`; ``floor_height`` the floor's z [m]."""
     b = m.bodies
     values = dict(
         upper_member_mass=b.upper_member_mass, upper_member_inertia=b.upper_member_inertia,

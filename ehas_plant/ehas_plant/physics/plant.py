@@ -1,6 +1,6 @@
 """A plant is actuators + mechanism + supply, stepped as one (architecture: "A layout for three rigs").
 
-:func:`make_plant` builds the plant of any rig (:class:`ehas_plant.rig.Rig`)::
+:func:`make_plant` builds the plant of any rig (:class:`ehas_plant.rig.description.Rig`)::
 
     plant = make_plant(rig)
     plant.advance(coil, dt)     # coil: one voltage per rig.actuators entry [V], held over dt [s]
@@ -12,7 +12,7 @@ Instances:
 * **spring_mass** (the single-cylinder bench): the proportional valve kind, each actuator's
   rod carrying its own mass and spring, each actuator fed by its own pump (``pump_mode``
   vd/fd). Nothing couples the actuators, so the mechanism and the supply live inside
-  each actuator's fused kernel (:mod:`ehas_plant.cylinder_plant`, unchanged): the bench
+  each actuator's fused kernel (:mod:`ehas_plant.physics.cylinder_plant`, unchanged): the bench
   through ``make_plant`` gives bit for bit the numbers of :class:`CylinderPlant`.
 * **leg_links** (the serial leg): zero-lap servo valves, the links' rigid-body dynamics
   coupling both strokes, one fixed-displacement pump with its relief shared by both
@@ -31,8 +31,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..ageing import apply_ageing_servo
-from ..cylinder_plant import CylinderPlant, advance_bank
+from .ageing import apply_ageing_servo
+from .cylinder_plant import CylinderPlant, advance_bank
 from ..errors import ConfigError, SimulationError
 from .actuator import A_AC, A_AR, A_CLC, A_SIGN, A_VMAX, N_AP, pack_servo_actuator, servo_port_flows
 from .leg_links import LEG_CHANNELS, leg_accelerations, leg_outputs, pack_leg_mechanism

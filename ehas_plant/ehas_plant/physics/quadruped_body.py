@@ -2,7 +2,7 @@
 
 Kind ``MECH_QUADRUPED`` of :func:`ehas_plant.physics.stepper.mechanism_rates` (twelve actuators, leg-major
 lower/upper/transverse, :data:`ehas_kinematics.quadruped.ACTUATOR_NAMES`). Thesis 2.4, 2.7, ch. 5; spec
-manipulators 0.3, 1.2, 1.4, 2.4, 2.5, 2.7, 8. Rig section: :mod:`ehas_plant.quadruped_mechanism`.
+manipulators 0.3, 1.2, 1.4, 2.4, 2.5, 2.7, 8. Rig section: :mod:`ehas_plant.rig.quadruped_mechanism`.
 
 Coordinates and state
 ---------------------
@@ -63,7 +63,7 @@ y_l'' = J_la alpha'' + J_lb beta'' + y_l,vp, y_u'' = J_ub beta'' + y_u,vp, y_t''
 d^2y_t/dtheta^2 theta'^2; p' = R v_b and the Euler rates from w_b (ZYX kinematics). ``suspended`` [A]
 holds v_b = w_b = 0 (the body's rows replaced by u_b' = 0).
 
-Contact (spec 8 [A], :class:`ehas_plant.quadruped_mechanism.FootContact`): per foot tip f_j in {W},
+Contact (spec 8 [A], :class:`ehas_plant.rig.quadruped_mechanism.FootContact`): per foot tip f_j in {W},
 penetration d = Z_g - Z_f; for d > 0: F_n = max(0, k d - c min(d / d_c, 1) Z_f'). Friction through each
 foot's bristle deflection z_j (X, Y in {W}; state x[4n+12+2(j-1) : +2]): z' = v_t - s0 |v_t| z / g,
 g = mu (F_n + f_on), F_t = -min(1, F_n / f_on) (s0 z + s1 z') (Coulomb regularised by the pad's tangential
@@ -82,7 +82,7 @@ from numba import njit
 from ehas_kinematics.leg_kernel import (G_HCU, G_KCL, G_KF, G_LCCC, G_LRCP, G_SIZE, N_POINTS, P_H, P_K, P_LC,
                                         P_LR, P_UC, P_UR, angles_from_strokes, leg_points)
 
-from ..hydraulics import JIT_OPTIONS
+from .hydraulics import JIT_OPTIONS
 
 __all__ = ['N_BODY_STATE', 'N_QUAD_ACTUATORS', 'QUADRUPED_CHANNELS', 'pack_quadruped_mechanism',
            'quadruped_rates', 'quadruped_outputs', 'hose_force', 'MP_HOSE']
@@ -129,7 +129,7 @@ def _spread(mass: float, inertia: float) -> float:
 
 
 def pack_quadruped_mechanism(mech) -> np.ndarray:
-    """Mechanism row of a :class:`ehas_plant.quadruped_mechanism.QuadrupedMechanism` (masses: geometry.masses)."""
+    """Mechanism row of a :class:`ehas_plant.rig.quadruped_mechanism.QuadrupedMechanism` (masses: geometry.masses)."""
     geo = mech.geometry
     ms, b, c, tg = geo.masses, mech.bodies, mech.contact, geo.transverse
     mbody = ms.body_mass
@@ -562,7 +562,7 @@ _HOSE_RATIOS = (1.0, 1.618, 2.718)
 
 
 class HoseProfile:
-    """The hose-tension force of :class:`ehas_plant.quadruped_mechanism.HoseTension` as a function of time."""
+    """The hose-tension force of :class:`ehas_plant.rig.quadruped_mechanism.HoseTension` as a function of time."""
 
     def __init__(self, hose) -> None:
         self.amplitude = np.array([hose.amplitude_x, hose.amplitude_y, hose.amplitude_z], dtype=float)

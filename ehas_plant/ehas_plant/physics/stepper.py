@@ -39,7 +39,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..hydraulics import JIT_OPTIONS
+from .hydraulics import JIT_OPTIONS
 from .actuator import (A_AR, A_BETA, A_CLA, A_CLB, A_CLC, A_CVA, A_CVB, A_DPT, A_PMIN, A_STROKE, A_V0C, A_V0R,
                        chamber_rates, cylinder_force, servo_opening, servo_port_flows)
 from .leg_links import leg_accelerations

@@ -4,7 +4,7 @@ Kinds:
 
 * ``pump_mode`` vd / fd of the single-cylinder bench: the pressure-compensated
   variable-displacement pump (2.5a) or full displacement at the relief setting, solved
-  inside the bench's fused kernel (:func:`ehas_plant.cylinder_plant.solve_pump_pressure`).
+  inside the bench's fused kernel (:func:`ehas_plant.physics.cylinder_plant.solve_pump_pressure`).
 * ``fixed_displacement`` (the leg and the quadruped; spec manipulators 1.3, 3.1 item 2,
   3.2 "Apply the supply limit"): a gear pump delivering Q_p into one line feeding
   every valve, the relief valve opening at P_rv with the flow gain G_rv [A] above it.
@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..hydraulics import JIT_OPTIONS
+from .hydraulics import JIT_OPTIONS
 from .actuator import servo_draw_and_slope
 
 __all__ = ['S_FLOW', 'S_RELIEF', 'S_GRADIENT', 'N_SP', 'pack_fixed_supply', 'fixed_supply_pressure']
@@ -34,7 +34,7 @@ N_SP = 3
 
 
 def pack_fixed_supply(supply) -> np.ndarray:
-    """Row of a :class:`ehas_plant.rig.SupplyParams` (fixed displacement)."""
+    """Row of a :class:`ehas_plant.rig.description.SupplyParams` (fixed displacement)."""
     return np.array([supply.flow, supply.relief_pressure, supply.relief_gradient], dtype=np.float64)
 
 

@@ -1,0 +1,336 @@
+"""Offline simulator: the graph's tick sequence on the same core objects, without ROS.
+
+One tick k (t_k = k dt), exactly as the lockstep graph runs it:
+
+1. plant       sensor voltages sampled at t_k (LVDT, pump pressure, pump flow)   -> /ehas/sensors
+2. io_module   A/D + scaling to SI                                               -> /ehas/measurements
+3. planner     demand (y_d, y_d', y_d'', y_d''') at t_k                         -> /ehas/demand
+4. controller  voltage command and its components                               -> /ehas/<valve>/command
+5. io_module   clamp + D/A                                                       -> /ehas/coil
+6. plant       holds the coil voltage over [t_k, t_k+1) and advances; t_{k+1}   -> /clock
+
+Because every stage is the same object doing the same arithmetic in the same
+order, a lockstep run of the graph reproduces this simulator sample for sample.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from ehas_control.laws.controllers import make_controller
+from ehas_control.monitoring.monitor import ConditionMonitor, demand_phase
+from ehas_kinematics.plans.demand import SinusoidDemand
+from ehas_control.laws.phased import PhasedController, make_valve_controller
+from ehas_kinematics.plans.motion import controller_phases, make_motion_plan, make_task_kinematics
+from ehas_plant.physics.cylinder_plant import CylinderPlant
+from ehas_plant.errors import RigError
+from ehas_plant.io_module import IOModule, RigIO
+from ehas_plant.physics.plant import make_plant
+from ehas_plant.rig.description import Actuator, Rig
+from ehas_plant.sensors import RigSensors, SensorBank
+
+from ..analysis.indices import leg_indices, power_saved, tracking_indices
+
+__all__ = ['RigStages', 'build_stages', 'simulate', 'RunData', 'evaluate', 'COLUMNS', 'ACTUATOR_COLUMNS',
+           'SHARED_COLUMNS', 'column_names', 'RigLoop', 'build_loop']
+
+COLUMNS = ('t', 'yd', 'yd1', 'yd2', 'yd3', 'y', 'p_pump', 'q_pump', 'voltage', 'coil', 'v_f0', 'v_fl',
+           'v_fbeta', 'v_b', 'error', 'p_pump_est', 'p_cap_est', 'p_rod_est',
+           'true_y', 'true_v', 'true_pc', 'true_pr', 'true_pp', 'true_qp', 'spool')
+#: the columns shared by every actuator (time, the one pump's measured and true pressure and flow)
+SHARED_COLUMNS = ('t', 'p_pump', 'q_pump', 'true_pp', 'true_qp')
+#: the columns of one actuator; on a rig with several actuators they are keyed ``<actuator>/<column>``
+ACTUATOR_COLUMNS = tuple(c for c in COLUMNS if c not in SHARED_COLUMNS)
+
+
+def column_names(rig: Rig, task_channels: tuple[str, ...] = (), mechanism_channels: tuple[str, ...] = (),
+                 measured_task: tuple[str, ...] = ()) -> list[str]:
+    """Every column of a run of ``rig``: :data:`COLUMNS` on a one-actuator rig; on a rig with several, the
+    shared columns, ``<actuator>/<column>`` for each actuator, then the task-space demand (``<ch>_d``), the
+    task space measured through the forward kinematics and the true mechanism outputs (``true/<ch>``)."""
+    names = [a.name for a in rig.actuators]
+    if len(names) == 1 and not task_channels:
+        return list(SHARED_COLUMNS) + list(ACTUATOR_COLUMNS)   # the names of COLUMNS, in the loop's row order
+    cols = list(SHARED_COLUMNS) + [f'{n}/{c}' for n in names for c in ACTUATOR_COLUMNS]
+    return cols + [f'{c}_d' for c in task_channels] + list(measured_task) + [f'true/{c}' for c in mechanism_channels]
+
+
+@dataclass
+class RigStages:
+    """The core objects of one actuator's loop, as the nodes build them."""
+
+    actuator: Actuator
+    plant: CylinderPlant
+    sensors: SensorBank
+    io: IOModule
+    controller: Any
+    demand: SinusoidDemand
+    dt: float
+
+
+def build_stages(rig: Rig, actuator_index: int = 0) -> RigStages:
+    """Build plant, sensors, I/O, controller and demand of one actuator of a bench rig."""
+    act = rig.actuators[actuator_index]
+    dt = rig.timing.tick
+    plant = CylinderPlant(act.plant, act.effects, pump_mode=rig.pump_mode, substep=rig.timing.plant_substep,
+                          ageing=act.ageing)
+    sensors = SensorBank(act.sensors, seed_offset=actuator_index)
+    io = IOModule(rig.io, act.sensors, act.plant.valve.max_voltage)
+    model = rig.controller_model(act)
+    controller = make_controller(rig.controller, model, dt)
+    demand = SinusoidDemand.from_settings(rig.demand)
+    return RigStages(act, plant, sensors, io, controller, demand, dt)
+
+
+@dataclass
+class RigLoop:
+    """The core objects of a whole rig's loop, as the nodes build them: plant (actuators + mechanism +
+    supply), sensors, the I/O module, one controller per valve, the motion plan and the task-space
+    forward kinematics (None on the bench)."""
+
+    rig: Rig
+    plant: Any
+    sensors: RigSensors
+    io: RigIO
+    controllers: list[Any]
+    motion: Any
+    task: Any
+    dt: float
+
+
+def build_loop(rig: Rig) -> RigLoop:
+    """Build every stage of ``rig``'s loop (the motion plan is checked at every tick first)."""
+    dt = rig.timing.tick
+    phases = controller_phases(rig)       # the plan's per-phase laws (the quadruped; ehas_control.laws.phased)
+    plant = make_plant(rig)
+    holding = getattr(plant, 'holding_voltage', None)
+    controllers = [make_valve_controller(rig, a, phases, dt, holding) for a in rig.actuators]
+    return RigLoop(rig, plant, RigSensors(rig.actuators), RigIO(rig.io, rig.actuators), controllers,
+                   make_motion_plan(rig), make_task_kinematics(rig), dt)
+
+
+@dataclass
+class RunData:
+    """Per-tick signals of a run (SI), keyed by :func:`column_names`, plus the run's settings."""
+
+    columns: dict[str, np.ndarray]
+    rig: Rig
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.columns[key]
+
+    def __len__(self) -> int:
+        return len(self.columns['t'])
+
+    def actuator(self, name: str) -> dict[str, np.ndarray]:
+        """One actuator's columns under the plain names of :data:`COLUMNS` (shared columns included)."""
+        if f'{name}/y' not in self.columns:
+            if name != self.rig.actuators[0].name:
+                raise KeyError(f'no actuator {name!r} in this run')
+            return self.columns
+        out = {c: self.columns[c] for c in SHARED_COLUMNS}
+        out.update({c: self.columns[f'{name}/{c}'] for c in ACTUATOR_COLUMNS})
+        return out
+
+
+def tick_count(rig: Rig) -> int:
+    """Number of ticks in a run of the rig's cycles."""
+    return int(round(rig.duration / rig.timing.tick))
+
+
+def simulate(rig: Rig, *, progress: bool = False, monitor: ConditionMonitor | None = None,
+             compiled: bool = True) -> RunData:
+    """Run the rig's loop offline for its cycles from rest.
+
+    ``monitor``: a :class:`~ehas_control.monitoring.monitor.ConditionMonitor` fed every tick as the
+    controller node feeds it (one-actuator rigs); its per-cycle statuses land in ``meta['condition']``.
+    ``compiled``: run the ticks in one compiled loop (:mod:`ehas_bringup.offline.compiled_loop`, the same columns
+    bit for bit) where it supports the rig and no monitor is given; ``False``: the Python loop (the reference).
+    """
+    if compiled:
+        from .compiled_loop import compiled_support, simulate_compiled
+        if compiled_support(rig, monitor) is None:
+            return simulate_compiled(rig, progress=progress)
+    if len(rig.actuators) == 1 and rig.plan is None:
+        return _simulate_bench(rig, progress=progress, monitor=monitor)
+    if monitor is not None:
+        raise ValueError('the condition monitor runs on one-actuator rigs only')
+    return _simulate_rig(rig, progress=progress)
+
+
+def _progress(rig: Rig, k: int, n: int, dt: float) -> None:
+    sys.stderr.write(f'\rsim {rig.name} {rig.controller.type} {rig.frequency:g} Hz: {(k + 1) * dt:.1f}/{n * dt:.1f} s')
+
+
+def _simulate_rig(rig: Rig, *, progress: bool = False) -> RunData:
+    """Any rig: the sensors, I/O, controllers, plan and plant of :func:`build_loop`, one tick at a time."""
+    lp = build_loop(rig)
+    names = [a.name for a in rig.actuators]
+    na = len(names)
+    plant, sensors, io, ctls, motion, task, dt = lp.plant, lp.sensors, lp.io, lp.controllers, lp.motion, lp.task, lp.dt
+    task_meas = task.channels if task is not None else ()
+    mech_ch = tuple(plant.outputs().mechanism)
+    cols = column_names(rig, motion.task_channels, mech_ch, task_meas)
+    n = tick_count(rig)
+    out = np.empty((n, len(cols)))
+    started = time.perf_counter()
+    coil = np.zeros(na)
+    phased = [c for c in ctls if isinstance(c, PhasedController)]   # told the tick first (lockstep: stamp // tick)
+    for k in range(n):
+        t = k * dt
+        truth = plant.outputs()
+        meas = io.measure(sensors.sample(truth.position, truth.pump_pressure, truth.pump_flow))
+        dem, tdem = motion.sample(t)
+        row = [t, meas[-2], meas[-1], truth.pump_pressure, truth.pump_flow]
+        for c in phased:
+            c.select(k)
+        for i in range(na):
+            d = dem[4 * i:4 * i + 4]
+            cmd = ctls[i].update((d[0], d[1], d[2], d[3]), meas[i])
+            coil[i] = io.modules[i].output(cmd.voltage)
+            row += [d[0], d[1], d[2], d[3], meas[i], cmd.voltage, coil[i], cmd.v_f0, cmd.v_fl, cmd.v_fbeta, cmd.v_b,
+                    cmd.error, cmd.p_pump_est, cmd.p_cap_est, cmd.p_rod_est, truth.position[i], truth.velocity[i],
+                    truth.cap_pressure[i], truth.rod_pressure[i], truth.spool[i]]
+        row += tdem
+        if task is not None:
+            row += task.forward(meas, k)
+        row += [truth.mechanism[c] for c in mech_ch]
+        out[k] = row
+        plant.advance(coil, dt)
+        if progress and (k + 1) % 1000 == 0:
+            _progress(rig, k, n, dt)
+    if progress:
+        sys.stderr.write('\n')
+    wall = time.perf_counter() - started
+    meta = {'wall_time_s': wall, 'realtime_factor': n * dt / wall if wall > 0 else float('inf')}
+    return RunData({c: out[:, j].copy() for j, c in enumerate(cols)}, rig, meta)
+
+
+def _simulate_bench(rig: Rig, *, progress: bool = False, monitor: ConditionMonitor | None = None) -> RunData:
+    """The one-actuator bench (its compiled kernel called directly: the figures of the issue-2 bench)."""
+    st = build_stages(rig)
+    conditions = []
+    amp, freq = rig.demand.amplitude, rig.demand.frequency
+    n = tick_count(rig)
+    out = {c: np.empty(n) for c in COLUMNS}
+    plant, sensors, io, ctl, dem, dt = st.plant, st.sensors, st.io, st.controller, st.demand, st.dt
+    started = time.perf_counter()
+    t = 0.0
+    for k in range(n):
+        t = k * dt
+        truth = plant.outputs()
+        meas = io.measure(sensors.sample(truth.position, truth.pump_pressure, truth.pump_flow))
+        d = dem.sample(t)
+        cmd = ctl.update(d, meas.position)
+        coil = io.output(cmd.voltage)
+        if monitor is not None:
+            status = monitor.update(t, demand_phase(d, amp, freq), cmd)
+            if status is not None:
+                conditions.append(status)
+        row = (t, d[0], d[1], d[2], d[3], meas.position, meas.pump_pressure, meas.pump_flow, cmd.voltage, coil,
+               cmd.v_f0, cmd.v_fl, cmd.v_fbeta, cmd.v_b, cmd.error, cmd.p_pump_est, cmd.p_cap_est, cmd.p_rod_est,
+               truth.position, truth.velocity,
+               truth.cap_pressure, truth.rod_pressure, truth.pump_pressure, truth.pump_flow, truth.spool)
+        for c, v in zip(COLUMNS, row):
+            out[c][k] = v
+        plant.advance(coil, dt)
+        if progress and (k + 1) % 1000 == 0:
+            _progress(rig, k, n, dt)
+    if progress:
+        sys.stderr.write('\n')
+    wall = time.perf_counter() - started
+    meta = {'wall_time_s': wall, 'realtime_factor': n * dt / wall if wall > 0 else float('inf')}
+    if monitor is not None:
+        last = monitor.finish(t)
+        if last is not None:
+            conditions.append(last)
+        meta['condition'] = conditions
+    return RunData(out, rig, meta)
+
+
+def evaluate(run: RunData) -> dict[str, Any]:
+    """Indices (3.17a-d) and power saved (3.17e) of a run, in the ``--json`` shape of ``ehas sim``;
+    on the leg Table 4.1's indices (4.12a-g)."""
+    rig = run.rig
+    if rig.plan is not None and not scored(run).any():
+        end = float(run['t'][-1]) if len(run) else 0.0
+        raise RigError(f'the run ends at t = {end:.3f} s, before its scored plan starts at {rig.score_start:g} s '
+                       f'(the settling hold plan.settle_time or the walk\'s initialization): no indices to give')
+    if rig.mechanism_type == 'quadruped_body':
+        from ..reports.quadruped import evaluate_quadruped
+        return evaluate_quadruped(run)
+    if rig.plan is not None:
+        return evaluate_leg(run)
+    if len(rig.actuators) > 1:
+        return evaluate_bank(run)
+    act = rig.actuators[0]
+    idx = tracking_indices(run['error'], run['coil'], rig.timing.tick, rig.demand.amplitude,
+                           act.plant.valve.max_voltage)
+    pw = power_saved(run['p_pump'], run['q_pump'], act.plant.pump.nominal_flow, act.plant.pump.relief_pressure)
+    return {
+        'rig': rig.name, 'controller': rig.controller.type, 'frequency_hz': rig.demand.frequency,
+        'cycles': rig.demand.cycles, 'pump_mode': rig.pump_mode,
+        'indices': {k: idx[k] for k in ('IAE', 'ISCE', 'IADE', 'IADCE')},
+        'rmse_m': idx['RMSE'],
+        'max_abs_error_m': float(np.max(np.abs(run['error']))),
+        'power_saved_w': pw['power_saved_w'], 'pump_power_w': pw['pump_power_w'], 'fd_power_w': pw['fd_power_w'],
+        'ticks': len(run),
+    }
+
+
+#: the leg's actuators and the index suffixes of Table 4.1
+LEG_SUFFIX = {'lower': 'l', 'upper': 'u'}
+
+
+def scored(run: RunData) -> np.ndarray:
+    """Mask of the scored ticks: the plan's n T after its settling hold (every tick on the bench)."""
+    t = run['t']
+    start = run.rig.score_start
+    return (t >= start - 1e-9) & (t < start + run.rig.plan.duration - 1e-9) if run.rig.plan is not None \
+        else np.ones(t.size, dtype=bool)
+
+
+def evaluate_leg(run: RunData) -> dict[str, Any]:
+    """Table 4.1 (4.12a-g) of a leg run over its scored n T, in the ``--json`` shape of ``ehas sim``."""
+    rig = run.rig
+    plan = rig.plan
+    m = scored(run)
+    xd, zd, x, z = (run[c][m] for c in ('foot/x_d', 'foot/z_d', 'foot/x', 'foot/z'))
+    foot_error = np.hypot(xd - x, zd - z)
+    amplitude = plan.vertical_stroke / 2 if plan.type == 'vertical' else plan.circle_radius
+    rho = None
+    if plan.type == 'circle':
+        from ehas_kinematics.plans.foot import foot_plan
+        fp = foot_plan(plan, rig.mechanism.geometry)
+        cx, cz = fp.sample(0.0)[0], fp.z_c
+        rho = np.hypot(xd - cx, zd - cz) - np.hypot(x - cx, z - cz)
+    err = {LEG_SUFFIX[a.name]: run[f'{a.name}/error'][m] for a in rig.actuators}
+    volts = {LEG_SUFFIX[a.name]: run[f'{a.name}/coil'][m] for a in rig.actuators}
+    idx = leg_indices(err, volts, foot_error, rig.timing.tick, amplitude, rho)
+    return {
+        'rig': rig.name, 'controller': rig.controller.type, 'plan': plan.type, 'frequency_hz': plan.frequency,
+        'cycles': plan.cycles, 'amplitude_m': amplitude, 'settle_time_s': plan.settle_time,
+        'indices': {k: idx[k] for k in ('IAE_f', 'RMSE_f', 'IAE_l', 'RMSE_l', 'IAE_u', 'RMSE_u', 'CE_l', 'CE_u',
+                                        'TV_l', 'TV_u')},
+        'foot': {'RMSE_fx': float(np.sqrt(np.mean((xd - x) ** 2))), 'RMSE_fz': float(np.sqrt(np.mean((zd - z) ** 2))),
+                 **({k: idx[k] for k in ('IAE_rho', 'RMSE_rho', 'max_abs_rho')} if rho is not None else {})},
+        'max_abs_error_m': {a.name: float(np.max(np.abs(run[f'{a.name}/error'][m]))) for a in rig.actuators},
+        'ticks': len(run), 'scored_ticks': int(m.sum()),
+    }
+
+
+def evaluate_bank(run: RunData) -> dict[str, Any]:
+    """A bank of independent benches (``bench_bank``): the indices (3.17a-d) of every valve, and the worst IAE."""
+    rig = run.rig
+    per = {}
+    for a in rig.actuators:
+        c = run.actuator(a.name)
+        idx = tracking_indices(c['error'], c['coil'], rig.timing.tick, rig.demand.amplitude, a.plant.valve.max_voltage)
+        per[a.name] = {k: idx[k] for k in ('IAE', 'ISCE', 'IADE', 'IADCE')}
+    return {'rig': rig.name, 'controller': rig.controller.type, 'frequency_hz': rig.demand.frequency,
+            'cycles': rig.demand.cycles, 'valves': len(rig.actuators), 'indices_per_valve': per,
+            'indices': {'IAE_max': max(v['IAE'] for v in per.values())}, 'ticks': len(run)}

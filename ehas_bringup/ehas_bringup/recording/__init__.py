@@ -1,0 +1,1 @@
+"""Recording: the MCAP writer and recorder node, the reader, repair and replay."""

@@ -1,0 +1,1 @@
+"""Condition monitoring from the controller's own signals (thesis 4.6). No rclpy."""

@@ -1,0 +1,1 @@
+"""The rig description: a rig YAML loaded, validated and typed (no physics, no rclpy)."""
