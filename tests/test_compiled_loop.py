@@ -18,7 +18,7 @@ from ehas_bringup.offline.simulator import COLUMNS, simulate
 from ehas_control.laws.feedback import pid_kernel
 from ehas_kinematics.plans.demand import SinusoidDemand
 from ehas_plant.errors import SimulationError
-from ehas_plant.io_module import quantize
+from ehas_plant.io.crio import quantize
 from ehas_plant.rig.description import load_rig
 
 BENCH = load_rig('single_cylinder')
@@ -120,7 +120,7 @@ def test_demand_table_equals_the_per_tick_sample(freq):
 
 def test_predrawn_noise_equals_the_sensor_banks_draws():
     """standard_normal((n, 3)) gives the numbers of n SensorBank samples (3 normals each, same order)."""
-    from ehas_plant.sensors import SensorBank
+    from ehas_plant.io.sensors import SensorBank
     rig = load_rig('serial_leg')
     noise, _sens = cl._sensor_rows(rig, 500)
     for i, a in enumerate(rig.actuators):

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 from ehas_bringup.analysis.indices import power_saved, tracking_indices
-from ehas_plant.io_module import IOModule, quantize
+from ehas_plant.io.crio import IOModule, quantize
 from ehas_plant.rig.description import load_rig
-from ehas_plant.sensors import SensorBank, lvdt_position, lvdt_voltage
+from ehas_plant.io.sensors import SensorBank, lvdt_position, lvdt_voltage
 
 RIG = load_rig('single_cylinder')
 ACT = RIG.actuators[0]
@@ -66,7 +66,7 @@ def test_io_watchdog_trips_after_configured_ticks():
 def test_io_rejects_nan_sensor_voltage():
     """A NaN analog input raises a SimulationError naming the channel."""
     from ehas_plant.errors import SimulationError
-    from ehas_plant.sensors import SensorVoltages
+    from ehas_plant.io.sensors import SensorVoltages
     io = IOModule(RIG.io, ACT.sensors, 10.0)
     with pytest.raises(SimulationError, match='lvdt'):
         io.measure(SensorVoltages(math.nan, 1.0, 1.0))

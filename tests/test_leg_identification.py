@@ -77,7 +77,7 @@ def test_static_loads_are_the_plants_holding_forces(model_rig):
 
 def test_dynamic_loads_add_the_link_inertia(model_rig):
     """Forward dynamics under the inverse-dynamics loads give back the accelerations asked for."""
-    from ehas_plant.physics.leg_links import leg_accelerations, pack_leg_mechanism
+    from ehas_plant.physics.mechanisms.leg_links import leg_accelerations, pack_leg_mechanism
     mech = model_rig.mechanism
     mp = pack_leg_mechanism(mech.geometry.pack(), mech, mech.geometry.rest_foot()[1] - mech.floor.clearance)
     y = np.array([[0.028, 0.020], [0.031, 0.026]])

@@ -275,7 +275,7 @@ def test_one_pump_couples_the_valves():
 
 def test_mechanism_couples_the_strokes():
     """A force on the lower cylinder alone accelerates both strokes (the links' mass matrix is not diagonal)."""
-    from ehas_plant.physics.leg_links import leg_accelerations
+    from ehas_plant.physics.mechanisms.leg_links import leg_accelerations
     plant = make_plant(_rig())
     y = plant.x0[:2].copy()
     acc0, acc1 = np.empty(2), np.empty(2)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from ehas_plant.errors import SimulationError
-from ehas_plant.io_module import IOModule, RigIO
+from ehas_plant.io.crio import IOModule, RigIO
 from ehas_plant.rig.description import load_rig
-from ehas_plant.sensors import FULL_SCALE, RigSensors, SensorBank, SensorVoltages, lvdt_voltage
+from ehas_plant.io.sensors import FULL_SCALE, RigSensors, SensorBank, SensorVoltages, lvdt_voltage
 
 
 def _reference_sample(rng, s, position, pp, qp):

@@ -84,7 +84,7 @@ rig:                    # the emulated real quadruped
     noise_seed: 20240602
 
 mechanism:
-  type: quadruped_body  # ehas_plant.rig.quadruped_mechanism, physics ehas_plant.physics.quadruped_body
+  type: quadruped_body  # ehas_plant.rig.quadruped_mechanism, physics ehas_plant.physics.mechanisms.quadruped_body
   geometry:             # ehas_kinematics.quadruped.QuadrupedGeometry; strokes: the cylinders'
     leg:                # the serial leg's LegGeometry (spec 1.1, Table 2.2), as serial_leg.yaml
       hk: 0.350           # m [T]

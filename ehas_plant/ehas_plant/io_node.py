@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 
 from .errors import RigError
 from .runtime.node_parameters import GUARD_PARAMETERS
-from .io_module import RigIO
+from .io.crio import RigIO
 from .runtime.message_guard import MessageGuard, Rejected
 from .runtime.channel_codec import ChannelCodec
 from .runtime.node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode,

@@ -37,14 +37,14 @@ from .runtime.node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_ST
                           plant_state_channels, run_hosted, run_node, running, safe_publish, sensor_channels,
                           stamp_of)
 from .physics.plant import make_plant
-from .sensors import RigSensors
+from .io.sensors import RigSensors
 
 __all__ = ['PlantNode', 'main']
 
 
 class PlantNode(RigNode):
     """Thin shell over the rig's plant (:func:`~ehas_plant.physics.plant.make_plant`: actuators + mechanism +
-    supply) and its sensors (:class:`~ehas_plant.sensors.RigSensors`)."""
+    supply) and its sensors (:class:`~ehas_plant.io.sensors.RigSensors`)."""
 
     NODE_PARAMETERS = (
         NodeParam('wait_topics', Parameter.Type.STRING_ARRAY, "readers each topic needs before the clock starts, "

@@ -6,13 +6,13 @@ stage and operation for operation, so the columns are bit for bit those of ``sim
 
 1. plant outputs at t_k: the bench's state ``x = [y, v, P_c, P_r, x_s, x_s']`` and ``aux = [P_p, Q_draw, Q]``
    (:mod:`ehas_plant.physics.cylinder_plant`), or the coupled leg's flat state, pump and mechanism channels
-   (:class:`ehas_plant.physics.plant.CoupledPlant`, :func:`~ehas_plant.physics.leg_links.leg_outputs`);
-2. sensor voltages (:mod:`ehas_plant.sensors`): LVDT v = V_min + (V_max - V_min) (y + sigma_y n_0) / range,
+   (:class:`ehas_plant.physics.plant.CoupledPlant`, :func:`~ehas_plant.physics.mechanisms.leg_links.leg_outputs`);
+2. sensor voltages (:mod:`ehas_plant.io.sensors`): LVDT v = V_min + (V_max - V_min) (y + sigma_y n_0) / range,
    pump channels 10 V (P_p + sigma_P n_1) / P_range, 10 V (Q + sigma_Q n_2) / Q_range. The normals n are
-   drawn beforehand with the very generator calls of :class:`~ehas_plant.sensors.SensorBank` (one
+   drawn beforehand with the very generator calls of :class:`~ehas_plant.io.sensors.SensorBank` (one
    ``default_rng(seed + i)`` per actuator, three normals per sample: ``standard_normal((n, 3))`` gives the
    same numbers as n calls of ``standard_normal(3)``);
-3. A/D and scaling (:mod:`ehas_plant.io_module`): nearest code of a two's-complement converter (round half
+3. A/D and scaling (:mod:`ehas_plant.io.crio`): nearest code of a two's-complement converter (round half
    to even, as Python's ``round``), saturating, then the inverse sensor scalings;
 4. demand: precomputed per tick (bench: (3.12a) with numpy's sin/cos, verified against
    :meth:`~ehas_kinematics.plans.demand.SinusoidDemand.sample` and replaced by it if any sample differs; leg: the
@@ -22,7 +22,7 @@ stage and operation for operation, so the columns are bit for bit those of ``sim
    (3.6a-3.11b), :func:`~ehas_control.laws.osff_servo.servo_osff_kernel` (4.4, 4.7a, 4.7l-o, 5.7b,c),
    :func:`~ehas_control.laws.feedback.pid_kernel` (3.1a, 3.1c; spec 3.5) and
    :func:`~ehas_control.laws.controllers.finish_kernel` (V = s_V u, sat, 3.1b,d); their state packed in arrays;
-6. clamp to +-V_max and D/A (:meth:`~ehas_plant.io_module.IOModule.output`);
+6. clamp to +-V_max and D/A (:meth:`~ehas_plant.io.crio.IOModule.output`);
 7. plant advance over [t_k, t_k+1) with the coil held: :func:`ehas_plant.physics.cylinder_plant.advance` per bench
    actuator (ageing: the per-tick parameter vectors of :func:`~ehas_plant.physics.ageing.apply_ageing`, tabulated
    beforehand at the plant's own accumulated time), :func:`ehas_plant.physics.stepper.advance_servo` for the leg.
@@ -51,10 +51,10 @@ from ehas_plant.physics.ageing import apply_ageing, apply_ageing_servo
 from ehas_plant.physics.cylinder_plant import CylinderPlant, advance
 from ehas_plant.errors import SimulationError
 from ehas_plant.physics.hydraulics import JIT_OPTIONS
-from ehas_plant.physics.leg_links import leg_outputs
+from ehas_plant.physics.mechanisms.leg_links import leg_outputs
 from ehas_plant.physics.plant import BenchPlant, CoupledPlant
 from ehas_plant.physics.stepper import advance_servo
-from ehas_plant.sensors import FULL_SCALE
+from ehas_plant.io.sensors import FULL_SCALE
 
 __all__ = ['CTL_FEEDBACK', 'CTL_CFF', 'CTL_OSFF', 'CTL_SERVO', 'pack_controller', 'compiled_support',
            'simulate_compiled', 'quantize_kernel', 'bench_demand_table', 'run_columns']
@@ -120,7 +120,7 @@ def unpack_controller_state(ctl, cs: np.ndarray) -> None:
 # --------------------------------------------------------------------------------------------- stages
 @njit(**JIT_OPTIONS)
 def quantize_kernel(voltage: float, lsb: float, top: float) -> float:
-    """:func:`ehas_plant.io_module.quantize` with ``lsb = 2 range / 2^bits`` and ``top = 2^(bits-1) - 1``.
+    """:func:`ehas_plant.io.crio.quantize` with ``lsb = 2 range / 2^bits`` and ``top = 2^(bits-1) - 1``.
 
     Nearest code, ties to even (``np.rint``, as Python's ``round``), saturated to [-top - 1, top];
     ``+ 0.0`` turns a -0 code into the +0 that Python's integer code gives.

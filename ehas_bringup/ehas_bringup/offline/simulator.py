@@ -27,10 +27,10 @@ from ehas_control.laws.phased import PhasedController, make_valve_controller
 from ehas_kinematics.plans.motion import controller_phases, make_motion_plan, make_task_kinematics
 from ehas_plant.physics.cylinder_plant import CylinderPlant
 from ehas_plant.errors import RigError
-from ehas_plant.io_module import IOModule, RigIO
+from ehas_plant.io.crio import IOModule, RigIO
 from ehas_plant.physics.plant import make_plant
 from ehas_plant.rig.description import Actuator, Rig
-from ehas_plant.sensors import RigSensors, SensorBank
+from ehas_plant.io.sensors import RigSensors, SensorBank
 
 from ..analysis.indices import leg_indices, power_saved, tracking_indices
 

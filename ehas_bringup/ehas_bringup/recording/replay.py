@@ -85,7 +85,7 @@ class ReplayError(RigError):
 # --------------------------------------------------------------------------- the recording
 
 def _mcap_path(path: str | os.PathLike) -> Path:
-    from .mcap_reader import _path  # noqa: PLC2701 - the reader's own resolution of a file or run folder
+    from .mcap_reader import _path  
     from .mcap_writer import RecorderError
     try:
         return _path(path)
@@ -515,7 +515,7 @@ def _compare(cols: RecordedColumns, valve: str, got: dict[int, list[float]]) -> 
 
 
 def _check_rig(path: str | os.PathLike, overrides: dict[str, Any] | None):
-    from ..analysis.run import _rig_of_run  # noqa: PLC2701 - the analysis' own reading of a recording's rig
+    from ..analysis.run import _rig_of_run  
     from ..analysis.run import AnalysisError
     p = _mcap_path(path)
     try:

@@ -19,7 +19,7 @@ What the model knows and what it is told
 * **Friction law** F_c tanh(v / v_f) + alpha_v v, ``friction_velocity`` v_f (default 1 mm/s, spec 3.2).
 * **Loads** (``loads``): the rod forces that move the links along the *recorded* strokes, from the
   leg's inverse dynamics (4.2a-i in the form spec 2.7 recommends, through the rig file's link geometry
-  and masses: :func:`ehas_plant.physics.leg_links.leg_accelerations` is affine in the forces, so
+  and masses: :func:`ehas_plant.physics.mechanisms.leg_links.leg_accelerations` is affine in the forces, so
   F = A^-1 (y'' - b)), with y', y'' from a Savitzky-Golay fit (cubic, ``derivative_window`` [A] 51 ms)
   of the measured strokes -- ``'dynamic'`` (default: weights and link inertia, the thesis' Ch. 4
   dynamic model with the suspended loads), ``'static'`` (weights only, y' = y'' = 0: spec 2.7's inverse
@@ -212,7 +212,7 @@ class LegIdentificationProblem:
 def leg_loads(rig, y: np.ndarray, v: np.ndarray, acc: np.ndarray) -> np.ndarray:
     """Rod forces (n_act, n) that move the leg's links along strokes y with rates v and accelerations acc
     (each (n_act, n)): the inverse dynamics through the plant's mechanism (module docstring)."""
-    from ehas_plant.physics.leg_links import leg_accelerations, pack_leg_mechanism
+    from ehas_plant.physics.mechanisms.leg_links import leg_accelerations, pack_leg_mechanism
     mech = rig.mechanism
     mp = pack_leg_mechanism(mech.geometry.pack(), mech, mech.geometry.rest_foot()[1] - mech.floor.clearance)
     na, n = y.shape

@@ -37,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-from . import cylinder_plant as proportional  # noqa: F401  (the bench's fused kernel, unchanged)
+from . import cylinder_plant as proportional  
 from .hydraulics import JIT_OPTIONS, orifice, orifice_and_slope
 
 __all__ = ['SERVO_PARAM_NAMES', 'N_AP', 'pack_servo_actuator', 'servo_opening', 'servo_port_flows',

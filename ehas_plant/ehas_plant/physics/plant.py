@@ -21,7 +21,7 @@ Instances:
 
 * **quadruped_body** (the quadruped): the same zero-lap servo valves, twelve of them, one
   pump; the mechanism is the body on its four legs and foot contacts
-  (:mod:`ehas_plant.physics.quadruped_body`), another kind of the same coupled stepper
+  (:mod:`ehas_plant.physics.mechanisms.quadruped_body`), another kind of the same coupled stepper
   whose body coordinates follow the actuators' in the state.
 """
 from __future__ import annotations
@@ -35,8 +35,8 @@ from .ageing import apply_ageing_servo
 from .cylinder_plant import CylinderPlant, advance_bank
 from ..errors import ConfigError, SimulationError
 from .actuator import A_AC, A_AR, A_CLC, A_SIGN, A_VMAX, N_AP, pack_servo_actuator, servo_port_flows
-from .leg_links import LEG_CHANNELS, leg_accelerations, leg_outputs, pack_leg_mechanism
-from .quadruped_body import (MP_HOSE, MP_SUSP, QUADRUPED_CHANNELS, HoseProfile, pack_quadruped_mechanism,
+from .mechanisms.leg_links import LEG_CHANNELS, leg_accelerations, leg_outputs, pack_leg_mechanism
+from .mechanisms.quadruped_body import (MP_HOSE, MP_SUSP, QUADRUPED_CHANNELS, HoseProfile, pack_quadruped_mechanism,
                              quadruped_outputs, rest_pose)
 from .stepper import MECH_LEG, MECH_QUADRUPED, advance_servo, servo_derivatives
 from .supply import S_FLOW, S_GRADIENT, S_RELIEF, pack_fixed_supply

@@ -42,8 +42,8 @@ from numba import njit
 from .hydraulics import JIT_OPTIONS
 from .actuator import (A_AR, A_BETA, A_CLA, A_CLB, A_CLC, A_CVA, A_CVB, A_DPT, A_PMIN, A_STROKE, A_V0C, A_V0R,
                        chamber_rates, cylinder_force, servo_opening, servo_port_flows)
-from .leg_links import leg_accelerations
-from .quadruped_body import quadruped_rates
+from .mechanisms.leg_links import leg_accelerations
+from .mechanisms.quadruped_body import quadruped_rates
 from .supply import S_FLOW, fixed_supply_pressure
 
 __all__ = ['MECH_LEG', 'MECH_QUADRUPED', 'servo_derivatives', 'mechanism_rates', 'advance_servo', 'stiffness_bound']

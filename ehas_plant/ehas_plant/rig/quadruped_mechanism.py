@@ -2,7 +2,7 @@
 
 The quadruped (thesis 2.4, 2.7, ch. 5; spec manipulators 1.2, 1.4, 2.4, 2.5, 8): a rigid body on four
 serial legs, each with a lower, an upper and a transverse (roll) cylinder, the feet on the ground through
-stiff contacts. The physics is :mod:`ehas_plant.physics.quadruped_body`.
+stiff contacts. The physics is :mod:`ehas_plant.physics.mechanisms.quadruped_body`.
 
 Section layout::
 

@@ -27,7 +27,7 @@ from sensor_msgs.msg import JointState
 from .channel_codec import ChannelCodec
 from ..errors import ConfigError, RigError
 from ..rig.description import Rig, rig_from_dict
-from .topics import *  # noqa: F403 - re-exported for the nodes
+from .topics import *  
 from .topics import parameters_to_raw
 
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',

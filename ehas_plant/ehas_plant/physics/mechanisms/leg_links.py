@@ -42,7 +42,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .hydraulics import JIT_OPTIONS
+from ..hydraulics import JIT_OPTIONS
 
 from ehas_kinematics.leg_kernel import (G_LCCC, G_LRCP, G_SIZE, N_POINTS, P_CL, P_CU, P_F, P_H, P_K, P_LC, P_LR,
                                         P_UC, P_UR, angles_from_strokes, leg_points)

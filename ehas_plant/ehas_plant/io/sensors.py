@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .rig.params import SensorParams
+from ..rig.params import SensorParams
 
 __all__ = ['SensorVoltages', 'SensorBank', 'lvdt_voltage', 'lvdt_position']
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from .errors import SimulationError
-from .rig.params import IOParams, SensorParams
+from ..errors import SimulationError
+from ..rig.params import IOParams, SensorParams
 from .sensors import FULL_SCALE, SensorVoltages, lvdt_position
 
 __all__ = ['quantize', 'Measurement', 'IOModule']

@@ -82,7 +82,7 @@ from numba import njit
 from ehas_kinematics.leg_kernel import (G_HCU, G_KCL, G_KF, G_LCCC, G_LRCP, G_SIZE, N_POINTS, P_H, P_K, P_LC,
                                         P_LR, P_UC, P_UR, angles_from_strokes, leg_points)
 
-from .hydraulics import JIT_OPTIONS
+from ..hydraulics import JIT_OPTIONS
 
 __all__ = ['N_BODY_STATE', 'N_QUAD_ACTUATORS', 'QUADRUPED_CHANNELS', 'pack_quadruped_mechanism',
            'quadruped_rates', 'quadruped_outputs', 'hose_force', 'MP_HOSE']
@@ -602,7 +602,7 @@ def rest_pose(mp: np.ndarray, geometry, n: int, lift: float = 0.0) -> tuple[np.n
     the body is held at z_a + ``lift`` and the legs hang (the feet ``lift`` above the ground): F from the
     stroke rows alone.
     """
-    from ..errors import ConfigError
+    from ...errors import ConfigError
     y0 = np.array(geometry.rest_strokes(), dtype=float)
     m = 4 * n + N_BODY_STATE
 
