@@ -24,7 +24,7 @@ import pytest
 
 from ehas_kinematics.leg import ik
 from ehas_plant.physics.cylinder_plant import CylinderPlant
-from ehas_plant.physics import make_plant
+from ehas_plant.physics.plant import make_plant
 from ehas_plant.physics.plant import BenchPlant, CoupledPlant
 from ehas_plant.rig.description import load_rig
 

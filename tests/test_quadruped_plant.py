@@ -24,7 +24,7 @@ import pytest
 
 from ehas_kinematics import quadruped as Q
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.physics import make_plant
+from ehas_plant.physics.plant import make_plant
 from ehas_plant.physics.plant import CoupledPlant
 from ehas_plant.physics.mechanisms.quadruped_body import MP_HOSE, QUADRUPED_CHANNELS
 from ehas_plant.rig.description import load_rig

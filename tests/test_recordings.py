@@ -131,7 +131,9 @@ def _read_mcap(path: Path):
         reader = make_reader(f, validate_crcs=True)
         s = reader.get_summary()
         msgs = [(ch.topic, m.log_time, bytes(m.data)) for _sc, ch, m in reader.iter_messages(log_time_order=False)]
-    counts = {}
+    # every channel, with the ones that got no message at 0 (as rosbag2's metadata lists them; the mcap
+    # library's statistics leave them out)
+    counts = {ch.topic: 0 for ch in s.channels.values()}
     for cid, n in s.statistics.channel_message_counts.items():
         counts[s.channels[cid].topic] = counts.get(s.channels[cid].topic, 0) + n
     assert s.statistics.message_count == len(msgs)
@@ -512,7 +514,10 @@ def test_a_run_folder_is_a_bag_that_carries_its_rig(graph_run):
     assert info['command_line'] and info['rig'] == 'single_cylinder'
     bag_msgs, bag_counts = _read_bag(res.run_dir)
     mcap_msgs, mcap_counts, _s = _read_mcap(res.mcap)
-    assert bag_counts == mcap_counts == _counts(bag_msgs) == _counts(mcap_msgs)
+    # a topic subscribed but silent in this run (/parameter_events when every node declared its parameters
+    # before the recorder matched) is listed in both with 0 messages
+    assert bag_counts == mcap_counts
+    assert {k: v for k, v in mcap_counts.items() if v} == _counts(bag_msgs) == _counts(mcap_msgs)
     assert mcap_counts[RIG_DESCRIPTION_TOPIC] == 1 and mcap_counts['/ehas/measurements'] == res.ticks
 
 

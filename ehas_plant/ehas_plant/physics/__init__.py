@@ -1,7 +1,5 @@
 """Plant physics: actuator kernels, the shared supply, mechanisms and the plant that steps them as one.
 
-``from ehas_plant.physics import make_plant``; see :mod:`ehas_plant.physics.plant`.
+See :mod:`ehas_plant.physics.plant` (``make_plant``). This package imports nothing itself: a light module of
+it (the ageing profiles, the component laws) does not load the compiled stepper.
 """
-from .plant import BenchPlant, CoupledPlant, PlantState, make_plant
-
-__all__ = ['make_plant', 'PlantState', 'BenchPlant', 'CoupledPlant']

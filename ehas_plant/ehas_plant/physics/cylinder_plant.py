@@ -190,7 +190,10 @@ def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, h
             return x
         newton_ok = dg > 0.0 and abs(2.0 * g) < abs(dx_old * dg)
         if newton_ok:
-            xn = x - g / dg
+            step = g / dg
+            if abs(step) <= tol:
+                return x - step      # converged (a step below one ulp of x is not inside the bracket)
+            xn = x - step
             newton_ok = lo < xn < hi
         if not newton_ok:
             xn = 0.5 * (lo + hi)

@@ -88,7 +88,10 @@ def fixed_supply_pressure(u: np.ndarray, pc: np.ndarray, pr: np.ndarray, ap: np.
             return x
         ok = dg > 0.0 and abs(2.0 * g) < abs(dx_old * dg)
         if ok:
-            xn = x - g / dg
+            step = g / dg
+            if abs(step) <= tol:
+                return x - step      # converged (a step below one ulp of x is not inside the bracket)
+            xn = x - step
             ok = lo < xn < hi
         if not ok:
             xn = 0.5 * (lo + hi)
