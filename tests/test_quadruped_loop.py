@@ -117,6 +117,29 @@ def test_motion_sample_is_the_plans_strokes_and_task(base, plan):
         assert [ch['com/x'], ch['com/y'], ch['com/z']] == pytest.approx(list(com), abs=1e-12)
 
 
+@pytest.mark.parametrize('plan', PLANS)
+def test_a_checked_plan_samples_its_ticks_from_the_checks_table(base, plan):
+    """After the check, a tick t_k = k dt reads the check's vectorised demands (no IK per tick): the same
+    values as the scalar path to rounding, the same channels; a time off the tick grid (or past the plan)
+    takes the scalar path."""
+    rig = rig_of(base, plan)
+    checked = make_motion_plan(rig)
+    scalar = make_motion_plan(rig, check=False)
+    dt = rig.timing.tick
+    n = checked.checked.t.size
+    ticks = sorted({0, 1, 2, 5000, 10_000, 17_321, n // 2, n - 2, n - 1} & set(range(n)))
+    for k in ticks:
+        (dem, task), (dem_s, task_s) = checked.sample(k * dt), scalar.sample(k * dt)
+        assert len(dem) == len(dem_s) == 48 and len(task) == len(task_s)
+        assert dem == pytest.approx(dem_s, rel=1e-12, abs=1e-15)
+        assert task == pytest.approx(task_s, rel=1e-12, abs=1e-15)
+        assert dem == checked.checked.strokes[k].ravel().tolist()      # the table's row, not a new IK
+    off_grid = 0.5 * dt * 3
+    assert checked.sample(off_grid) == scalar.sample(off_grid)
+    past = (n + 10) * dt
+    assert checked.sample(past) == scalar.sample(past)
+
+
 def test_the_heave_demands_40_mm_down_and_back_on_the_body(base):
     m = make_motion_plan(rig_of(base, 'heave'), check=False)
     z = [dict(zip(m.task_channels, m.sample(t)[1]))['body/z'] for t in (10.0, 15.0, 20.0)]

@@ -129,15 +129,33 @@ class QuadrupedMotion:
         self._r = np.empty((4, 3))
         self._c = np.empty(3)
         self.checked = None
+        self._times: np.ndarray | None = None    # the checked ticks, and their demands (check)
+        self._flat = self._task = np.empty((0, 0))
+        self._dt = 0.0
 
     def check(self, dt: float):
         """The plan checks of spec 2.6, 4.4 at every tick (body_plans.QuadrupedPlan.check): a failing plan is
-        refused (PlanRefused, a ConfigError naming the time and the leg) before anything starts."""
-        self.checked = self.plan.check(dt)
-        return self.checked
+        refused (PlanRefused, a ConfigError naming the time and the leg) before anything starts.
+
+        The check computes the twelve stroke demands of every tick (one vectorised IK); they are kept, with the
+        body and feet demands of the same ticks, as the table :meth:`sample` reads at those ticks: a scalar IK
+        a tick cost the planner ~0.2 ms of every 1 ms period in the quadruped's container (docs/timing.md)."""
+        self.checked = c = self.plan.check(dt)
+        body, feet = self.plan.demand_array(c.t)
+        n = c.t.size
+        self._flat = c.strokes.reshape(n, -1)          # per actuator its 4 derivatives, as plan.sample's
+        self._task = np.concatenate([body[:, 0], body[:, 1], feet[:, :, 0].reshape(n, -1)], axis=1)
+        self._times, self._dt = c.t, dt
+        return c
 
     def sample(self, t: float) -> tuple[list[float], list[float]]:
-        flat, task = self.plan.sample(t)
+        times = self._times
+        k = int(t / self._dt + 0.5) if times is not None else -1
+        if times is not None and 0 <= k < times.size and times[k] == t:
+            # a checked tick (t_k = k dt, as the node and the simulator compute it): the check's demands
+            flat, task = self._flat[k].tolist(), self._task[k].tolist()
+        else:
+            flat, task = self.plan.sample(t)
         y = self._y
         y[:] = flat[0::4]
         self._task_point(self._pack, y, self._r, self._c)
