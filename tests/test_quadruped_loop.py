@@ -406,3 +406,21 @@ def test_osffpid_tracks_the_heave_better_than_pid_in_com_z(heave_runs):
     """Issue 10 must-show (spec 5.5): OSFFPID below PID in IAE_com_z, here on one 0.2 Hz cycle (the full
     three-cycle runs at 0.1 and 0.2 Hz are in docs/quadruped.md)."""
     assert heave_runs['osffpid'][1]['indices']['IAE_com_z'] < heave_runs['pid'][1]['indices']['IAE_com_z']
+
+
+@pytest.mark.parametrize('build', ['make_motion_plan(rig, check=False)', 'make_task_kinematics(rig)'])
+def test_the_per_tick_kernel_is_compiled_at_construction(build):
+    """The planner's and forward_kinematics' per-tick kernel (task_point) is compiled or loaded from numba's cache
+    when the core object is built, before a node's loop starts, not at its first tick (cold cache: ~1 s there)."""
+    import subprocess
+    import sys
+    code = ('from ehas_plant.rig.description import load_rig\n'
+            'from ehas_kinematics.plans.motion import make_motion_plan, make_task_kinematics\n'
+            'from ehas_kinematics.quadruped_task import task_point\n'
+            "rig = load_rig('quadruped')\n"
+            'assert not task_point.signatures\n'
+            f'{build}\n'
+            'print(len(task_point.signatures))\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert int(out.stdout.split()[-1]) >= 1

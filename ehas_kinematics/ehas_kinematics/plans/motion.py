@@ -128,6 +128,7 @@ class QuadrupedMotion:
         self._y = np.empty(12)
         self._r = np.empty((4, 3))
         self._c = np.empty(3)
+        _warm_task_point(self)
         self.checked = None
         self._times: np.ndarray | None = None    # the checked ticks, and their demands (check)
         self._flat = self._task = np.empty((0, 0))
@@ -167,6 +168,14 @@ class QuadrupedMotion:
             extra += [f[0] - bx - ox, f[1] - by - oy, f[2] - bz - oz]
         c = self._c
         return flat, task + extra + [bx + float(c[0]), by + float(c[1]), bz + float(c[2])]
+
+
+def _warm_task_point(owner) -> None:
+    """Compile (or load from numba's cache) the per-tick kernel :func:`~ehas_kinematics.quadruped_task.task_point`
+    at construction, on the plan's strokes at t = 0, not at a node's first tick: with a cold cache (any source
+    edit) that first call took ~1 s, and a realtime run's first command came 0.85 s late with one 848 ms gap."""
+    owner._y[:] = [r[0] for r in owner.plan.stroke_demand(0.0)]
+    owner._task_point(owner._pack, owner._y, owner._r, owner._c)
 
 
 def controller_phases(rig) -> list[tuple[float, str]]:
@@ -247,6 +256,7 @@ class QuadrupedTaskKinematics:
         self._y = np.empty(12)
         self._r = np.empty((4, 3))
         self._c = np.empty(3)
+        _warm_task_point(self)
 
     def forward(self, positions, k: int = 0) -> list[float]:
         y = self._y
