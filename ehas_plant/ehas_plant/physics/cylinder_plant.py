@@ -33,6 +33,7 @@ from numba import njit
 
 from .ageing import AgeingProfile, apply_ageing
 from ..errors import SimulationError
+from .roots import safeguarded_step
 from .hydraulics import bell_leakage, orifice, orifice_and_slope, pump_cutoff_pressure, stribeck_friction
 from ..rig.params import HydraulicModel, RigEffects
 
@@ -168,9 +169,7 @@ def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, h
                      supply_fd: float, relief: float) -> float:
     """Root of g(P) = draw(P) - supply_fd + G_rv max(P - P_rv, 0) on [lo, hi] (g increasing).
 
-    Safeguarded Newton (bisection whenever the Newton step leaves the bracket or
-    does not at least halve the previous correction, as in the classic rtsafe),
-    so the square-root shape of the draw near P = P_c cannot trap it in a cycle.
+    Safeguarded Newton (:func:`~ehas_plant.physics.roots.safeguarded_step`).
     """
     if not (lo < x < hi):
         x = 0.5 * (lo + hi)
@@ -182,25 +181,9 @@ def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, h
         if x > relief:
             g += p[_GRV] * (x - relief)
             dg += p[_GRV]
-        if g > 0.0:
-            hi = x
-        elif g < 0.0:
-            lo = x
-        else:
+        x, lo, hi, dx_old, done = safeguarded_step(x, g, dg, lo, hi, dx_old, tol)
+        if done:
             return x
-        newton_ok = dg > 0.0 and abs(2.0 * g) < abs(dx_old * dg)
-        if newton_ok:
-            step = g / dg
-            if abs(step) <= tol:
-                return x - step      # converged (a step below one ulp of x is not inside the bracket)
-            xn = x - step
-            newton_ok = lo < xn < hi
-        if not newton_ok:
-            xn = 0.5 * (lo + hi)
-        dx_old = xn - x
-        if abs(dx_old) <= tol or hi - lo <= tol:
-            return xn
-        x = xn
     return 0.5 * (lo + hi)
 
 

@@ -26,6 +26,7 @@ from numba import njit
 
 from .hydraulics import JIT_OPTIONS
 from .actuator import servo_draw_and_slope
+from .roots import safeguarded_step
 
 __all__ = ['S_FLOW', 'S_RELIEF', 'S_GRADIENT', 'N_SP', 'pack_fixed_supply', 'fixed_supply_pressure']
 
@@ -61,9 +62,8 @@ def fixed_supply_pressure(u: np.ndarray, pc: np.ndarray, pr: np.ndarray, ap: np.
     """Supply pressure P_p >= 0 of the fixed-displacement pump with its relief (the balance in the module doc).
 
     g(P_p) is increasing (every valve draws more at a higher supply pressure, the relief
-    passes more), so a safeguarded Newton (bisection when a step leaves the bracket or does
-    not halve the previous one, as in rtsafe) warm-started from the last solution converges
-    in one or two iterations. If the valves draw at least Q_p at P_p = 0 the pump is
+    passes more), so a safeguarded Newton (:func:`~ehas_plant.physics.roots.safeguarded_step`)
+    warm-started from the last solution converges in two to four evaluations. If the valves draw at least Q_p at P_p = 0 the pump is
     starved (P_p = 0).
     """
     lo = 0.0
@@ -80,23 +80,7 @@ def fixed_supply_pressure(u: np.ndarray, pc: np.ndarray, pr: np.ndarray, ap: np.
     dx_old = hi - lo
     for _ in range(300):
         g, dg, _d = _balance(x, u, pc, pr, ap, sp)
-        if g > 0.0:
-            hi = x
-        elif g < 0.0:
-            lo = x
-        else:
+        x, lo, hi, dx_old, done = safeguarded_step(x, g, dg, lo, hi, dx_old, tol)
+        if done:
             return x
-        ok = dg > 0.0 and abs(2.0 * g) < abs(dx_old * dg)
-        if ok:
-            step = g / dg
-            if abs(step) <= tol:
-                return x - step      # converged (a step below one ulp of x is not inside the bracket)
-            xn = x - step
-            ok = lo < xn < hi
-        if not ok:
-            xn = 0.5 * (lo + hi)
-        dx_old = xn - x
-        if abs(dx_old) <= tol or hi - lo <= tol:
-            return xn
-        x = xn
     return 0.5 * (lo + hi)
