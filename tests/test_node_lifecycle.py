@@ -157,16 +157,25 @@ def test_node_ends_when_its_parent_dies():
     pytest.fail('the node outlived its parent')
 
 
-@pytest.mark.parametrize('hang, code, said', [
-    ('time.sleep(60)', 0, 'the middleware teardown did not finish within'),        # the GIL released
-    ('ctypes.PyDLL(None).sleep(60)', 1, 'Timeout'),                                  # the GIL held
+_HUNG = (-14, 242)   # ehas_plant.runtime.exit_codes.TEARDOWN_HUNG_CODES: SIGALRM, alone and through ros2 run
+
+
+@pytest.mark.parametrize('hang, spin, codes, said', [
+    ('time.sleep(60)', 'clean', (0,), 'the middleware teardown did not finish within'),   # the GIL released
+    ('ctypes.PyDLL(None).sleep(60)', 'clean', _HUNG, 'Timeout'),     # the GIL held after a clean run: SIGALRM
+    ('ctypes.PyDLL(None).sleep(60)', 'fail', (1,), 'Timeout'),       # the GIL held after an error: exit 1
 ])
-def test_a_hung_teardown_ends_the_process_within_the_bringups_grace(hang, code, said):
+def test_a_hung_teardown_ends_the_process_within_the_bringups_grace(hang, spin, codes, said):
     """A teardown that never returns: the guard's timer ends the process with the node's exit code; where the
-    hang holds the interpreter's lock, faulthandler's watchdog ends it (exit 1, every thread's stack said)."""
+    hang holds the interpreter's lock, every thread's stack is said and, after a clean run, the kernel's SIGALRM
+    ends it (the bringup's 'teardown hung' warning: the node's work was done), after an error faulthandler
+    (exit 1)."""
+    from ehas_plant.runtime.exit_codes import TEARDOWN_HUNG_CODES
+    assert _HUNG == TEARDOWN_HUNG_CODES
     code_text = textwrap.dedent(f'''
         import ctypes, time
         from rclpy.node import Node
+        from ehas_plant.errors import RigError
         from ehas_plant.runtime.node_common import run_node
         class Hang(Node):
             def __init__(self):
@@ -174,13 +183,18 @@ def test_a_hung_teardown_ends_the_process_within_the_bringups_grace(hang, code, 
                 print('UP', flush=True)
             def destroy_node(self):
                 {hang}
-        raise SystemExit(run_node(Hang, [], spin=lambda node: None))
+        def clean(node):
+            pass
+        def fail(node):
+            raise RigError('probe: a rig error before the teardown')
+        raise SystemExit(run_node(Hang, [], spin={spin}))
     ''')
     env = dict(os.environ, PYTHONUNBUFFERED='1')
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, '-c', code_text], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, start_new_session=True)
     out, err = _communicate_or_stacks(proc, 30)
-    assert proc.returncode == code, err
+    assert proc.returncode in codes, (proc.returncode, err)
     assert said in err
     assert time.monotonic() - t0 < 25
+

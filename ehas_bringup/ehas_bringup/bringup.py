@@ -42,6 +42,7 @@ from typing import Any, Mapping
 
 import yaml
 from ehas_plant.errors import RigError
+from ehas_plant.runtime.exit_codes import TEARDOWN_BACKSTOP, TEARDOWN_HUNG_CODES
 from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
                                TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED, command_topic)
 from ehas_plant.rig.description import GRAPH_ARRANGEMENTS, GraphSettings, Rig, rig_from_dict
@@ -626,6 +627,14 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
                 f.close()
     codes = {n: p.returncode for n, p in procs.items()}
     for n, c in codes.items():
+        if c in TEARDOWN_HUNG_CODES:
+            # a clean end whose middleware teardown hung (node_common._teardown_guard): its outputs were safe
+            # and its files closed before; said, not a failure of the run
+            if progress:
+                sys.stderr.write(f'run: warning: node {n!r} ended cleanly but its middleware teardown hung; '
+                                 f'ended by its {TEARDOWN_BACKSTOP:g} s backstop (stacks in '
+                                 f'{run_dir / "logs" / (n + ".log")})\n')
+            continue
         if c not in (0, None) and c != -signal.SIGINT and not any(n in p for p in problems):
             problems.append(f'node {n!r} exited with code {c} (see {run_dir / "logs" / (n + ".log")})')
     if placement is not None:

@@ -11,6 +11,7 @@
 """
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -25,6 +26,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 
 from .channel_codec import ChannelCodec
+from .exit_codes import TEARDOWN_BACKSTOP, TEARDOWN_TIMEOUT
 from ..errors import ConfigError, RigError
 from ..rig.description import Rig, rig_from_dict
 from .topics import *  
@@ -256,14 +258,12 @@ def _safe_state(node: Node | None, reason: str) -> None:
         sys.stderr.write(f'[error] while putting {node.get_name()} in its safe state: {exc}\n')
 
 
-#: seconds the middleware's teardown (``destroy_node``, ``rclpy.try_shutdown``) may take before the process
-#: exits without it (:func:`_teardown_guard`). Fast DDS 2.14 was seen to spin for good in the participant's
-#: destruction (``DomainParticipant::set_listener`` waiting for a discovery callback that never returned: one
-#: core at 100 % for 20 minutes after its run, outliving the run under ``ros2 run``); a clean teardown takes
-#: well under a second, a few seconds on a loaded machine, and the bringup's SIGINT grace is 10 s.
-TEARDOWN_TIMEOUT = 5.0
-#: seconds after which a teardown still not done ends the process whatever holds the interpreter (exit 1)
-TEARDOWN_BACKSTOP = 7.0
+# The middleware's teardown (``destroy_node``, ``rclpy.try_shutdown``) may take TEARDOWN_TIMEOUT before the
+# process exits without it (:func:`_teardown_guard`; the values in :mod:`.exit_codes`, which the bringup reads
+# too). Fast DDS 2.14 was seen to spin for good in the participant's destruction
+# (``DomainParticipant::set_listener`` waiting for a discovery callback that never returned: one core at 100 %
+# for 20 minutes after its run, outliving the run under ``ros2 run``); a clean teardown takes well under a
+# second, a few seconds on a loaded machine, and the bringup's SIGINT grace is 10 s.
 
 
 def _teardown_guard(code: int, what: str) -> Any:
@@ -281,11 +281,20 @@ def _teardown_guard(code: int, what: str) -> Any:
     t = threading.Timer(TEARDOWN_TIMEOUT, give_up)
     t.daemon = True
     t.start()
-    # the timer is a Python thread: it cannot run while a hung rmw call holds the GIL. faulthandler's watchdog
-    # is a C thread that needs none: TEARDOWN_BACKSTOP later it writes every thread's Python stack to stderr
-    # (the node's log) and exits 1, still inside the bringup's SIGINT grace (10 s)
+    # the timer is a Python thread: it cannot run while a hung rmw call holds the GIL (seen in CI: the io_module
+    # inside destroy_node for 7 s after a complete run). faulthandler's watchdog is a C thread that needs none:
+    # just before TEARDOWN_BACKSTOP it writes every thread's Python stack to stderr (the node's log). Then, after
+    # a clean run (code 0), the kernel's SIGALRM with its default action ends the process (no handler, no GIL:
+    # the bringup reads the signal as "its work was done, the teardown hung"); after an error, faulthandler
+    # exits 1 itself. Both still inside the bringup's SIGINT grace (10 s)
     import faulthandler
-    faulthandler.dump_traceback_later(TEARDOWN_BACKSTOP, exit=True)
+    import signal
+    if code == 0 and hasattr(signal, 'alarm'):
+        faulthandler.dump_traceback_later(TEARDOWN_BACKSTOP - 0.5, exit=False)
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        signal.alarm(int(math.ceil(TEARDOWN_BACKSTOP)))
+    else:
+        faulthandler.dump_traceback_later(TEARDOWN_BACKSTOP, exit=True)
     return _Guard(t)
 
 
@@ -297,8 +306,11 @@ class _Guard:
 
     def cancel(self) -> None:
         import faulthandler
+        import signal
         self.timer.cancel()
         faulthandler.cancel_dump_traceback_later()
+        if hasattr(signal, 'alarm'):
+            signal.alarm(0)
 
 
 def share_clock(nodes: Sequence[Node]) -> int:
