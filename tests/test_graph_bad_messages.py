@@ -19,7 +19,7 @@ from ehas_bringup.bringup import run_graph
 from ehas_bringup.recording.mcap_reader import read_messages
 from ehas_bringup.offline.simulator import simulate
 from ehas_plant.runtime.node_common import (LOCKSTEP_QOS, coil_channels, command_channels, demand_channels, measurement_channels,
-                                    sensor_channels)
+                                            sensor_channels)
 from ehas_plant.rig.description import load_rig
 from ehas_plant.runtime.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_SENSORS, command_topic
 from rosbags.highlevel import AnyReader

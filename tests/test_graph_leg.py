@@ -13,7 +13,7 @@ from ehas_bringup.bringup import run_graph
 from ehas_bringup.offline.simulator import evaluate, simulate
 from ehas_plant.rig.description import load_rig
 from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_TASK_DEMAND,
-                               TOPIC_TASK_MEASURED, command_topic)
+                                       TOPIC_TASK_MEASURED, command_topic)
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 

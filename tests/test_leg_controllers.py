@@ -9,7 +9,7 @@ from scipy.optimize import root
 from ehas_control.laws.controllers import (OSFFPI, OSFFPID, PID, ServoOSFFPI, ServoOSFFPID, make_controller)
 from ehas_control.laws.feedback import FilteredPIDFeedback, PIDFeedback
 from ehas_control.laws.osff_servo import (ServoFeedforward, ServoValveModel, feedforward_pressures, motive_gains,
-                                     piston_leakage_byproduct, thesis_leakage_voltages)
+                                          piston_leakage_byproduct, thesis_leakage_voltages)
 from ehas_control.laws.servo_steady import steady_gain, steady_opening
 from ehas_control.stability.servo import servo_error_dynamics
 from ehas_plant.errors import ConfigError, SimulationError

@@ -34,8 +34,9 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 from ehas_plant.errors import RigError  # noqa: E402
 from ehas_bringup.recording.mcap_reader import is_complete, read_messages, read_raw_messages, summary  # noqa: E402
 from ehas_bringup.recording.mcap_writer import (  # noqa: E402
-    RecorderError, Rosbag2McapWriter, dump_qos_profiles, message_definition, qos_profile_to_dict,
-    type_description_hash)
+                                                RecorderError, Rosbag2McapWriter, dump_qos_profiles,
+                                                message_definition, qos_profile_to_dict,
+                                                type_description_hash)
 
 REPO = Path(__file__).resolve().parents[1]
 PKG_PATHS = [str(REPO / p) for p in ('ehas_plant', 'ehas_control', 'ehas_kinematics', 'ehas_bringup')]
@@ -464,7 +465,8 @@ class _TestGraph:
 
 
 def _start_recorder(output: Path, domain_id: int, *params: str) -> subprocess.Popen:
-    cmd = [sys.executable, '-m', 'ehas_bringup.recording.recorder_node', '--ros-args', '-p', f'output:={output}', *params]
+    cmd = [sys.executable, '-m', 'ehas_bringup.recording.recorder_node', '--ros-args', '-p', f'output:={output}',
+    *params]
     return subprocess.Popen(cmd, env=_subprocess_env(domain_id), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
 
@@ -560,7 +562,8 @@ def test_recorder_node_discovers_ehas_namespace(tmp_path):
 
 
 def test_recorder_node_requires_output(tmp_path):
-    proc = subprocess.run([sys.executable, '-m', 'ehas_bringup.recording.recorder_node'], env=_subprocess_env(_domain_id(2)),
+    proc = subprocess.run([sys.executable, '-m', 'ehas_bringup.recording.recorder_node'],
+    env=_subprocess_env(_domain_id(2)),
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0
     assert 'recorder.output' in proc.stderr

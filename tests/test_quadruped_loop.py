@@ -14,7 +14,7 @@ from ehas_control.laws.controllers import PID
 from ehas_control.laws.phased import PhasedController, make_valve_controller, valve_segments
 from ehas_kinematics.plans.body import PlanRefused, quadruped_plan
 from ehas_kinematics.plans.motion import (QUADRUPED_TASK_EXTRA, QUADRUPED_TASK_MEASURED, QuadrupedMotion,
-                                    controller_phases, make_motion_plan, make_task_kinematics)
+                                          controller_phases, make_motion_plan, make_task_kinematics)
 from ehas_kinematics.quadruped import ACTUATOR_NAMES, centre_of_mass, fk
 from ehas_kinematics.quadruped_task import pack_task, task_point
 from ehas_plant.errors import ConfigError

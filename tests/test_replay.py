@@ -236,7 +236,7 @@ def _demand_only(original: Path, path: Path, realtime: bool = False) -> tuple[li
     the original's rig description and a run information saying mode realtime."""
     from ehas_bringup.recording.mcap_reader import read_raw_messages, rig_description, summary
     from ehas_bringup.recording.mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RUN_INFO_ATTACHMENT, Rosbag2McapWriter,
-                                          dump_qos_profiles)
+                                                    dump_qos_profiles)
     qos = summary(original)['topics']['/ehas/demand']['offered_qos_profiles']
     w = Rosbag2McapWriter(path, bag_metadata_file=False)
     if realtime:

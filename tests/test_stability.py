@@ -7,8 +7,8 @@ import pytest
 
 from ehas_control.stability import routh as S
 from ehas_control.stability.routh import (CONDITIONS, Failure, Partials, analyze_cycle, coefficients, criterion,
-                                    model_functions, operating_points, plot_coefficients, plot_routh,
-                                    routh_column, sweep, to_json)
+                                          model_functions, operating_points, plot_coefficients, plot_routh,
+                                          routh_column, sweep, to_json)
 from ehas_plant.errors import ConfigError
 from ehas_plant.rig.description import load_rig
 
@@ -339,7 +339,7 @@ def test_bad_arguments_raise_config_error(rig, models):
 
 from ehas_bringup.reports import stability_check as SC  # noqa: E402
 from ehas_bringup.reports.stability_check import (DEFAULT_THRESHOLDS, Thresholds, agreement, closed_loop_check,  # noqa: E402
-                                          envelope, oscillation_metrics, overall_agreement, plot_closed_loop)
+                                                  envelope, oscillation_metrics, overall_agreement, plot_closed_loop)
 from ehas_plant.errors import SimulationError                                        # noqa: E402
 
 DT = 1e-3

@@ -44,7 +44,7 @@ import yaml
 from ehas_plant.errors import RigError
 from ehas_plant.runtime.exit_codes import TEARDOWN_BACKSTOP, TEARDOWN_HUNG_CODES
 from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
-                               TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED, command_topic)
+                                       TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED, command_topic)
 from ehas_plant.rig.description import GRAPH_ARRANGEMENTS, GraphSettings, Rig, rig_from_dict
 from ehas_plant.rig.schema import unflatten
 

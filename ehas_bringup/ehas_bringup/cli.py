@@ -236,7 +236,8 @@ def cmd_repair(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Thesis Table 3.4 reproduced on the emulated rig, with Fig. 3.10 and 3.17 style plots; on a leg rig
-    Table 4.1 with Figs. 4.5-4.11 style plots, or the gain sensitivity of sec. 4.7.6 (ehas_bringup.reports.serial_leg)."""
+    Table 4.1 with Figs. 4.5-4.11 style plots,
+    or the gain sensitivity of sec. 4.7.6 (ehas_bringup.reports.serial_leg)."""
     from ehas_plant.errors import ConfigError
     from ehas_plant.rig.description import load_rig
 
@@ -469,7 +470,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     """Republish a recording on its own topics (QoS, timing, /clock), or check a controller against it."""
     from .recording.replay import (ReplayError, check_controller, check_controller_offline, format_check, format_replay,
-                         replay)
+                                   replay)
     rate = 0.0 if args.fast else args.rate
     if args.check_controller or args.offline:
         if args.topics or args.loop:

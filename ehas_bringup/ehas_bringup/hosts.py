@@ -41,7 +41,7 @@ from typing import Any
 
 from ehas_plant.errors import RigError
 from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
-                               TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED)
+                                       TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED)
 
 __all__ = ['HOSTS_CHOICES', 'HostsError', 'Host', 'LocalSplit', 'host_of_node', 'fastdds_profile', 'parse_hosts',
            'can_make_namespaces', 'TEST_NET']

@@ -12,8 +12,8 @@ from __future__ import annotations
 import time
 
 from ehas_plant.runtime.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TICK, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
-                                    TOPIC_TASK_DEMAND, RigNode, demand_channels, enter_loop, ns_of,
-                                    run_node, running, spin_by_mode)
+                                            TOPIC_TASK_DEMAND, RigNode, demand_channels, enter_loop, ns_of,
+                                            run_node, running, spin_by_mode)
 from ehas_plant.runtime.node_parameters import WAIT_REPORT_PERIOD, LiveDemand, Throttle
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState

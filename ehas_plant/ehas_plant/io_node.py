@@ -26,8 +26,9 @@ from .io.crio import RigIO
 from .runtime.message_guard import MessageGuard, Rejected
 from .runtime.channel_codec import ChannelCodec
 from .runtime.node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode,
-                          coil_channels, command_channels, command_topic, diagnostic_array, enter_loop,
-                          measurement_channels, received_ns, run_node, running, safe_publish, sensor_channels, spin_by_mode)
+                                  coil_channels, command_channels, command_topic, diagnostic_array, enter_loop,
+                                  measurement_channels, received_ns, run_node, running, safe_publish, sensor_channels,
+                                  spin_by_mode)
 
 __all__ = ['IONode', 'main']
 

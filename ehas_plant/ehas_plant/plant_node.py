@@ -32,10 +32,10 @@ from .errors import ConfigError, RigError
 from .runtime.message_guard import MessageGuard, Rejected
 from .runtime.node_parameters import GUARD_PARAMETERS, WAIT_REPORT_PERIOD, NodeParam, Throttle
 from .runtime.node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_READY,
-                          TOPIC_SENSORS, RigNode,
-                          coil_channels, diagnostic_array, enter_loop, param_or,
-                          plant_state_channels, run_hosted, run_node, running, safe_publish, sensor_channels,
-                          stamp_of)
+                                  TOPIC_SENSORS, RigNode,
+                                  coil_channels, diagnostic_array, enter_loop, param_or,
+                                  plant_state_channels, run_hosted, run_node, running, safe_publish, sensor_channels,
+                                  stamp_of)
 from .physics.plant import make_plant
 from .io.sensors import RigSensors
 

@@ -13,8 +13,8 @@ import numpy as np
 from ehas_plant.errors import RigError
 from ehas_plant.rig.description import rig_from_dict
 from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_TASK_DEMAND,
-                               TOPIC_TASK_MEASURED, command_topic,
-                               parameters_to_raw)
+                                       TOPIC_TASK_MEASURED, command_topic,
+                                       parameters_to_raw)
 
 from ehas_control.monitoring.monitor import ConditionMonitor, ConditionStatus, demand_phase
 

@@ -432,7 +432,7 @@ class RecordedColumns:
 def recorded_columns(path: str | os.PathLike, rig) -> RecordedColumns:
     """Read the demand, measurements, /clock and commands of a recording, checked against the rig's channels."""
     from ehas_plant.runtime.topics import (TOPIC_DEMAND, TOPIC_MEASUREMENTS, command_channels, command_topic,
-                                   demand_channels, measurement_channels)
+                                           demand_channels, measurement_channels)
     from rclpy.serialization import deserialize_message
     from rosgraph_msgs.msg import Clock
     from sensor_msgs.msg import JointState
@@ -669,7 +669,8 @@ def check_controller(path: str | os.PathLike, overrides: dict[str, Any] | None =
                     gone = dead()
                     if gone:
                         raise ReplayError(f'check-controller: {gone}')
-                    lacking = [command_topic(n) for n, s in subs.items() if ros.node.count_publishers(command_topic(n)) < 1]
+                    lacking = [command_topic(n) for n,
+                    s in subs.items() if ros.node.count_publishers(command_topic(n)) < 1]
                     return f'no publisher yet on {", ".join(lacking)}' if lacking else None
 
                 _wait_matched(ros, pubs, {t: len(names) for t in pubs}, timeout, stop, 'check-controller',

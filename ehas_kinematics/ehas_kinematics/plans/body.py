@@ -42,7 +42,7 @@ from ehas_plant.rig.schema import choice, param
 
 from .gait import MATH, NUMPY, Move
 from ..quadruped import (ACTUATOR_NAMES, LEG_NUMBERS, N_ACTUATORS, QuadrupedGeometry, centre_of_mass, ik,
-                        ik_array_unchecked, leg_name)
+                         ik_array_unchecked, leg_name)
 from ..quadruped import _failure as _ik_failure
 
 __all__ = ['QuadrupedPlanSettings', 'Phase', 'QuadrupedPlan', 'PlanRefused', 'SupportMargin', 'QuadrupedPlanCheck',

@@ -37,7 +37,7 @@ from ..errors import ConfigError, SimulationError
 from .actuator import A_AC, A_AR, A_CLC, A_SIGN, A_VMAX, N_AP, pack_servo_actuator, servo_port_flows
 from .mechanisms.leg_links import LEG_CHANNELS, leg_accelerations, leg_outputs, pack_leg_mechanism
 from .mechanisms.quadruped_body import (MP_HOSE, MP_SUSP, QUADRUPED_CHANNELS, HoseProfile, pack_quadruped_mechanism,
-                             quadruped_outputs, rest_pose)
+                                        quadruped_outputs, rest_pose)
 from .stepper import MECH_LEG, MECH_QUADRUPED, advance_servo, servo_derivatives
 from .supply import S_FLOW, S_GRADIENT, S_RELIEF, pack_fixed_supply
 
@@ -296,7 +296,8 @@ class CoupledPlant:
             self._hoist.reset()
         if self._hose is not None:
             self.mp[MP_HOSE:MP_HOSE + 3] = self._hose.force(0.0)
-        advance_servo(self.x, self.coil, self.ap, self.sp, self.mp, self.kind, self.substep, 0, self.step_limit, self.aux,
+        advance_servo(self.x, self.coil, self.ap, self.sp, self.mp, self.kind, self.substep, 0, self.step_limit,
+        self.aux,
                       self.draws)
 
     def advance(self, coil, dt: float) -> None:

@@ -5,6 +5,8 @@ error; a teardown that hangs in the middleware is ended by a backstop (:mod:`eha
 """
 from __future__ import annotations
 
+import signal
+
 __all__ = ['TEARDOWN_TIMEOUT', 'TEARDOWN_BACKSTOP', 'TEARDOWN_HUNG_CODES']
 
 #: [s] how long the middleware's part of a process's end may take before the process exits without it
@@ -13,5 +15,5 @@ TEARDOWN_TIMEOUT = 5.0
 #: run by SIGALRM (:data:`TEARDOWN_HUNG_CODES`, the bringup's warning, not a failure), else exit 1
 TEARDOWN_BACKSTOP = 7.0
 #: exit statuses of a process whose clean run ended in a hung middleware teardown: the kernel's SIGALRM as
-#: Popen reports it alone, and as ``ros2 run`` passes it on (``sys.exit(-14)`` is status 242)
-TEARDOWN_HUNG_CODES = (-14, 256 - 14)
+#: Popen reports it alone, and as ``ros2 run`` passes it on (Linux: ``sys.exit(-14)`` is status 242)
+TEARDOWN_HUNG_CODES = (-signal.SIGALRM.value, 256 - signal.SIGALRM.value)
