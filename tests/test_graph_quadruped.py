@@ -1,6 +1,8 @@
 """The quadruped's node graph in lockstep (issue 10): the plant, the io_module, twelve valve_controllers, the
 motion_planner (body plan + the twelve strokes' IK) and the forward_kinematics node, with the recorder, all in
-one container (``--arrangement composed-all``), recorded to MCAP.
+one container (``--arrangement composed-all``), or all but the plant in it and the plant its own process
+(``plant-apart``, the quadruped's default: the coil and the sensors then cross processes through DDS), recorded to
+MCAP.
 
 Read back with ``rosbags`` (independent of our reader), every 1 kHz topic carries one message per tick, and
 every recorded channel equals ``./ehas sim`` on the same rig bit for bit, matched by its channel name.
@@ -60,14 +62,14 @@ def sim_column(topic: str, name: str) -> str | None:
     return name                                  # commands, coil, task/measured: the sim's own names
 
 
-@pytest.fixture(scope='module')
-def quadruped_run(tmp_path_factory):
+@pytest.fixture(scope='module', params=['composed-all', 'plant-apart'])
+def quadruped_run(request, tmp_path_factory):
     # the 0.2 Hz heave, 0.3 s standing then a tenth of a cycle down: 800 ticks under OSFFPID, every integral
     # started at its valve's rest holding voltage (integral_start: holding, solved in the container as in sim)
     rig = load_rig('quadruped').with_overrides({'plan.settle_time': 0.3}).with_options(
         controller='osffpid', plan='heave', frequency=0.2, cycles=0.1)
     res = run_graph(rig, mode='lockstep', run_root=tmp_path_factory.mktemp('quadruped'), progress=False,
-                    arrangement='composed-all')
+                    arrangement=request.param)
     assert res.ok, res.problems
     return rig, res
 

@@ -160,6 +160,26 @@ def test_off_without_in_process_and_only_composed_all_asks_for_it():
     assert '--intra-process' not in process_specs(specs, 'composed')[-1].hosts
 
 
+def test_plant_apart_runs_the_plant_alone_after_a_container_of_every_other_node():
+    """plant-apart: the container (routes on, the recorder hosted last) starts first, the plant alone after it;
+    the plant waits for its own coil reader beside the container's one shared reader of each topic."""
+    from ehas_bringup.bringup import _node_specs, process_specs
+    from ehas_plant.rig.description import load_rig
+    from ehas_plant.runtime.topics import TOPIC_COIL, TOPIC_SENSORS
+    rig = load_rig('quadruped')
+    specs = _node_specs(rig, 'realtime', 10, '/tmp/x.mcap', 0, arrangement='plant-apart')
+    procs = process_specs(specs, 'plant-apart')
+    assert [p.executable for p in procs] == ['rig_container', 'plant']
+    hosted = procs[0].hosts
+    assert hosted[0] == '--intra-process' and hosted[-1] == 'recorder'
+    assert not any(h.split(':')[0] == 'plant' for h in hosted)
+    assert len(hosted) - 1 == len(specs) - 1          # every node but the plant, once
+    wait = dict(w.split('=') for w in procs[1].params['wait_topics'])
+    assert wait[TOPIC_COIL] == '2' and wait[TOPIC_SENSORS] == '1'
+    all_in_one = _node_specs(rig, 'realtime', 10, '/tmp/x.mcap', 0, arrangement='composed-all')
+    assert dict(w.split('=') for w in all_in_one[-1].params['wait_topics'])[TOPIC_COIL] == '1'
+
+
 def test_the_hosted_recorder_reads_sim_time_from_its_own_clock_messages():
     """recorder_node.clock_message_ns: the time of a serialized rosgraph_msgs/Clock, as rclpy's Time."""
     from rclpy.serialization import serialize_message

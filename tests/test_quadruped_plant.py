@@ -295,9 +295,10 @@ def _lift_run(substep: float, ticks: int = 300):
 def test_lift_off_and_touchdown_are_crossed_at_the_rig_substep():
     """Leg 4's lower cylinder retracts: its foot lifts off in the second tick (no force, above the ground, the
     other three carry the weight), the body then tips about the 1-2 diagonal (the COM sits on it) and the
-    foot touches down again at 58 ms. Across both events the 100 us RK4 stays within 0.1 um of a 10 us run
-    (measured 16 nm strokes, 20 nm body): the continuous contact force leaves only a kink, which the fixed
-    step crosses without splitting."""
+    foot touches down again at 58 ms. Across both events the rig's RK4 (largest step 500 us, split to 6-7
+    steps a tick here by the chambers' stiffness) stays within 0.5 um of a 10 us run (measured 0.15 um
+    strokes, 0.17 um body; 100 us steps: 0.07 / 0.09 um): the continuous contact force leaves only a kink,
+    which the steps cross without splitting."""
     rig = _rig()
     weight = rig.mechanism.geometry.masses.total * rig.mechanism.gravity
     coarse, c_contact, load = _lift_run(rig.timing.plant_substep)
@@ -313,9 +314,9 @@ def test_lift_off_and_touchdown_are_crossed_at_the_rig_substep():
     assert np.all(np.abs(load[swing, 1] - weight) < 0.5 * weight)
     assert np.array_equal(c_contact, f_contact)
     e = np.abs(coarse - fine)
-    print(f'\n[lift-off/touchdown] contact changes at ticks {changes.tolist()}; 100 us vs 10 us: max |dy| = '
-          f'{e[:, :12].max():.3g} m, max |d body| = {e[:, 12:].max():.3g} m')
-    assert e[:, :12].max() < 1e-7 and e[:, 12:].max() < 1e-7
+    print(f'\n[lift-off/touchdown] contact changes at ticks {changes.tolist()}; {rig.timing.plant_substep * 1e6:g} us '
+          f'vs 10 us: max |dy| = {e[:, :12].max():.3g} m, max |d body| = {e[:, 12:].max():.3g} m')
+    assert e[:, :12].max() < 5e-7 and e[:, 12:].max() < 5e-7
 
 
 def _held(plant, seconds: float):

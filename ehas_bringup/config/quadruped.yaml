@@ -10,7 +10,9 @@ description: quadruped with twelve servo valves on one gear pump at 9 MPa (thesi
 
 timing:
   tick: 1.0e-3          # s, cRIO / control loop period [A, spec 7 V8: not stated]
-  plant_substep: 1.0e-4 # s, largest RK4 step of the coupled plant (10 per tick; docs/plant.md "Serial leg")
+  plant_substep: 5.0e-4 # s [A], largest RK4 step of the coupled plant: 2 per tick, more where the chambers'
+                        # stiffness asks (2-3 under N_tight at rest; heave 4e-12 m from the Radau reference,
+                        # 100 us: 10 a tick, 2.9x the cost; docs/quadruped_plant.md "Numerics and events")
   stiffness_step_limit: 2.0  # [A] a tick is split further while the chambers' stiffness bound x step > 2 (RK4: 2.78)
 
 io:                     # NI 9215 in / NI 9263 out [T, spec 1.3]

@@ -55,7 +55,9 @@ __all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executab
 #: one ``rig_container`` process (one loop, messages between them in process) with the recorder its own
 #: process (``composed``); or the recorder in that container too (``composed-all``: no message leaves the
 #: process, which is what twelve valves at 1 kHz need: a publish read by another process costs ~45 us more
-#: than one read in process; docs/timing.md, "Composition", "Shared inputs and the recorder")
+#: than one read in process; docs/timing.md, "Composition", "Shared inputs and the recorder"); or every node but
+#: the plant in it, the plant its own process (``plant-apart``: the physics keeps real time on its own core when
+#: the controllers cannot; docs/timing.md, "The plant apart")
 ARRANGEMENTS = GRAPH_ARRANGEMENTS
 #: the arrangement of a rig whose file has no ``graph.arrangement``
 DEFAULT_ARRANGEMENT = GraphSettings().arrangement
@@ -181,9 +183,10 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     channel topic the rig's nodes read as CDR has one reader (:class:`ehas_plant.runtime.node_common.SharedInput`),
     which the recorder joins when it is hosted too (composed-all), and the hosted nodes' ROS clocks share one
     /clock reader (:func:`ehas_plant.runtime.node_common.share_clock`)."""
-    container = arrangement in ('composed', 'composed-all')
+    container = arrangement in ('composed', 'composed-all', 'plant-apart')
     shared_inputs = container and message_path != 'typed'
-    recorder_hosted = arrangement == 'composed-all'
+    recorder_hosted = arrangement in ('composed-all', 'plant-apart')
+    plant_apart = arrangement == 'plant-apart'
     names = [a.name for a in rig.actuators]
     # lockstep: every clocked node stops after the run's ticks; realtime: the plant does, the bringup stops the rest
     common = {'mode': mode, 'ticks': ticks if mode == 'lockstep' else 0, 'rt_priority': rt_priority}
@@ -224,8 +227,10 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
         return min(rig_readers, 1) + (0 if recorder_hosted and rig_readers else 1)
     # measurements: the controllers and fk, the recorder, and in realtime the planner's first-sample reader
     # (a typed one, never shared); sensors: the io_module; coil: the plant; each command: the io_module
+    # (plant-apart: the plant's coil reader its own, the container's recorder another)
     wait = {TOPIC_SENSORS: readers(1), TOPIC_MEASUREMENTS: readers(n_ctl) + (1 if mode == 'realtime' else 0),
-            TOPIC_DEMAND: readers(len(names)), TOPIC_COIL: readers(1), TOPIC_PLANT_STATE: readers(0)}
+            TOPIC_DEMAND: readers(len(names)), TOPIC_COIL: 1 + readers(0) if plant_apart else readers(1),
+            TOPIC_PLANT_STATE: readers(0)}
     wait.update({command_topic(n): readers(1) for n in names})
     if task:
         wait.update({TOPIC_TASK_DEMAND: 1, TOPIC_TASK_MEASURED: 1})
@@ -244,7 +249,8 @@ def process_specs(specs: list[NodeSpec], arrangement: str, intra_process: bool =
     """The processes that run ``specs`` (the nodes): each node its own (``process-per-node``), the recorder
     alone and every rig node in one ``rig_container`` (``composed``), or every node in it (``composed-all``: the
     recorder hosted last, so that its takes follow the chain's, and the container's messages handed over in
-    process), in the same start order, each hosted node with its own name (its params file section and remaps
+    process), or every node but the plant in it and the plant alone after it (``plant-apart``), in the same
+    start order, each hosted node with its own name (its params file section and remaps
     are the same as alone). ``intra_process`` False: composed-all's messages through DDS as well (the
     baseline of ``./ehas bench --scaling``, ``./ehas run --no-intra-process``)."""
     if arrangement not in ARRANGEMENTS:
@@ -253,8 +259,11 @@ def process_specs(specs: list[NodeSpec], arrangement: str, intra_process: bool =
         return list(specs)
     alone = [s for s in specs if s.package == 'ehas_bringup']
     hosted = [s for s in specs if s.package != 'ehas_bringup']
-    if arrangement == 'composed-all':
+    plant = [s for s in hosted if s.executable == 'plant']
+    if arrangement in ('composed-all', 'plant-apart'):
         hosted, alone = hosted + alone, []
+    if arrangement == 'plant-apart':          # the plant its own process, started after the container as before
+        hosted = [s for s in hosted if s.executable != 'plant']
     items = []
     for s in hosted:
         renamed = [r.split(':=', 1)[1] for r in s.remaps if r.startswith('__node:=')]
@@ -263,8 +272,11 @@ def process_specs(specs: list[NodeSpec], arrangement: str, intra_process: bool =
         items.append(f'{s.executable}:{renamed[0]}' if renamed else s.executable)
     # every reader of the rig hosted (composed-all): the messages between the nodes handed over without DDS
     # (node_common.InProcessRoute); with the recorder apart they must reach its DDS reader from tick 0
-    flags = ['--intra-process'] if arrangement == 'composed-all' and intra_process else []
-    return alone + [NodeSpec('rig_container', 'ehas_bringup', 'rig_container', hosts=flags + items)]
+    flags = ['--intra-process'] if arrangement in ('composed-all', 'plant-apart') and intra_process else []
+    container = NodeSpec('rig_container', 'ehas_bringup', 'rig_container', hosts=flags + items)
+    if arrangement == 'plant-apart':
+        return [container] + plant
+    return alone + [container]
 
 
 #: Fast DDS transports of the rig's nodes on one host: 'udp' (UDPv4 on the loopback only; the default) or 'shm'

@@ -557,11 +557,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--mode', choices=('lockstep', 'realtime'), default='lockstep')
     p.add_argument('--arrangement', choices=ARRANGEMENTS, default=None,
                    help='a process per node, the rig\'s nodes composed in one rig_container process (the '
-                        'recorder its own: composed), or every node in it (composed-all); default: the rig '
+                        'recorder its own: composed), every node in it (composed-all), or every node but the '
+                        'plant in it and the plant its own process (plant-apart); default: the rig '
                         f'file\'s graph.arrangement, else {DEFAULT_ARRANGEMENT} (the quadruped and the serial leg: '
                         'composed-all; with --hosts: process-per-node; README, "Arrangements")')
     p.add_argument('--no-intra-process', action='store_true',
-                   help='composed-all: the messages between the hosted nodes through DDS too (the baseline; by '
+                   help='composed-all, plant-apart: the messages between the hosted nodes through DDS too (the baseline; by '
                         'default they are handed over in process while no reader outside has matched)')
     p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
                    help="the rig's Fast DDS transports on this host: loopback UDPv4 (default) or rmw_fastrtps' own "

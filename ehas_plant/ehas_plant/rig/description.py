@@ -102,8 +102,9 @@ class PhaseModes:
 
 
 #: how ``./ehas run`` places a rig's nodes (``ehas_bringup.bringup``, README "Arrangements"): a process per node,
-#: the rig's nodes in one ``rig_container`` with the recorder its own process, or every node in it
-GRAPH_ARRANGEMENTS = ('process-per-node', 'composed', 'composed-all')
+#: the rig's nodes in one ``rig_container`` with the recorder its own process, every node in it, or every node but
+#: the plant in it (the plant its own process: the emulated physics on the second core)
+GRAPH_ARRANGEMENTS = ('process-per-node', 'composed', 'composed-all', 'plant-apart')
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -111,9 +112,9 @@ class GraphSettings:
     """Section ``graph``: how the bringup runs this rig's node graph unless the command line says otherwise."""
 
     arrangement: str = choice('process-per-node', choices=GRAPH_ARRANGEMENTS,
-                              doc="the rig's default --arrangement: 'process-per-node', 'composed' or "
-                                  "'composed-all' (the quadruped and the serial leg: their 1 kHz nodes do not fit two cores as "
-                                  "processes, docs/timing.md)")
+                              doc="the rig's default --arrangement: 'process-per-node', 'composed', 'composed-all' or "
+                                  "'plant-apart' (the quadruped and the serial leg: composed-all; their 1 kHz nodes do "
+                                  "not fit two cores as processes, docs/timing.md)")
 
 
 @dataclass(frozen=True, kw_only=True)
