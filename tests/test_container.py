@@ -1,5 +1,5 @@
-"""Several nodes in one process (issue 9, the composed arrangement): :func:`ehas_plant.runtime.node_common.run_nodes`
-and its :class:`~ehas_plant.runtime.node_common.Host` keep :func:`run_node`'s behaviour for every hosted node.
+"""Several nodes in one process (issue 9, the composed arrangement): :func:`ehas_plant.runtime.process.run_nodes`
+and its :class:`~ehas_plant.runtime.spin.Host` keep :func:`run_node`'s behaviour for every hosted node.
 
 Each case runs two small nodes in one process: ``probe_a`` has a 1 kHz loop (yielding ``TICK``) that
 publishes a JointState, ``probe_b`` takes it in a callback; both have a ``safe_state``. A fatal error in
@@ -27,7 +27,10 @@ NODES = textwrap.dedent('''
     from sensor_msgs.msg import JointState
     from ehas_plant.errors import RigError
     from rclpy.serialization import serialize_message
-    from ehas_plant.runtime.node_common import REALTIME_QOS, TICK, channels_msg, run_nodes, running
+    from ehas_plant.runtime.node_common import REALTIME_QOS, channels_msg
+    from ehas_plant.runtime.process import run_nodes
+    from ehas_plant.runtime.spin import TICK
+    from ehas_plant.runtime.stop import running
 
     class A(Node):
         def __init__(self):
@@ -70,7 +73,7 @@ NODES = textwrap.dedent('''
 
 def _start(mode: str, domain: int, in_process: bool = False) -> subprocess.Popen:
     """``in_process``: A publishes serialized bytes, B reads them raw, and the container hands them over
-    without DDS (node_common.InProcessRoute)."""
+    without DDS (spin.InProcessRoute)."""
     code = (f'MODE = {mode!r}\nIN_PROCESS = {in_process!r}\n' + NODES
             + f'\nraise SystemExit(run_nodes([A, B], [], in_process={in_process!r}))\n')
     env = dict(os.environ, PYTHONUNBUFFERED='1', ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')

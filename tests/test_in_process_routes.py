@@ -1,4 +1,4 @@
-"""A container's in-process routes (issue 9, :class:`~ehas_plant.runtime.node_common.InProcessRoute`): with
+"""A container's in-process routes (issue 9, :class:`~ehas_plant.runtime.spin.InProcessRoute`): with
 ``in_process``, a serialized message one hosted node publishes for others is handed to them without the DDS
 publish and take while no reader outside the process has matched; a reader outside turns the route to DDS;
 what is queued at the end goes to DDS (the recorder drains it); a typed reader keeps DDS."""
@@ -31,17 +31,18 @@ def _container(ctx, typed_reader=False):
     """A publisher node and two hosted readers: one through the shared input (bytes), one of its own that
     takes the message info (as the recorder's); optionally a third, typed."""
     from sensor_msgs.msg import JointState
-    from ehas_plant.runtime import node_common
+    from ehas_plant.runtime import spin
     from ehas_plant.runtime.channel_codec import ChannelCodec
-    from ehas_plant.runtime.node_common import REALTIME_QOS, FastSpin, RigNode
+    from ehas_plant.runtime.node_common import REALTIME_QOS, RigNode
+    from ehas_plant.runtime.spin import FastSpin
     src, a, b = _node(ctx, 'route_src'), _node(ctx, 'route_a'), _node(ctx, 'route_b')
     got = {'a': [], 'b': [], 'typed': []}
     codec = ChannelCodec(['x/y'], TOPIC)
-    node_common._HOSTED_INPUTS[:] = [{}]
+    spin._HOSTED_INPUTS[:] = [{}]
     try:
         sub_a = RigNode.channel_subscription(a, TOPIC, lambda m: got['a'].append(codec.decode(m)))
     finally:
-        node_common._HOSTED_INPUTS.clear()
+        spin._HOSTED_INPUTS.clear()
     sub_b = b.create_subscription(JointState, TOPIC, lambda m, info: got['b'].append((codec.decode(m), info)),
                                   REALTIME_QOS, raw=True)
     nodes = [src, a, b]

@@ -2,7 +2,7 @@
 outputs in their safe state before exiting non-zero, and a stop never lands inside rclpy's message
 conversion (the io_module's ``take_message`` RuntimeError).
 
-Each case runs a small node in its own process through :func:`ehas_plant.runtime.node_common.run_node`,
+Each case runs a small node in its own process through :func:`ehas_plant.runtime.process.run_node`,
 the same ``main`` every rig node uses.
 """
 from __future__ import annotations
@@ -23,7 +23,10 @@ NODE = textwrap.dedent('''
     import sys, time
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
-    from ehas_plant.runtime.node_common import FastSpin, REALTIME_QOS, run_node, running, channels_msg
+    from ehas_plant.runtime.node_common import REALTIME_QOS, channels_msg
+    from ehas_plant.runtime.process import run_node
+    from ehas_plant.runtime.spin import FastSpin
+    from ehas_plant.runtime.stop import running
 
     class Busy(Node):
         def __init__(self):
@@ -176,7 +179,7 @@ def test_a_hung_teardown_ends_the_process_within_the_bringups_grace(hang, spin, 
         import ctypes, time
         from rclpy.node import Node
         from ehas_plant.errors import RigError
-        from ehas_plant.runtime.node_common import run_node
+        from ehas_plant.runtime.process import run_node
         class Hang(Node):
             def __init__(self):
                 super().__init__('teardown_probe')

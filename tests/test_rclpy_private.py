@@ -25,8 +25,9 @@ def test_the_wait_set_wakes_on_a_message_and_the_direct_take_returns_it_with_its
     from rclpy.node import Node
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
-    from ehas_plant.runtime.node_common import REALTIME_QOS, FastSpin
+    from ehas_plant.runtime.node_common import REALTIME_QOS
     from ehas_plant.runtime.rclpy_private import takes_message_info, wait_set_class
+    from ehas_plant.runtime.spin import FastSpin
     node = Node('private_probe', context=ctx)
     plain = node.create_subscription(JointState, '/private/probe', lambda m: None, REALTIME_QOS, raw=True)
     with_info = node.create_subscription(JointState, '/private/probe', lambda m, i: None, REALTIME_QOS)

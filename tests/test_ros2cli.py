@@ -244,7 +244,7 @@ def test_setup_bash_in_a_clean_shell_gives_a_ros_environment(ros2cli_bin):
 
 
 def test_the_tools_see_a_composed_all_rig_whose_messages_stay_in_process(ros2cli_bin, tmp_path):
-    """composed-all hands its messages over in process (node_common.InProcessRoute) while no reader outside has
+    """composed-all hands its messages over in process (spin.InProcessRoute) while no reader outside has
     matched: ``ros2 topic echo`` joining then gets the topic through DDS, ``ros2 param get`` is answered (the
     services run in the timed loop's slack), and the recording still has one message per tick."""
     from rosbags.highlevel import AnyReader

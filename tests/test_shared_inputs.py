@@ -1,5 +1,5 @@
 """A container's shared inputs (issue 9): a named-channel topic that several hosted nodes read as serialized
-CDR has one DDS reader in the process; :class:`~ehas_plant.runtime.node_common.FastSpin` takes each message once and
+CDR has one DDS reader in the process; :class:`~ehas_plant.runtime.spin.FastSpin` takes each message once and
 hands the same bytes (and the message info, to a callback that takes it) to every reader's callback in node
 order, each node's time counted to it; a node may join later (the hosted recorder); outside a container
 nothing is shared."""
@@ -44,10 +44,11 @@ def _spin_until(spinner, cond, timeout=10.0):
 
 def test_one_reader_per_topic_in_a_container_and_every_callback_served(ros):
     from sensor_msgs.msg import JointState
-    from ehas_plant.runtime import node_common
+    from ehas_plant.runtime import spin
     from ehas_plant.runtime.channel_codec import shared_codec
-    from ehas_plant.runtime.node_common import REALTIME_QOS, FastSpin
-    node_common._HOSTED_INPUTS[:] = [{}]
+    from ehas_plant.runtime.node_common import REALTIME_QOS
+    from ehas_plant.runtime.spin import FastSpin
+    spin._HOSTED_INPUTS[:] = [{}]
     try:
         a, b, c, src = _nodes(ros, 4)
         got = {'a': [], 'b': [], 'c': []}
@@ -56,7 +57,7 @@ def test_one_reader_per_topic_in_a_container_and_every_callback_served(ros):
         sub_b = _subscribe(b, '/shared/probe', lambda m: got['b'].append(codec.decode(m)))
         sub_c = _subscribe(c, '/shared/probe', lambda m, info: got['c'].append(info['received_timestamp']))
     finally:
-        node_common._HOSTED_INPUTS.clear()
+        spin._HOSTED_INPUTS.clear()
     assert sub_a is sub_b is sub_c
     assert len(list(b.subscriptions)) == len(list(c.subscriptions)) == 0 and len(list(a.subscriptions)) == 1
     pub = src.create_publisher(JointState, '/shared/probe', REALTIME_QOS)
@@ -64,12 +65,12 @@ def test_one_reader_per_topic_in_a_container_and_every_callback_served(ros):
     spinner.refresh()
     assert _spin_until(spinner, lambda: pub.get_subscription_count() == 1)   # the container's one reader
     late = []                                                                # a reader that joins later
-    assert node_common.join_shared_input(src, '/shared/probe', lambda m, info: late.append(m)) is None
-    node_common._HOSTED_INPUTS[:] = [{'/shared/probe': sub_a.callback.__self__}]
+    assert spin.join_shared_input(src, '/shared/probe', lambda m, info: late.append(m)) is None
+    spin._HOSTED_INPUTS[:] = [{'/shared/probe': sub_a.callback.__self__}]
     try:
-        assert node_common.join_shared_input(src, '/shared/probe', lambda m, info: late.append(m)) is sub_a
+        assert spin.join_shared_input(src, '/shared/probe', lambda m, info: late.append(m)) is sub_a
     finally:
-        node_common._HOSTED_INPUTS.clear()
+        spin._HOSTED_INPUTS.clear()
     for k in range(5):
         pub.publish(codec.encode(k * 1000, [float(k)]))
     assert _spin_until(spinner, lambda: len(got['a']) == 5 and len(got['c']) == 5 and len(late) == 5)
@@ -80,8 +81,8 @@ def test_one_reader_per_topic_in_a_container_and_every_callback_served(ros):
 
 
 def test_nothing_is_shared_outside_a_container(ros):
-    from ehas_plant.runtime import node_common
-    assert not node_common._HOSTED_INPUTS
+    from ehas_plant.runtime import spin
+    assert not spin._HOSTED_INPUTS
     a, b = _nodes(ros, 2)
     sub_a = _subscribe(a, '/shared/alone', lambda m: None)
     sub_b = _subscribe(b, '/shared/alone', lambda m: None)
@@ -104,9 +105,9 @@ def test_decode_keeps_its_newest_result_for_the_same_bytes_only():
 
 
 def test_context_ok_follows_the_default_context_through_init_and_shutdown():
-    """node_common.context_ok (the loops' and publishes' cheap rclpy.ok): the same answer as rclpy.ok()."""
+    """stop.context_ok (the loops' and publishes' cheap rclpy.ok): the same answer as rclpy.ok()."""
     import rclpy
-    from ehas_plant.runtime.node_common import context_ok, running
+    from ehas_plant.runtime.stop import context_ok, running
     from run_processes import fresh_domain
     assert context_ok() is rclpy.ok()
     if rclpy.ok():
@@ -119,11 +120,12 @@ def test_context_ok_follows_the_default_context_through_init_and_shutdown():
 
 
 def test_one_clock_reader_drives_every_hosted_nodes_ros_clock(ros):
-    """node_common.share_clock: with use_sim_time, the first node's time source drives the others' clocks."""
+    """process.share_clock: with use_sim_time, the first node's time source drives the others' clocks."""
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rosgraph_msgs.msg import Clock
-    from ehas_plant.runtime.node_common import FastSpin, share_clock
+    from ehas_plant.runtime.process import share_clock
+    from ehas_plant.runtime.spin import FastSpin
     sim = [Parameter('use_sim_time', value=True)]
     a, b, c = (Node(f'clock_probe_{i}', context=ros, parameter_overrides=sim) for i in range(3))
     plain = Node('clock_probe_wall', context=ros)

@@ -30,7 +30,7 @@ WHY_NOT = can_make_namespaces() if os.environ.get('AMENT_PREFIX_PATH') else 'nee
 pytestmark = pytest.mark.skipif(WHY_NOT is not None, reason=str(WHY_NOT))
 
 #: ticks of slack beyond the watchdog's own (as tests/test_faults.py): the loop that counts and the stamps
-#: run apart when a starved loop loses ticks (node_common.Deadlines restarts its schedule)
+#: run apart when a starved loop loses ticks (spin.Deadlines restarts its schedule)
 SLACK = 5
 MADE: list[LocalSplit] = []      # every split the fixtures made, for the cleanup check
 

@@ -180,9 +180,9 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
                 arrangement: str = 'process-per-node', message_path: str | None = None) -> list[NodeSpec]:
     """The run's nodes, in start order (the plant last: it waits for the others), for ``arrangement`` and
     ``message_path``, which decide how many readers of each topic the plant waits for: in a container each
-    channel topic the rig's nodes read as CDR has one reader (:class:`ehas_plant.runtime.node_common.SharedInput`),
+    channel topic the rig's nodes read as CDR has one reader (:class:`ehas_plant.runtime.spin.SharedInput`),
     which the recorder joins when it is hosted too (composed-all), and the hosted nodes' ROS clocks share one
-    /clock reader (:func:`ehas_plant.runtime.node_common.share_clock`)."""
+    /clock reader (:func:`ehas_plant.runtime.process.share_clock`)."""
     container = arrangement in ('composed', 'composed-all', 'plant-apart')
     shared_inputs = container and message_path != 'typed'
     recorder_hosted = arrangement in ('composed-all', 'plant-apart')
@@ -271,7 +271,7 @@ def process_specs(specs: list[NodeSpec], arrangement: str, intra_process: bool =
             raise BringupError(f'node {s.name!r}: remaps {s.remaps} cannot be hosted (only __node:=NAME)')
         items.append(f'{s.executable}:{renamed[0]}' if renamed else s.executable)
     # every reader of the rig hosted (composed-all): the messages between the nodes handed over without DDS
-    # (node_common.InProcessRoute); with the recorder apart they must reach its DDS reader from tick 0
+    # (spin.InProcessRoute); with the recorder apart they must reach its DDS reader from tick 0
     flags = ['--intra-process'] if arrangement in ('composed-all', 'plant-apart') and intra_process else []
     container = NodeSpec('rig_container', 'ehas_bringup', 'rig_container', hosts=flags + items)
     if arrangement == 'plant-apart':
@@ -329,7 +329,7 @@ def _env(domain_id: int) -> dict[str, str]:
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
     # who started the nodes (pid and start time, against pid reuse): a node under ros2 run checks it is still
-    # there once its own parent-death signal is set (node_common._bringup_gone)
+    # there once its own parent-death signal is set (stop._bringup_gone)
     try:
         start = Path(f'/proc/{os.getpid()}/stat').read_text().rsplit(')', 1)[1].split()[19]
         env['EHAS_BRINGUP'] = f'{os.getpid()}:{start}'
@@ -640,7 +640,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     codes = {n: p.returncode for n, p in procs.items()}
     for n, c in codes.items():
         if c in TEARDOWN_HUNG_CODES:
-            # a clean end whose middleware teardown hung (node_common._teardown_guard): its outputs were safe
+            # a clean end whose middleware teardown hung (process._teardown_guard): its outputs were safe
             # and its files closed before; said, not a failure of the run
             if progress:
                 sys.stderr.write(f'run: warning: node {n!r} ended cleanly but its middleware teardown hung; '

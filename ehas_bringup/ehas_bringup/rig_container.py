@@ -13,17 +13,17 @@ params file: the process's ``--ros-args`` apply to every node, and each takes it
 /diagnostics, so ``ros2 node list`` shows the same graph as a process per node. Every node stays runnable
 alone (``ros2 run ehas_plant plant ...``).
 
-One thread serves them all (:class:`ehas_plant.runtime.node_common.Host`): one take loop over every subscription in
-the rig's chain order (sensors, clock, demand, measurements, commands, coil), messages between hosted nodes
+One thread serves them all (:class:`ehas_plant.runtime.spin.Host`): one take loop over every subscription in the
+rig's chain order (sensors, clock, demand, measurements, commands, coil), messages between hosted nodes
 delivered in process (Fast DDS hands them over inside ``publish``), and the nodes' loops (the plant's, the
 io_module's cRIO loop, the planner's) run cooperatively on one shared period. Stop signals, the parent's
 death, a fatal error in any hosted node (every hosted node's outputs to their safe state, exit 2 or 1) and
-the end (when the first loop ends: the plant after its ticks) are :func:`ehas_plant.runtime.node_common.run_nodes`'s.
+the end (when the first loop ends: the plant after its ticks) are :func:`ehas_plant.runtime.process.run_nodes`'s.
 
 ``--intra-process`` (rclcpp's ``use_intra_process_comms``): a message one hosted node publishes for others is
 handed over in process, without the DDS publish and take, while no reader outside the process has matched
-its topic (:class:`ehas_plant.runtime.node_common.InProcessRoute`); the bringup asks for it in ``composed-all``, where
-the recorder is hosted too.
+its topic (:class:`ehas_plant.runtime.spin.InProcessRoute`); the bringup asks for it in ``composed-all``, where the
+recorder is hosted too.
 """
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ def _factory(kind: str, name: str | None) -> Callable[[], Any]:
 
 
 def main(args: list[str] | None = None) -> int:
-    from ehas_plant.runtime.node_common import run_nodes
+    from ehas_plant.runtime.process import run_nodes
     argv = list(args if args is not None else sys.argv)
     own = argv[1:argv.index('--ros-args')] if '--ros-args' in argv else argv[1:]
     if not own or any(a in ('-h', '--help') for a in own):

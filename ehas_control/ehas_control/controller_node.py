@@ -26,8 +26,10 @@ from collections.abc import Sequence
 from ehas_plant.runtime.channel_codec import ChannelCodec, shared_codec
 from ehas_plant.runtime.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode,
                                             command_channels, command_topic, demand_channels,
-                                            diagnostic_array, enter_loop, measurement_channels, param_or, run_node,
-                                            safe_publish, spin_forever)
+                                            diagnostic_array, measurement_channels, param_or)
+from ehas_plant.runtime.process import enter_loop, run_node
+from ehas_plant.runtime.spin import spin_forever
+from ehas_plant.runtime.stop import safe_publish
 from ehas_plant.runtime.message_guard import MessageGuard, Rejected
 from ehas_plant.runtime.node_parameters import GUARD_PARAMETERS, STAMP_FUTURE_TICKS, LiveGains, NodeParam
 from rclpy.parameter import Parameter

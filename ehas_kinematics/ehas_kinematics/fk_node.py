@@ -12,8 +12,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
 from ehas_plant.runtime.channel_codec import shared_codec
 from ehas_plant.runtime.message_guard import MessageGuard, Rejected
-from ehas_plant.runtime.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, diagnostic_array, enter_loop,
-                                            measurement_channels, run_node, safe_publish, spin_forever)
+from ehas_plant.runtime.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, diagnostic_array,
+                                            measurement_channels)
+from ehas_plant.runtime.process import enter_loop, run_node
+from ehas_plant.runtime.spin import spin_forever
+from ehas_plant.runtime.stop import safe_publish
 from sensor_msgs.msg import JointState
 
 from .plans.motion import make_task_kinematics

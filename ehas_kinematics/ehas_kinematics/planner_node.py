@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import time
 
-from ehas_plant.runtime.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TICK, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
-                                            TOPIC_TASK_DEMAND, RigNode, demand_channels, enter_loop, ns_of,
-                                            run_node, running, spin_by_mode)
+from ehas_plant.runtime.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
+                                            TOPIC_TASK_DEMAND, RigNode, demand_channels, ns_of)
+from ehas_plant.runtime.process import enter_loop, run_node, spin_by_mode
+from ehas_plant.runtime.spin import TICK
+from ehas_plant.runtime.stop import running
 from ehas_plant.runtime.node_parameters import WAIT_REPORT_PERIOD, LiveDemand, Throttle
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -70,7 +72,7 @@ class PlannerNode(RigNode):
         self.live = True
 
     def loop(self):
-        """Realtime: the timed loop (a generator run by node_common.Host); lockstep: none (message-driven)."""
+        """Realtime: the timed loop (a generator run by spin.Host); lockstep: none (message-driven)."""
         return self.run_realtime() if self.mode == 'realtime' else None
 
     def run_realtime(self):

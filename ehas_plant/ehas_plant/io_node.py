@@ -25,10 +25,12 @@ from .runtime.node_parameters import GUARD_PARAMETERS
 from .io.crio import RigIO
 from .runtime.message_guard import MessageGuard, Rejected
 from .runtime.channel_codec import ChannelCodec
-from .runtime.node_common import (COMMAND_FIELDS, FLUSH, TICK, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode,
-                                  coil_channels, command_channels, command_topic, diagnostic_array, enter_loop,
-                                  measurement_channels, received_ns, run_node, running, safe_publish, sensor_channels,
-                                  spin_by_mode)
+from .runtime.node_common import (COMMAND_FIELDS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode,
+                                  coil_channels, command_channels, command_topic, diagnostic_array,
+                                  measurement_channels, received_ns, sensor_channels)
+from .runtime.process import enter_loop, run_node, spin_by_mode
+from .runtime.spin import FLUSH, TICK
+from .runtime.stop import running, safe_publish
 
 __all__ = ['IONode', 'main']
 
@@ -194,7 +196,7 @@ class IONode(RigNode):
 
     # --- realtime loop (the cRIO loop) ----------------------------------------------------
     def loop(self):
-        """Realtime: the cRIO loop (a generator run by node_common.Host); lockstep: none (message-driven)."""
+        """Realtime: the cRIO loop (a generator run by spin.Host); lockstep: none (message-driven)."""
         return self.run_realtime() if self.mode == 'realtime' else None
 
     def run_realtime(self):

@@ -31,11 +31,14 @@ from rclpy.parameter import Parameter
 from .errors import ConfigError, RigError
 from .runtime.message_guard import MessageGuard, Rejected
 from .runtime.node_parameters import GUARD_PARAMETERS, WAIT_REPORT_PERIOD, NodeParam, Throttle
-from .runtime.node_common import (LOCKSTEP_QOS, TICK, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_READY,
+from .runtime.node_common import (LOCKSTEP_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, TOPIC_READY,
                                   TOPIC_SENSORS, RigNode,
-                                  coil_channels, diagnostic_array, enter_loop, param_or,
-                                  plant_state_channels, run_hosted, run_node, running, safe_publish, sensor_channels,
+                                  coil_channels, diagnostic_array, param_or,
+                                  plant_state_channels, sensor_channels,
                                   stamp_of)
+from .runtime.process import enter_loop, run_node
+from .runtime.spin import TICK, run_hosted
+from .runtime.stop import running, safe_publish
 from .physics.plant import make_plant
 from .io.sensors import RigSensors
 
@@ -139,7 +142,7 @@ class PlantNode(RigNode):
     def diagnostics(self, level: int, message: str, **values: object) -> None:
         safe_publish(self.pub_diag, diagnostic_array(self, level, 'plant', message, self.rig.name, **values))
 
-    # --- loops (generators run by node_common.Host: alone, or with other nodes in a container) ----------
+    # --- loops (generators run by spin.Host: alone, or with other nodes in a container) -----------------
     def loop(self):
         return self.run_lockstep() if self.mode == 'lockstep' else self.run_realtime()
 

@@ -596,7 +596,7 @@ def _rig_graph(rig, label: str, what: str, lockstep_rig, lockstep_what: str, arr
 # --- the graph against the number of valves, per arrangement (issue 9) ----------------------------------
 
 #: a scaling row label's suffix: the arrangement with its in-process routes off, every message through DDS
-#: (``composed-all/dds``: the baseline of node_common.InProcessRoute)
+#: (``composed-all/dds``: the baseline of spin.InProcessRoute)
 DDS_SUFFIX = '/dds'
 
 def _plant_factor(res) -> float | None:

@@ -112,7 +112,9 @@ from rclpy.serialization import serialize_message
 from std_msgs.msg import String
 
 from ehas_plant.errors import ConfigError
-from ehas_plant.runtime.node_common import enter_realtime, join_shared_input, received_ns, run_node, spin_forever
+from ehas_plant.runtime.node_common import received_ns
+from ehas_plant.runtime.process import enter_realtime, run_node
+from ehas_plant.runtime.spin import join_shared_input, spin_forever
 
 from .mcap_reader import get_message_class
 from .mcap_writer import (RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC, RIG_DESCRIPTION_TYPE,

@@ -105,7 +105,7 @@ class ChannelCodec:
 
     def decode(self, data: bytes) -> tuple[int, tuple[float, ...]]:
         """(stamp [ns], values in channel order) of a serialized JointState of this topic. The same ``bytes``
-        object a second time (the readers of a container's :class:`~ehas_plant.runtime.node_common.SharedInput`, each
+        object a second time (the readers of a container's :class:`~ehas_plant.runtime.spin.SharedInput`, each
         with the codec of :func:`shared_codec`) gives the first call's result without reading it again."""
         if data is self._last_in:
             return self._last_out

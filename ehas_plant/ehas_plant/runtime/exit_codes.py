@@ -1,7 +1,7 @@
 """How a rig node process ends, as its parent reads it (no rclpy: the bringup imports this).
 
 ``run_node`` returns 0 after a normal end or a stop signal, 2 for a rig or configuration error, 1 for any other
-error; a teardown that hangs in the middleware is ended by a backstop (:mod:`ehas_plant.runtime.node_common`).
+error; a teardown that hangs in the middleware is ended by a backstop (:mod:`ehas_plant.runtime.process`).
 """
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ rig's loops instead take each subscription's queue directly and block on one reu
 * :func:`ros_time_active`, :func:`share_clock_of`: ``Node._time_source`` (``detach_node()``,
   ``ros_time_is_active``) and ``Node._clock``.
 
-Without them :class:`~ehas_plant.runtime.node_common.FastSpin` falls back to the executors (slower, same messages).
+Without them :class:`~ehas_plant.runtime.spin.FastSpin` falls back to the executors (slower, same messages).
 :func:`check` says what is missing; ``tests/test_rclpy_private.py`` calls it and exercises each on real
 nodes, so a change of rclpy's private API fails the suite loudly instead of only slowing the rig.
 """
