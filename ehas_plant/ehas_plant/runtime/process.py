@@ -179,15 +179,22 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
         _safe_state(node, f'unhandled {type(exc).__name__}: {exc}')
         code = 1
     finally:
-        if node is not None:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                try:
-                    close()
-                except Exception as exc:  # noqa: BLE001 - report and keep shutting down
-                    sys.stderr.write(f'[error] while closing: {exc}\n')
-                    code = code or 1
+        code = _close([node] if node is not None else [], code)
         _teardown([node] if node is not None else [], code, node.get_name() if node is not None else 'node')
+    return code
+
+
+def _close(nodes: Sequence[Node], code: int) -> int:
+    """Call each node's ``close`` (its files: the recorder's MCAP) if it has one; a failing close is reported
+    and the exit code becomes 1 unless it already says an error."""
+    for n in nodes:
+        close = getattr(n, 'close', None)
+        if close is not None:
+            try:
+                close()
+            except Exception as exc:  # noqa: BLE001 - report and keep shutting down
+                sys.stderr.write(f'[error] while closing {n.get_name()}: {exc}\n')
+                code = code or 1
     return code
 
 
@@ -271,14 +278,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     finally:
         if host is not None:
             host.close()
-        for n in nodes:
-            close = getattr(n, 'close', None)
-            if close is not None:
-                try:
-                    close()
-                except Exception as exc:  # noqa: BLE001 - report and keep shutting down
-                    sys.stderr.write(f'[error] while closing {n.get_name()}: {exc}\n')
-                    code = code or 1
+        code = _close(nodes, code)
         _teardown(nodes, code, 'container')
         _HOSTED_INPUTS.clear()
     return code
