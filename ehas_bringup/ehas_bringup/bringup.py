@@ -57,7 +57,7 @@ __all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executab
 #: process, which is what twelve valves at 1 kHz need: a publish read by another process costs ~45 us more
 #: than one read in process; docs/timing.md, "Composition", "Shared inputs and the recorder"); or every node but
 #: the plant in it, the plant its own process (``plant-apart``: the physics keeps real time on its own core when
-#: the controllers cannot; docs/timing.md, "The plant apart")
+#: the controllers cannot; docs/timing.md, "The quadruped's plant at its stiffness step, and the plant apart")
 ARRANGEMENTS = GRAPH_ARRANGEMENTS
 #: the arrangement of a rig whose file has no ``graph.arrangement``
 DEFAULT_ARRANGEMENT = GraphSettings().arrangement
