@@ -377,6 +377,69 @@ def test_quadruped_kernel_matches_radau_reference_on_the_heave():
     assert e[:, 12].max() <= HEIGHT_BOUND
 
 
+#: the voltage-step scenario: valve sets, holds of 10 ms, step size [V]. Under the default N_tight the kernel
+#: misses the strokes' 1 um against Radau across such steps at any of the steps measured (2026-12-24: 500 us
+#: 5.65 um, 250 us 1.84 um, 100 us 3.5 um, 10 us 0.023 um; 150x for a tenth of the step, near h^2, the mark of
+#: the contact's and friction's kinks inside a step, not RK4's h^4): a strict xfail, which breaks the day the numerics
+#: meet it (docs/quadruped_plant.md, "Numerics and events"). Set C passes (5 nm).
+STEP_SETS = (pytest.param('N_tight', marks=pytest.mark.xfail(
+    strict=True, reason='N_tight across voltage steps: 5.65 um at the 500 us step (100 us: 3.5 um) > 1 um')), 'C')
+STEP_HOLDS = 5
+STEP_VOLTS = 0.2
+
+
+def step_drive(rig, seed: int = 3) -> np.ndarray:
+    """Holding voltages plus a fresh random +-STEP_VOLTS step on every valve at every 10 ms hold."""
+    rng = np.random.default_rng(seed)
+    return make_plant(rig).holding_voltage + rng.uniform(-STEP_VOLTS, STEP_VOLTS, (STEP_HOLDS, len(rig.actuators)))
+
+
+@pytest.mark.parametrize('valve_set', STEP_SETS)
+def test_quadruped_kernel_matches_radau_reference_across_voltage_steps(valve_set):
+    """Voltage steps are what the RK4 pays for (the heave's smooth drive barely excites the hydraulic modes):
+    from the standing rest, every valve gets a new random step of up to +-0.2 V every 10 ms for 50 ms, and the
+    kernel at the rig's step (largest 500 us, the chambers' stiffness split deciding) stays within 1 um
+    (strokes) and 5 um (body height) of the Radau reference at every update."""
+    rig = load_rig('quadruped').with_overrides({'rig.valve_set': valve_set})
+    volts = step_drive(rig)
+    plant = make_plant(rig)
+    x0, aux0 = plant.x.copy(), float(plant.aux[0])
+    ker = [np.concatenate([plant.outputs().position, [plant.outputs().mechanism['body/z']]])]
+    steps = []
+    for v in volts:
+        plant.advance(v, HOLD)
+        steps.append(plant.last_substeps)
+        o = plant.outputs()
+        ker.append(np.concatenate([o.position, [o.mechanism['body/z']]]))
+    ker = np.array(ker)
+
+    def solve():
+        ref = ReferenceQuadruped(QuadRef(rig), x0.copy(), aux0, rtol=1e-10)
+        start = time.perf_counter()
+        rows = []
+
+        def grab():
+            o = ref.outputs()
+            rows.append(np.concatenate([o['y'], [o['body'][2]]]))
+        grab()
+        for v in volts:
+            ref.advance(v, HOLD)
+            grab()
+        return {'rows': np.array(rows), 'nfev': np.int64(ref.nfev)}, time.perf_counter() - start
+    out, seconds, stored = cached(f'quadruped_steps_{valve_set}', [
+        Path(reference_quadruped.__file__), Path(reference_leg.__file__),
+        yaml.safe_dump(effective_raw(rig), sort_keys=True), x0, aux0, volts, HOLD, 1e-10, scipy.__version__,
+        np.__version__], solve)
+    e = np.abs(ker - out['rows'])
+    moved = np.abs(ker[-1, :12] - ker[0, :12]).max()
+    print(f'\n[quadruped voltage steps, {valve_set}] {STEP_HOLDS} x 10 ms, RK4 steps per 1 ms tick in the last hold '
+          f'{steps[-1] // 10}: max |dy| = {e[:, :12].max():.3g} m, max |dZ_body| = {e[:, 12].max():.3g} m; strokes moved '
+          f'up to {moved * 1e3:.3f} mm; reference {seconds:.0f} s' + (' (stored)' if stored else ''))
+    assert moved > 1e-4                                  # the steps move the strokes (0.1 mm at least)
+    assert e[:, :12].max() <= STROKE_BOUND
+    assert e[:, 12].max() <= HEIGHT_BOUND
+
+
 def test_a_state_that_blows_up_is_reported_with_the_body_pose_it_started_from():
     """A tick whose state becomes non-finite raises SimulationError naming the tick's start time, the body pose
     and the strokes at its start and the pump pressure (not the 68-number state vector)."""
