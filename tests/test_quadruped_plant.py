@@ -129,7 +129,15 @@ def reference_heave(first: int, holds: int):
         plant.advance(volts[k], HOLD)
     x0, aux0 = plant.x.copy(), float(plant.aux[0])
     window = np.asarray(volts[first:first + holds], dtype=float)
+    out, seconds, stored = radau_rows(f'quadruped_heave_{first}_{holds}', rig, x0, aux0, window)
+    return out['rows'], seconds, int(out['nfev']), stored
 
+
+def radau_rows(name: str, rig, x0: np.ndarray, aux0: float, volts: np.ndarray):
+    """(``{'rows': strokes and body Z at the start and after each 10 ms hold of ``volts``, 'nfev': evaluations}``,
+    solve seconds, whether stored) of the Radau reference (rtol 1e-10) started from the kernel's state ``x0``,
+    ``aux0``; stored by reference_cache, keyed by the references' sources, the rig as resolved, the start and
+    the drive."""
     def solve():
         ref = ReferenceQuadruped(QuadRef(rig), x0.copy(), aux0, rtol=1e-10)
         start = time.perf_counter()
@@ -139,16 +147,14 @@ def reference_heave(first: int, holds: int):
             o = ref.outputs()
             rows.append(np.concatenate([o['y'], [o['body'][2]]]))
         grab()
-        for v in window:
+        for v in volts:
             ref.advance(v, HOLD)
             grab()
         return {'rows': np.array(rows), 'nfev': np.int64(ref.nfev)}, time.perf_counter() - start
-    # stored by reference_cache, keyed by the references' sources, the rig as resolved, the start and the drive
-    out, seconds, stored = cached(f'quadruped_heave_{first}_{holds}', [
+    return cached(name, [
         Path(reference_quadruped.__file__), Path(reference_leg.__file__),
-        yaml.safe_dump(effective_raw(rig), sort_keys=True), x0, aux0, window, HOLD, 1e-10, scipy.__version__,
+        yaml.safe_dump(effective_raw(rig), sort_keys=True), x0, aux0, volts, HOLD, 1e-10, scipy.__version__,
         np.__version__], solve)
-    return out['rows'], seconds, int(out['nfev']), stored
 
 
 # ------------------------------------------------------------------ the rig and the rest
@@ -412,24 +418,7 @@ def test_quadruped_kernel_matches_radau_reference_across_voltage_steps(valve_set
         o = plant.outputs()
         ker.append(np.concatenate([o.position, [o.mechanism['body/z']]]))
     ker = np.array(ker)
-
-    def solve():
-        ref = ReferenceQuadruped(QuadRef(rig), x0.copy(), aux0, rtol=1e-10)
-        start = time.perf_counter()
-        rows = []
-
-        def grab():
-            o = ref.outputs()
-            rows.append(np.concatenate([o['y'], [o['body'][2]]]))
-        grab()
-        for v in volts:
-            ref.advance(v, HOLD)
-            grab()
-        return {'rows': np.array(rows), 'nfev': np.int64(ref.nfev)}, time.perf_counter() - start
-    out, seconds, stored = cached(f'quadruped_steps_{valve_set}', [
-        Path(reference_quadruped.__file__), Path(reference_leg.__file__),
-        yaml.safe_dump(effective_raw(rig), sort_keys=True), x0, aux0, volts, HOLD, 1e-10, scipy.__version__,
-        np.__version__], solve)
+    out, seconds, stored = radau_rows(f'quadruped_steps_{valve_set}', rig, x0, aux0, volts)
     e = np.abs(ker - out['rows'])
     moved = np.abs(ker[-1, :12] - ker[0, :12]).max()
     print(f'\n[quadruped voltage steps, {valve_set}] {STEP_HOLDS} x 10 ms, RK4 steps per 1 ms tick in the last hold '
