@@ -319,8 +319,8 @@ def test_gain_sensitivity_x1_and_x2_5(sensitivity):
                                        '(it stays smooth far beyond: docs/serial_leg.md, gain sensitivity)')
 def test_pid_oscillates_at_x2_5_only(sensitivity):
     """Thesis 4.7.6: PID at x2.5 shows large oscillations, at x1 it does not."""
-    rows = {(r['controller'],
-    r['upper_kp_ratio']): r['oscillation']['upper']['oscillates'] for r in sensitivity['rows']}
+    rows = {(r['controller'], r['upper_kp_ratio']): r['oscillation']['upper']['oscillates']
+            for r in sensitivity['rows']}
     assert rows[('pid', 2.5)] and not rows[('pid', 1.0)]
 
 

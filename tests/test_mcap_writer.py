@@ -466,7 +466,7 @@ class _TestGraph:
 
 def _start_recorder(output: Path, domain_id: int, *params: str) -> subprocess.Popen:
     cmd = [sys.executable, '-m', 'ehas_bringup.recording.recorder_node', '--ros-args', '-p', f'output:={output}',
-    *params]
+           *params]
     return subprocess.Popen(cmd, env=_subprocess_env(domain_id), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
 
@@ -563,8 +563,7 @@ def test_recorder_node_discovers_ehas_namespace(tmp_path):
 
 def test_recorder_node_requires_output(tmp_path):
     proc = subprocess.run([sys.executable, '-m', 'ehas_bringup.recording.recorder_node'],
-    env=_subprocess_env(_domain_id(2)),
-                          capture_output=True, text=True, timeout=60)
+                          env=_subprocess_env(_domain_id(2)), capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0
     assert 'recorder.output' in proc.stderr
 

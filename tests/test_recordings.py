@@ -43,8 +43,7 @@ from ehas_bringup.recording.mcap_reader import (attachments, is_complete, read_r
 from ehas_bringup.recording.mcap_repair import repair  # noqa: E402
 from ehas_bringup.recording.mcap_writer import (BAG_METADATA_FILE, RIG_DESCRIPTION_ATTACHMENT, RIG_DESCRIPTION_TOPIC,  # noqa: E402
                                                 RIG_DESCRIPTION_TYPE, RUN_INFO_ATTACHMENT, RecorderError,
-                                                Rosbag2McapWriter,
-                                                dump_qos_profiles, rig_description_qos, run_info)
+                                                Rosbag2McapWriter, dump_qos_profiles, rig_description_qos, run_info)
 
 REPO = Path(__file__).resolve().parents[1]
 PKG_PATHS = [str(REPO / p) for p in ('ehas_plant', 'ehas_control', 'ehas_kinematics', 'ehas_bringup')]
@@ -70,7 +69,7 @@ def _record(path: Path, rounds: int = 400, compression: str | None = None, chunk
     w.add_attachment(RUN_INFO_ATTACHMENT, yaml.safe_dump(run_info(['ehas', 'run', '--cycles', '1'])))
     w.add_attachment(RIG_DESCRIPTION_ATTACHMENT, RIG_YAML)
     w.add_topic(RIG_DESCRIPTION_TOPIC, RIG_DESCRIPTION_TYPE,
-    qos_profiles_yaml=dump_qos_profiles([rig_description_qos()]))
+                qos_profiles_yaml=dump_qos_profiles([rig_description_qos()]))
     w.write(RIG_DESCRIPTION_TOPIC, serialize_message(String(data=RIG_YAML)), 0)
     w.flush()
     for topic, type_name in TOPICS.items():
@@ -374,8 +373,7 @@ def _recorder_and_a_node(tmp_path: Path, parameters: dict, domain_offset: int, n
     params.write_text(yaml.safe_dump({'/recorder': {'ros__parameters': parameters}}))
     domain = _domain_id(domain_offset)
     proc = subprocess.Popen([sys.executable, '-m', 'ehas_bringup.recording.recorder_node', '--ros-args',
-    '--params-file',
-                             str(params)], env=_subprocess_env(domain), stdout=subprocess.PIPE,
+                             '--params-file', str(params)], env=_subprocess_env(domain), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     context = Context()
     rclpy.init(context=context, domain_id=domain)

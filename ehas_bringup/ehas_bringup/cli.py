@@ -236,8 +236,8 @@ def cmd_repair(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Thesis Table 3.4 reproduced on the emulated rig, with Fig. 3.10 and 3.17 style plots; on a leg rig
-    Table 4.1 with Figs. 4.5-4.11 style plots,
-    or the gain sensitivity of sec. 4.7.6 (ehas_bringup.reports.serial_leg)."""
+    Table 4.1 with Figs. 4.5-4.11 style plots, or the gain sensitivity of sec. 4.7.6
+    (ehas_bringup.reports.serial_leg)."""
     from ehas_plant.errors import ConfigError
     from ehas_plant.rig.description import load_rig
 
@@ -562,8 +562,8 @@ def build_parser() -> argparse.ArgumentParser:
                         f'file\'s graph.arrangement, else {DEFAULT_ARRANGEMENT} (the quadruped and the serial leg: '
                         'composed-all; with --hosts: process-per-node; README, "Arrangements")')
     p.add_argument('--no-intra-process', action='store_true',
-                   help='composed-all, plant-apart: the messages between the hosted nodes through DDS too (the baseline; by '
-                        'default they are handed over in process while no reader outside has matched)')
+                   help='composed-all, plant-apart: the messages between the hosted nodes through DDS too (the '
+                        'baseline; by default they are handed over in process while no reader outside has matched)')
     p.add_argument('--transport', choices=TRANSPORTS, default=DEFAULT_TRANSPORT,
                    help="the rig's Fast DDS transports on this host: loopback UDPv4 (default) or rmw_fastrtps' own "
                         "shared memory + UDP (README, \"Transports\"); --hosts sets its own")

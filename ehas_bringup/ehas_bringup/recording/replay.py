@@ -669,8 +669,8 @@ def check_controller(path: str | os.PathLike, overrides: dict[str, Any] | None =
                     gone = dead()
                     if gone:
                         raise ReplayError(f'check-controller: {gone}')
-                    lacking = [command_topic(n) for n,
-                    s in subs.items() if ros.node.count_publishers(command_topic(n)) < 1]
+                    lacking = [command_topic(n) for n in subs
+                               if ros.node.count_publishers(command_topic(n)) < 1]
                     return f'no publisher yet on {", ".join(lacking)}' if lacking else None
 
                 _wait_matched(ros, pubs, {t: len(names) for t in pubs}, timeout, stop, 'check-controller',

@@ -297,8 +297,7 @@ class CoupledPlant:
         if self._hose is not None:
             self.mp[MP_HOSE:MP_HOSE + 3] = self._hose.force(0.0)
         advance_servo(self.x, self.coil, self.ap, self.sp, self.mp, self.kind, self.substep, 0, self.step_limit,
-        self.aux,
-                      self.draws)
+                      self.aux, self.draws)
 
     def advance(self, coil, dt: float) -> None:
         """Hold the coil voltages ``coil`` [V] (one per actuator) over ``dt`` [s] (whole substeps)."""
