@@ -59,6 +59,10 @@ __all__ = ['NodeSpec', 'RunResult', 'effective_raw', 'run_graph', 'find_executab
 #: the plant in it, the plant its own process (``plant-apart``: the physics keeps real time on its own core when
 #: the controllers cannot; docs/timing.md, "The quadruped's plant at its stiffness step, and the plant apart")
 ARRANGEMENTS = GRAPH_ARRANGEMENTS
+#: the arrangements with a ``rig_container``, and those whose container hosts the recorder (every reader of the
+#: rig's topics in it but the plant's: its messages handed over in process, spin.InProcessRoute)
+CONTAINED = ('composed', 'composed-all', 'plant-apart')
+RECORDER_HOSTED = ('composed-all', 'plant-apart')
 #: the arrangement of a rig whose file has no ``graph.arrangement``
 DEFAULT_ARRANGEMENT = GraphSettings().arrangement
 #: how the rig's nodes read and write their named-channel topics (node parameter ``message_path``): serialized
@@ -183,9 +187,9 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     channel topic the rig's nodes read as CDR has one reader (:class:`ehas_plant.runtime.spin.SharedInput`),
     which the recorder joins when it is hosted too (composed-all), and the hosted nodes' ROS clocks share one
     /clock reader (:func:`ehas_plant.runtime.process.share_clock`)."""
-    container = arrangement in ('composed', 'composed-all', 'plant-apart')
+    container = arrangement in CONTAINED
     shared_inputs = container and message_path != 'typed'
-    recorder_hosted = arrangement in ('composed-all', 'plant-apart')
+    recorder_hosted = arrangement in RECORDER_HOSTED
     plant_apart = arrangement == 'plant-apart'
     names = [a.name for a in rig.actuators]
     # lockstep: every clocked node stops after the run's ticks; realtime: the plant does, the bringup stops the rest
@@ -259,11 +263,11 @@ def process_specs(specs: list[NodeSpec], arrangement: str, intra_process: bool =
         return list(specs)
     alone = [s for s in specs if s.package == 'ehas_bringup']
     hosted = [s for s in specs if s.package != 'ehas_bringup']
-    plant = [s for s in hosted if s.executable == 'plant']
-    if arrangement in ('composed-all', 'plant-apart'):
+    if arrangement in RECORDER_HOSTED:
         hosted, alone = hosted + alone, []
-    if arrangement == 'plant-apart':          # the plant its own process, started after the container as before
-        hosted = [s for s in hosted if s.executable != 'plant']
+    # plant-apart: the plant its own process, started after the container as before
+    plant = [s for s in hosted if s.executable == 'plant'] if arrangement == 'plant-apart' else []
+    hosted = [s for s in hosted if s not in plant]
     items = []
     for s in hosted:
         renamed = [r.split(':=', 1)[1] for r in s.remaps if r.startswith('__node:=')]
@@ -272,11 +276,8 @@ def process_specs(specs: list[NodeSpec], arrangement: str, intra_process: bool =
         items.append(f'{s.executable}:{renamed[0]}' if renamed else s.executable)
     # every reader of the rig hosted (composed-all): the messages between the nodes handed over without DDS
     # (spin.InProcessRoute); with the recorder apart they must reach its DDS reader from tick 0
-    flags = ['--intra-process'] if arrangement in ('composed-all', 'plant-apart') and intra_process else []
-    container = NodeSpec('rig_container', 'ehas_bringup', 'rig_container', hosts=flags + items)
-    if arrangement == 'plant-apart':
-        return [container] + plant
-    return alone + [container]
+    flags = ['--intra-process'] if arrangement in RECORDER_HOSTED and intra_process else []
+    return alone + [NodeSpec('rig_container', 'ehas_bringup', 'rig_container', hosts=flags + items)] + plant
 
 
 #: Fast DDS transports of the rig's nodes on one host: 'udp' (UDPv4 on the loopback only; the default) or 'shm'
