@@ -53,3 +53,22 @@ def test_analysis_scores_only_the_plant_span(realtime_run):
         pytest.skip(f"the machine did not hold the plant at 1 kHz ({done and done['overruns']} overruns in "
                     f"{done and done['ticks']} ticks): the row count is then not the plant's")
     assert len(run) <= len(state) + 5
+
+
+def test_the_plants_normal_end_trips_no_sensor_watchdog(realtime_run):
+    """After the plant's last tick (its ``run complete`` status) the io_module ends its loop: the silence that
+    follows is the run's end, not a lost plant, so no ``no sensor sample`` ERROR is recorded after it."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    _rig, res = realtime_run
+    order = []
+    with AnyReader([res.mcap], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        conns = [c for c in reader.connections if c.topic == '/diagnostics']
+        for conn, _t, raw in reader.messages(connections=conns):
+            for st in reader.deserialize(raw, conn.msgtype).status:
+                if (st.name, st.message) == ('plant', 'run complete'):
+                    order.append('complete')
+                elif st.name == 'io_module' and st.message.startswith('no sensor sample'):
+                    order.append('sensor watchdog')
+    assert 'complete' in order
+    assert 'sensor watchdog' not in order[order.index('complete'):], order

@@ -18,6 +18,7 @@ from collections import deque
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from .errors import RigError
@@ -38,6 +39,9 @@ _VOLTAGE = COMMAND_FIELDS.index('voltage')
 #: realtime: how many of its newest sample stamps the I/O module accepts commands for (0.256 s at 1 kHz)
 _SAMPLE_MEMORY = 256
 
+
+#: the plant's normal end on /diagnostics (status 'plant', message 'run complete'; PlantNode._run_complete)
+_RUN_COMPLETE = b'run complete'
 
 #: how many of the newest command latencies the timing diagnostics summarise (p50, p99, max)
 LATENCY_WINDOW = 5000
@@ -93,6 +97,11 @@ class IONode(RigNode):
         self.sample_age = 0                                  # realtime: loops since the newest sensor sample
         self.latest_sensors_ns = 0
         self.sensors_lost = False
+        # realtime: the plant's 'run complete' status (/diagnostics) tells its normal end from a lost plant, so the
+        # silence after its last tick ends this loop instead of tripping the sensor watchdog (a false ERROR)
+        self.plant_complete = False
+        if self.mode == 'realtime':
+            self.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10, raw=True)
 
     # --- conversion -----------------------------------------------------------------------
     def _rejected(self, topic: str, exc: Rejected) -> None:
@@ -129,6 +138,13 @@ class IONode(RigNode):
             self.last_sample_ns = stamp
             self.last_sample_k = stamp // self.tick_ns
             self.pub_meas.publish(meas, self.last_sample_ns)
+
+    def _on_diagnostics(self, raw: bytes) -> None:
+        """Realtime: note the plant's ``run complete`` status; the other statuses are skipped unparsed."""
+        if self.plant_complete or _RUN_COMPLETE not in raw:
+            return
+        msg = deserialize_message(raw, DiagnosticArray)
+        self.plant_complete = any(st.name == 'plant' and st.message == 'run complete' for st in msg.status)
 
     def _published_sample(self, stamp_ns: int) -> None:
         """Realtime: remember a published sample's stamp (the commands must answer one of them)."""
@@ -210,7 +226,12 @@ class IONode(RigNode):
             if self.latest_sensors is not None and self.sample_age > self.rig.io.watchdog_ticks:
                 # no sample for watchdog_ticks loops: the plant (the LVDTs) is gone; nothing to measure,
                 # nothing to answer: every coil to 0 V
-                if not self.sensors_lost:
+                if not self.sensors_lost and self.plant_complete:
+                    # the plant ran its ticks and stopped: the run's end, not a lost plant (the bringup stops
+                    # this loop next)
+                    self.sensors_lost = True
+                    self.get_logger().info('the plant completed its run; every coil at 0 V until the end')
+                elif not self.sensors_lost:
                     self.sensors_lost = True
                     self.get_logger().error(f'no sensor sample for {self.rig.io.watchdog_ticks} ticks; every coil '
                                             f'at 0 V')
