@@ -424,3 +424,14 @@ def test_the_per_tick_kernel_is_compiled_at_construction(build):
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert int(out.stdout.split()[-1]) >= 1
+
+
+def test_the_swayed_static_walk_keeps_the_com_inside_the_support(base):
+    """Issue 10's static walk under PID with plan.static_walk_sway = 80 mm [A]: the support margin stays positive
+    through the whole cycle (the spec 4.4 gait without sway tips in leg 1's swing: docs/quadruped.md, "The static
+    walk"). Its stance feet still slide a few mm (the slip criterion is not met; recorded, not asserted)."""
+    from ehas_bringup.offline.simulator import simulate
+    rig = rig_of(base, 'static_walk', static_walk_sway=0.080)
+    ind = evaluate_quadruped(simulate(rig))['indices']
+    assert ind['support_margin_min'] > 0.02, ind['support_margin_min']
+    assert ind['RMSE_com_z'] < 0.003

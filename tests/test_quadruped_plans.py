@@ -235,6 +235,31 @@ def test_static_walk_x_margin_of_spec_4_4():
     assert mirrored.minimum > 0.02
 
 
+def test_static_walk_sway_moves_the_body_away_from_the_swinging_side():
+    """static_walk_sway [A] (spec 4.4 has none): each body phase also moves Y_C, to -sway before the swings of feet
+    4 and 1 (the +Y side) and to +sway before those of 2 and 3; the feet and the X plan are unchanged, the
+    velocity is continuous, and the smallest edge distance of the swing triangles grows by about the sway times
+    the edges' cosine (25.6 mm -> over 80 mm at 80 mm)."""
+    sway = 0.080
+    swayed = _plan('static_walk', static_walk_sway=sway)
+    t = WALK.ticks(DT)
+    b0, f0 = WALK.demand_array(t)
+    b1, f1 = swayed.demand_array(t)
+    assert np.array_equal(f0, f1) and np.array_equal(b0[:, :, 0], b1[:, :, 0]) and np.array_equal(b0[:, :, 2], b1[:, :, 2])
+    assert not np.any(b0[:, :, 1])
+    for ph in swayed.phases:
+        if ph.swing_leg:
+            y = b1[(t >= ph.t0) & (t < ph.t1), 0, 1]
+            assert np.allclose(y, -sway if ph.swing_leg in (1, 4) else sway, atol=1e-15), ph
+    assert np.max(np.abs(np.diff(b1[:, 1, 1]))) < 1e-4          # m/s per tick: no velocity step
+    swing = WALK.stance_array(t).sum(axis=1) == 3
+    plain = support_margin(WALK, t, kind='edge_distance', com='body_centre')
+    wide = support_margin(swayed, t, kind='edge_distance', com='body_centre')
+    assert plain.minimum == pytest.approx(0.0256, abs=1e-4)
+    assert np.min(wide.margin[swing]) > 0.080
+    swayed.check(DT)                                               # strokes and margins pass
+
+
 def test_edge_distance_margin():
     """The edge distance of the first swing triangle (legs 1, 2, 3) from the body centre at X = 80 mm is the
     distance to the line through feet 1 and 2: 24 / 0.9372 = 25.6 mm."""

@@ -95,6 +95,10 @@ class QuadrupedPlanSettings:
                                         "settle_time", ref='spec 4.4, 4.5')
     static_walk_dwell: float = param(0.0, unit='s', doc='dwell after each static-walk phase (none in Fig. 2.15)',
                                      ref='spec 4.4', minimum=0)
+    static_walk_sway: float = param(0.0, unit='m', doc='lateral body shift of the static walk [A] (spec 4.4: no '
+                                    'sway): each body phase also moves Y_C to this distance away from the side of '
+                                    'the next two swinging feet, widening the support margin', ref='spec 4.4',
+                                    minimum=0)
     settle_time: float = param(10.0, unit='s', doc='hold of the start pose, all feet grounded, before a plan that '
                                'does not start with the initialization [A] (as the leg\'s settle_time)', minimum=0)
     stroke_margin: float = param(0.002, unit='m', doc='every planned stroke at least this far from both ends of '
@@ -236,9 +240,16 @@ class QuadrupedPlan:
                 t = self._add('dwell', t, t + s.dwell, _ALL)
                 self._swing_phase(t, 4, lift)
             else:
+                sway_y = 0.0
                 for _ in range(s.gait_cycles):
-                    for j in (0, 4, 1, 0, 2, 3):            # spec 4.4: body, 4, 1, body, 2, 3
-                        t = self._body_phase(t) if j == 0 else self._swing_phase(t, j, lift)
+                    for n, j in enumerate((0, 4, 1, 0, 2, 3)):            # spec 4.4: body, 4, 1, body, 2, 3
+                        if j == 0:
+                            # [A] static_walk_sway: away from the side of the next swinging feet (4, 1 / 2, 3)
+                            side = math.copysign(1.0, self._feet0[(4 if n == 0 else 2) - 1][1])
+                            t = self._body_phase(t, -side * s.static_walk_sway - sway_y)
+                            sway_y = -side * s.static_walk_sway
+                        else:
+                            t = self._swing_phase(t, j, lift)
                         if s.static_walk_dwell > 0.0:
                             t = self._add('dwell', t, t + s.static_walk_dwell, _ALL)
         else:
@@ -269,9 +280,12 @@ class QuadrupedPlan:
         for j in LEG_NUMBERS:
             self._feet0[j - 1][0] += shift[j]
 
-    def _body_phase(self, t: float) -> float:
+    def _body_phase(self, t: float, sway: float = 0.0) -> float:
+        """Body +s_f/2 in X (spec 4.4), and ``sway`` in Y [A] with the same profile."""
         s = self.settings
         self.moves.append(Move(('body', 0), 'sine_line_sine', t, s.phase_time, 0.5 * s.stride, a_f=s.body_blend))
+        if sway != 0.0:
+            self.moves.append(Move(('body', 1), 'sine_line_sine', t, s.phase_time, sway, a_f=s.body_blend))
         return self._add('body', t, t + s.phase_time, _ALL)
 
     def _swing_phase(self, t: float, j: int, lift: str) -> float:
