@@ -142,8 +142,13 @@ def test_piston_leak_equalises_closed_chambers(mode):
     plant.advance(0.0, h)
     assert plant.x[1] == 0.0 and plant.x[0] == y0, 'still stuck after one substep'
     q = p.clc * (pc - pr)
-    assert plant.x[2] - pc == pytest.approx(-p.beta * q / (p.v0c + p.ac * y0) * h, rel=0.02), 'cap loses the leak'
-    assert plant.x[3] - pr == pytest.approx(p.beta * q / (p.v0r - p.ar * y0) * h, rel=0.02), 'rod gains it'
+    vc, vr = p.v0c + p.ac * y0, p.v0r - p.ar * y0
+    # the difference P_c - P_r decays at rate lam = beta c_lc (1/V_c + 1/V_r): over the step the leak has flowed
+    # q (1 - exp(-lam h)) / lam
+    lam = p.beta * p.clc * (1.0 / vc + 1.0 / vr)
+    flowed = q * -math.expm1(-lam * h) / lam
+    assert plant.x[2] - pc == pytest.approx(-p.beta * flowed / vc, rel=1e-3), 'cap loses the leak'
+    assert plant.x[3] - pr == pytest.approx(p.beta * flowed / vr, rel=1e-3), 'rod gains it'
     for _ in range(2000):                                   # 2 s, ~400 time constants of the leak
         plant.advance(0.0, 1e-3)
     y, v, pc1, pr1 = plant.x[:4]

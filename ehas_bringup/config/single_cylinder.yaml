@@ -7,7 +7,7 @@ description: single-cylinder bench with variable-displacement pump (thesis ch. 3
 
 timing:
   tick: 1.0e-3          # s, cRIO / control loop period [A14]
-  plant_substep: 1.0e-4 # s, fixed RK4 step of the plant (10 per tick; see docs/plant.md)
+  plant_substep: 2.0e-4 # s, fixed RK4 step of the plant (5 per tick, events located; see docs/plant.md)
 
 io:                     # NI 9215 in / NI 9263 out [T]
   adc_bits: 16

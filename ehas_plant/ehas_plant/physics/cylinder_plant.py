@@ -365,28 +365,97 @@ def _after_step(x: np.ndarray, p: np.ndarray) -> None:
             x[1] = 0.0
 
 
+#: watched quantities of :func:`_watched` (the switching surfaces of the right-hand side)
+_W_VELOCITY, _W_OVERLAP_HI, _W_OVERLAP_LO, _W_SPOOL_ZERO, _W_STOP_LOW, _W_STOP_HIGH, _W_BREAKAWAY = 0, 1, 2, 3, 4, 5, 6
+#: event location: the crossing's step fraction to this width, in at most this many re-steps [A]
+_LOCATE_WIDTH = 1e-7
+_LOCATE_STEPS = 12
+#: at most this many splits of one step (events in one step, each located)
+_MAX_SPLITS = 4
+
+
 @njit(cache=True, nogil=True)
-def _switch_fraction(x0: np.ndarray, x1: np.ndarray, p: np.ndarray) -> float:
-    """Fraction of the step at which a discontinuity of the right-hand side was crossed, or 1.
+def _net_force(x: np.ndarray, p: np.ndarray) -> float:
+    """Force on the piston before friction at rest (2.1b): pressures, spring and end-stop contact."""
+    return (x[2] * p[_CAP_AREA] - x[3] * p[_ROD_AREA] - (p[_SPRING_RATE] * x[0] + p[_SPRING_PRELOAD])
+            + _end_stop(x[0], 0.0, p))
+
+
+@njit(cache=True, nogil=True)
+def _watched(x: np.ndarray, p: np.ndarray, which: int) -> float:
+    """The watched quantity ``which`` at state x: its sign change is a switching surface."""
+    if which == _W_VELOCITY:
+        return x[1]
+    if which == _W_OVERLAP_HI:
+        return x[4] - p[_OVERLAP]
+    if which == _W_OVERLAP_LO:
+        return x[4] + p[_OVERLAP]
+    if which == _W_SPOOL_ZERO:
+        return x[4]
+    if which == _W_STOP_LOW:
+        return x[0]
+    if which == _W_STOP_HIGH:
+        return x[0] - p[_STROKE]
+    return abs(_net_force(x, p)) - p[_FS]
+
+
+@njit(cache=True, nogil=True)
+def _switch_fraction(x0: np.ndarray, x1: np.ndarray, p: np.ndarray) -> tuple[float, int]:
+    """(fraction of the step at which the first switching surface was crossed, which one), or (1, -1).
 
     Watched: the velocity's sign (friction, 2.2a/b), the spool's entry to or exit
-    from the overlap band and its sign (metering branch, 2.4c-f), and end-stop
-    contact. Linear interpolation of the watched quantity locates the crossing.
+    from the overlap band and its sign (metering branch, 2.4c-f), end-stop contact,
+    and, from rest (v = 0, stuck), the breakaway |F_net| = F_s (the Karnopp band's
+    kink). Linear interpolation of the watched quantity estimates the crossing;
+    :func:`_locate` refines it.
     """
     theta = 1.0
-    v0, v1 = x0[1], x1[1]
-    if (v0 > 0.0 and v1 < 0.0) or (v0 < 0.0 and v1 > 0.0):
-        theta = min(theta, v0 / (v0 - v1))
-    ov = p[_OVERLAP]
-    for edge in (ov, -ov, 0.0):
-        a, b = x0[4] - edge, x1[4] - edge
+    which = -1
+    for w in range(7):
+        if w == _W_BREAKAWAY and x0[1] != 0.0:
+            continue
+        a, b = _watched(x0, p, w), _watched(x1, p, w)
         if (a > 0.0 and b < 0.0) or (a < 0.0 and b > 0.0):
-            theta = min(theta, a / (a - b))
-    for edge in (0.0, p[_STROKE]):
-        a, b = x0[0] - edge, x1[0] - edge
-        if (a > 0.0 and b < 0.0) or (a < 0.0 and b > 0.0):
-            theta = min(theta, a / (a - b))
-    return theta
+            f = a / (a - b)
+            if f < theta:
+                theta = f
+                which = w
+    return theta, which
+
+
+@njit(cache=True, nogil=True)
+def _locate(x: np.ndarray, x0: np.ndarray, g: np.ndarray, g0: np.ndarray, u: float, p: np.ndarray, h: float,
+            which: int, theta: float, x1: np.ndarray, k: np.ndarray, xt: np.ndarray, vst: np.ndarray) -> float:
+    """Step fraction just past the crossing of ``which`` in the step h from x0 (end state x1), found by the
+    Illinois regula falsi on RK4 re-steps from x0 (a bracket narrower than _LOCATE_WIDTH or _LOCATE_STEPS
+    re-steps); x and g are scratch."""
+    lo, f_lo = 0.0, _watched(x0, p, which)
+    hi, f_hi = 1.0, _watched(x1, p, which)
+    t = theta
+    side = 0
+    for _ in range(_LOCATE_STEPS):
+        if hi - lo <= _LOCATE_WIDTH:
+            break
+        x[:] = x0
+        g[:] = g0
+        _rk4_step(x, u, p, t * h, g, k, xt, vst)
+        f = _watched(x, p, which)
+        if f == 0.0:
+            return t
+        if (f > 0.0) == (f_lo > 0.0):
+            lo, f_lo = t, f
+            if side == -1:
+                f_hi *= 0.5
+            side = -1
+        else:
+            hi, f_hi = t, f
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+        t = lo + (hi - lo) * f_lo / (f_lo - f_hi)
+        if not (lo < t < hi):
+            t = 0.5 * (lo + hi)
+    return hi
 
 
 @njit(cache=True, nogil=True)
@@ -394,39 +463,49 @@ def advance(x: np.ndarray, u: float, p: np.ndarray, h: float, n: int, aux: np.nd
     """Integrate ``n`` RK4 steps of size ``h`` with the coil voltage ``u`` held; in place.
 
     A step that crosses a switching surface of the right-hand side (``_switch_fraction``)
-    is redone as two steps split at the crossing, so the discontinuity falls on a
-    step boundary and RK4 keeps its accuracy (deterministic: same input, same split).
-    ``aux`` = [P_p, Q_p valve draw, Q pump delivery] at the final state (also the
+    is split at the crossing, located to a small fraction of the step (``_locate``), so the
+    discontinuity falls on a step boundary and RK4 keeps its accuracy; the rest of the step
+    is checked again (up to ``_MAX_SPLITS`` events a step). Deterministic: same input, same
+    splits. ``aux`` = [P_p, Q_p valve draw, Q pump delivery] at the final state (also the
     solver's warm start). Returns False if the state or the outputs became non-finite.
     """
     k = np.empty((4, 6))
     xt = np.empty(6)
     x0 = np.empty(6)
+    x1 = np.empty(6)
     g = np.empty(2)
     g[0] = aux[0]
     g[1] = aux[2]
     g0 = np.empty(2)
     vst = np.empty(3)
     for _ in range(n):
-        x0[:] = x
-        g0[:] = g
-        _rk4_step(x, u, p, h, g, k, xt, vst)
-        theta = _switch_fraction(x0, x, p)
-        v0 = x0[1]
-        if theta >= 1.0 and v0 != 0.0 and k[0, 1] * v0 < 0.0:
-            # a reversal seen only by the inner stages (the friction flipped there and pushed the
-            # end velocity back): split where the decelerating velocity reaches zero
-            if vst[0] * v0 < 0.0 or vst[1] * v0 < 0.0 or vst[2] * v0 < 0.0:
-                theta = min(max(-v0 / (h * k[0, 1]), 0.0), 1.0)
-        if theta < 1.0:
+        rest = h
+        splits = 0
+        while rest > 0.0:
+            x0[:] = x
+            g0[:] = g
+            _rk4_step(x, u, p, rest, g, k, xt, vst)
+            theta, which = _switch_fraction(x0, x, p)
+            v0 = x0[1]
+            if theta >= 1.0 and v0 != 0.0 and k[0, 1] * v0 < 0.0:
+                # a reversal seen only by the inner stages (the friction flipped there and pushed the
+                # end velocity back): split where the decelerating velocity reaches zero
+                if vst[0] * v0 < 0.0 or vst[1] * v0 < 0.0 or vst[2] * v0 < 0.0:
+                    theta = min(max(-v0 / (rest * k[0, 1]), 0.0), 1.0)
+            if theta >= 1.0 or splits >= _MAX_SPLITS:
+                _after_step(x, p)
+                break
+            if which >= 0:
+                x1[:] = x
+                theta = _locate(x, x0, g, g0, u, p, rest, which, theta, x1, k, xt, vst)
             x[:] = x0
             g[:] = g0
-            h1 = theta * h
+            h1 = theta * rest
             if h1 > 0.0:
                 _rk4_step(x, u, p, h1, g, k, xt, vst)
             _after_step(x, p)
-            _rk4_step(x, u, p, h - h1, g, k, xt, vst)
-        _after_step(x, p)
+            rest -= h1
+            splits += 1
     pp, qp, qs = derivatives(x, u, p, g[0], g[1], k[0])
     aux[0] = pp
     aux[1] = qp
