@@ -411,15 +411,28 @@ def _switch_fraction(x0: np.ndarray, x1: np.ndarray, p: np.ndarray) -> tuple[flo
     """
     theta = 1.0
     which = -1
-    for w in range(7):
-        if w == _W_BREAKAWAY and x0[1] != 0.0:
-            continue
-        a, b = _watched(x0, p, w), _watched(x1, p, w)
-        if (a > 0.0 and b < 0.0) or (a < 0.0 and b > 0.0):
-            f = a / (a - b)
-            if f < theta:
-                theta = f
-                which = w
+    v0, v1 = x0[1], x1[1]
+    if (v0 > 0.0 and v1 < 0.0) or (v0 < 0.0 and v1 > 0.0):
+        theta = v0 / (v0 - v1)
+        which = _W_VELOCITY
+    ov = p[_OVERLAP]
+    for w in (_W_OVERLAP_HI, _W_OVERLAP_LO, _W_SPOOL_ZERO):
+        edge = ov if w == _W_OVERLAP_HI else (-ov if w == _W_OVERLAP_LO else 0.0)
+        a, b = x0[4] - edge, x1[4] - edge
+        if ((a > 0.0 and b < 0.0) or (a < 0.0 and b > 0.0)) and a / (a - b) < theta:
+            theta = a / (a - b)
+            which = w
+    for w in (_W_STOP_LOW, _W_STOP_HIGH):
+        edge = 0.0 if w == _W_STOP_LOW else p[_STROKE]
+        a, b = x0[0] - edge, x1[0] - edge
+        if ((a > 0.0 and b < 0.0) or (a < 0.0 and b > 0.0)) and a / (a - b) < theta:
+            theta = a / (a - b)
+            which = w
+    if v0 == 0.0:                       # stuck: the breakaway
+        a, b = _watched(x0, p, _W_BREAKAWAY), _watched(x1, p, _W_BREAKAWAY)
+        if a < 0.0 < b and a / (a - b) < theta:
+            theta = a / (a - b)
+            which = _W_BREAKAWAY
     return theta, which
 
 
