@@ -59,3 +59,24 @@ def test_relief_below_cut_in_is_refused():
     with pytest.raises(ConfigError, match=r"'rig.effects.relief_pressure_vd' = 1e\+07 Pa must be above the pump's "
                                           r"cut-in pressure"):
         load_rig('single_cylinder').with_overrides({'rig.effects.relief_pressure_vd': 10e6}, label='--set')
+
+
+def test_the_quadruped_plan_section_is_commented_from_its_own_schema():
+    """The leg's and the quadruped's plan settings share keys (``type``, ``frequency``, ``cycles``) with other
+    meanings: ``config show`` and the nodes' parameter descriptors take the rig's own plan class, and the
+    quadruped-only keys are documented too (they had no comment)."""
+    from ehas_kinematics.plans.body import QuadrupedPlanSettings
+    from ehas_plant.runtime.node_parameters import rig_descriptor, rig_key_meta
+
+    def plan_lines(name):
+        """key -> line of the top-level ``plan`` section of ``config show``."""
+        rows = show(load_rig(name)).split('\nplan:\n', 1)[1].splitlines()
+        rows = rows[:next(i for i, ln in enumerate(rows) if not ln.startswith('  '))]
+        return {ln.split(':')[0].strip(): ln for ln in rows}
+    lines = plan_lines('quadruped')
+    assert 'heave' in lines['type'].split('#', 1)[1] and 'vertical' not in lines['type']
+    assert '#' in lines['static_walk_sway'] and 'spec 4.4' in lines['static_walk_sway']
+    assert 'vertical' in plan_lines('serial_leg')['type']
+    assert 'heave' in rig_key_meta('plan.type', QuadrupedPlanSettings)['doc']
+    _value, desc = rig_descriptor('rig.plan.static_walk_sway', 0.0, True, QuadrupedPlanSettings)
+    assert 'lateral body shift' in desc.description and 'rig key plan.static_walk_sway' in desc.description

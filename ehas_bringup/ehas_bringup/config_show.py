@@ -57,8 +57,8 @@ def _scalar(value: Any) -> str:
     return yaml.safe_dump(value, default_flow_style=True, width=10_000).strip().removesuffix('\n...').strip()
 
 
-def _comment(key: str) -> str:
-    meta = rig_key_meta(key)
+def _comment(key: str, plan_schema: type | None = None) -> str:
+    meta = rig_key_meta(key, plan_schema)
     if not meta:
         return ''
     parts = [meta.get('doc', '')]
@@ -77,31 +77,32 @@ def _comment(key: str) -> str:
     return '  # ' + '; '.join(p for p in parts if p)
 
 
-def _emit(node: Any, path: str, indent: int, out: list[str]) -> None:
+def _emit(node: Any, path: str, indent: int, out: list[str], plan_schema: type | None = None) -> None:
     pad = ' ' * indent
     for key, value in node.items():
         dotted = f'{path}.{key}' if path else str(key)
         k = _scalar(key) if not isinstance(key, str) or not key.isidentifier() else key
         if isinstance(value, dict) and value:
             out.append(f'{pad}{k}:')
-            _emit(value, dotted, indent + 2, out)
+            _emit(value, dotted, indent + 2, out, plan_schema)
         elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
             out.append(f'{pad}{k}:')
             for item in value:
                 name = item.get('name')
                 sub = f'{dotted}.{name}' if isinstance(name, str) else dotted
                 lines: list[str] = []
-                _emit(item, sub, indent + 4, lines)
+                _emit(item, sub, indent + 4, lines, plan_schema)
                 lines[0] = f'{pad}  - ' + lines[0].lstrip()
                 out.extend(lines)
         else:
-            out.append(f'{pad}{k}: {_scalar(value)}{_comment(dotted)}')
+            out.append(f'{pad}{k}: {_scalar(value)}{_comment(dotted, plan_schema)}')
 
 
-def commented_yaml(description: dict[str, Any], header: str = '') -> str:
-    """``description`` as block YAML with a schema comment on every known value."""
+def commented_yaml(description: dict[str, Any], header: str = '', plan_schema: type | None = None) -> str:
+    """``description`` as block YAML with a schema comment on every known value (``plan_schema``: the rig's plan
+    settings class, for the ``plan`` section's comments)."""
     out = [f'# {line}' if line else '#' for line in header.splitlines()]
-    _emit(description, '', 0, out)
+    _emit(description, '', 0, out, plan_schema)
     return '\n'.join(out) + '\n'
 
 
@@ -109,4 +110,5 @@ def show(rig: Rig, command: str = '') -> str:
     """The text ``ehas config show`` prints for ``rig``."""
     header = (f'rig {rig.name!r}, resolved from {rig.source}' + (f' by: {command}' if command else '') +
               '\nevery value the plant, the controllers and the bringup read; a valid rig file')
-    return commented_yaml(resolved_description(rig), header)
+    return commented_yaml(resolved_description(rig), header,
+                          type(rig.plan) if rig.plan is not None else None)

@@ -139,8 +139,9 @@ def _section_classes() -> dict[str, tuple[type, ...]]:
         'demand': (DemandSettings,), 'timing': (TimingParams,), 'io': (IOParams,), 'supply': (SupplyParams,),
         'graph': (GraphSettings,)}
     try:
+        from ehas_kinematics.plans.body import QuadrupedPlanSettings
         from ehas_kinematics.plans.foot import FootPlanSettings
-        out['plan'] = (FootPlanSettings,)
+        out['plan'] = (FootPlanSettings, QuadrupedPlanSettings)   # the leg's, the quadruped's (a rig has one)
     except ImportError:  # pragma: no cover - the kinematics package is not installed
         pass
     return out
@@ -170,14 +171,16 @@ def _schema_path(parts: list[str]) -> tuple[str, list[str]] | None:
     return None
 
 
-def rig_key_meta(key: str) -> dict[str, Any] | None:
+def rig_key_meta(key: str, plan_schema: type | None = None) -> dict[str, Any] | None:
     """The schema metadata (unit, doc, ref, bounds, type) of a rig key such as ``known.cylinder.bore`` or
-    ``actuators.lower.rig.effects.spool_bandwidth``; None for keys without a schema field."""
+    ``actuators.lower.rig.effects.spool_bandwidth``; None for keys without a schema field. ``plan_schema``: the
+    rig's plan settings class (the leg's and the quadruped's share key names such as ``type`` with other
+    meanings); without it the leg's is looked up first."""
     found = _schema_path(key.split('.'))
     if found is None:
         return None
     section, field = found
-    classes = _section_classes().get(section, ())
+    classes = (plan_schema,) if section == 'plan' and plan_schema is not None else _section_classes().get(section, ())
     for cls in classes:
         meta = _describe(cls).get('.'.join(field))
         if meta is not None:
@@ -185,10 +188,12 @@ def rig_key_meta(key: str) -> dict[str, Any] | None:
     return None
 
 
-def rig_descriptor(name: str, value: Any, read_only: bool) -> tuple[Any, ParameterDescriptor]:
-    """The value to declare and the descriptor of ROS parameter ``name`` = ``rig.<key>``."""
+def rig_descriptor(name: str, value: Any, read_only: bool,
+                   plan_schema: type | None = None) -> tuple[Any, ParameterDescriptor]:
+    """The value to declare and the descriptor of ROS parameter ``name`` = ``rig.<key>`` (``plan_schema``: as
+    :func:`rig_key_meta`)."""
     key = name[len('rig.'):]
-    meta = rig_key_meta(key)
+    meta = rig_key_meta(key, plan_schema)
     ptype = Parameter.Type.from_parameter_value(value)
     parts = []
     lo = hi = None
@@ -244,9 +249,11 @@ def declare_node_parameters(node: Any, params: tuple[NodeParam, ...], overrides:
     validated from them already) and ``params``. A value of the wrong type or out of range stops the node
     naming the parameter (ConfigError)."""
     decl: list[tuple[str, Any, ParameterDescriptor]] = []
+    plan = getattr(getattr(node, 'rig', None), 'plan', None)
     for name, p in overrides.items():
         if name.startswith('rig.'):
-            value, desc = rig_descriptor(name, p.value, read_only=name not in rig_live)
+            value, desc = rig_descriptor(name, p.value, read_only=name not in rig_live,
+                                         plan_schema=type(plan) if plan is not None else None)
             decl.append((name, value, desc))
     for p in params:
         value, desc = _node_descriptor(p)
