@@ -37,11 +37,27 @@ def test_block_noise_is_the_per_sample_sequence_across_blocks_and_resets(bank_ri
     assert bank.sample(0.0, 0.0, 0.0) == _reference_sample(rng, s, 0.0, 0.0, 0.0)
 
 
+@pytest.mark.parametrize('stagger', [1, 341, SensorBank.NOISE_BLOCK - 1])
+def test_a_staggered_bank_draws_the_same_sequence(bank_rig, stagger):
+    s = bank_rig.actuators[0].sensors
+    bank = SensorBank(s, seed_offset=0, stagger=stagger)
+    rng = np.random.default_rng(s.noise_seed)
+    for k in range(2 * SensorBank.NOISE_BLOCK + 7):
+        assert bank.sample(0.01, 4e6 + k, 1e-4) == _reference_sample(rng, s, 0.01, 4e6 + k, 1e-4)
+    bank.reset()
+    rng = np.random.default_rng(s.noise_seed)
+    assert bank.sample(0.0, 0.0, 0.0) == _reference_sample(rng, s, 0.0, 0.0, 0.0)
+
+
 def test_rig_sensors_match_one_bank_per_actuator(bank_rig):
+    """Across several noise blocks, and with the banks refilling at different ticks (staggered first blocks:
+    twelve refills in one tick stalled the quadruped's realtime plant for ~5 ms)."""
     acts = bank_rig.actuators
     rig_sensors = RigSensors(acts)
+    firsts = [b._first_block for b in rig_sensors.banks]
+    assert len(set(firsts)) == len(acts) and firsts[0] == SensorBank.NOISE_BLOCK
     rngs = [np.random.default_rng(a.sensors.noise_seed + i) for i, a in enumerate(acts)]
-    for k in range(50):
+    for k in range(2 * SensorBank.NOISE_BLOCK + 7):
         pos = [0.001 * (k + i) for i in range(len(acts))]
         got = rig_sensors.sample(pos, 5e6, 2e-4)
         ref = [_reference_sample(r, a.sensors, p, 5e6, 2e-4) for r, a, p in zip(rngs, acts, pos)]

@@ -40,30 +40,36 @@ class SensorBank:
 
     The normals are drawn ``NOISE_BLOCK`` samples at a time (``standard_normal((NOISE_BLOCK, 3))`` gives the
     same numbers, in the same order, as that many calls of ``standard_normal(3)``: numpy's Generator keeps
-    no state between normals; ``tests/test_sensors_noise.py``), so a sample costs no generator call."""
+    no state between normals; ``tests/test_sensors_noise.py``), so a sample costs no generator call.
+    ``stagger``: the first block is that many samples shorter, so that the banks of a rig refill at different
+    ticks (a draw and its ``tolist`` cost ~0.2-0.4 ms per bank; twelve at once were a 5 ms stall of the
+    quadruped's realtime plant every 1024 ticks); the numbers are the same."""
 
     #: samples of noise drawn per generator call
     NOISE_BLOCK = 1024
 
-    def __init__(self, params: SensorParams, seed_offset: int = 0) -> None:
+    def __init__(self, params: SensorParams, seed_offset: int = 0, stagger: int = 0) -> None:
         self.params = params
         self._seed = params.noise_seed + seed_offset
+        self._first_block = self.NOISE_BLOCK - stagger % self.NOISE_BLOCK
         self.reset()
 
     def reset(self) -> None:
         """Restart the noise sequence from the seed."""
         self._rng = np.random.default_rng(self._seed)
-        self._block: list[list[float]] = []
-        self._next = 0
+        self._block: list[float] = []      # flat: floats are not tracked by the garbage collector (a list per
+        self._next = 0                     # sample was: 12 banks x 1024 lists in the young generations, ~1.5 ms
+        self._size = self._first_block     # collections every second in the quadruped's loop)
 
     def noise(self) -> list[float]:
         """The next sample's three standard normals (LVDT, pressure, flow)."""
         if self._next >= len(self._block):
-            self._block = self._rng.standard_normal((self.NOISE_BLOCK, 3)).tolist()
+            self._block = self._rng.standard_normal((self._size, 3)).ravel().tolist()
+            self._size = self.NOISE_BLOCK
             self._next = 0
-        n = self._block[self._next]
-        self._next += 1
-        return n
+        j = self._next
+        self._next = j + 3
+        return self._block[j:j + 3]
 
     def sample(self, position: float, pump_pressure: float, pump_flow: float) -> SensorVoltages:
         """Voltages for the true position [m], pump pressure [Pa] and pump flow [m^3/s]."""
@@ -86,7 +92,9 @@ class RigSensors:
     """
 
     def __init__(self, actuators) -> None:
-        self.banks = [SensorBank(a.sensors, seed_offset=i) for i, a in enumerate(actuators)]
+        n = len(actuators)
+        self.banks = [SensorBank(a.sensors, seed_offset=i, stagger=i * SensorBank.NOISE_BLOCK // max(n, 1))
+                      for i, a in enumerate(actuators)]
 
     def reset(self) -> None:
         for b in self.banks:

@@ -244,6 +244,9 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
             announce_ready(n)
         host.run()
         nodes[0].get_logger().info(f'container {host.profile()}')
+        if host.slow is not None:
+            for line in host.slow.lines(host.started_ns):
+                nodes[0].get_logger().info(line)
         if host.ended is not None:
             nodes[0].get_logger().info(f'{host.ended.get_name()} ended; ending the container')
         for n in nodes:

@@ -2,6 +2,7 @@
 (shared inputs, in-process routes), :class:`Host` runs one or several nodes' loops in one thread on its deadlines."""
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -530,6 +531,55 @@ TICK = object()
 FLUSH = object()
 
 
+#: environment variable: a container's loop logs each period whose work took longer than this many ms (0: off)
+SLOW_PERIOD_ENV = 'EHAS_SLOW_PERIOD_MS'
+
+
+class SlowPeriods:
+    """A diagnostic trace of :class:`Host`'s periods (``EHAS_SLOW_PERIOD_MS`` = threshold in ms, unset: off):
+    each period whose work (from the deadline's wake-up to the end of its steps and services) exceeded the
+    threshold, with the four nodes that took most of it, and each garbage collection over 0.2 ms. Read with
+    :meth:`lines` after the run (the container logs them). It found the quadruped plant's 5 ms stall every
+    1024 ticks (the twelve sensor banks' noise refills in one tick; docs/timing.md)."""
+
+    def __init__(self, threshold_ms: float) -> None:
+        import gc
+        self.threshold_ns = threshold_ms * 1e6
+        self.periods: list[tuple[int, int, int, list[tuple[int, str]]]] = []
+        self.collections: list[tuple[int, int, int]] = []
+        self._gc_start = 0
+        gc.callbacks.append(self._on_gc)
+
+    def _on_gc(self, phase: str, info: dict) -> None:
+        now = time.perf_counter_ns()
+        if phase == 'start':
+            self._gc_start = now
+        elif now - self._gc_start > 200_000:
+            self.collections.append((self._gc_start, now - self._gc_start, int(info['generation'])))
+
+    def begin(self, host: 'Host') -> tuple[list[int], int]:
+        sp = host.spinner
+        return [a + b for a, b in zip(sp.busy_ns, host.step_ns)], sp.service_ns
+
+    def end(self, host: 'Host', woke_ns: int, before: tuple[list[int], int]) -> None:
+        took = time.perf_counter_ns() - woke_ns
+        if took > self.threshold_ns:
+            sp = host.spinner
+            per = sorted(((a + b - c, host.nodes[i].get_name()) for i, (a, b, c)
+                          in enumerate(zip(sp.busy_ns, host.step_ns, before[0]))), reverse=True)[:4]
+            self.periods.append((woke_ns, took, sp.service_ns - before[1], per))
+
+    def lines(self, started_ns: int) -> list[str]:
+        """The trace as log lines (times from ``started_ns``); stops the collection watch."""
+        import gc
+        gc.callbacks[:] = [c for c in gc.callbacks if getattr(c, '__self__', None) is not self]
+        out = [f'slow period at {(t - started_ns) / 1e9:.3f} s: {took / 1e6:.2f} ms (services {svc / 1e6:.2f}); '
+               + ', '.join(f'{name} {ns / 1e6:.2f}' for ns, name in per) for t, took, svc, per in self.periods]
+        out += [f'garbage collection (generation {gen}) at {(t - started_ns) / 1e9:.3f} s: {took / 1e6:.2f} ms'
+                for t, took, gen in self.collections]
+        return out
+
+
 class Host:
     """One thread serving several nodes (or one): their subscriptions through one :class:`FastSpin`, and
     their loops (generators from ``node.loop()``) cooperatively.
@@ -561,6 +611,7 @@ class Host:
         self.step_ns = [0] * len(self.nodes)   # time in each node's loop (perf_counter_ns)
         self.wait_ns = 0                       # sleeping to deadlines and blocking for messages
         self.started_ns = 0
+        self.slow: SlowPeriods | None = None    # the EHAS_SLOW_PERIOD_MS trace of the last run, if asked for
 
     def run(self, period: float | None = None) -> None:
         tasks: list[tuple[int, Any]] = []
@@ -593,6 +644,8 @@ class Host:
                 tasks.append((i, gen))
         if period is None:
             period = min((float(getattr(self.nodes[i], 'tick', 1e-3)) for i, _ in tasks), default=1e-3)
+        threshold = float(os.environ.get(SLOW_PERIOD_ENV, '0') or 0)
+        self.slow = trace = SlowPeriods(threshold) if threshold > 0 else None
         state: dict[int, Any] = {}         # task -> what it waits for (a float deadline of a poll, or TICK/FLUSH)
         seen: dict[int, int] = {}          # task -> its node's taken count when it yielded
         sp = self.spinner
@@ -641,9 +694,11 @@ class Host:
                     deadlines = Deadlines(period)
                 t0 = time.perf_counter_ns()
                 ok = deadlines.wait()
-                self.wait_ns += time.perf_counter_ns() - t0
+                woke = time.perf_counter_ns()
+                self.wait_ns += woke - t0
                 self.periods += 1
                 self.missed += not ok
+                before = trace.begin(self) if trace is not None else None
                 sp.spin_once(0.0, serve=False)
                 for t, g in ticking:
                     if not step(t, g, ok):
@@ -653,6 +708,8 @@ class Host:
                 # push the next tick past its deadline; without slack for SERVICE_OVERDUE_S, anyway
                 if sp.serve_due() and (deadlines.slack() > SERVICE_SLACK_S or sp.serve_overdue()):
                     sp.serve()
+                if trace is not None:
+                    trace.end(self, woke, before)
                 if not running():
                     return
             else:
