@@ -351,20 +351,6 @@ def _rk4_step(x: np.ndarray, u: float, p: np.ndarray, h: float, g: np.ndarray, k
     g[1] = gq
 
 
-@njit(cache=True, nogil=True)
-def _after_step(x: np.ndarray, p: np.ndarray) -> None:
-    """Pressure floor, and the Karnopp stick [A]: in the band with net force below breakaway, at rest."""
-    if x[2] < p[_PMIN]:
-        x[2] = p[_PMIN]
-    if x[3] < p[_PMIN]:
-        x[3] = p[_PMIN]
-    if abs(x[1]) < p[_VSTICK]:
-        f_net = (x[2] * p[_CAP_AREA] - x[3] * p[_ROD_AREA] - (p[_SPRING_RATE] * x[0] + p[_SPRING_PRELOAD])
-                 + _end_stop(x[0], 0.0, p))
-        if abs(f_net) <= p[_FS]:
-            x[1] = 0.0
-
-
 #: watched quantities of :func:`_watched` (the switching surfaces of the right-hand side)
 _W_VELOCITY, _W_OVERLAP_HI, _W_OVERLAP_LO, _W_SPOOL_ZERO, _W_STOP_LOW, _W_STOP_HIGH, _W_BREAKAWAY = 0, 1, 2, 3, 4, 5, 6
 #: event location: the crossing's step fraction to this width, in at most this many re-steps [A]
@@ -400,6 +386,18 @@ def _watched(x: np.ndarray, p: np.ndarray, which: int) -> float:
 
 
 @njit(cache=True, nogil=True)
+def _after_step(x: np.ndarray, p: np.ndarray) -> None:
+    """Pressure floor, and the Karnopp stick [A]: in the band with net force below breakaway, at rest."""
+    if x[2] < p[_PMIN]:
+        x[2] = p[_PMIN]
+    if x[3] < p[_PMIN]:
+        x[3] = p[_PMIN]
+    if abs(x[1]) < p[_VSTICK]:
+        if abs(_net_force(x, p)) <= p[_FS]:
+            x[1] = 0.0
+
+
+@njit(cache=True, nogil=True)
 def _switch_fraction(x0: np.ndarray, x1: np.ndarray, p: np.ndarray) -> tuple[float, int]:
     """(fraction of the step at which the first switching surface was crossed, which one), or (1, -1).
 
@@ -411,24 +409,12 @@ def _switch_fraction(x0: np.ndarray, x1: np.ndarray, p: np.ndarray) -> tuple[flo
     """
     theta = 1.0
     which = -1
-    v0, v1 = x0[1], x1[1]
-    if (v0 > 0.0 and v1 < 0.0) or (v0 < 0.0 and v1 > 0.0):
-        theta = v0 / (v0 - v1)
-        which = _W_VELOCITY
-    ov = p[_OVERLAP]
-    for w in (_W_OVERLAP_HI, _W_OVERLAP_LO, _W_SPOOL_ZERO):
-        edge = ov if w == _W_OVERLAP_HI else (-ov if w == _W_OVERLAP_LO else 0.0)
-        a, b = x0[4] - edge, x1[4] - edge
+    for w in range(_W_BREAKAWAY):
+        a, b = _watched(x0, p, w), _watched(x1, p, w)
         if ((a > 0.0 and b < 0.0) or (a < 0.0 and b > 0.0)) and a / (a - b) < theta:
             theta = a / (a - b)
             which = w
-    for w in (_W_STOP_LOW, _W_STOP_HIGH):
-        edge = 0.0 if w == _W_STOP_LOW else p[_STROKE]
-        a, b = x0[0] - edge, x1[0] - edge
-        if ((a > 0.0 and b < 0.0) or (a < 0.0 and b > 0.0)) and a / (a - b) < theta:
-            theta = a / (a - b)
-            which = w
-    if v0 == 0.0:                       # stuck: the breakaway
+    if x0[1] == 0.0:                    # stuck: the breakaway
         a, b = _watched(x0, p, _W_BREAKAWAY), _watched(x1, p, _W_BREAKAWAY)
         if a < 0.0 < b and a / (a - b) < theta:
             theta = a / (a - b)
