@@ -186,3 +186,63 @@ def test_monitor_runs_on_the_python_loop():
     """With a condition monitor simulate() takes the Python loop (the compiled loop has no monitor)."""
     assert cl.compiled_support(BENCH, monitor=object()) is not None
     assert cl.compiled_support(BENCH) is None
+
+
+@pytest.fixture(scope='module')
+def bank():
+    return load_rig('bench_bank').with_overrides({'bank.valves': 5}).with_options(controller='osffpi', cycles=0.3)
+
+
+def test_bank_threads_give_the_numbers_of_one(bank):
+    """The independent benches split over 1, 2, 3 and 5 threads: every column of every actuator the same bytes,
+    and those of the Python loop; the objects end in the same state."""
+    ref = simulate(bank, compiled=False)
+    for threads in (1, 2, 3, 5):
+        got = simulate(bank, threads=threads)
+        assert got.meta['threads'] == threads
+        assert _same(ref, got) == [], threads
+    assert simulate(bank, threads=99).meta['threads'] == 5, 'at most one thread per actuator'
+    assert cl.bench_groups(12, 2) == [(0, 6), (6, 12)] and cl.bench_groups(5, 2) == [(0, 2), (2, 5)]
+    from ehas_bringup.offline.simulator import build_loop
+    assert cl.loop_threads(build_loop(load_rig('serial_leg')), 4) == 1, 'a coupled plant runs in one'
+
+
+_BENCH_AGEING, _SENSOR_ROWS = cl._bench_ageing, cl._sensor_rows
+
+
+def _poison(monkeypatch, plant_tick=None, sensor=None):
+    """A NaN mass of actuator 1 from ``plant_tick`` on (its ageing table), a NaN LVDT normal ``sensor`` = (i, k)."""
+    good_ageing, good_rows = _BENCH_AGEING, _SENSOR_ROWS
+
+    def ageing(plants, n, nsub):
+        aged, age = good_ageing(plants, n, nsub)
+        if plant_tick is None:
+            return aged, age
+        aged = np.zeros(len(plants), dtype=np.bool_)
+        aged[1] = True
+        age = np.repeat(np.array([p.params for p in plants])[:, None, :], n, axis=1)
+        age[1, plant_tick:, 2] = float('nan')     # the moving mass
+        return aged, age
+
+    def rows(rig, n):
+        noise, sens = good_rows(rig, n)
+        if sensor is not None:
+            noise[sensor[0], sensor[1], 0] = float('nan')
+        return noise, sens
+    monkeypatch.setattr(cl, '_bench_ageing', ageing)
+    monkeypatch.setattr(cl, '_sensor_rows', rows)
+
+
+@pytest.mark.parametrize('threads', [1, 2, 5])
+def test_bank_threads_raise_the_first_failure_of_one_pass(monkeypatch, bank, threads):
+    """Failures in two threads' actuators at one tick: the error a single pass meets first (sensing before the
+    plant step, then actuator order), whatever the split."""
+    _poison(monkeypatch, plant_tick=50)
+    with pytest.raises(SimulationError, match=r'non-finite at t = 0\.051000 s \(actuator 1\)'):
+        simulate(bank, threads=threads)
+    _poison(monkeypatch, plant_tick=50, sensor=(4, 50))
+    with pytest.raises(SimulationError, match='sensor voltage is not finite at tick 50'):
+        simulate(bank, threads=threads)
+    _poison(monkeypatch, plant_tick=50, sensor=(4, 51))
+    with pytest.raises(SimulationError, match=r'\(actuator 1\)'):
+        simulate(bank, threads=threads)

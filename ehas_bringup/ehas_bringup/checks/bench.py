@@ -255,8 +255,8 @@ def _breakdown(rig, run) -> dict[str, float]:
         st = [cs.copy()]
 
         def loop_chunk(k0, k1):
-            cl.bench_loop(k0, k1, dt, X, P, AUX, plant.substep, nsub, wiring, aged, age, noise, sens, io, dtab, kinds,
-                          fbp, ffp, st[0], negate, vmax, S, A, status)
+            cl.bench_loop(k0, k1, 0, X.shape[0], dt, X, P, AUX, plant.substep, nsub, wiring, aged, age, noise, sens,
+                          io, dtab, kinds, fbp, ffp, st[0], negate, vmax, S, A, status)
 
         def restore(s):
             X[:], AUX[:] = s[0], s[1]
@@ -328,10 +328,14 @@ def _bank_scaling(seconds: float, lines: list[str]) -> dict[str, Any] | None:
     for nv in (1, 2, 4, 8, 12):
         r = base.with_overrides({'bank.valves': nv}).with_options(controller='osffpi', cycles=max(1.0, seconds))
         simulate(r.with_options(cycles=0.1)), simulate(r.with_options(cycles=0.1), compiled=False)
-        comp = simulate(r).meta['realtime_factor']
+        run = simulate(r)
+        comp, threads = run.meta['realtime_factor'], run.meta['threads']
+        one = simulate(r, threads=1).meta['realtime_factor'] if threads > 1 else comp
         py = simulate(r, compiled=False).meta['realtime_factor']
-        out[str(nv)] = {'compiled_x_realtime': comp, 'python_x_realtime': py}
-        lines.append(f'  bench_bank N = {nv:2d} valves (osffpi): compiled {comp:7.1f}x  python {py:6.1f}x real time')
+        out[str(nv)] = {'compiled_x_realtime': comp, 'threads': threads, 'compiled_one_thread_x_realtime': one,
+                        'python_x_realtime': py}
+        lines.append(f'  bench_bank N = {nv:2d} valves (osffpi): compiled {comp:7.1f}x ({threads} thread'
+                     f'{"s" if threads > 1 else ""}; one thread {one:6.1f}x)  python {py:6.1f}x real time')
     out['targets'] = {'one_valve_x': 200.0, 'twelve_valves_x': 20.0}
     return out
 

@@ -36,8 +36,11 @@ controller input or output, plant state) stop the compiled loop at the same tick
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 
 import numpy as np
 from numba import njit
@@ -208,26 +211,30 @@ def _io_output(command, vmax, dac_lsb, dac_top):
 
 
 @njit(**JIT_OPTIONS)
-def _sense_and_control(k, dt, pos, pp_true, qp_true, noise, sens, io, dem, kinds, fbp, ffp, cs, negate, vmax,
-                       coil, S, A, cmd):
-    """Stages 2-6 of tick k for every actuator (module docstring); fills S[k], A[k] except the truth. Returns a code."""
-    na = pos.shape[0]
+def _sense_and_control(k, dt, i0, i1, pos, pp_true, qp_true, noise, sens, io, dem, kinds, fbp, ffp, cs, negate,
+                       vmax, coil, S, A, cmd, status):
+    """Stages 2-6 of tick k for the actuators i0 <= i < i1 (module docstring); fills A[k] except the truth, and
+    S[k] with the pump channels where i0 = 0. Returns a code (``status[2]`` the actuator, -1 the pump channels)."""
+    na = sens.shape[0]
     adc_lsb, adc_top, dac_lsb, dac_top = io[0], io[1], io[2], io[3]
-    # 2. sensor voltages: every bank draws its three normals; the pump channels come from bank 0
-    s0 = sens[0]
-    vp = FULL_SCALE * (pp_true + s0[5] * noise[0, k, 1]) / s0[4]
-    vq = FULL_SCALE * (qp_true + s0[7] * noise[0, k, 2]) / s0[6]
-    if vp - vp != 0.0 or vq - vq != 0.0:
-        return BAD_SENSOR
-    # 3. A/D: the pump channels scaled by the last actuator's sensor parameters (RigIO)
-    sl = sens[na - 1]
-    qv = quantize_kernel(vp, adc_lsb, adc_top)
-    S[k, 0] = k * dt
-    S[k, 1] = qv * sl[4] / FULL_SCALE
-    S[k, 2] = quantize_kernel(vq, adc_lsb, adc_top) * sl[6] / FULL_SCALE
-    S[k, 3] = pp_true
-    S[k, 4] = qp_true
-    for i in range(na):
+    if i0 == 0:
+        # 2. sensor voltages: every bank draws its three normals; the pump channels come from bank 0
+        s0 = sens[0]
+        vp = FULL_SCALE * (pp_true + s0[5] * noise[0, k, 1]) / s0[4]
+        vq = FULL_SCALE * (qp_true + s0[7] * noise[0, k, 2]) / s0[6]
+        if vp - vp != 0.0 or vq - vq != 0.0:
+            status[2] = -1
+            return BAD_SENSOR
+        # 3. A/D: the pump channels scaled by the last actuator's sensor parameters (RigIO)
+        sl = sens[na - 1]
+        qv = quantize_kernel(vp, adc_lsb, adc_top)
+        S[k, 0] = k * dt
+        S[k, 1] = qv * sl[4] / FULL_SCALE
+        S[k, 2] = quantize_kernel(vq, adc_lsb, adc_top) * sl[6] / FULL_SCALE
+        S[k, 3] = pp_true
+        S[k, 4] = qp_true
+    for i in range(i0, i1):
+        status[2] = i
         s = sens[i]
         lv = s[0] + (s[1] - s[0]) * (pos[i] + s[3] * noise[i, k, 0]) / s[2]
         if lv - lv != 0.0:
@@ -260,13 +267,16 @@ def _sense_and_control(k, dt, pos, pp_true, qp_true, noise, sens, io, dem, kinds
 
 
 @njit(**JIT_OPTIONS)
-def bench_loop(k0, k1, dt, X, P, AUX, h, nsub, wiring, aged, AGE, noise, sens, io, dem, kinds, fbp, ffp, cs,
+def bench_loop(k0, k1, i0, i1, dt, X, P, AUX, h, nsub, wiring, aged, AGE, noise, sens, io, dem, kinds, fbp, ffp, cs,
                negate, vmax, S, A, status):
-    """Ticks k0 <= k < k1 of independent proportional valve-cylinder-pump actuators (``BenchPlant``).
+    """Ticks k0 <= k < k1 of the independent proportional valve-cylinder-pump actuators i0 <= i < i1
+    (``BenchPlant``; the shared columns ``S`` where i0 = 0).
 
-    ``X`` (na, 6), ``P`` (na, 41), ``AUX`` (na, 3): each :class:`~ehas_plant.physics.cylinder_plant.CylinderPlant`'s
+    ``X`` (na, 6), ``P`` (na, 42), ``AUX`` (na, 3): each :class:`~ehas_plant.physics.cylinder_plant.CylinderPlant`'s
     state, parameters and outputs, in place; ``AGE[i, k]`` the parameters of tick k where ``aged[i]``.
-    ``status`` receives (code, tick, actuator) on a failure; returns the ticks run.
+    ``status`` receives (code, tick, actuator) on a failure; returns the ticks run. The actuators of a
+    ``BenchPlant`` share nothing but the record of actuator 0's pump, so disjoint ranges may run at once
+    (:func:`run_columns`' threads) with the numbers of one call over all of them.
     """
     na = X.shape[0]
     pos = np.empty(na)
@@ -274,15 +284,15 @@ def bench_loop(k0, k1, dt, X, P, AUX, h, nsub, wiring, aged, AGE, noise, sens, i
     cmd = np.empty(10)
     for k in range(k0, k1):
         # 1. plant outputs at t_k (pump: actuator 0's, as BenchPlant.outputs)
-        for i in range(na):
+        for i in range(i0, i1):
             pos[i] = X[i, 0]
-        code = _sense_and_control(k, dt, pos, AUX[0, 0], AUX[0, 2], noise, sens, io, dem, kinds, fbp, ffp, cs,
-                                  negate, vmax, coil, S, A, cmd)
+        code = _sense_and_control(k, dt, i0, i1, pos, AUX[0, 0], AUX[0, 2], noise, sens, io, dem, kinds, fbp, ffp,
+                                  cs, negate, vmax, coil, S, A, cmd, status)
         if code != OK:
             status[0] = code
             status[1] = k
             return k - k0
-        for i in range(na):
+        for i in range(i0, i1):
             row = A[k, i]
             row[15] = X[i, 0]
             row[16] = X[i, 1]
@@ -290,7 +300,7 @@ def bench_loop(k0, k1, dt, X, P, AUX, h, nsub, wiring, aged, AGE, noise, sens, i
             row[18] = X[i, 3]
             row[19] = X[i, 4]
         # 7. plant advance, the coil held over the tick
-        for i in range(na):
+        for i in range(i0, i1):
             if aged[i]:
                 P[i, :] = AGE[i, k]
             if not advance(X[i], wiring[i] * coil[i], P[i], h, nsub, AUX[i]):
@@ -315,8 +325,8 @@ def leg_loop(k0, k1, dt, x, pcoil, ap, sp, mp, mkind, h, nsteps, step_limit, pau
     pts = np.empty((11, 2))
     mech = np.empty(M.shape[1])
     for k in range(k0, k1):
-        code = _sense_and_control(k, dt, x[:na], paux[0], paux[1], noise, sens, io, dem, kinds, fbp, ffp, cs,
-                                  negate, vmax, coil, S, A, cmd)
+        code = _sense_and_control(k, dt, 0, na, x[:na], paux[0], paux[1], noise, sens, io, dem, kinds, fbp, ffp, cs,
+                                  negate, vmax, coil, S, A, cmd, status)
         if code != OK:
             status[0] = code
             status[1] = k
@@ -406,6 +416,14 @@ def _controller_rows(controllers):
     return kinds, fbp, ffp, cs, negate, vmax
 
 
+@njit(**JIT_OPTIONS)
+def accumulated_time(t: float, step: float, n: int) -> float:
+    """``t`` after ``n`` additions of ``step``: the plant's clock as ``n`` calls of its ``advance`` leave it."""
+    for _ in range(n):
+        t += step
+    return t
+
+
 def _bench_ageing(plants: list[CylinderPlant], n: int, nsub: int) -> tuple[np.ndarray, np.ndarray]:
     """(aged flags, per-tick parameter vectors) at each plant's accumulated time, as ``CylinderPlant.advance``."""
     aged = np.array([p.ageing is not None for p in plants], dtype=np.bool_)
@@ -446,8 +464,37 @@ def _raise(status: np.ndarray, rig, lp, k_fail: int) -> None:
     raise SimulationError(f'plant state became non-finite at t = {(k + 1) * lp.dt:.6f} s (actuator {i})')
 
 
-def run_columns(rig, *, progress: bool = False):
-    """Run ``rig`` compiled; return (column names, array (n, columns), wall seconds, the loop objects)."""
+def default_threads(actuators: int) -> int:
+    """Threads of a bench rig's compiled loop: one per actuator up to the cores this process may use."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:   # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(actuators, cores))
+
+
+def loop_threads(lp, threads: int | None) -> int:
+    """Threads the compiled loop of ``lp`` (a :class:`~ehas_bringup.offline.simulator.RigLoop`) runs in: a bench
+    rig's ``threads`` (None: :func:`default_threads`) up to one per actuator; a coupled plant one."""
+    if not isinstance(lp.plant, BenchPlant):
+        return 1
+    na = len(lp.controllers)
+    return max(1, min(na, default_threads(na) if threads is None else threads))
+
+
+def bench_groups(actuators: int, threads: int) -> list[tuple[int, int]]:
+    """``threads`` (at most one per actuator) contiguous ranges [i0, i1) covering the actuators, as even as may be."""
+    m = max(1, min(threads, actuators))
+    edges = [round(j * actuators / m) for j in range(m + 1)]
+    return [(edges[j], edges[j + 1]) for j in range(m)]
+
+
+def run_columns(rig, *, progress: bool = False, threads: int | None = None):
+    """Run ``rig`` compiled; return (column names, array (n, columns), wall seconds, the loop objects).
+
+    ``threads``: a bench rig's independent actuators split into that many ranges, each run through every tick
+    by its own thread (the kernels release the GIL); the numbers are those of one thread. None: one per
+    actuator up to the usable cores (:func:`default_threads`). The coupled leg and quadruped run in one."""
     from .simulator import COLUMNS, build_loop, column_names, tick_count
     lp = build_loop(rig)
     plant, dt = lp.plant, lp.dt
@@ -457,8 +504,9 @@ def run_columns(rig, *, progress: bool = False):
     noise, sens = _sensor_rows(rig, n)
     io = _io_row(rig.io)
     kinds, fbp, ffp, cs, negate, vmax = _controller_rows(lp.controllers)
-    S = np.empty((n, N_SHARED_COLS))
-    A = np.empty((n, na, N_ACT_COLS))
+    # column-major, so that every recorded column is a contiguous view (no copy per column)
+    S = np.empty((n, N_SHARED_COLS), order='F')
+    A = np.empty((n, na, N_ACT_COLS), order='F')
     status = np.zeros(3, dtype=np.int64)
     chunk = 1000 if progress else max(n, 1)
     if isinstance(plant, BenchPlant):
@@ -473,32 +521,46 @@ def run_columns(rig, *, progress: bool = False):
         AUX = np.array([a.aux for a in acts])
         aged, age = _bench_ageing(acts, n, nsub)
         wiring = np.array([a.wiring for a in acts])
-        for k0 in range(0, n, chunk):
-            k1 = min(n, k0 + chunk)
-            ran = bench_loop(k0, k1, dt, X, P, AUX, acts[0].substep, nsub, wiring, aged, age, noise, sens, io, dem,
-                             kinds, fbp, ffp, cs, negate, vmax, S, A, status)
-            if status[0] != OK:
-                _raise(status, rig, lp, k0 + ran)
-            if progress:
-                sys.stderr.write(f'\rsim {rig.name} {rig.controller.type} {rig.frequency:g} Hz (compiled): '
-                                 f'{k1 * dt:.1f}/{n * dt:.1f} s')
+        groups = bench_groups(na, loop_threads(lp, threads))
+        statuses = [np.zeros(3, dtype=np.int64) for _ in groups]
+
+        def ticks(j: int, k0: int, k1: int) -> int:
+            i0, i1 = groups[j]
+            return bench_loop(k0, k1, i0, i1, dt, X, P, AUX, acts[0].substep, nsub, wiring, aged, age, noise, sens,
+                              io, dem, kinds, fbp, ffp, cs, negate, vmax, S, A, statuses[j])
+
+        with ThreadPoolExecutor(len(groups)) if len(groups) > 1 else nullcontext() as pool:
+            for k0 in range(0, n, chunk):
+                k1 = min(n, k0 + chunk)
+                if pool is None:
+                    ticks(0, k0, k1)
+                else:
+                    list(pool.map(ticks, range(len(groups)), [k0] * len(groups), [k1] * len(groups)))
+                failed = [st for st in statuses if st[0] != OK]
+                if failed:
+                    # the first failure a single pass would meet: the earliest tick, sensing and control before
+                    # the plant step, then actuator order
+                    first = min(failed, key=lambda st: (int(st[1]), int(st[0] == BAD_PLANT), int(st[2])))
+                    _raise(first, rig, lp, int(first[1]))
+                if progress:
+                    sys.stderr.write(f'\rsim {rig.name} {rig.controller.type} {rig.frequency:g} Hz (compiled): '
+                                     f'{k1 * dt:.1f}/{n * dt:.1f} s')
         for i, a in enumerate(acts):   # the objects end where the Python loop leaves them
             a.x[:], a.params[:], a.aux[:] = X[i], P[i], AUX[i]
-            for _ in range(n):   # the plant's own accumulated time, as n calls of CylinderPlant.advance
-                a.time += nsub * a.substep
-        M = np.empty((n, 0))
-        tdem = np.empty((n, 0))
+            a.time = accumulated_time(a.time, nsub * a.substep, n)
+        M = np.empty((n, 0), order='F')
+        tdem = np.empty((n, 0), order='F')
         mech_ch: tuple[str, ...] = ()
     else:
         motion = lp.motion
         dem = np.empty((n, na, 4))
-        tdem = np.empty((n, len(motion.task_channels)))
+        tdem = np.empty((n, len(motion.task_channels)), order='F')
         for k in range(n):
             d, td = motion.sample(k * dt)
             dem[k] = np.reshape(d, (na, 4))
             tdem[k] = td
         mech_ch = tuple(plant.channels)
-        M = np.empty((n, len(mech_ch)))
+        M = np.empty((n, len(mech_ch)), order='F')
         nsteps = int(round(dt / plant.substep))
         aged, age = _leg_ageing(plant, n, nsteps)
         for k0 in range(0, n, chunk):
@@ -510,8 +572,7 @@ def run_columns(rig, *, progress: bool = False):
                 _raise(status, rig, lp, k0 + ran)
             if progress:
                 sys.stderr.write(f'\rsim {rig.name} {rig.controller.type} (compiled): {k1 * dt:.1f}/{n * dt:.1f} s')
-        for _ in range(n):
-            plant.time += nsteps * plant.substep
+        plant.time = accumulated_time(plant.time, nsteps * plant.substep, n)
     if progress:
         sys.stderr.write('\n')
     for c, row in zip(lp.controllers, cs):
@@ -527,22 +588,25 @@ def run_columns(rig, *, progress: bool = False):
         cols = {c: np.ascontiguousarray(shared[c] if c in shared else per[c]) for c in names}
     else:
         names = column_names(rig, task_channels, mech_ch, task_meas)
-        blocks = [S, A.reshape(n, na * N_ACT_COLS), tdem]
+        series = [S[:, j] for j in range(N_SHARED_COLS)]
+        series += [A[:, i, j] for i in range(na) for j in range(N_ACT_COLS)]
+        series += [tdem[:, j] for j in range(tdem.shape[1])]
         if task is not None:
             y = A[:, :, 4]
-            blocks.append(np.array([task.forward(y[k]) for k in range(n)]).reshape(n, len(task_meas)))
-        blocks.append(M)
-        out = np.concatenate(blocks, axis=1)
-        cols = {c: out[:, j].copy() for j, c in enumerate(names)}
+            fk = np.asfortranarray(np.array([task.forward(y[k]) for k in range(n)]).reshape(n, len(task_meas)))
+            series += [fk[:, j] for j in range(fk.shape[1])]
+        series += [M[:, j] for j in range(M.shape[1])]
+        cols = dict(zip(names, series, strict=True))
     wall = time.perf_counter() - started
     return cols, wall, lp
 
 
-def simulate_compiled(rig, *, progress: bool = False):
-    """:func:`ehas_bringup.offline.simulator.simulate` through the compiled loop (a :class:`RunData`, the same columns)."""
+def simulate_compiled(rig, *, progress: bool = False, threads: int | None = None):
+    """:func:`ehas_bringup.offline.simulator.simulate` through the compiled loop (a :class:`RunData`, the same columns;
+    ``threads`` as :func:`run_columns`)."""
     from .simulator import RunData, tick_count
-    cols, wall, _lp = run_columns(rig, progress=progress)
+    cols, wall, lp = run_columns(rig, progress=progress, threads=threads)
     n = tick_count(rig)
     meta = {'wall_time_s': wall, 'realtime_factor': n * rig.timing.tick / wall if wall > 0 else float('inf'),
-            'loop': 'compiled'}
+            'loop': 'compiled', 'threads': loop_threads(lp, threads)}
     return RunData(cols, rig, meta)

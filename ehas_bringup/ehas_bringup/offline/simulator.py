@@ -143,18 +143,20 @@ def tick_count(rig: Rig) -> int:
 
 
 def simulate(rig: Rig, *, progress: bool = False, monitor: ConditionMonitor | None = None,
-             compiled: bool = True) -> RunData:
+             compiled: bool = True, threads: int | None = None) -> RunData:
     """Run the rig's loop offline for its cycles from rest.
 
     ``monitor``: a :class:`~ehas_control.monitoring.monitor.ConditionMonitor` fed every tick as the
     controller node feeds it (one-actuator rigs); its per-cycle statuses land in ``meta['condition']``.
     ``compiled``: run the ticks in one compiled loop (:mod:`ehas_bringup.offline.compiled_loop`, the same columns
     bit for bit) where it supports the rig and no monitor is given; ``False``: the Python loop (the reference).
+    ``threads``: of the compiled loop of a rig of independent benches (None: one per actuator up to the usable
+    cores; the same numbers with any count; :func:`~ehas_bringup.offline.compiled_loop.run_columns`).
     """
     if compiled:
         from .compiled_loop import compiled_support, simulate_compiled
         if compiled_support(rig, monitor) is None:
-            return simulate_compiled(rig, progress=progress)
+            return simulate_compiled(rig, progress=progress, threads=threads)
     if len(rig.actuators) == 1 and rig.plan is None:
         return _simulate_bench(rig, progress=progress, monitor=monitor)
     if monitor is not None:
