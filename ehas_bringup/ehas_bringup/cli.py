@@ -130,9 +130,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from .analysis.run import condition_summary, condition_trend, monitored
     from .offline.simulator import evaluate, simulate
     rig = _rig_from_args(args)
-    run = simulate(rig, progress=not args.json)
+    if args.threads is not None and args.threads < 1:
+        raise RigError(f'--threads {args.threads}: must be at least 1')
+    run = simulate(rig, progress=not args.json, threads=args.threads)
     res = evaluate(run)
     res['realtime_factor'] = run.meta['realtime_factor']
+    res['threads'] = run.meta.get('threads', 1)
     if monitored(rig):       # the one-valve bench: its sinusoid's amplitude and condition monitor
         res['amplitude_m'] = rig.demand.amplitude
         res['condition'] = condition_summary(condition_trend(run))
@@ -597,6 +600,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser('sim', help='offline simulation on the same tick sequence as the graph')
     _add_run_options(p)
+    p.add_argument('--threads', type=int, help='threads of the compiled loop of a rig of independent benches '
+                                               '(bench_bank; default one per actuator up to the usable cores; '
+                                               'the same numbers with any count)')
     p.set_defaults(func=cmd_sim)
 
     p = sub.add_parser('report', help='thesis Table 3.4 on the emulated rig (a leg rig: Table 4.1), with plots')
