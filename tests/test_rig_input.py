@@ -150,3 +150,8 @@ def test_analysis_reads_the_rig_from_a_params_file_with_per_node_sections(tmp_pa
     monkeypatch.setattr(mcap_reader, 'rig_description', lambda _p: None)
     got = analysis._rig_of_run(tmp_path / 'run.mcap')
     assert got.controller.type == 'pi' and got.demand.frequency == 2.0
+
+
+def test_sim_threads_below_one_is_refused(capsys):
+    code, err = _cli(capsys, 'sim', '--rig', 'bench_bank', '--cycles', '0.1', '--threads', '0')
+    assert code == 2 and '--threads 0: must be at least 1' in err and 'Traceback' not in err
