@@ -38,7 +38,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import yaml
 from ehas_plant.errors import RigError
@@ -485,8 +485,11 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
               duration: float | None = None, progress: bool = True, rt_priority: int | None = None,
               stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None,
               message_path: str | None = None, recorder: Mapping[str, Any] | None = None,
-              transport: str | None = None, intra_process: bool = True) -> RunResult:
+              transport: str | None = None, intra_process: bool = True,
+              on_started: Callable[[], None] | None = None) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return.
+
+    ``on_started``: called once every process is started (the CLI imports its analysis meanwhile).
 
     ``transport`` (:data:`TRANSPORTS`, default :data:`DEFAULT_TRANSPORT`): the nodes' Fast DDS transports on
     one host (a ``placement`` sets its own).
@@ -569,6 +572,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             logs[s.name] = open(run_dir / 'logs' / f'{s.name}.log', 'wb')
             procs[s.name] = subprocess.Popen(prefix + cmd, stdout=logs[s.name], stderr=subprocess.STDOUT,
                                              env=node_env, preexec_fn=_child_setup, cwd=run_dir)
+        if on_started is not None and not stops.received:
+            on_started()
         if progress and not stops.received:
             sys.stderr.write(f'run: {len(nodes)} nodes in {len(specs)} processes started ({mode}, {arrangement}, '
                              f'ROS_DOMAIN_ID={domain}), '
@@ -612,8 +617,9 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             for n, (t1, c1) in cpu_last.items():
                 if cpu0.get(n) is not None and t1 > t_clock:
                     cpu[n] = (c1 - cpu0[n]) / (t1 - t_clock)
-        # let the recorder take in the last tick's messages, then stop everyone (recorder last)
-        if not stops.received:
+        # let the recorder take in the last tick's messages, then stop everyone (recorder last); when every
+        # process has ended already (composed-all: the recorder wrote its file as its container ended), at once
+        if not stops.received and any(p.poll() is None for p in procs.values()):
             time.sleep(0.5)
     finally:
         try:

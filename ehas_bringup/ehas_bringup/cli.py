@@ -145,11 +145,49 @@ def cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+class _ImportMeanwhile:
+    """Import what the analysis of a run needs (numba's kernels, the simulator, pyplot: ~1.3 s here) in a thread
+    started once the graph's processes are (:func:`~ehas_bringup.bringup.run_graph`'s ``on_started``), instead of
+    before them (the first tick ~0.7 s later) or after the run; :meth:`join` before use."""
+
+    def __init__(self, plots: bool) -> None:
+        self.plots = plots
+        self.thread = None
+
+    def _work(self) -> None:
+        import importlib
+        try:
+            importlib.import_module('ehas_bringup.analysis.run')
+            if self.plots:
+                import matplotlib
+                matplotlib.use('Agg')
+                importlib.import_module('matplotlib.pyplot')
+        except Exception:  # noqa: BLE001 - the analysis' own import, after the run, says what is wrong
+            pass
+
+    def start(self) -> None:
+        import threading
+        if self.thread is None:
+            self.thread = threading.Thread(target=self._work, name='ehas-import', daemon=True)
+            self.thread.start()
+
+    def join(self) -> None:
+        if self.thread is not None:
+            self.thread.join()
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     """Bring up the rig's node graph (ros2 run), record it to MCAP, then analyse the recording."""
-    from .analysis.run import analyze
     from .bringup import run_graph
     rig = _rig_from_args(args)
+    importing = _ImportMeanwhile(not args.no_plots)
+    try:
+        return _run_and_analyze(args, rig, run_graph, importing)
+    finally:
+        importing.join()
+
+
+def _run_and_analyze(args: argparse.Namespace, rig, run_graph, importing) -> int:
     record = Path(args.record).resolve() if args.record else None
     from .hosts import parse_hosts
     placement = parse_hosts(args.hosts)
@@ -159,7 +197,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise RigError('--hosts needs --arrangement process-per-node (a composed container cannot be split)')
     options = dict(mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(), duration=args.duration,
                    progress=not args.json, arrangement=args.arrangement, message_path=args.message_path,
-                   transport=args.transport, intra_process=not args.no_intra_process)
+                   transport=args.transport, intra_process=not args.no_intra_process, on_started=importing.start)
     if placement is not None:
         with placement:
             if not args.json:
@@ -185,7 +223,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         if not is_complete(res.mcap):
             res.problems.append(f'the recording was not closed (no summary): ./ehas repair {res.mcap}')
         try:
-            ana = analyze(res.mcap)
+            importing.join()
+            from .analysis.run import analyze, load_run
+            loaded = load_run(res.mcap)          # read once, for the analysis and the plots
+            ana = analyze(res.mcap, loaded)
             out['analysis'] = ana
             text.append(format_result(ana) + format_condition(ana.get('condition', {})))
             tm = ana['timing']
@@ -203,8 +244,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                 text.append('  CPU [cores]: ' + ', '.join(f'{n} {c:.2f}' for n, c in res.cpu_per_node.items())
                             + f' (total {sum(res.cpu_per_node.values()):.2f})')
             if not args.no_plots:
-                from .analysis.run import load_run, plot_run
-                out['plots'] = plot_run(load_run(res.mcap)[0], res.run_dir)
+                from .analysis.run import plot_run
+                out['plots'] = plot_run(loaded[0], res.run_dir)
                 text.append('  plots: ' + ', '.join(out['plots']))
         except RigError as exc:
             res.problems.append(f'analysis failed: {exc}')
@@ -217,13 +258,14 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_analyze(args: argparse.Namespace) -> int:
     """Indices, timing figures and plots from a recorded run."""
     from .analysis.run import analyze, load_run, plot_run
-    res = analyze(args.mcap)
+    loaded = load_run(args.mcap)
+    res = analyze(args.mcap, loaded)
     text = format_result(res) + '\n  timing: ' + ', '.join(
         f'{k} {v:.3f}' if isinstance(v, float) else f'{k} {v}' for k, v in res['timing'].items())
     text += format_condition(res.get('condition', {}), too_few=True)
     if not args.no_plots:
         out = Path(args.out) if args.out else Path(args.mcap).resolve().parent
-        res['plots'] = plot_run(load_run(args.mcap)[0], out)
+        res['plots'] = plot_run(loaded[0], out)
         text += '\n  plots: ' + ', '.join(res['plots'])
     _emit(res, args.json, text)
     return 0

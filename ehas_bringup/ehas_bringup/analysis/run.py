@@ -12,13 +12,15 @@ from typing import Any
 import numpy as np
 from ehas_plant.errors import RigError
 from ehas_plant.rig.description import rig_from_dict
+from ehas_plant.runtime.channel_codec import ChannelCodec, parse_joint_state
+from ehas_plant.runtime.message_guard import Rejected
 from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_TASK_DEMAND,
                                        TOPIC_TASK_MEASURED, command_topic,
                                        parameters_to_raw)
 
 from ehas_control.monitoring.monitor import ConditionMonitor, ConditionStatus, demand_phase
 
-from ..recording.mcap_reader import read_messages
+from ..recording.mcap_reader import read_raw_messages
 from ..offline.simulator import RunData, column_names, evaluate
 
 __all__ = ['AnalysisError', 'load_run', 'timing_figures', 'analyze', 'plot_run', 'condition_trend']
@@ -70,14 +72,30 @@ def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
     log_times: dict[str, dict[int, int]] = {v: {} for v in topics.values()}
     counts = {v: 0 for v in topics.values()}
     channel_names: dict[str, list[str]] = {}
-    for topic, _type, log_ns, msg in read_messages(mcap, topics=list(topics)):
-        key = topics[topic]
-        st = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        rows[key][st] = list(msg.position)
-        log_times[key][st] = log_ns
+    # every rig topic is a JointState with the run's fixed channel names: its first message read in full, the
+    # rest by that layout (ChannelCodec: two struct reads a message, ~10x cheaper than an rclpy message object)
+    codecs: dict[str, ChannelCodec] = {}
+    for raw in read_raw_messages(mcap, topics=list(topics)):
+        key = topics[raw.topic]
+        try:
+            codec = codecs.get(key)
+            if codec is None:
+                first = parse_joint_state(raw.data, raw.topic)
+                codec = codecs[key] = ChannelCodec(first.name, raw.topic)
+                channel_names[key] = list(first.name)
+            try:
+                st, values = codec.decode(raw.data)
+            except Rejected as exc:
+                if exc.kind == 'malformed':
+                    raise
+                sample = parse_joint_state(raw.data, raw.topic)   # another layout of the same topic
+                st, values = sample.stamp_ns, sample.position
+        except Rejected as exc:
+            raise AnalysisError(f'{str(mcap)!r}: a message on {raw.topic} at log time {raw.log_time_ns} ns cannot '
+                                f'be read: {exc}') from None
+        rows[key][st] = list(values)
+        log_times[key][st] = raw.log_time_ns
         counts[key] += 1
-        if key not in channel_names:
-            channel_names[key] = list(msg.name)
     missing = [t for t, k in topics.items() if not rows[k]]
     if missing:
         raise AnalysisError(f'{str(mcap)!r}: no messages on {missing}')
@@ -231,9 +249,10 @@ def condition_summary(trend: list[ConditionStatus]) -> dict[str, Any]:
                         'velocity_corr': s.velocity_corr, 'likely_cause': s.likely_cause} for s in mon]}
 
 
-def analyze(mcap: str | Path) -> dict[str, Any]:
-    """Indices (the ``ehas sim`` JSON shape), timing figures and condition trend of a recording."""
-    run, raw = load_run(mcap)
+def analyze(mcap: str | Path, loaded: tuple[RunData, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Indices (the ``ehas sim`` JSON shape), timing figures and condition trend of a recording (``loaded``: its
+    :func:`load_run`, when the caller has read it already, e.g. to plot it too)."""
+    run, raw = load_run(mcap) if loaded is None else loaded
     res = evaluate(run)
     if monitored(run.rig):          # the one-valve bench: its condition monitor and its sinusoid's amplitude
         res['condition'] = condition_summary(condition_trend(run))
