@@ -25,6 +25,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 VENDOR = ROOT.parent / 'shared' / 'vendor'
 
+# the graphs the suite starts run one at a time, each in a domain of its own: their nodes look 0.5 s for a twin at
+# start instead of 2 s (the discovery that look waits for took 0.03-0.45 s here with the run's loopback profile;
+# docs/timing.md, "A one-cycle run's wall time"); the duplicate check's own tests set their windows
+os.environ.setdefault('EHAS_DUPLICATE_CHECK_WINDOW', '0.5')
+
 #: the test modules that start ROS 2 nodes (a graph, a node alone, the recorder, the CLI tools)
 GRAPH_MODULES = frozenset({
     'test_bringup_signals', 'test_container', 'test_faults', 'test_graph_bad_messages', 'test_graph_condition',

@@ -8,7 +8,7 @@ from ehas_bringup.cli import main
 from ehas_control.laws.controllers import VoltageCommand
 from ehas_control.monitoring.gate import GatedMonitor
 from ehas_control.monitoring.monitor import OK, ConditionMonitor
-from ehas_plant.errors import ConfigError
+from ehas_plant.errors import ConfigError, RigError
 from ehas_plant.rig.description import MIN_TICKS_PER_PERIOD, available_rigs, load_rig
 
 
@@ -155,3 +155,22 @@ def test_analysis_reads_the_rig_from_a_params_file_with_per_node_sections(tmp_pa
 def test_sim_threads_below_one_is_refused(capsys):
     code, err = _cli(capsys, 'sim', '--rig', 'bench_bank', '--cycles', '0.1', '--threads', '0')
     assert code == 2 and '--threads 0: must be at least 1' in err and 'Traceback' not in err
+
+
+def test_the_bringups_duplicate_window_reaches_every_rig_node_and_a_bad_one_is_refused(tmp_path, monkeypatch):
+    """``run_graph(duplicate_check_window=S)`` / ``EHAS_DUPLICATE_CHECK_WINDOW``: each rig node's params carry S
+    (the recorder, which has no such parameter, none); unset, none is written (the node's 2 s); a value that is
+    no number stops the run before anything starts, naming the variable."""
+    from ehas_bringup import bringup
+    rig = load_rig('serial_leg')
+    specs = bringup._node_specs(rig, 'lockstep', 10, tmp_path / 'x.mcap', 0, duplicate_check_window=0.25)
+    rig_nodes = [s for s in specs if s.name != 'recorder']
+    assert {s.name for s in rig_nodes} >= {'plant', 'io_module', 'motion_planner', 'forward_kinematics',
+                                           'valve_controller_lower', 'valve_controller_upper'}
+    assert all(s.params['duplicate_check_window'] == 0.25 for s in rig_nodes)
+    assert 'duplicate_check_window' not in next(s for s in specs if s.name == 'recorder').params
+    assert all('duplicate_check_window' not in s.params
+               for s in bringup._node_specs(rig, 'lockstep', 10, tmp_path / 'x.mcap', 0))
+    monkeypatch.setenv(bringup.DUPLICATE_CHECK_ENV, 'soon')
+    with pytest.raises(RigError, match="EHAS_DUPLICATE_CHECK_WINDOW='soon': not a number of seconds"):
+        bringup.run_graph(rig, run_root=tmp_path, progress=False)

@@ -180,8 +180,14 @@ def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> Non
     path.write_text(yaml.dump(doc, Dumper=_NoAliases, sort_keys=False))
 
 
+#: environment variable: seconds each rig node of a run looks for a twin at start (``duplicate_check_window``;
+#: unset: the node's 2 s). The test suite sets 0.5: its graphs run one at a time, each in its own domain
+DUPLICATE_CHECK_ENV = 'EHAS_DUPLICATE_CHECK_WINDOW'
+
+
 def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 0,
-                arrangement: str = 'process-per-node', message_path: str | None = None) -> list[NodeSpec]:
+                arrangement: str = 'process-per-node', message_path: str | None = None,
+                duplicate_check_window: float | None = None) -> list[NodeSpec]:
     """The run's nodes, in start order (the plant last: it waits for the others), for ``arrangement`` and
     ``message_path``, which decide how many readers of each topic the plant waits for: in a container each
     channel topic the rig's nodes read as CDR has one reader (:class:`ehas_plant.runtime.spin.SharedInput`),
@@ -194,6 +200,9 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     names = [a.name for a in rig.actuators]
     # lockstep: every clocked node stops after the run's ticks; realtime: the plant does, the bringup stops the rest
     common = {'mode': mode, 'ticks': ticks if mode == 'lockstep' else 0, 'rt_priority': rt_priority}
+    # every rig node's look for a twin at start (None: the node's own default)
+    look = {} if duplicate_check_window is None else {'duplicate_check_window': float(duplicate_check_window)}
+    common.update(look)
 
     def prio(offset: int) -> int:
         """SCHED_FIFO priorities around ``rt_priority``, highest first: the plant (the physical world keeps
@@ -214,13 +223,13 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
     for n in names:
         nm = 'valve_controller' if len(names) == 1 else f'valve_controller_{n}'
         specs.append(NodeSpec(nm, 'ehas_control', 'valve_controller',
-                              {'mode': mode, 'actuator': n, 'rt_priority': prio(10), 'rt_threads': 'all'},
+                              {'mode': mode, 'actuator': n, 'rt_priority': prio(10), 'rt_threads': 'all', **look},
                               [f'__node:={nm}']))
     specs.append(NodeSpec('motion_planner', 'ehas_kinematics', 'motion_planner', dict(common, rt_threads='all')))
     task = rig.plan is not None       # a task-space rig (the leg): its forward kinematics node
     if task:
         specs.append(NodeSpec('forward_kinematics', 'ehas_kinematics', 'forward_kinematics',
-                              {'mode': mode, 'rt_priority': prio(-5), 'rt_threads': 'all'}))
+                              {'mode': mode, 'rt_priority': prio(-5), 'rt_threads': 'all', **look}))
     # readers each topic must have before the clock starts (recorder included)
     n_ctl = len(names) + (1 if task else 0)
 
@@ -486,10 +495,13 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
               stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None,
               message_path: str | None = None, recorder: Mapping[str, Any] | None = None,
               transport: str | None = None, intra_process: bool = True,
-              on_started: Callable[[], None] | None = None) -> RunResult:
+              on_started: Callable[[], None] | None = None,
+              duplicate_check_window: float | None = None) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return.
 
     ``on_started``: called once every process is started (the CLI imports its analysis meanwhile).
+    ``duplicate_check_window``: how long each rig node looks for a twin in the domain at start [s]; None: the
+    environment's :data:`DUPLICATE_CHECK_ENV` if set, else the node's default (2 s).
 
     ``transport`` (:data:`TRANSPORTS`, default :data:`DEFAULT_TRANSPORT`): the nodes' Fast DDS transports on
     one host (a ``placement`` sets its own).
@@ -513,6 +525,12 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     arrangement = arrangement or rig.graph.arrangement
     if mode not in ('lockstep', 'realtime'):
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
+    if duplicate_check_window is None and os.environ.get(DUPLICATE_CHECK_ENV):
+        try:
+            duplicate_check_window = float(os.environ[DUPLICATE_CHECK_ENV])
+        except ValueError:
+            raise BringupError(f'{DUPLICATE_CHECK_ENV}={os.environ[DUPLICATE_CHECK_ENV]!r}: not a number of seconds') \
+                from None
     ticks = int(round((duration if duration is not None else rig.duration) / rig.timing.tick))
     stamp = time.strftime('%Y%m%d-%H%M%S')
     run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{run_label(rig)}_{mode}'
@@ -528,6 +546,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         # normal scheduler: with every DDS thread at FIFO priority a lockstep chain was seen to stall.
         rt_priority = 50 if mode == 'realtime' and hasattr(os, 'geteuid') and os.geteuid() == 0 else 0
     specs = _node_specs(rig, mode, ticks, mcap.resolve(), rt_priority, arrangement=arrangement,
+                        duplicate_check_window=duplicate_check_window,
                         message_path=message_path)
     specs[-1].params['stall_timeout'] = float(stall_timeout)   # the plant ends a stalled lockstep run
     if message_path is not None:

@@ -229,7 +229,9 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         for make in factories:
             nodes.append(make())
             nodes[-1].hosted = True         # enter_loop: the process's scheduling is the container's
-        window = max((float(param_or(n, 'duplicate_check_window', 2.0)) for n in nodes), default=0.0)
+        # the longest window a hosted rig node asks for (a node without the parameter, the recorder, asks none)
+        window = max((float(w) for w in (param_or(n, 'duplicate_check_window', None) for n in nodes)
+                      if w is not None), default=0.0)
         refuse_duplicate_names(nodes, window, running)
         prio = max((int(param_or(n, 'rt_priority', 0)) for n in nodes), default=0)
         every = any(param_or(n, 'rt_threads', 'main') == 'all' for n in nodes)
