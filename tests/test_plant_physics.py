@@ -229,12 +229,6 @@ def test_chamber_mass_balance(mode, clc):
         qa, qb, qp = cp._valve_flows(w, pp, x[2], x[3], params)
         qa_r, qb_r, qp_r = flows(w, pp, x[2], x[3], p)
         assert (qa, qb, qp) == pytest.approx((qa_r, qb_r, qp_r), rel=1e-12, abs=1e-18)
-        # the right-hand side's own flows: under the VD pump the supply solver's roots, carried from its last
-        # iterate to P_p to first order (as P_p itself is), agree with the flows recomputed at P_p to 1e-9
-        _pp, _q, rm, rl, roots = cp.supply_and_roots(w, x[2], x[3], params, 0.5 * (x[2] + x[3]), 0.0)
-        if roots:
-            qa, qb, qp = cp._flows_from_roots(w, x[2], x[3], rm, rl, params)
-            assert (qa, qb, qp) == pytest.approx((qa_r, qb_r, qp_r), rel=1e-9, abs=1e-18)
         q_piston = clc * (x[2] - x[3])
         cap_balance = dx[2] * (p.v0c + p.ac * x[0]) / p.beta - (qa - p.ac * x[1] - q_piston)
         rod_balance = dx[3] * (p.v0r - p.ar * x[0]) / p.beta - (p.ar * x[1] - qb + q_piston)

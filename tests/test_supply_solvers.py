@@ -65,6 +65,6 @@ def test_bench_fixed_displacement_pump_converges_in_a_few_evaluations(monkeypatc
     assert root > 0.0
     monkeypatch.setattr(cp, '_newton_pressure', cp._newton_pressure.py_func)
     calls = _counted(monkeypatch, cp, '_pump_draw')
-    got = cp.supply_and_roots.py_func(opening, pc, pr, params, root * (1.0 + offset), 0.0)[0]
+    got = cp.solve_pump_pressure.py_func(opening, pc, pr, params, root * (1.0 + offset), 0.0)[0]
     assert got == pytest.approx(root, rel=1e-12)
     assert calls[0] <= MAX_EVALUATIONS, f'{calls[0]} evaluations of the draw from a guess off by {offset:g}'

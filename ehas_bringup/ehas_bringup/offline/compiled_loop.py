@@ -272,7 +272,7 @@ def bench_loop(k0, k1, i0, i1, dt, X, P, AUX, h, nsub, wiring, aged, AGE, noise,
     """Ticks k0 <= k < k1 of the independent proportional valve-cylinder-pump actuators i0 <= i < i1
     (``BenchPlant``; the shared columns ``S`` where i0 = 0).
 
-    ``X`` (na, 6), ``P`` (na, 42), ``AUX`` (na, 3): each :class:`~ehas_plant.physics.cylinder_plant.CylinderPlant`'s
+    ``X`` (na, 6), ``P`` (na, 41), ``AUX`` (na, 3): each :class:`~ehas_plant.physics.cylinder_plant.CylinderPlant`'s
     state, parameters and outputs, in place; ``AGE[i, k]`` the parameters of tick k where ``aged[i]``.
     ``status`` receives (code, tick, actuator) on a failure; returns the ticks run. The actuators of a
     ``BenchPlant`` share nothing but the record of actuator 0's pump, so disjoint ranges may run at once

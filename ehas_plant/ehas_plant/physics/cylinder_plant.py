@@ -34,8 +34,7 @@ from numba import njit
 from .ageing import AgeingProfile, apply_ageing
 from ..errors import SimulationError
 from .roots import safeguarded_step
-from .hydraulics import (bell_leakage, coulomb_friction, orifice, orifice_and_slope, pump_cutoff_pressure,
-                         stribeck_friction)
+from .hydraulics import bell_leakage, orifice, orifice_and_slope, pump_cutoff_pressure, stribeck_friction
 from ..rig.params import HydraulicModel, RigEffects
 
 __all__ = ['PARAM_NAMES', 'pack_params', 'CylinderPlant', 'PlantOutputs', 'initial_state',
@@ -50,7 +49,6 @@ PARAM_NAMES = (
     'nominal_flow', 'cutin_pressure', 'characteristic_flow', 'relief_fd', 'fd_mode', 'spool_omega',
     'spool_zeta', 'overlap', 'transition', 'stick_velocity', 'stop_stiffness', 'stop_damping',
     'relief_vd', 'relief_gradient', 'min_pressure', 'cutoff_pressure', 'starved_flow', 'piston_leakage',
-    'stribeck_cutoff',
 )
 # indices into the parameter vector (numba reads module globals as compile-time constants)
 _CAP_AREA, _ROD_AREA, _MASS, _SPRING_RATE, _SPRING_PRELOAD, _STROKE = 0, 1, 2, 3, 4, 5
@@ -59,19 +57,7 @@ _CVA, _CVB, _CLA, _CLB, _BELL, _QL0, _QL1, _AL, _VMAX = 14, 15, 16, 17, 18, 19, 
 _QP0, _PCI, _QC, _PRV, _FD = 23, 24, 25, 26, 27
 _WN, _ZETA, _OVERLAP, _DPT, _VSTICK, _KSTOP, _CSTOP, _PRV_VD, _GRV, _PMIN, _PP0, _QMAX = (
     28, 29, 30, 31, 32, 33, 34, 35, 36, 37, 38, 39)
-_CLC, _STRIBECK_CUT = 40, 41
-
-
-def stribeck_cutoff(coulomb: float, static: float) -> float:
-    """(v/v_s)^2 above which the Stribeck term (F_s - F_c) exp(-(v/v_s)^2) of (2.2a) is below 2^-54 F_c (half
-    the spacing of the doubles next to F_c), so F_c plus that term rounds to F_c: there (2.2a) is evaluated
-    without its exponential, bit for bit the same force (e^-2 of margin, ample for the rounding of the ageing's
-    common factor on F_c and F_s; 746: the exponential underflows to zero)."""
-    if static == coulomb:
-        return 0.0
-    if coulomb == 0.0:
-        return 746.0
-    return min(746.0, math.log(abs(static - coulomb) / abs(coulomb)) + 54.0 * math.log(2.0) + 2.0)
+_CLC = 40
 
 
 def pack_params(model: HydraulicModel, effects: RigEffects, pump_mode: str = 'vd') -> np.ndarray:
@@ -100,7 +86,6 @@ def pack_params(model: HydraulicModel, effects: RigEffects, pump_mode: str = 'vd
         cutoff_pressure=pump_cutoff_pressure(p.cutin_pressure, p.nominal_flow, p.characteristic_flow),
         starved_flow=p.nominal_flow - p.characteristic_flow * math.atanh(0.5),   # (2.5a) at P_p = 0
         piston_leakage=c.piston_leakage_coefficient,
-        stribeck_cutoff=stribeck_cutoff(f.coulomb, f.static if model.friction_model == 'stribeck' else f.coulomb),
     )
     if effects.overlap_voltage >= v.max_voltage:
         raise ValueError('overlap_voltage must be below max_voltage')
@@ -126,35 +111,26 @@ def _opening(xs: float, p: np.ndarray) -> float:
 
 
 @njit(cache=True, nogil=True)
-def _flows_from_roots(w: float, pc: float, pr: float, rm: float, rl: float,
-                      p: np.ndarray) -> tuple[float, float, float]:
-    """:func:`_valve_flows` under the orifice leakage law (2.3c,d; extension A->T and P->B, retraction P->A and
-    B->T, signed through the root so a clearance may pass flow either way), given the two supply-side roots:
-    the metering root ``rm`` = r(P_p - P_c) (w >= 0) or r(P_p - P_r) (w < 0) and the leak root ``rl`` of the
-    other chamber (the supply solver's, reused)."""
+def _leakage(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float]:
+    """Leakage magnitudes (Q_lA, Q_lB) across the closed land of each port (spec 1.5).
+
+    Orifice law (2.3c,d): extension A->T and P->B; retraction P->A and B->T.
+    Bell law (2.3a,b): the total (2.3a) split by (2.3b), same topology.
+    Signed through the orifice root so a clearance may pass flow either way.
+    """
     dpt = p[_DPT]
+    if p[_BELL] > 0.0:
+        return bell_leakage(pc, pr, p[_QL0], p[_QL1], p[_AL])
     if w >= 0.0:
-        qa_m = p[_CVA] * w * rm
-        qlb = p[_CLB] * rl
-        qa = qa_m - p[_CLA] * orifice(pc, dpt)
-        qb = p[_CVB] * w * orifice(pr, dpt) - qlb
-        return qa, qb, qa_m + qlb
-    qb_m = p[_CVB] * w * rm   # negative: P -> B
-    qla = p[_CLA] * rl
-    qa = p[_CVA] * w * orifice(pc, dpt) + qla
-    return qa, qb_m + p[_CLB] * orifice(pr, dpt), -qb_m + qla
+        return p[_CLA] * orifice(pc, dpt), p[_CLB] * orifice(pp - pr, dpt)
+    return p[_CLA] * orifice(pp - pc, dpt), p[_CLB] * orifice(pr, dpt)
 
 
 @njit(cache=True, nogil=True)
 def _valve_flows(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float, float]:
     """(Q_A into the cap chamber, Q_B out of the rod chamber, Q_p drawn from the pump), (2.4c-f), (2.5b,c)."""
     dpt = p[_DPT]
-    if p[_BELL] <= 0.0:
-        if w >= 0.0:
-            return _flows_from_roots(w, pc, pr, orifice(pp - pc, dpt), orifice(pp - pr, dpt), p)
-        return _flows_from_roots(w, pc, pr, orifice(pp - pr, dpt), orifice(pp - pc, dpt), p)
-    # the bell law (2.3a,b): the total (2.3a) split by (2.3b), the same topology
-    qla, qlb = bell_leakage(pc, pr, p[_QL0], p[_QL1], p[_AL])
+    qla, qlb = _leakage(w, pp, pc, pr, p)
     if w >= 0.0:
         qa_m = p[_CVA] * w * orifice(pp - pc, dpt)
         qa = qa_m - qla
@@ -169,32 +145,23 @@ def _valve_flows(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tu
 
 
 @njit(cache=True, nogil=True)
-def _draw_terms(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float, float, float,
-                                                                                    float, float]:
-    """Valve draw from the pump Q_p (2.5b,c), its slope dQ_p/dP_p, and (orifice leakage) the metering and leak
-    roots with their slopes (rm, drm, rl, drl) that :func:`_flows_from_roots` takes; zeros under the bell law."""
+def _pump_draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float]:
+    """Valve draw from the pump Q_p (2.5b,c) and its slope dQ_p/dP_p."""
     dpt = p[_DPT]
     if p[_BELL] > 0.0:
         qla, qlb = bell_leakage(pc, pr, p[_QL0], p[_QL1], p[_AL])
         if w >= 0.0:
             r, dr = orifice_and_slope(pp - pc, dpt)
-            return p[_CVA] * w * r + qlb, p[_CVA] * w * dr, 0.0, 0.0, 0.0, 0.0
+            return p[_CVA] * w * r + qlb, p[_CVA] * w * dr
         r, dr = orifice_and_slope(pp - pr, dpt)
-        return -p[_CVB] * w * r + qla, -p[_CVB] * w * dr, 0.0, 0.0, 0.0, 0.0
+        return -p[_CVB] * w * r + qla, -p[_CVB] * w * dr
     if w >= 0.0:
         r, dr = orifice_and_slope(pp - pc, dpt)
         rl, drl = orifice_and_slope(pp - pr, dpt)
-        return p[_CVA] * w * r + p[_CLB] * rl, p[_CVA] * w * dr + p[_CLB] * drl, r, dr, rl, drl
+        return p[_CVA] * w * r + p[_CLB] * rl, p[_CVA] * w * dr + p[_CLB] * drl
     r, dr = orifice_and_slope(pp - pr, dpt)
     rl, drl = orifice_and_slope(pp - pc, dpt)
-    return -p[_CVB] * w * r + p[_CLA] * rl, -p[_CVB] * w * dr + p[_CLA] * drl, r, dr, rl, drl
-
-
-@njit(cache=True, nogil=True)
-def _pump_draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float]:
-    """Valve draw from the pump Q_p (2.5b,c) and its slope dQ_p/dP_p."""
-    t = _draw_terms(w, pp, pc, pr, p)
-    return t[0], t[1]
+    return -p[_CVB] * w * r + p[_CLA] * rl, -p[_CVB] * w * dr + p[_CLA] * drl
 
 
 @njit(cache=True, nogil=True)
@@ -221,8 +188,8 @@ def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, h
 
 
 @njit(cache=True, nogil=True)
-def supply_and_roots(w: float, pc: float, pr: float, p: np.ndarray, guess_p: float,
-                     guess_q: float) -> tuple[float, float, float, float, bool]:
+def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: float,
+                        guess_q: float) -> tuple[float, float]:
     """Pump pressure and the pump's delivery (P_p, Q) (spec 1.7 option A).
 
     Q is what leaves the pump (what its outlet flowmeter reads): in VD mode the
@@ -234,18 +201,13 @@ def supply_and_roots(w: float, pc: float, pr: float, p: np.ndarray, guess_p: flo
     or two iterations, where Newton in P_p (through the steep inverse curve) does not.
     If the valve draws nothing at the cut-off pressure the pump destrokes (Q = 0)
     and P_p rises until the draw vanishes (or the VD relief opens).
-
-    Returns (P_p, Q, rm, rl, roots): where ``roots`` (a VD solution under the orifice leakage law) the
-    metering and leak roots at P_p for :func:`_flows_from_roots`, carried to first order from the last
-    iterate as P_p is (their second-order term is of the order of the Newton tolerance squared).
     """
     # above max(P_c, P_r) the draw is >= 0, so g > 0 once the relief passes 2 Q_p0: the bracket's top
     top = max(pc, pr)
     if p[_FD] > 0.0:
         hi = max(top, p[_PRV]) + 2.0 * p[_QP0] / p[_GRV]
         pp = _newton_pressure(w, pc, pr, p, 0.0, hi, guess_p, p[_QP0], p[_PRV])
-        # the pump delivers Q_p0; what the valve does not take the relief returns
-        return pp, p[_QP0], 0.0, 0.0, False
+        return pp, p[_QP0]   # the pump delivers Q_p0; what the valve does not take the relief returns
     qp0, qc, pci, qmax = p[_QP0], p[_QC], p[_PCI], p[_QMAX]
     lo, hi = 0.0, qmax
     q = guess_q if 0.0 < guess_q < qmax else 0.5 * qmax
@@ -258,7 +220,7 @@ def supply_and_roots(w: float, pc: float, pr: float, p: np.ndarray, guess_p: flo
         e = math.exp(2.0 * (q - qp0) / qc)
         em1 = e - 1.0
         pp = pci * (2.0 + (e + 1.0) / em1)
-        draw, ddraw, rm, drm, rl, drl = _draw_terms(w, pp, pc, pr, p)
+        draw, ddraw = _pump_draw(w, pp, pc, pr, p)
         hq = draw - q
         if hq > 0.0:
             lo = q
@@ -270,8 +232,7 @@ def supply_and_roots(w: float, pc: float, pr: float, p: np.ndarray, guess_p: flo
         if abs(qn - q) <= tol:
             # Newton's error after this step is ~ c (1e-6 Q_p0)^2: (f1(qn), qn) is balanced. f1(qn) to first
             # order from f1(q) (no second exponential): the dropped term f1'' (qn - q)^2 / 2 is of the same order
-            dp = -slope * (qn - q)
-            return pp + dp, qn, rm + drm * dp, rl + drl * dp, p[_BELL] <= 0.0
+            return pp - slope * (qn - q), qn
         if qn <= lo or qn >= hi:
             if qn <= 0.0 and not checked_low:
                 checked_low = True
@@ -280,24 +241,16 @@ def supply_and_roots(w: float, pc: float, pr: float, p: np.ndarray, guess_p: flo
                     hi_p = max(top, p[_PRV_VD]) + 2.0 * qp0 / p[_GRV]
                     pp = _newton_pressure(w, pc, pr, p, p[_PP0], hi_p,
                                           guess_p if guess_p > p[_PP0] else p[_PP0] * 1.0001, 0.0, p[_PRV_VD])
-                    return pp, 0.0, 0.0, 0.0, False
+                    return pp, 0.0
             if qn >= qmax and not checked_high:
                 checked_high = True
                 if _pump_draw(w, 0.0, pc, pr, p)[0] >= qmax:
-                    return 0.0, qmax, 0.0, 0.0, False   # starved: the pump cannot hold any pressure
+                    return 0.0, qmax   # starved: the pump cannot hold any pressure
             qn = 0.5 * (lo + hi)
             if hi - lo <= tol:
-                return pp, q, 0.0, 0.0, False
+                return pp, q
         q = qn
-    return pp, q, 0.0, 0.0, False
-
-
-@njit(cache=True, nogil=True)
-def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: float,
-                        guess_q: float) -> tuple[float, float]:
-    """Pump pressure and the pump's delivery (P_p, Q) (spec 1.7 option A): :func:`supply_and_roots`."""
-    r = supply_and_roots(w, pc, pr, p, guess_p, guess_q)
-    return r[0], r[1]
+    return pp, q
 
 
 @njit(cache=True, nogil=True)
@@ -315,10 +268,7 @@ def _friction(v: float, f_net: float, p: np.ndarray) -> float:
             return -fb
         return f_net
     if p[_STRIBECK] > 0.0:
-        r = v / p[_VS]
-        if r * r < p[_STRIBECK_CUT]:
-            return stribeck_friction(v, p[_FC], p[_FS], p[_VS], p[_SIGMA])
-        return coulomb_friction(v, p[_FC], p[_SIGMA])   # (2.2a) past its exponential's last bit
+        return stribeck_friction(v, p[_FC], p[_FS], p[_VS], p[_SIGMA])
     s = 1.0 if v > 0.0 else -1.0
     return p[_FC] * s + p[_SIGMA] * v
 
@@ -341,11 +291,8 @@ def _supply_and_flows(xs: float, pc: float, pr: float, p: np.ndarray, guess_p: f
                       guess_q: float) -> tuple[float, float, float, float, float]:
     """(P_p, Q pump delivery, Q_A, Q_B, Q_p valve draw) at spool x_s and chamber pressures P_c, P_r."""
     w = _opening(xs, p)
-    pp, q_supply, rm, rl, roots = supply_and_roots(w, pc, pr, p, guess_p, guess_q)
-    if roots:
-        qa, qb, qp = _flows_from_roots(w, pc, pr, rm, rl, p)
-    else:
-        qa, qb, qp = _valve_flows(w, pp, pc, pr, p)
+    pp, q_supply = solve_pump_pressure(w, pc, pr, p, guess_p, guess_q)
+    qa, qb, qp = _valve_flows(w, pp, pc, pr, p)
     return pp, q_supply, qa, qb, qp
 
 
