@@ -524,9 +524,63 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
         lines.append(f"  cdr / typed: realtime CPU {ratio['realtime_cpu_cores']:.2f}x, lockstep real-time factor "
                      f"{ratio['lockstep_realtime_factor']:.2f}x")
     lines.append('  targets: realtime >= 995 Hz, <= 0.5 % missed, p99 <= 1 ms, <= 1.6 cores; lockstep >= 1.0x')
+    runs = []
+    with tempfile.TemporaryDirectory(prefix='ehas-bench-') as tmp:
+        for a in dict.fromkeys([arr or rig.graph.arrangement, 'composed-all']):
+            sys.stderr.write(f'bench: a one-cycle ./ehas run, {a} ...\n')
+            _one_cycle_run(a, Path(tmp))                        # warm: numba's cache, the page cache
+            runs.append(_one_cycle_run(a, Path(tmp)))
+    res['one_cycle_run'] = runs
+    for r in runs:
+        if 'overhead_s' in r:
+            lines.append(f"  a one-cycle ./ehas run ({r['arrangement']}, lockstep, warm): {r['total_s']:.2f} s in all = "
+                         f"first tick after {r['first_tick_s']:.2f} s, ticks {r['ticks_s']:.2f} s, recording closed "
+                         f"{r['recording_closed_after_last_tick_s']:.2f} s after the last tick, analysis, plot and "
+                         f"exit {r['analysis_and_exit_s']:.2f} s; overhead {r['overhead_s']:.2f} s (target <= 4 s, "
+                         f"first tick <= 2 s, closed <= 1 s)")
+        else:
+            lines.append(f"  a one-cycle ./ehas run ({r['arrangement']}): not split (exit {r['exit_code']}; "
+                         f"{r.get('problem', 'log marks missing')})")
     res['serial_leg'] = _leg_graph(arr, sec, lines)
     res['quadruped'] = _quadruped_graph(arr, sec, lines)
     return res
+
+
+def _one_cycle_run(arrangement: str, run_root: Path) -> dict[str, Any]:
+    """Wall time of a whole warm ``./ehas run --cycles 1`` (single cylinder, lockstep) in ``arrangement``, split
+    by the run's own log stamps: command start -> the plant's first tick ("starting the clock") -> its last
+    ("run complete") -> the recorder's closed file ("wrote") -> the command's exit (analysis and plot)."""
+    import json
+    import re
+    import subprocess
+    stamp = re.compile(rb'^\[\w+\] \[(\d+\.\d+)\] \[[\w/]+\]: (.*)$')
+    cmd = [sys.executable, '-m', 'ehas_bringup.cli', 'run', '--cycles', '1', '--arrangement', arrangement,
+           '--runs-dir', str(run_root), '--json']
+    t0 = time.time()
+    proc = subprocess.run(cmd, capture_output=True, timeout=600)
+    t_end = time.time()
+    out: dict[str, Any] = {'arrangement': arrangement, 'total_s': t_end - t0, 'exit_code': proc.returncode}
+    try:
+        run_dir = Path(json.loads(proc.stdout)['run_dir'])
+    except (ValueError, KeyError):
+        out['problem'] = proc.stderr.decode(errors='replace')[-300:]
+        return out
+    marks: dict[str, float] = {}
+    for log in (run_dir / 'logs').glob('*.log'):
+        for line in log.read_bytes().splitlines():
+            m = stamp.match(line)
+            if m is None:
+                continue
+            for key, text in (('first_tick', b'starting the clock'), ('last_tick', b'run complete'),
+                              ('closed', b' messages on ')):
+                if text in m.group(2) and key not in marks:
+                    marks[key] = float(m.group(1))
+    if len(marks) == 3:
+        out.update(first_tick_s=marks['first_tick'] - t0, ticks_s=marks['last_tick'] - marks['first_tick'],
+                   recording_closed_after_last_tick_s=marks['closed'] - marks['last_tick'],
+                   analysis_and_exit_s=t_end - marks['closed'])
+        out['overhead_s'] = out['total_s'] - out['ticks_s']
+    return out
 
 
 def _realtime_figures(rig, seconds: float, run_root: Path, **graph: Any) -> dict[str, Any]:
