@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from ehas_kinematics import leg_kernel as K
 from ehas_kinematics.leg import (LegGeometry, STROKE_ROUNDING, fk, foot_jacobian, ik, ik_array, infeasibility,
@@ -155,20 +155,24 @@ def _check_chain(r, h):
 
     Tolerance 1e-5 of the derivative's largest value on the path (the central difference's truncation
     error is about (h w)^2 / 6 < 3e-7 of it for the paths below, w <= 4 pi rad/s, h = 1e-4 s) plus the
-    difference's rounding floor, 100 ulp of the differenced quantity over h.
+    difference's rounding floor, 100 ulp of the differenced quantity over h, plus 1e3 times the smallest
+    normal double: a path of a subnormal amplitude (hypothesis found 2.2e-311 m) has derivatives of ~1e-318,
+    where floating point keeps no relative precision at all.
     """
     for name in ('alpha', 'beta', 'y_l', 'y_u'):
         for lo, hi in ((name, 'd' + name), ('d' + name, 'dd' + name), ('dd' + name, 'ddd' + name)):
             exact = getattr(r, hi)[1:-1]
             approx = _fd(getattr(r, lo), h)
             lower = getattr(r, lo)
-            tol = 1e-5 * np.max(np.abs(exact)) + 100 * np.finfo(float).eps * np.max(np.abs(lower)) / h
+            tol = (1e-5 * np.max(np.abs(exact)) + 100 * np.finfo(float).eps * np.max(np.abs(lower)) / h
+                   + 1e3 * np.finfo(float).tiny)
             assert np.max(np.abs(exact - approx)) <= tol, (lo, hi, np.max(np.abs(exact - approx)), tol)
 
 
 @settings(max_examples=25, deadline=None)
 @given(st.lists(st.tuples(st.floats(-0.015, 0.015), st.floats(-0.015, 0.015), st.floats(0.1, 2.0),
                           st.floats(0.0, 2 * math.pi)), min_size=1, max_size=3))
+@example(terms=[(2.225073858507e-311, 0.0, 0.25, 0.0)])     # a subnormal amplitude (found by hypothesis in CI)
 def test_derivatives_equal_finite_differences_along_random_smooth_paths(terms):
     """Along a random sum of sinusoids about f0 (|p - f0| < 45 mm), the IK's velocity, acceleration and
     jerk equal central differences of position, velocity and acceleration."""
