@@ -5,13 +5,16 @@ import gc
 import time
 from types import SimpleNamespace
 
-from ehas_plant.runtime.spin import SlowPeriods
+from ehas_plant.runtime.spin import Host, SlowPeriods
 
 
 def _host(names):
+    """The counters of a :class:`Host` (and its per-node sum, Host's own) without a ROS node behind them."""
     nodes = [SimpleNamespace(get_name=lambda n=n: n) for n in names]
-    return SimpleNamespace(nodes=nodes, step_ns=[0] * len(names),
+    host = SimpleNamespace(nodes=nodes, step_ns=[0] * len(names),
                            spinner=SimpleNamespace(busy_ns=[0] * len(names), service_ns=0))
+    host.node_ns = lambda: Host.node_ns(host)
+    return host
 
 
 def test_a_slow_period_names_the_nodes_that_took_it():

@@ -464,22 +464,20 @@ def _raise(status: np.ndarray, rig, lp, k_fail: int) -> None:
     raise SimulationError(f'plant state became non-finite at t = {(k + 1) * lp.dt:.6f} s (actuator {i})')
 
 
-def default_threads(actuators: int) -> int:
-    """Threads of a bench rig's compiled loop: one per actuator up to the cores this process may use."""
+def usable_cores() -> int:
+    """The cores this process may run on."""
     try:
-        cores = len(os.sched_getaffinity(0))
+        return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:   # pragma: no cover - not Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(actuators, cores))
+        return os.cpu_count() or 1
 
 
 def loop_threads(lp, threads: int | None) -> int:
     """Threads the compiled loop of ``lp`` (a :class:`~ehas_bringup.offline.simulator.RigLoop`) runs in: a bench
-    rig's ``threads`` (None: :func:`default_threads`) up to one per actuator; a coupled plant one."""
+    rig's ``threads`` (None: :func:`usable_cores`) up to one per actuator; a coupled plant one."""
     if not isinstance(lp.plant, BenchPlant):
         return 1
-    na = len(lp.controllers)
-    return max(1, min(na, default_threads(na) if threads is None else threads))
+    return max(1, min(len(lp.controllers), usable_cores() if threads is None else threads))
 
 
 def bench_groups(actuators: int, threads: int) -> list[tuple[int, int]]:
@@ -494,7 +492,7 @@ def run_columns(rig, *, progress: bool = False, threads: int | None = None):
 
     ``threads``: a bench rig's independent actuators split into that many ranges, each run through every tick
     by its own thread (the kernels release the GIL); the numbers are those of one thread. None: one per
-    actuator up to the usable cores (:func:`default_threads`). The coupled leg and quadruped run in one."""
+    actuator up to the usable cores (:func:`usable_cores`). The coupled leg and quadruped run in one."""
     from .simulator import COLUMNS, build_loop, column_names, tick_count
     lp = build_loop(rig)
     plant, dt = lp.plant, lp.dt

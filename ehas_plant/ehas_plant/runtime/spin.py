@@ -558,16 +558,14 @@ class SlowPeriods:
             self.collections.append((self._gc_start, now - self._gc_start, int(info['generation'])))
 
     def begin(self, host: 'Host') -> tuple[list[int], int]:
-        sp = host.spinner
-        return [a + b for a, b in zip(sp.busy_ns, host.step_ns)], sp.service_ns
+        return host.node_ns(), host.spinner.service_ns
 
     def end(self, host: 'Host', woke_ns: int, before: tuple[list[int], int]) -> None:
         took = time.perf_counter_ns() - woke_ns
         if took > self.threshold_ns:
-            sp = host.spinner
-            per = sorted(((a + b - c, host.nodes[i].get_name()) for i, (a, b, c)
-                          in enumerate(zip(sp.busy_ns, host.step_ns, before[0]))), reverse=True)[:4]
-            self.periods.append((woke_ns, took, sp.service_ns - before[1], per))
+            per = sorted(((now - then, n.get_name()) for n, now, then
+                          in zip(host.nodes, host.node_ns(), before[0])), reverse=True)[:4]
+            self.periods.append((woke_ns, took, host.spinner.service_ns - before[1], per))
 
     def lines(self, started_ns: int) -> list[str]:
         """The trace as log lines (times from ``started_ns``); stops the collection watch."""
@@ -731,12 +729,17 @@ class Host:
                         return
                     sp.flush()
 
+    def node_ns(self) -> list[int]:
+        """Each hosted node's time so far [ns]: its callbacks (taken messages, flushed deliveries) and its loop."""
+        return [a + b for a, b in zip(self.spinner.busy_ns, self.step_ns)]
+
     def profile(self) -> str:
         """Where the loop's time went since :meth:`run` started (perf_counter_ns counters), one line."""
         sp = self.spinner
         wall = max(1, time.perf_counter_ns() - self.started_ns)
-        per = [f'{n.get_name()} {1e-6 * (a + b):.1f}' for n, a, b in zip(self.nodes, sp.busy_ns, self.step_ns)]
-        used = sum(sp.busy_ns) + sum(self.step_ns)
+        node_ns = self.node_ns()
+        per = [f'{n.get_name()} {1e-6 * t:.1f}' for n, t in zip(self.nodes, node_ns)]
+        used = sum(node_ns)
         return (f'loop time over {1e-9 * wall:.2f} s [ms]: ' + ', '.join(per)
                 + f'; empty takes {1e-6 * sp.empty_take_ns:.1f} ({sp.empty_takes}, '
                 f'{sp.empty_take_ns / max(1, sp.empty_takes) / 1e3:.2f} us each); executors (services) '
