@@ -255,7 +255,11 @@ def test_rig_file_as_params_file_gets_a_sentence(tmp_path):
     assert 'is a rig file, not a ROS params file' in proc.stderr and 'Traceback' not in proc.stderr, proc.stderr
 
 
-def test_second_node_of_the_same_name_is_refused(client, run_params):
+@pytest.mark.parametrize('hosted', [False, True], ids=['alone', 'in-a-container'])
+def test_second_node_of_the_same_name_is_refused(client, run_params, hosted):
+    """A second /plant, alone or in a container beside a node of a free name (whose twin check counts its
+    window from the container's DDS participant, made before the hosted nodes' modules are imported), exits 2
+    naming it; the first is unaffected, and nothing of the second stays on the graph."""
     from rclpy.node import Node
     _rig, params = run_params
     node, _ex = client
@@ -265,13 +269,21 @@ def test_second_node_of_the_same_name_is_refused(client, run_params):
         assert _spin_until(client, lambda: ('plant', '/') in Node.get_node_names_and_namespaces(node), 60.0)
         time.sleep(2.0)
         assert first.poll() is None
-        second = subprocess.run(_cmd('plant', params, '-p', 'duplicate_check_window:=10.0'), capture_output=True,
-                                text=True, timeout=120, env=_env())
-        assert second.returncode == 2
+        look = ['-p', 'duplicate_check_window:=10.0']
+        cmd = (find_executable('ehas_bringup', 'rig_container') + ['io_module', 'plant', '--ros-args', '--params-file',
+                                                                   str(params), *look]
+               if hosted else _cmd('plant', params, *look))
+        second = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=_env())
+        assert second.returncode == 2, second.stderr
         # (a discovery window generous for a loaded machine: the new participant must discover the first)
         assert "another node named '/plant' is already running" in second.stderr, second.stderr
         time.sleep(0.5)
         assert first.poll() is None                 # the first one is unaffected
+
+        def leftovers():
+            return {n for n, _ns in Node.get_node_names_and_namespaces(node)
+                    if n == 'io_module' or n.startswith('_ehas_container_')}
+        assert _spin_until(client, lambda: not leftovers(), 20.0), leftovers()
     finally:
         out = _stop(first)
     assert 'already running' not in out

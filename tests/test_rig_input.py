@@ -174,3 +174,26 @@ def test_the_bringups_duplicate_window_reaches_every_rig_node_and_a_bad_one_is_r
     monkeypatch.setenv(bringup.DUPLICATE_CHECK_ENV, 'soon')
     with pytest.raises(RigError, match="EHAS_DUPLICATE_CHECK_WINDOW='soon': not a number of seconds"):
         bringup.run_graph(rig, run_root=tmp_path, progress=False)
+
+
+def test_the_run_window_is_the_loopback_profiles_only_where_the_nodes_get_that_profile(monkeypatch):
+    """Unasked and unset, a run's rig nodes look LOCAL_DUPLICATE_CHECK_WINDOW for a twin where they get the run's
+    loopback profile (one host, udp, LOCALHOST, no profile of the user's); elsewhere their own 2 s (None);
+    asked or set, that value."""
+    from ehas_bringup import bringup
+    monkeypatch.delenv(bringup.DUPLICATE_CHECK_ENV, raising=False)
+    monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
+    monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    assert bringup.twin_window(None, 'udp', True) == bringup.LOCAL_DUPLICATE_CHECK_WINDOW
+    assert bringup.twin_window(None, 'shm', True) is None
+    assert bringup.twin_window(None, 'udp', False) is None           # two hosts: their own discovery
+    assert bringup.twin_window(0.25, 'udp', True) == 0.25
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
+    assert bringup.twin_window(None, 'udp', True) is None
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/somewhere/profile.xml')
+    assert bringup.twin_window(None, 'udp', True) is None
+    monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE')
+    monkeypatch.setenv(bringup.DUPLICATE_CHECK_ENV, '0.5')
+    assert bringup.twin_window(None, 'shm', True) == 0.5

@@ -5,8 +5,8 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 import pytest
-from ehas_bringup.bringup import (LOCAL_ANNOUNCEMENT_PERIOD, BringupError, DEFAULT_TRANSPORT, TRANSPORTS,
-                                  local_udp_profile, transport_env)
+from ehas_bringup.bringup import (LOCAL_ANNOUNCEMENT_PERIOD, LOCAL_HEARTBEAT_PERIOD, BringupError, DEFAULT_TRANSPORT,
+                                  TRANSPORTS, local_udp_profile, transport_env)
 
 NS = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
 
@@ -28,6 +28,11 @@ def test_udp_writes_a_loopback_profile_and_points_the_nodes_at_it(tmp_path):
     announce = root.find('.//f:discovery_config/f:leaseAnnouncement', NS)    # tools find every rig node quickly
     assert int(announce.find('f:sec', NS).text) + 1e-9 * int(announce.find('f:nanosec', NS).text) == \
         LOCAL_ANNOUNCEMENT_PERIOD
+    # the default data writer's heartbeat: a reliable reader acknowledges a writer's last sample that soon
+    writer = root.find("f:data_writer[@is_default_profile='true']", NS)
+    beat = writer.find('f:times/f:heartbeatPeriod', NS)
+    assert int(beat.find('f:sec', NS).text) + 1e-9 * int(beat.find('f:nanosec', NS).text) == \
+        pytest.approx(LOCAL_HEARTBEAT_PERIOD, abs=1e-12)
 
 
 @pytest.mark.parametrize('env', [

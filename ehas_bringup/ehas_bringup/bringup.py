@@ -181,8 +181,14 @@ def _write_params(path: Path, raw: dict[str, Any], specs: list[NodeSpec]) -> Non
 
 
 #: environment variable: seconds each rig node of a run looks for a twin at start (``duplicate_check_window``;
-#: unset: the node's 2 s). The test suite sets 0.5: its graphs run one at a time, each in its own domain
+#: unset: :data:`LOCAL_DUPLICATE_CHECK_WINDOW` under the run's loopback profile, else the node's 2 s). The test
+#: suite sets 0.5: its graphs run one at a time, each in its own domain
 DUPLICATE_CHECK_ENV = 'EHAS_DUPLICATE_CHECK_WINDOW'
+#: [s] the twin-check window of a run's rig nodes under :func:`local_udp_profile` (32 initial peers on the
+#: loopback, an announcement every 0.5 s): a fresh participant of that profile found an idle one's node name
+#: in 0.03-0.45 s here (eight tries; with rmw_fastrtps' stock LOCALHOST settings 0.01-1.02 s, hence the nodes'
+#: own 2 s); docs/timing.md, "A one-cycle run's wall time"
+LOCAL_DUPLICATE_CHECK_WINDOW = 1.0
 
 
 def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 0,
@@ -251,10 +257,15 @@ def _node_specs(rig: Rig, mode: str, ticks: int, mcap: Path, rt_priority: int = 
         # the recorder's reader, the planner's, each clocked node's time source (in a container: one for all
         # hosted nodes, and the recorder apart has its own)
         wait['/clock'] = 1 + 2 + n_ctl if not container else 2 + (1 if recorder_hosted else 2)
+    # the plant's hold after every reader has matched on its side (its settle_time, 0.5 s) covers a reader
+    # whose own side of the match completes later and would miss the first volatile samples (realtime). In
+    # lockstep every rig topic is reliable and transient-local with a writer history of ~1 s of ticks
+    # (LOCKSTEP_QOS): such a reader gets what it missed when its match completes, so the clock starts at once
+    settle = {'settle_time': 0.0} if mode == 'lockstep' else {}
     specs.append(NodeSpec('plant', 'ehas_plant', 'plant',
                           dict(common, ticks=ticks, rt_priority=prio(20), rt_threads='all',
                                wait_topics=[f'{t}={n}' for t, n in wait.items()],
-                               wait_ready=[s.name for s in specs if s.package != 'ehas_bringup'])))
+                               wait_ready=[s.name for s in specs if s.package != 'ehas_bringup'], **settle)))
     return specs
 
 
@@ -300,6 +311,11 @@ TRANSPORTS = ('udp', 'shm')
 DEFAULT_TRANSPORT = 'udp'
 #: [s] how often each rig participant announces itself on the loopback (the 'udp' transport)
 LOCAL_ANNOUNCEMENT_PERIOD = 0.5
+#: [s] the rig writers' heartbeat period on the loopback: a reliable reader acknowledges a writer's last sample
+#: only at its next heartbeat, and with Fast DDS's 3 s the plant's end (its 'run complete' on /diagnostics,
+#: one message a second) waited 1.9 s for the recorder's acknowledgement in every lockstep run of a process
+#: per node (docs/timing.md, "A one-cycle run's wall time")
+LOCAL_HEARTBEAT_PERIOD = 0.1
 
 
 def local_udp_profile() -> str:
@@ -311,8 +327,15 @@ def local_udp_profile() -> str:
     # the others answer at their periodic announcement (Fast DDS: every 3 s), which a `ros2 topic list` of 2 s
     # missed (CI: /ehas/plant/state and /ehas/rig_description not listed): announce every 0.5 s
     return fastdds_profile([], 32, interfaces=['127.0.0.1'], announcement_period=LOCAL_ANNOUNCEMENT_PERIOD,
-                           comment='ehas: a rig on one host over the loopback UDPv4 transport only (no shared memory; '
+                           heartbeat_period=LOCAL_HEARTBEAT_PERIOD, comment='ehas: a rig on one host over the loopback UDPv4 transport only (no shared memory; '
                                    'bringup.TRANSPORTS)')
+
+
+def local_profile_applies(env: Mapping[str, str], transport: str) -> bool:
+    """True when :func:`transport_env` gives the nodes :func:`local_udp_profile`: the 'udp' transport, the
+    LOCALHOST discovery range, and no profile or static peers of the user's."""
+    return transport == 'udp' and env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'LOCALHOST' \
+        and not (env.get('FASTRTPS_DEFAULT_PROFILES_FILE') or env.get('ROS_STATIC_PEERS'))
 
 
 def transport_env(env: dict[str, str], transport: str, run_dir: Path) -> dict[str, str]:
@@ -322,8 +345,7 @@ def transport_env(env: dict[str, str], transport: str, run_dir: Path) -> dict[st
     a profile of their own; 'shm' leaves rmw_fastrtps' LOCALHOST defaults."""
     if transport not in TRANSPORTS:
         raise BringupError(f'transport {transport!r}; valid choices are {list(TRANSPORTS)}')
-    if transport == 'shm' or env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') != 'LOCALHOST' \
-            or env.get('FASTRTPS_DEFAULT_PROFILES_FILE') or env.get('ROS_STATIC_PEERS'):
+    if not local_profile_applies(env, transport):
         return env
     profile = Path(run_dir) / 'fastdds_local.xml'
     profile.write_text(local_udp_profile())
@@ -490,6 +512,21 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
             time.sleep(0.02)
 
 
+def twin_window(asked: float | None, transport: str, one_host: bool) -> float | None:
+    """The rig nodes' ``duplicate_check_window`` for a run [s]: ``asked``, else :data:`DUPLICATE_CHECK_ENV`,
+    else :data:`LOCAL_DUPLICATE_CHECK_WINDOW` on one host under the run's loopback profile, else None (the
+    nodes' own 2 s)."""
+    if asked is None and os.environ.get(DUPLICATE_CHECK_ENV):
+        try:
+            asked = float(os.environ[DUPLICATE_CHECK_ENV])
+        except ValueError:
+            raise BringupError(f'{DUPLICATE_CHECK_ENV}={os.environ[DUPLICATE_CHECK_ENV]!r}: not a number of seconds') \
+                from None
+    if asked is None and one_host and local_profile_applies(_env(0), transport):
+        asked = LOCAL_DUPLICATE_CHECK_WINDOW
+    return asked
+
+
 def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, run_root: Path,
               duration: float | None = None, progress: bool = True, rt_priority: int | None = None,
               stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None,
@@ -501,7 +538,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
 
     ``on_started``: called once every process is started (the CLI imports its analysis meanwhile).
     ``duplicate_check_window``: how long each rig node looks for a twin in the domain at start [s]; None: the
-    environment's :data:`DUPLICATE_CHECK_ENV` if set, else the node's default (2 s).
+    environment's :data:`DUPLICATE_CHECK_ENV` if set, else :data:`LOCAL_DUPLICATE_CHECK_WINDOW` where the nodes
+    get the run's loopback profile (:func:`local_profile_applies`), else the node's default (2 s).
 
     ``transport`` (:data:`TRANSPORTS`, default :data:`DEFAULT_TRANSPORT`): the nodes' Fast DDS transports on
     one host (a ``placement`` sets its own).
@@ -525,12 +563,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     arrangement = arrangement or rig.graph.arrangement
     if mode not in ('lockstep', 'realtime'):
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
-    if duplicate_check_window is None and os.environ.get(DUPLICATE_CHECK_ENV):
-        try:
-            duplicate_check_window = float(os.environ[DUPLICATE_CHECK_ENV])
-        except ValueError:
-            raise BringupError(f'{DUPLICATE_CHECK_ENV}={os.environ[DUPLICATE_CHECK_ENV]!r}: not a number of seconds') \
-                from None
+    duplicate_check_window = twin_window(duplicate_check_window, transport or DEFAULT_TRANSPORT, placement is None)
     ticks = int(round((duration if duration is not None else rig.duration) / rig.timing.tick))
     stamp = time.strftime('%Y%m%d-%H%M%S')
     run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{run_label(rig)}_{mode}'

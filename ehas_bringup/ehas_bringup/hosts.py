@@ -82,12 +82,14 @@ def host_of_node(node: str) -> str:
 
 def fastdds_profile(peers: list[str], max_participants: int = MAX_PARTICIPANTS_PER_HOST,
                     interfaces: list[str] | None = None, announcement_period: float | None = None,
-                    comment: str = 'ehas --hosts: UDPv4 only (no shared memory), no multicast, discovery to its own '
+                    heartbeat_period: float | None = None, comment: str = 'ehas --hosts: UDPv4 only (no shared memory), no multicast, discovery to its own '
                                    'host and its peers only') -> str:
     """A Fast DDS XML profile (the default participant profile): UDPv4 only, no multicast, initial peers
     127.0.0.1 and ``peers`` (the other hosts' addresses); ``interfaces``: the only interfaces it uses (a
     whitelist; None: every one); ``announcement_period`` [s]: how often the participant announces itself to its
-    peers (None: Fast DDS's 3 s). Also the one-host loopback profile (``bringup.local_udp_profile``)."""
+    peers (None: Fast DDS's 3 s); ``heartbeat_period`` [s]: the default data writer's heartbeat period, how
+    long a reliable reader may wait to acknowledge a writer's last sample (None: Fast DDS's 3 s). Also the
+    one-host loopback profile (``bringup.local_udp_profile``)."""
     locators = ''.join(f'\n          <locator><udpv4><address>{a}</address></udpv4></locator>'
                        for a in ['127.0.0.1', *peers])
     whitelist = '' if not interfaces else '\n      <interfaceWhiteList>' + ''.join(
@@ -95,6 +97,10 @@ def fastdds_profile(peers: list[str], max_participants: int = MAX_PARTICIPANTS_P
     announce = '' if announcement_period is None else (
         '\n        <discovery_config><leaseAnnouncement><sec>{}</sec><nanosec>{}</nanosec></leaseAnnouncement>'
         '</discovery_config>'.format(int(announcement_period), int(round((announcement_period % 1) * 1e9))))
+    writer = '' if heartbeat_period is None else (
+        '\n  <data_writer profile_name="ehas_writer" is_default_profile="true">\n    <times><heartbeatPeriod>'
+        '<sec>{}</sec><nanosec>{}</nanosec></heartbeatPeriod></times>\n  </data_writer>'.format(
+            int(heartbeat_period), int(round((heartbeat_period % 1) * 1e9))))
     return f'''<?xml version="1.0" encoding="UTF-8"?>
 <!-- {comment} -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -115,7 +121,7 @@ def fastdds_profile(peers: list[str], max_participants: int = MAX_PARTICIPANTS_P
         </initialPeersList>
       </builtin>
     </rtps>
-  </participant>
+  </participant>{writer}
 </profiles>
 '''
 

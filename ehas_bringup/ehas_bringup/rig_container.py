@@ -92,11 +92,12 @@ def chain_rank(sub: Any) -> int:
 
 
 def _factory(kind: str, name: str | None) -> Callable[[], Any]:
-    cls = _node_class(kind)
+    """The node's constructor, its module imported when it is called (by :func:`run_nodes`, once the
+    process's participant discovers: the imports overlap the twin check's window)."""
     cli = ['--ros-args', '-r', f'__node:={name}'] if name else None
     if kind == 'recorder':         # not a RigNode: no rig description, no duplicate check of its own
-        return lambda: cls(cli_args=cli)
-    return lambda: cls(cli_args=cli, check_duplicate=False)
+        return lambda: _node_class(kind)(cli_args=cli)
+    return lambda: _node_class(kind)(cli_args=cli, check_duplicate=False)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -202,6 +202,8 @@ class _Graph:
             self.spin_for(0.1)
 
     def close(self) -> None:
+        from ehas_plant.runtime.fastdds_teardown import release_listener
+        release_listener(self.node)     # Fast DDS 2.14's teardown deadlock (docs/timing.md)
         self.node.destroy_node()
         self.rclpy.try_shutdown()
 

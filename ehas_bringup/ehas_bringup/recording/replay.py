@@ -254,9 +254,11 @@ class _Ros:
         self.executor.spin_once(timeout_sec=timeout)
 
     def close(self) -> None:
+        from ehas_plant.runtime.fastdds_teardown import release_listener
         try:
             self.executor.remove_node(self.node)
             self.executor.shutdown(timeout_sec=0.0)
+            release_listener(self.node)     # Fast DDS 2.14's teardown deadlock (docs/timing.md)
             self.node.destroy_node()
         finally:
             self.context.try_shutdown()

@@ -13,6 +13,7 @@ The stop flag is in :mod:`.stop`, the take loop and hosting in :mod:`.spin`, a p
 """
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -32,7 +33,7 @@ from .topics import parameters_to_raw
 
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
            'rig_from_node', 'tick_of', 'param_or', 'node_mode', 'diagnostic_array', 'RigNode',
-           'READY_QOS', 'announce_ready', 'ChannelPublisher', 'received_ns']
+           'READY_QOS', 'announce_ready', 'ChannelPublisher', 'received_ns', 'DEFER_DUPLICATE_CHECK', 'check_twins']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
 # reader running behind the chain, such as the recorder, still gets every sample, and transient-local
@@ -139,6 +140,25 @@ def node_mode(node: Node) -> str:
     return mode
 
 
+#: set by :func:`ehas_plant.runtime.process.run_node` while it builds its node: the duplicate-name check then
+#: runs after the whole construction (:func:`check_twins`), its window counted from the node's creation, so that
+#: the subclass's own start (the plant's kernels, the controller's tables) overlaps the discovery it waits for.
+#: Nothing a rig node builds publishes before it is served.
+DEFER_DUPLICATE_CHECK = [False]
+
+
+def check_twins(nodes: Sequence[Any], since: float | None = None) -> None:
+    """The duplicate-name check of built rig nodes (one process's), for the longest ``duplicate_check_window``
+    they ask, counted from ``since`` (default: the earliest node's ``discovery_since``); nodes without the
+    parameter (the recorder) ask none."""
+    from .node_parameters import refuse_duplicate_names
+    window = max((float(w) for w in (param_or(n, 'duplicate_check_window', None) for n in nodes)
+                  if w is not None), default=0.0)
+    if since is None:
+        since = min((n.discovery_since for n in nodes if hasattr(n, 'discovery_since')), default=None)
+    refuse_duplicate_names(nodes, window, running, since=since)
+
+
 class RigNode(Node):
     """Base of the rig's nodes: the rig description from the ``rig.*`` parameters, the timing ``mode``
     and its topic QoS, the run's ``ticks`` (0: unbounded), the actuator names and the tick period.
@@ -160,6 +180,7 @@ class RigNode(Node):
         from .node_parameters import (COMMON_PARAMETERS, declare_node_parameters, on_set_callback,
                                       post_set_callback, refuse_duplicate_name, refuse_undeclared)
         super().__init__(node_name, cli_args=cli_args, parameter_overrides=parameter_overrides)
+        self.discovery_since = time.monotonic()   # the process's participant discovers from here on at the latest
         self.spinner: Any = None          # set by the Host that serves this node (Host.__init__)
         overrides = dict(self._parameter_overrides)    # rclpy 7.1: params files and -p, for this node
         self.rig = rig_from_node(self, {k: p.value for k, p in overrides.items()})
@@ -177,7 +198,7 @@ class RigNode(Node):
         self.names = [a.name for a in self.rig.actuators]
         self.tick = self.rig.timing.tick
         self.tick_ns = int(round(self.tick * 1e9))
-        if check_duplicate:
+        if check_duplicate and not DEFER_DUPLICATE_CHECK[0]:
             refuse_duplicate_name(self, float(param_or(self, 'duplicate_check_window', 2.0)), running)
 
 

@@ -285,19 +285,21 @@ def refuse_undeclared(node: Any, overrides: Mapping[str, Any]) -> None:
 
 
 def refuse_duplicate_name(node: Any, window: float, running: Callable[[], bool] = lambda: True,
-                          period: float = 0.05) -> None:
-    """Look for another node with this node's fully qualified name for ``window`` seconds of discovery;
-    ConfigError naming it if one is there (two /plant nodes in one domain would both drive the rig)."""
-    refuse_duplicate_names([node], window, running, period)
+                          period: float = 0.05, since: float | None = None) -> None:
+    """Look for another node with this node's fully qualified name until ``window`` seconds of discovery have
+    passed since ``since`` (``time.monotonic()`` when the process's DDS participant was made; default now),
+    looking at least once; ConfigError naming it if one is there (two /plant nodes in one domain would both
+    drive the rig)."""
+    refuse_duplicate_names([node], window, running, period, since)
 
 
 def refuse_duplicate_names(nodes: Any, window: float, running: Callable[[], bool] = lambda: True,
-                           period: float = 0.05) -> None:
+                           period: float = 0.05, since: float | None = None) -> None:
     """:func:`refuse_duplicate_name` for the nodes of one process at once (a container: one window, not one
     per node)."""
     if window <= 0.0 or not nodes:
         return
-    end = time.monotonic() + window
+    end = (time.monotonic() if since is None else since) + window
     while running():
         seen: dict[tuple[str, str], int] = {}
         for entry in nodes[0].get_node_names_and_namespaces():

@@ -40,8 +40,9 @@ def _safe_state(node: Node | None, reason: str) -> None:
 # process exits without it (:func:`_teardown_guard`; the values in :mod:`.exit_codes`, which the bringup reads
 # too). Fast DDS 2.14 was seen to spin for good in the participant's destruction
 # (``DomainParticipant::set_listener`` waiting for a discovery callback that never returned: one core at 100 %
-# for 20 minutes after its run, outliving the run under ``ros2 run``); a clean teardown takes well under a
-# second, a few seconds on a loaded machine, and the bringup's SIGINT grace is 10 s.
+# for 20 minutes after its run, outliving the run under ``ros2 run``): its cause and its avoidance are in
+# :mod:`.fastdds_teardown`, which :func:`_teardown` calls first; the guard stays for whatever else may hang. A
+# clean teardown takes well under a second, a few seconds on a loaded machine; the bringup's SIGINT grace is 10 s.
 
 
 def _teardown_guard(code: int, what: str) -> Any:
@@ -116,7 +117,13 @@ def _teardown(nodes: Sequence[Node], code: int, what: str) -> None:
     shut the context down and destroy it. The last step destroys the DDS participant here rather than at the
     interpreter's exit, where no guard runs: left to the exit, it was measured to add 0-2.3 s to a quiet
     process's end (``python`` with one node and one publisher: 1.3-3.9 s in all against 1.4-1.5 s with it)."""
+    from .fastdds_teardown import release_listener
     guard = _teardown_guard(code, what)
+    if nodes:    # Fast DDS 2.14's participant destruction can deadlock on a running discovery callback
+        reason = release_listener(nodes[0])
+        if reason is not None and 'not rmw_fastrtps_cpp' not in reason:
+            sys.stderr.write(f'[warn] {what}: the DDS discovery listener was not released before the teardown '
+                             f'({reason})\n')
     for n in nodes:
         n.destroy_node()
     rclpy.try_shutdown()
@@ -159,10 +166,16 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
     early = _start_process(argv)
     if early is not None:
         return early
+    from .node_common import DEFER_DUPLICATE_CHECK, check_twins
     node = None
     code = 0
     try:
-        node = factory()
+        DEFER_DUPLICATE_CHECK[0] = True      # a rig node's twin check after its whole construction (below)
+        try:
+            node = factory()
+        finally:
+            DEFER_DUPLICATE_CHECK[0] = False
+        check_twins([node])
         if spin is None:
             spin_forever(node)
         else:
@@ -215,7 +228,9 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
 
     from rclpy.duration import Duration
 
-    from .node_parameters import refuse_duplicate_names
+    import os
+
+    from .node_common import check_twins
 
     argv = args if args is not None else sys.argv
     early = _start_process(argv)
@@ -225,14 +240,19 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     host: Host | None = None
     code = 0
     _HOSTED_INPUTS[:] = [{}]                # every hosted node's channel topics through one reader each
+    # the process's DDS participant made before the hosted nodes' modules are imported and their nodes built:
+    # the discovery the twin check waits for runs meanwhile (a hidden node, gone once the check is done)
+    probe: Node | None = rclpy.create_node(f'_ehas_container_{os.getpid()}')
+    since = time.monotonic()
     try:
         for make in factories:
             nodes.append(make())
             nodes[-1].hosted = True         # enter_loop: the process's scheduling is the container's
         # the longest window a hosted rig node asks for (a node without the parameter, the recorder, asks none)
-        window = max((float(w) for w in (param_or(n, 'duplicate_check_window', None) for n in nodes)
-                      if w is not None), default=0.0)
-        refuse_duplicate_names(nodes, window, running)
+        check_twins(nodes, since)
+        if nodes:                           # not the process's last node: its participant stays
+            probe.destroy_node()
+            probe = None
         prio = max((int(param_or(n, 'rt_priority', 0)) for n in nodes), default=0)
         every = any(param_or(n, 'rt_threads', 'main') == 'all' for n in nodes)
         cpus = {int(param_or(n, 'cpu', -1)) for n in nodes} - {-1}
@@ -284,7 +304,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
         if host is not None:
             host.close()
         code = _close(nodes, code)
-        _teardown(nodes, code, 'container')
+        _teardown(nodes + ([probe] if probe is not None else []), code, 'container')
         _HOSTED_INPUTS.clear()
     return code
 
