@@ -282,7 +282,7 @@ def test_second_node_of_the_same_name_is_refused(client, run_params, hosted):
 
         def leftovers():
             return {n for n, _ns in Node.get_node_names_and_namespaces(node)
-                    if n == 'io_module' or n.startswith('_ehas_container_')}
+                    if n == 'io_module' or n.startswith('_ehas_start_')}
         assert _spin_until(client, lambda: not leftovers(), 20.0), leftovers()
     finally:
         out = _stop(first)

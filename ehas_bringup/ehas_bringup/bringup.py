@@ -316,6 +316,14 @@ LOCAL_ANNOUNCEMENT_PERIOD = 0.5
 #: one message a second) waited 1.9 s for the recorder's acknowledgement in every lockstep run of a process
 #: per node (docs/timing.md, "A one-cycle run's wall time")
 LOCAL_HEARTBEAT_PERIOD = 0.1
+#: [s] after the plant's end, how long the bringup lets the recorder take in the last messages before it
+#: stops the nodes (the recorder last, draining what is queued as it closes): a sample lost on the way is
+#: repaired after the writer's next heartbeat, so two heartbeat periods under the loopback profile, else
+#: :data:`STOP_GRACE`
+LOCAL_STOP_GRACE = 2 * LOCAL_HEARTBEAT_PERIOD
+STOP_GRACE = 0.5
+#: the loopback profile's file name in the run folder
+LOCAL_PROFILE = 'fastdds_local.xml'
 
 
 def local_udp_profile() -> str:
@@ -347,7 +355,7 @@ def transport_env(env: dict[str, str], transport: str, run_dir: Path) -> dict[st
         raise BringupError(f'transport {transport!r}; valid choices are {list(TRANSPORTS)}')
     if not local_profile_applies(env, transport):
         return env
-    profile = Path(run_dir) / 'fastdds_local.xml'
+    profile = Path(run_dir) / LOCAL_PROFILE
     profile.write_text(local_udp_profile())
     env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=str(profile), ROS_AUTOMATIC_DISCOVERY_RANGE='SYSTEM_DEFAULT')
     env['RMW_IMPLEMENTATION'] = env.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp'
@@ -672,7 +680,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         # let the recorder take in the last tick's messages, then stop everyone (recorder last); when every
         # process has ended already (composed-all: the recorder wrote its file as its container ended), at once
         if not stops.received and any(p.poll() is None for p in procs.values()):
-            time.sleep(0.5)
+            time.sleep(LOCAL_STOP_GRACE if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(run_dir / LOCAL_PROFILE)
+                       else STOP_GRACE)
     finally:
         try:
             if stops.received:

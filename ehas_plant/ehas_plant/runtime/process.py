@@ -18,7 +18,7 @@ from .spin import _HOSTED_INPUTS, Host, run_hosted, spin_forever
 from .stop import _install_stop_handlers, running, safe_publish, stop_reason
 from ..errors import RigError
 
-__all__ = ['run_node', 'enter_realtime', 'enter_loop', 'spin_by_mode', 'run_nodes']
+__all__ = ['run_node', 'early_participant', 'enter_realtime', 'enter_loop', 'spin_by_mode', 'run_nodes']
 
 
 def _safe_state(node: Node | None, reason: str) -> None:
@@ -197,6 +197,17 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
     return code
 
 
+def early_participant() -> tuple[Node, float]:
+    """The process's DDS participant made now, before its nodes are imported and built (a hidden node,
+    ``_ehas_start_<pid>``; destroy it once a node of the process exists), and the time it started to discover
+    (``time.monotonic()``): the twin check's window counts from there (:func:`ehas_plant.runtime.node_common.check_twins`)."""
+    import os
+    # without the process's arguments: a global ``-r __node:=NAME`` (a renamed controller) would rename it too
+    probe = rclpy.create_node(f'_ehas_start_{os.getpid()}', use_global_arguments=False, enable_rosout=False,
+                              start_parameter_services=False)
+    return probe, time.monotonic()
+
+
 def _close(nodes: Sequence[Node], code: int) -> int:
     """Call each node's ``close`` (its files: the recorder's MCAP) if it has one; a failing close is reported
     and the exit code becomes 1 unless it already says an error."""
@@ -228,8 +239,6 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
 
     from rclpy.duration import Duration
 
-    import os
-
     from .node_common import check_twins
 
     argv = args if args is not None else sys.argv
@@ -242,8 +251,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     _HOSTED_INPUTS[:] = [{}]                # every hosted node's channel topics through one reader each
     # the process's DDS participant made before the hosted nodes' modules are imported and their nodes built:
     # the discovery the twin check waits for runs meanwhile (a hidden node, gone once the check is done)
-    probe: Node | None = rclpy.create_node(f'_ehas_container_{os.getpid()}')
-    since = time.monotonic()
+    probe: Node | None
+    probe, since = early_participant()
     try:
         for make in factories:
             nodes.append(make())
