@@ -129,22 +129,27 @@ def _describe(cls: type) -> dict[str, dict[str, Any]]:
     return describe(cls)
 
 
-def _section_classes() -> dict[str, tuple[type, ...]]:
-    from ..physics.ageing import AgeingProfile
+@functools.lru_cache(maxsize=None)
+def _section_classes(section: str) -> tuple[type, ...]:
+    """The schema classes of one rig section, imported when a key of it is first described: the plan's
+    settings live beside the plans, whose module imports the quadruped's kinematics and numba (0.5 s of a
+    node's start, measured with cProfile on an io_module of the single cylinder, which has no plan keys)."""
+    if section == 'plan':
+        try:
+            from ehas_kinematics.plans.body import QuadrupedPlanSettings
+            from ehas_kinematics.plans.foot import FootPlanSettings
+        except ImportError:  # pragma: no cover - the kinematics package is not installed
+            return ()
+        return (FootPlanSettings, QuadrupedPlanSettings)   # the leg's, the quadruped's (a rig has one)
+    if section == 'ageing':
+        from ..physics.ageing import AgeingProfile
+        return (AgeingProfile,)
     from ..rig.params import HydraulicModel, IOParams, RigEffects, SensorParams, ServoEffects, SupplyParams, TimingParams
     from ..rig.description import ControllerSettings, DemandSettings, Gains, GraphSettings
-    out: dict[str, tuple[type, ...]] = {
-        'model': (HydraulicModel,), 'effects': (RigEffects, ServoEffects), 'sensors': (SensorParams,),
-        'ageing': (AgeingProfile,), 'controller': (ControllerSettings,), 'gains': (Gains,),
-        'demand': (DemandSettings,), 'timing': (TimingParams,), 'io': (IOParams,), 'supply': (SupplyParams,),
-        'graph': (GraphSettings,)}
-    try:
-        from ehas_kinematics.plans.body import QuadrupedPlanSettings
-        from ehas_kinematics.plans.foot import FootPlanSettings
-        out['plan'] = (FootPlanSettings, QuadrupedPlanSettings)   # the leg's, the quadruped's (a rig has one)
-    except ImportError:  # pragma: no cover - the kinematics package is not installed
-        pass
-    return out
+    return {'model': (HydraulicModel,), 'effects': (RigEffects, ServoEffects), 'sensors': (SensorParams,),
+            'controller': (ControllerSettings,), 'gains': (Gains,), 'demand': (DemandSettings,),
+            'timing': (TimingParams,), 'io': (IOParams,), 'supply': (SupplyParams,),
+            'graph': (GraphSettings,)}.get(section, ())
 
 
 def _schema_path(parts: list[str]) -> tuple[str, list[str]] | None:
@@ -180,7 +185,7 @@ def rig_key_meta(key: str, plan_schema: type | None = None) -> dict[str, Any] | 
     if found is None:
         return None
     section, field = found
-    classes = (plan_schema,) if section == 'plan' and plan_schema is not None else _section_classes().get(section, ())
+    classes = (plan_schema,) if section == 'plan' and plan_schema is not None else _section_classes(section)
     for cls in classes:
         meta = _describe(cls).get('.'.join(field))
         if meta is not None:
