@@ -148,3 +148,31 @@ def test_a_run_directory_names_the_plan():
     assert run_label(load_rig('serial_leg').with_options(plan='circle', frequency=0.2)) == 'circle_0.2Hz'
     assert run_label(load_rig('quadruped').with_options(plan='heave', frequency=0.2)) == 'heave_0.2Hz'
     assert run_label(load_rig('quadruped').with_options(plan='static_walk')) == 'static_walk'
+
+
+def test_describing_every_key_of_a_rig_without_a_plan_imports_neither_plans_nor_numba():
+    """The descriptors of a rig node's rig.* parameters (node_parameters.rig_key_meta) import a section's schema
+    classes only for a key of that section: the plan settings live beside the plans, whose module imports the
+    quadruped's kinematics and numba (0.5 s of every node's start when it was imported for any key). A fresh
+    interpreter describes every key of the single cylinder (no plan) and of the serial leg (a plan)."""
+    import subprocess
+    import sys
+    code = '''
+import sys
+from ehas_bringup.bringup import effective_raw
+from ehas_plant.rig.description import load_rig
+from ehas_plant.rig.schema import flatten
+from ehas_plant.runtime.node_parameters import rig_key_meta
+keys = list(flatten(effective_raw(load_rig('single_cylinder'))))
+described = sum(rig_key_meta(k) is not None for k in keys)
+print(len(keys), described, 'numba' in sys.modules, 'ehas_kinematics.plans.body' in sys.modules)
+keys = [k for k in flatten(effective_raw(load_rig('serial_leg'))) if k.startswith('plan.')]
+print(len(keys), sum(rig_key_meta(k) is not None for k in keys))
+'''
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=120, check=True)
+    first, second = out.stdout.split('\n')[:2]
+    n_keys, described, numba, plans = first.split()
+    assert int(described) > 0.9 * int(n_keys)           # the schema describes nearly every key
+    assert (numba, plans) == ('False', 'False'), out.stdout
+    n_plan, plan_described = map(int, second.split())
+    assert n_plan > 0 and plan_described == n_plan      # the leg's plan keys are still described
