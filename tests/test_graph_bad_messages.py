@@ -52,8 +52,11 @@ def _bad_messages(topic, channels, tick_ns, now_tick):
 
 
 class _Intruder(threading.Thread):
-    """Publishes bad messages into the run's domain while the plant ticks: a round of every kind on every
-    topic every 20 ms, and a 10 kHz flood of them on the command topic for 0.3 s."""
+    """Publishes bad messages into the run's domain while the plant ticks: first a flood of FLOOD of them on
+    the command topic at up to 10 kHz, then a round of every kind on every topic every 20 ms. (The flood is
+    counted, not timed: a 0.3 s flood sent 1000-3000 depending on the machine's speed.)"""
+
+    FLOOD = 2500
 
     def __init__(self, rig, run_root):
         super().__init__(daemon=True)
@@ -89,12 +92,13 @@ class _Intruder(threading.Thread):
         try:
             while not self.stop.is_set() and now[0] < 300:        # the run is past its start-up
                 executor.spin_once(timeout_sec=0.01)
-            flood_end = time.monotonic() + 0.3
+            flooded = 0
             next_round = 0.0
             while not self.stop.is_set() and now[0] < 2400:
                 executor.spin_once(timeout_sec=0.0)
                 t = time.monotonic()
-                if t < flood_end:         # 10 kHz on the command topic
+                if flooded < self.FLOOD:  # up to 10 kHz on the command topic
+                    flooded += 1
                     topic = command_topic(act)
                     for _k, m in _bad_messages(topic, topics[topic], tick_ns, now[0])[:1]:
                         pubs[topic].publish(m)
@@ -152,7 +156,7 @@ def _good(mcap, topic, channels):
 def test_the_run_goes_on_and_the_intruder_was_heard(attacked_run):
     rig, res, intruder = attacked_run
     assert res.ok, res.problems
-    assert intruder.sent > 2000, intruder.sent
+    assert intruder.sent > _Intruder.FLOOD, intruder.sent     # the whole flood and rounds after it
 
 
 def test_good_messages_equal_the_simulator_one_per_tick(attacked_run):

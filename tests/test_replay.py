@@ -145,7 +145,12 @@ def test_recording_a_replay_gives_the_original_messages(original, replayed):
     out, res = replayed
     a, b = _by_topic(original), _by_topic(out)
     assert set(b) == set(a)
-    assert res['topics'] == {t: len(v) for t, v in a.items()} and res['clock'] == 'recorded'
+    # every recorded topic is replayed, one with no message too (e.g. /parameter_events: the nodes' declarations
+    # come before the recorder has matched them, so a run with no live change has none)
+    from ehas_bringup.recording.mcap_reader import summary
+    assert set(res['topics']) == set(summary(original)['topics'])
+    assert {t: n for t, n in res['topics'].items() if n} == {t: len(v) for t, v in a.items()}
+    assert res['clock'] == 'recorded'
     assert len(a['/ehas/demand']) == 1000 and len(a['/clock']) >= 1000
 
     def status_of(data: bytes, path: Path) -> bool:
