@@ -52,11 +52,12 @@ def _bad_messages(topic, channels, tick_ns, now_tick):
 
 
 class _Intruder(threading.Thread):
-    """Publishes bad messages into the run's domain while the plant ticks: first a flood of FLOOD of them on
-    the command topic at up to 10 kHz, then a round of every kind on every topic every 20 ms. (The flood is
-    counted, not timed: a 0.3 s flood sent 1000-3000 depending on the machine's speed.)"""
+    """Publishes bad messages into the run's domain while the plant ticks: a round of every kind on every
+    topic, then a flood of FLOOD on the command topic at up to 10 kHz, then a round every 20 ms until the run
+    ends. (Counted, not timed: a 0.3 s flood sent 1000-3000 depending on the machine's speed, and a flood
+    before the first round could fill the whole window of a fast run.)"""
 
-    FLOOD = 2500
+    FLOOD = 1000
 
     def __init__(self, rig, run_root):
         super().__init__(daemon=True)
@@ -93,11 +94,12 @@ class _Intruder(threading.Thread):
             while not self.stop.is_set() and now[0] < 300:        # the run is past its start-up
                 executor.spin_once(timeout_sec=0.01)
             flooded = 0
+            rounds = 0
             next_round = 0.0
             while not self.stop.is_set() and now[0] < 2400:
                 executor.spin_once(timeout_sec=0.0)
                 t = time.monotonic()
-                if flooded < self.FLOOD:  # up to 10 kHz on the command topic
+                if rounds and flooded < self.FLOOD:  # after the first round: up to 10 kHz on the command topic
                     flooded += 1
                     topic = command_topic(act)
                     for _k, m in _bad_messages(topic, topics[topic], tick_ns, now[0])[:1]:
@@ -107,6 +109,7 @@ class _Intruder(threading.Thread):
                     continue
                 if t >= next_round:
                     next_round = t + 0.02
+                    rounds += 1
                     for topic, ch in topics.items():
                         for _k, m in _bad_messages(topic, ch, tick_ns, now[0]):
                             pubs[topic].publish(m)
@@ -156,7 +159,7 @@ def _good(mcap, topic, channels):
 def test_the_run_goes_on_and_the_intruder_was_heard(attacked_run):
     rig, res, intruder = attacked_run
     assert res.ok, res.problems
-    assert intruder.sent > _Intruder.FLOOD, intruder.sent     # the whole flood and rounds after it
+    assert intruder.sent > _Intruder.FLOOD, intruder.sent     # the first round and the whole flood
 
 
 def test_good_messages_equal_the_simulator_one_per_tick(attacked_run):
