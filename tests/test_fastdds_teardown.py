@@ -65,7 +65,7 @@ def test_released_listener_then_the_nodes_end_is_seen_by_another_participant(ros
         rclpy.try_shutdown(context=other)
 
 
-def test_another_rmw_or_a_gone_node_is_a_reason_not_an_error(ros_context):
+def test_a_gone_node_is_a_reason_not_an_error(ros_context):
     from rclpy.node import Node
     from ehas_plant.runtime.fastdds_teardown import release_listener
     node = Node('teardown_gone', context=ros_context[0])

@@ -185,15 +185,17 @@ def test_the_run_window_is_the_loopback_profiles_only_where_the_nodes_get_that_p
     monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
     monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    assert bringup.twin_window(None, 'udp', True) == bringup.LOCAL_DUPLICATE_CHECK_WINDOW
-    assert bringup.twin_window(None, 'shm', True) is None
-    assert bringup.twin_window(None, 'udp', False) is None           # two hosts: their own discovery
-    assert bringup.twin_window(0.25, 'udp', True) == 0.25
+    env = bringup._env(0)
+    assert bringup.local_profile_applies(env, 'udp')
+    assert not bringup.local_profile_applies(env, 'shm')
+    assert bringup.twin_window(None, True) == bringup.LOCAL_DUPLICATE_CHECK_WINDOW
+    assert bringup.twin_window(None, False) is None           # shm, two hosts, a profile of the user's
+    assert bringup.twin_window(0.25, True) == 0.25
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
-    assert bringup.twin_window(None, 'udp', True) is None
+    assert not bringup.local_profile_applies(bringup._env(0), 'udp')
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/somewhere/profile.xml')
-    assert bringup.twin_window(None, 'udp', True) is None
+    assert not bringup.local_profile_applies(bringup._env(0), 'udp')
     monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE')
     monkeypatch.setenv(bringup.DUPLICATE_CHECK_ENV, '0.5')
-    assert bringup.twin_window(None, 'shm', True) == 0.5
+    assert bringup.twin_window(None, False) == 0.5

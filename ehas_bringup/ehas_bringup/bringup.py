@@ -520,17 +520,17 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
             time.sleep(0.02)
 
 
-def twin_window(asked: float | None, transport: str, one_host: bool) -> float | None:
+def twin_window(asked: float | None, local: bool) -> float | None:
     """The rig nodes' ``duplicate_check_window`` for a run [s]: ``asked``, else :data:`DUPLICATE_CHECK_ENV`,
-    else :data:`LOCAL_DUPLICATE_CHECK_WINDOW` on one host under the run's loopback profile, else None (the
-    nodes' own 2 s)."""
+    else :data:`LOCAL_DUPLICATE_CHECK_WINDOW` when the nodes get the run's loopback profile (``local``: one
+    host and :func:`local_profile_applies`), else None (the nodes' own 2 s)."""
     if asked is None and os.environ.get(DUPLICATE_CHECK_ENV):
         try:
             asked = float(os.environ[DUPLICATE_CHECK_ENV])
         except ValueError:
             raise BringupError(f'{DUPLICATE_CHECK_ENV}={os.environ[DUPLICATE_CHECK_ENV]!r}: not a number of seconds') \
                 from None
-    if asked is None and one_host and local_profile_applies(_env(0), transport):
+    if asked is None and local:
         asked = LOCAL_DUPLICATE_CHECK_WINDOW
     return asked
 
@@ -571,7 +571,10 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     arrangement = arrangement or rig.graph.arrangement
     if mode not in ('lockstep', 'realtime'):
         raise BringupError(f"mode {mode!r}; valid choices are ['lockstep', 'realtime']")
-    duplicate_check_window = twin_window(duplicate_check_window, transport or DEFAULT_TRANSPORT, placement is None)
+    transport = transport or DEFAULT_TRANSPORT
+    # every node on this host under the run's loopback profile: decides the twin window and the stop grace
+    local = placement is None and local_profile_applies(_env(0), transport)
+    duplicate_check_window = twin_window(duplicate_check_window, local)
     ticks = int(round((duration if duration is not None else rig.duration) / rig.timing.tick))
     stamp = time.strftime('%Y%m%d-%H%M%S')
     run_dir = run_root / f'{stamp}_{rig.name}_{rig.controller.type}_{run_label(rig)}_{mode}'
@@ -608,7 +611,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     specs = process_specs(nodes, arrangement, intra_process)
     clock = next(s.name for s in specs if s.name == 'plant' or 'plant' in s.hosts)   # the process that ends a run
     domain = private_domain_id()
-    env = transport_env(_env(domain), transport or DEFAULT_TRANSPORT, run_dir)
+    env = transport_env(_env(domain), transport, run_dir)
     procs: dict[str, subprocess.Popen] = {}
     logs = {}
     problems: list[str] = []
@@ -680,8 +683,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         # let the recorder take in the last tick's messages, then stop everyone (recorder last); when every
         # process has ended already (composed-all: the recorder wrote its file as its container ended), at once
         if not stops.received and any(p.poll() is None for p in procs.values()):
-            time.sleep(LOCAL_STOP_GRACE if env.get('FASTRTPS_DEFAULT_PROFILES_FILE') == str(run_dir / LOCAL_PROFILE)
-                       else STOP_GRACE)
+            time.sleep(LOCAL_STOP_GRACE if local else STOP_GRACE)
     finally:
         try:
             if stops.received:

@@ -90,13 +90,14 @@ def fastdds_symbols() -> tuple[Any, Any, Any] | str:
 
 def release_listener(node: Any) -> str | None:
     """Detach the discovery listener of ``node``'s DDS participant (shared by every node of the process),
-    waiting for a running callback to end. None when done; otherwise why not (a sentence: another rmw, a
-    missing symbol, a callback that did not end in RELEASE_TRIES x RELEASE_TIMEOUT). Never raises."""
+    waiting for a running callback to end. None when done, or when there is nothing to do (another rmw than
+    rmw_fastrtps_cpp: the deadlock is Fast DDS's); otherwise why not (a sentence: a missing symbol, a gone node,
+    a callback that did not end in RELEASE_TRIES x RELEASE_TIMEOUT). Never raises."""
     try:
         import rclpy
         rmw = rclpy.get_rmw_implementation_identifier()
         if rmw != 'rmw_fastrtps_cpp':
-            return f'the rmw is {rmw}, not rmw_fastrtps_cpp'
+            return None
         syms = fastdds_symbols()
         if isinstance(syms, str):
             return syms

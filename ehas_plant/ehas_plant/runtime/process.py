@@ -121,7 +121,7 @@ def _teardown(nodes: Sequence[Node], code: int, what: str) -> None:
     guard = _teardown_guard(code, what)
     if nodes:    # Fast DDS 2.14's participant destruction can deadlock on a running discovery callback
         reason = release_listener(nodes[0])
-        if reason is not None and 'not rmw_fastrtps_cpp' not in reason:
+        if reason is not None:
             sys.stderr.write(f'[warn] {what}: the DDS discovery listener was not released before the teardown '
                              f'({reason})\n')
     for n in nodes:
