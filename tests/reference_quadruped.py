@@ -68,6 +68,7 @@ class QuadRef:
         self.k, self.c, self.dc, self.mu, self.ground = (c.stiffness, c.damping, c.damping_depth,
                                                          c.friction_coefficient, c.ground_height)
         self.s0, self.s1, self.fon = c.tangential_stiffness, c.tangential_damping, c.friction_onset_force
+        self.elastoplastic, self.breakaway = c.friction_model == 'elastoplastic', c.breakaway_ratio
         self.suspended = mech.suspended
 
 
@@ -271,7 +272,19 @@ class ReferenceQuadruped:
             zj = z[2 * j:2 * j + 2]
             vt = vel[0:2]
             if p.mu > 0.0:
-                dz = vt - p.s0 * math.hypot(vt[0], vt[1]) * zj / (p.mu * (fn + p.fon))
+                z_ss = p.mu * (fn + p.fon) / p.s0                 # the deflection at which the pad slides
+                alpha = 1.0
+                if p.elastoplastic:                               # Dupont et al.'s elastoplastic law, 2-D
+                    r, zb = math.hypot(zj[0], zj[1]), p.breakaway * z_ss
+                    speed = math.hypot(vt[0], vt[1])
+                    cos = max(float(vt @ zj) / (speed * r), 0.0) if speed * r > 0.0 else 0.0
+                    if r <= zb:
+                        alpha = 0.0
+                    elif r < z_ss:
+                        alpha = 0.5 * (1.0 + math.sin(math.pi * (r - 0.5 * (z_ss + zb)) / (z_ss - zb))) * cos
+                    else:
+                        alpha = cos
+                dz = vt - alpha * math.hypot(vt[0], vt[1]) * zj / z_ss
             else:
                 dz = vt.copy()
             self.dz[2 * j:2 * j + 2] = dz

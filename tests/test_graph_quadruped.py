@@ -105,3 +105,40 @@ def test_analyze_of_the_quadruped_recording_gives_the_simulator_indices(quadrupe
     assert set(got) == set(want)
     for k, v in want.items():
         assert got[k] == pytest.approx(v, rel=1e-12, abs=1e-15), k
+
+
+def _equal_to_simulator(rig, res, topics) -> int:
+    """Every channel of ``topics`` in the run's MCAP equals ``ehas sim`` of ``rig`` bit for bit; the count."""
+    sim = simulate(rig)
+    n = len(sim)
+    data = _read(res.mcap)
+    compared = 0
+    for topic in topics:
+        stamps, channels, values = data[topic]
+        assert len(stamps) == n, f'{topic}: {len(stamps)} messages for {n} ticks'
+        for j, name in enumerate(channels):
+            col = sim_column(topic, name)
+            if col is not None:
+                assert np.array_equal(values[:, j], sim[col]), f'{topic} channel {name!r} differs from ehas sim'
+                compared += 1
+    return compared
+
+
+def test_the_foothold_registration_runs_in_lockstep_as_in_the_simulator(tmp_path):
+    """plan.foothold_registration = touchdown: the planner waits for each touchdown's measurement, and the
+    demands after it (and the forward kinematics' body estimate) move the registered footholds, in the graph
+    exactly as in ``ehas sim``. A quick static walk from standing (0.5 s phases: the feet land up to the
+    registration limit off their plan, so every offset is visible)."""
+    rig = load_rig('quadruped').with_overrides({
+        'plan.static_walk_start': 'standing', 'plan.settle_time': 0.1, 'plan.phase_time': 0.5,
+        'plan.static_walk_sway': 0.08, 'plan.lift': 0.02, 'plan.foothold_registration': 'touchdown'}).with_options(
+        controller='pid', plan='static_walk')
+    res = run_graph(rig, mode='lockstep', run_root=tmp_path, progress=False, arrangement='composed-all')
+    assert res.ok, res.problems
+    compared = _equal_to_simulator(rig, res, ('/ehas/demand', '/ehas/task/demand', '/ehas/task/measured',
+                                              '/ehas/coil', '/ehas/plant/state'))
+    assert compared >= 12 * 4 + 12 + 30, compared
+    # the registrations moved the demands: foot 4's X demand jumps after its touchdown (tick 1100)
+    sim = simulate(rig)
+    jump = np.abs(np.diff(sim['foot4/x_d']))
+    assert jump[1100] > 1e-2 > 1e-3 > np.max(np.delete(jump, 1100)), (jump[1100], np.max(np.delete(jump, 1100)))

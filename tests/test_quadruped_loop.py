@@ -429,9 +429,25 @@ def test_the_per_tick_kernel_is_compiled_at_construction(build):
 def test_the_swayed_static_walk_keeps_the_com_inside_the_support(base):
     """Issue 10's static walk under PID with plan.static_walk_sway = 80 mm [A]: the support margin stays positive
     through the whole cycle (the spec 4.4 gait without sway tips in leg 1's swing: docs/quadruped.md, "The static
-    walk"). Its stance feet still slide a few mm (the slip criterion is not met; recorded, not asserted)."""
+    walk"). Open loop, a stance foot slides more than 1 mm (the landed feet off their planned footholds: the
+    stance legs fight through the ground); with the footholds registered at touchdown none slides 1 mm."""
     from ehas_bringup.offline.simulator import simulate
     rig = rig_of(base, 'static_walk', static_walk_sway=0.080)
     ind = evaluate_quadruped(simulate(rig))['indices']
     assert ind['support_margin_min'] > 0.02, ind['support_margin_min']
     assert ind['RMSE_com_z'] < 0.003
+    assert ind['foot_slip_max'] > 1e-3, ind['foot_slip_max']
+    registered = evaluate_quadruped(simulate(rig_of(base, 'static_walk', static_walk_sway=0.080,
+                                                    foothold_registration='touchdown')))['indices']
+    assert registered['support_margin_min'] > 0.02, registered['support_margin_min']
+    assert registered['foot_slip_max'] < 1e-3, registered['foot_slip_max']
+
+
+@pytest.mark.parametrize('margin,slip,verdict', [(0.06, 0.0005, 'holds'), (0.06, 0.002, 'does not hold'),
+                                                 (-0.01, 0.0005, 'does not hold')])
+def test_the_report_judges_the_registered_static_walk_on_both_criteria(margin, slip, verdict):
+    from ehas_bringup.reports.quadruped import REPORT_RUN_OPTIONS, claims
+    res = {'static_walk_pid_registered': {'indices': {'support_margin_min': margin, 'foot_slip_max': slip}}}
+    (c,) = [c for c in claims(res, {}) if 'foothold_registration=touchdown' in c['claim']]
+    assert c['verdict'] == verdict
+    assert REPORT_RUN_OPTIONS['static_walk_pid_registered']['plan.foothold_registration'] == 'touchdown'

@@ -136,8 +136,9 @@ def reference_heave(first: int, holds: int):
 def radau_rows(name: str, rig, x0: np.ndarray, aux0: float, volts: np.ndarray):
     """(``{'rows': strokes and body Z at the start and after each 10 ms hold of ``volts``, 'nfev': evaluations}``,
     solve seconds, whether stored) of the Radau reference (rtol 1e-10) started from the kernel's state ``x0``,
-    ``aux0``; stored by reference_cache, keyed by the references' sources, the rig as resolved, the start and
-    the drive."""
+    ``aux0``; stored by reference_cache, keyed by the references' sources, the rig as written and as resolved
+    (its dataclasses' repr: a changed default in the code, e.g. of the contact law, is another key), the start
+    and the drive."""
     def solve():
         ref = ReferenceQuadruped(QuadRef(rig), x0.copy(), aux0, rtol=1e-10)
         start = time.perf_counter()
@@ -153,7 +154,8 @@ def radau_rows(name: str, rig, x0: np.ndarray, aux0: float, volts: np.ndarray):
         return {'rows': np.array(rows), 'nfev': np.int64(ref.nfev)}, time.perf_counter() - start
     return cached(name, [
         Path(reference_quadruped.__file__), Path(reference_leg.__file__),
-        yaml.safe_dump(effective_raw(rig), sort_keys=True), x0, aux0, volts, HOLD, 1e-10, scipy.__version__,
+        yaml.safe_dump(effective_raw(rig), sort_keys=True), repr((rig.mechanism, rig.actuators, rig.supply)),
+        x0, aux0, volts, HOLD, 1e-10, scipy.__version__,
         np.__version__], solve)
 
 
@@ -207,7 +209,7 @@ def test_rhs_matches_reference_at_random_states():
     plant = make_plant(rig)
     ref = ReferenceQuadruped(QuadRef(rig), plant.x0, plant.rest_pump_pressure)
     rng = np.random.default_rng(5)
-    for _ in range(6):
+    for i in range(12):
         X = ref.X.copy()
         X[0:3] += rng.uniform(-2e-4, 1e-4, 3) * np.array([1, 1, 1])
         X[3:6] = rng.uniform(-2e-4, 2e-4, 3)
@@ -215,7 +217,8 @@ def test_rhs_matches_reference_at_random_states():
         X[18:24] = rng.uniform(-0.02, 0.02, 6)
         X[24:36] = rng.uniform(-0.3, 0.3, 12)
         X[36:60] = rng.uniform(0.5e6, 8.5e6, 24)
-        X[60:68] = rng.uniform(-1e-4, 1e-4, 8)
+        # bristles from well inside the elastic range to past z_ss (~0.1-2 mm): the elastoplastic law's three parts
+        X[60:68] = rng.uniform(-1e-4, 1e-4, 8) * (1.0 if i < 4 else 20.0)
         coil = rng.uniform(-0.5, 0.5, 12)
         d = ref.rhs(0.0, X, coil)
         mm, f, jy, y, yd, feet = ref.mechanics(X[0:18], X[18:36], X[60:68])
@@ -302,9 +305,10 @@ def test_lift_off_and_touchdown_are_crossed_at_the_rig_substep():
     """Leg 4's lower cylinder retracts: its foot lifts off in the second tick (no force, above the ground, the
     other three carry the weight), the body then tips about the 1-2 diagonal (the COM sits on it) and the
     foot touches down again at 58 ms. Across both events the rig's RK4 (largest step 500 us, split to 6-7
-    steps a tick here by the chambers' stiffness) stays within 0.5 um of a 10 us run (measured 0.15 um
-    strokes, 0.17 um body; 100 us steps: 0.07 / 0.09 um): the continuous contact force leaves only a kink,
-    which the steps cross without splitting."""
+    steps a tick here by the chambers' stiffness) stays within 0.5 um of a 10 us run (measured 0.28 um
+    strokes, 0.30 um body under the elastoplastic pad, largest after the touchdown where the rising normal
+    force sweeps the bristle law's transition; 0.15 / 0.17 um under LuGre): the continuous contact force leaves
+    only kinks and that transition, which the steps cross without splitting."""
     rig = _rig()
     weight = rig.mechanism.geometry.masses.total * rig.mechanism.gravity
     coarse, c_contact, load = _lift_run(rig.timing.plant_substep)
@@ -352,6 +356,29 @@ def test_hose_tension_is_off_by_default_and_bounded_when_on():
     ref = make_plant(_rig())
     _held(ref, 5.0)
     assert abs(on.x[49] - ref.x[49]) > 1e-6 and on.x[50] < ref.x[50]                 # pushed sideways, pulled down
+
+
+def _pads(plant, s0: float) -> np.ndarray:
+    """Where each foot's pad grips the floor (X, Y) [m]: the foot tip less its bristle deflection z = -F_t / s0
+    (loaded feet, F_n > f_on; the damping term is negligible at these speeds)."""
+    m = plant.outputs().mechanism
+    return np.array([[m[f'foot_{j}/x'] + m[f'foot_{j}/fx'] / s0, m[f'foot_{j}/y'] + m[f'foot_{j}/fy'] / s0]
+                     for j in (1, 2, 3, 4)])
+
+
+def test_an_elastoplastic_pad_does_not_creep_under_a_varying_load_where_lugre_does():
+    """The hose tension (0-50 N per axis, slowly varying) on the held robot, 5 s: the pads deform, but under the
+    elastoplastic law (the default) their grip on the floor does not move (measured 0.03 um); under LuGre every
+    movement of a loaded pad slides a share of it (measured 18 um in 5 s, 40 um in 15 s; FootContact's doc)."""
+    slid = {}
+    for model in ('elastoplastic', 'lugre'):
+        rig = _with(_rig(), **{'hose.enabled': True, 'contact.friction_model': model})
+        plant = make_plant(rig)
+        s0 = rig.mechanism.contact.tangential_stiffness
+        start = _pads(plant, s0)
+        _held(plant, 5.0)
+        slid[model] = float(np.max(np.hypot(*(_pads(plant, s0) - start).T)))
+    assert slid['elastoplastic'] < 0.5e-6 and slid['lugre'] > 5e-6, slid
 
 
 def test_ageing_hook_is_off_by_default():

@@ -4,6 +4,11 @@
 * ``realtime``: a 1 kHz loop on absolute wall-clock deadlines publishes the
   demand at the time elapsed since its start.
 
+With the quadruped's foothold registration (``plan.foothold_registration``,
+:mod:`ehas_kinematics.plans.footholds`) the planner also reads ``/ehas/measurements``: the demand of
+tick k_td + 1 waits for the measurement of touchdown tick k_td (lockstep: exactly the simulator's order);
+realtime registers the newest measurement at its own tick.
+
 The single-cylinder rig's plan is the thesis sinusoid; the manipulator rigs add
 task-space plans and inverse kinematics here.
 """
@@ -11,11 +16,15 @@ from __future__ import annotations
 
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
+from ehas_plant.runtime.channel_codec import shared_codec
+from ehas_plant.runtime.message_guard import MessageGuard, Rejected
 from ehas_plant.runtime.node_common import (LOCKSTEP_QOS, REALTIME_QOS, TOPIC_DEMAND, TOPIC_MEASUREMENTS,
-                                            TOPIC_TASK_DEMAND, RigNode, demand_channels, ns_of)
+                                            TOPIC_TASK_DEMAND, RigNode, demand_channels, diagnostic_array,
+                                            measurement_channels, ns_of)
 from ehas_plant.runtime.process import enter_loop, run_node, spin_by_mode
 from ehas_plant.runtime.spin import TICK
-from ehas_plant.runtime.stop import running
+from ehas_plant.runtime.stop import running, safe_publish
 from ehas_plant.runtime.node_parameters import WAIT_REPORT_PERIOD, LiveDemand, Throttle
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -41,6 +50,15 @@ class PlannerNode(RigNode):
         self.pub_task = self.channel_publisher(TOPIC_TASK_DEMAND, self.task_channels) if self.task_channels else None
         self.live = False
         self.next_k: int | None = None   # lockstep: the next tick whose demand is still to publish
+        self.clock_k = -1                # lockstep: the newest /clock tick
+        registration = getattr(self.motion, 'registration', None)
+        self.registration = registration if registration is not None and registration.active else None
+        self.latest: list[float] | None = None    # realtime: the newest measured strokes
+        if self.registration is not None:
+            self.guard = MessageGuard()
+            self.codec_meas = shared_codec(measurement_channels(self.names), TOPIC_MEASUREMENTS)
+            self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+            self.channel_subscription(TOPIC_MEASUREMENTS, self._on_measurement)
         if self.mode == 'lockstep':
             self.create_subscription(Clock, '/clock', self._on_clock, LOCKSTEP_QOS)
         else:
@@ -64,9 +82,34 @@ class PlannerNode(RigNode):
         k = ns_of(msg.clock) // self.tick_ns
         if self.next_k is None or k >= self.next_k:
             self.next_k = k
+        self.clock_k = max(self.clock_k, k)
+        self._publish_ready()
+
+    def _publish_ready(self) -> None:
+        """Lockstep: publish every demand up to one tick past the clock, stopping at one that waits for a
+        touchdown's measurement (the foothold registration)."""
+        if self.next_k is None:
+            return
+        k = self.clock_k
+        reg = self.registration
         while self.next_k <= k + 1 and not (self.ticks and self.next_k >= self.ticks):
+            if reg is not None and reg.needs(self.next_k) is not None:
+                return                   # _on_measurement resumes
             self.publish(self.next_k, self.next_k * self.tick_ns)
             self.next_k += 1
+
+    def _on_measurement(self, msg) -> None:
+        """The measured strokes for the foothold registration (lockstep: tick k of the stamp)."""
+        try:
+            stamp, vals = self.guard.sample(self.codec_meas, msg, TOPIC_MEASUREMENTS)
+        except Rejected as exc:
+            safe_publish(self.pub_diag, diagnostic_array(self, 2, 'motion_planner', str(exc), self.rig.name))
+            return
+        if self.mode == 'realtime':
+            self.latest = list(vals[:len(self.names)])
+            return
+        self.registration.observe(stamp // self.tick_ns, vals[:len(self.names)])
+        self._publish_ready()
 
     def _on_first_measurement(self, _msg: bytes) -> None:
         self.live = True
@@ -91,6 +134,8 @@ class PlannerNode(RigNode):
         self.spinner.refresh()
         k = 0
         while running():
+            if self.registration is not None and self.latest is not None:
+                self.registration.observe_latest(k, self.latest)
             self.publish(k, time.time_ns())
             k += 1
             if self.ticks and k >= self.ticks:

@@ -182,6 +182,8 @@ def _simulate_rig(rig: Rig, *, progress: bool = False) -> RunData:
     started = time.perf_counter()
     coil = np.zeros(na)
     phased = [c for c in ctls if isinstance(c, PhasedController)]   # told the tick first (lockstep: stamp // tick)
+    registration = getattr(motion, 'registration', None)
+    observe = motion.observe if registration is not None and registration.active else None
     for k in range(n):
         t = k * dt
         truth = plant.outputs()
@@ -198,6 +200,8 @@ def _simulate_rig(rig: Rig, *, progress: bool = False) -> RunData:
                     cmd.error, cmd.p_pump_est, cmd.p_cap_est, cmd.p_rod_est, truth.position[i], truth.velocity[i],
                     truth.cap_pressure[i], truth.rod_pressure[i], truth.spool[i]]
         row += tdem
+        if observe is not None:
+            observe(k, meas)             # the planner's foothold registration: for the demands after tick k
         if task is not None:
             row += task.forward(meas, k)
         row += [truth.mechanism[c] for c in mech_ch]

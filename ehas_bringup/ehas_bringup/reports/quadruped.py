@@ -34,7 +34,7 @@ import numpy as np
 from ..analysis.indices import leg_indices
 
 __all__ = ['evaluate_quadruped', 'format_quadruped_result', 'index_amplitude', 'support_margin_run',
-           'foot_slip', 'REPORT_RUNS', 'claims', 'quadruped_report']
+           'foot_slip', 'REPORT_RUNS', 'REPORT_RUN_OPTIONS', 'claims', 'quadruped_report']
 
 LEGS = (1, 2, 3, 4)
 
@@ -213,7 +213,12 @@ def format_quadruped_result(res: dict[str, Any]) -> str:
 REPORT_RUNS = (('heave_0.1_pid', 'heave', 'pid', 0.1), ('heave_0.1_osffpid', 'heave', 'osffpid', 0.1),
                ('heave_0.2_pid', 'heave', 'pid', 0.2), ('heave_0.2_osffpid', 'heave', 'osffpid', 0.2),
                ('walk_pid', 'walk_representative', 'pid', None), ('walk_osffpid', 'walk_representative', 'osffpid', None),
-               ('static_walk_osffpid', 'static_walk', 'osffpid', None))
+               ('static_walk_osffpid', 'static_walk', 'osffpid', None),
+               ('static_walk_pid_registered', 'static_walk', 'pid', None))
+#: the plan options [A] of a report run beyond its plan and law: the static walk that meets the issue's
+#: support and slip criteria, with body sway and the footholds registered at touchdown (docs/quadruped.md)
+REPORT_RUN_OPTIONS = {'static_walk_pid_registered': {'plan.static_walk_sway': 0.08,
+                                                     'plan.foothold_registration': 'touchdown'}}
 
 
 def _claim(text: str, ok: bool | None, figure: str, shown: str) -> dict[str, Any]:
@@ -281,6 +286,14 @@ def claims(res: dict[str, dict[str, Any]], runs: dict[str, Any]) -> list[dict[st
                           'support.png', f'support_margin_min {m!r} m'))
         out.append(_claim('static walk: no stance foot slips more than 1 mm', None if slip is None else slip <= 1e-3,
                           'support.png', f'foot_slip_max {slip!r} m'))
+    if 'static_walk_pid_registered' in res:
+        s = res['static_walk_pid_registered']['indices']
+        m, slip = s.get('support_margin_min'), s.get('foot_slip_max')
+        opts = ', '.join(f'{k}={v}' for k, v in REPORT_RUN_OPTIONS['static_walk_pid_registered'].items())
+        ok = None if m is None or slip is None else (m > 0.0 and slip <= 1e-3)
+        out.append(_claim(f'static walk under PID with {opts} [A]: the support margin stays positive and no stance '
+                          f'foot slips more than 1 mm', ok, 'quadruped_report.json',
+                          f'support_margin_min {m!r} m, foot_slip_max {slip!r} m'))
     return out
 
 
@@ -417,7 +430,8 @@ def quadruped_report(rig_name: str, out, *, overrides: dict[str, Any] | None = N
     for key, plan, law, freq in REPORT_RUNS:
         if keys is not None and key not in keys:
             continue
-        rig = base.with_options(plan=plan, controller=law, frequency=freq)
+        rig = base.with_overrides(REPORT_RUN_OPTIONS[key], label='report') if key in REPORT_RUN_OPTIONS else base
+        rig = rig.with_options(plan=plan, controller=law, frequency=freq)
         runs[key] = simulate(rig, progress=progress)
         res[key] = evaluate_quadruped(runs[key])
     result = {'rig': base.name, 'runs': res, 'claims': claims(res, runs)}

@@ -99,6 +99,15 @@ class QuadrupedPlanSettings:
                                     'sway): each body phase also moves Y_C to this distance away from the side of '
                                     'the next two swinging feet, widening the support margin', ref='spec 4.4',
                                     minimum=0)
+    foothold_registration: str = choice('off', choices=('off', 'touchdown'),
+                                        doc="'touchdown': each swing foot's measured foothold (X, Y) replaces the "
+                                            "planned one at its touchdown, so the stance legs stop fighting "
+                                            "through the ground [A] (the thesis plans open loop: 'off')",
+                                        ref='spec 4.4, 4.5; ehas_kinematics.plans.footholds')
+    foothold_registration_limit: float = param(0.02, unit='m', doc='largest horizontal offset a registration '
+                                               'gives a foothold [A]: a foot further off its plan (a gait that '
+                                               'failed) is registered this far towards where it is',
+                                               minimum=0)
     settle_time: float = param(10.0, unit='s', doc='hold of the start pose, all feet grounded, before a plan that '
                                'does not start with the initialization [A] (as the leg\'s settle_time)', minimum=0)
     stroke_margin: float = param(0.002, unit='m', doc='every planned stroke at least this far from both ends of '
@@ -425,10 +434,14 @@ class QuadrupedPlan:
                               float(tt[i]), j)
         return out
 
-    def sample(self, t: float) -> tuple[list[float], list[float]]:
+    def sample(self, t: float, foot_offsets=None) -> tuple[list[float], list[float]]:
         """The motion-plan protocol of :mod:`ehas_kinematics.plans.motion`: (flat (y, y', y'', y''') of the twelve
-        actuators in ACTUATOR_NAMES order, task demand in TASK_CHANNELS order [SI])."""
+        actuators in ACTUATOR_NAMES order, task demand in TASK_CHANNELS order [SI]). ``foot_offsets`` (4, 3) [m]:
+        added to each foot's position (the registered footholds, :mod:`ehas_kinematics.plans.footholds`)."""
         body, feet = self.demand(t)
+        if foot_offsets is not None:
+            feet = tuple((tuple(v + float(o) for v, o in zip(f[0], off)), f[1], f[2], f[3])
+                         for f, off in zip(feet, foot_offsets))
         if self._ramp is not None and t < self._stroke_space_end:
             strokes = self._ramp_strokes(t)
         else:

@@ -133,6 +133,9 @@ class QuadrupedMotion:
         self._times: np.ndarray | None = None    # the checked ticks, and their demands (check)
         self._flat = self._task = np.empty((0, 0))
         self._dt = 0.0
+        from .footholds import FootholdRegistration
+        #: the registered footholds (plan.foothold_registration); :meth:`observe` feeds it
+        self.registration = FootholdRegistration(self.plan, rig.timing.tick, self._pack, task_point)
 
     def check(self, dt: float):
         """The plan checks of spec 2.6, 4.4 at every tick (body_plans.QuadrupedPlan.check): a failing plan is
@@ -149,10 +152,17 @@ class QuadrupedMotion:
         self._times, self._dt = c.t, dt
         return c
 
+    def observe(self, k: int, positions) -> bool:
+        """The measured strokes of tick k, after the demand of tick k (the foothold registration,
+        :mod:`ehas_kinematics.plans.footholds`); True when a foothold moved."""
+        return self.registration.observe(k, positions)
+
     def sample(self, t: float) -> tuple[list[float], list[float]]:
         times = self._times
         k = int(t / self._dt + 0.5) if times is not None else -1
-        if times is not None and 0 <= k < times.size and times[k] == t:
+        if self.registration.offsets.any():
+            flat, task = self.plan.sample(t, self.registration.offsets)
+        elif times is not None and 0 <= k < times.size and times[k] == t:
             # a checked tick (t_k = k dt, as the node and the simulator compute it): the check's demands
             flat, task = self._flat[k].tolist(), self._task[k].tolist()
         else:
@@ -237,7 +247,8 @@ class QuadrupedTaskKinematics:
       call (:func:`ehas_kinematics.quadruped_task.task_point`).
     * The body centre C from the grounded feet (spec 2.5 backwards, as ``quadruped.body_from_stance``):
       C = mean over the legs in stance of (F_j - (a_j - C) - r_j), with F_j the plan's foot positions at
-      t_k = k dt [A] (a stance foot stays where it was planned: the strokes alone cannot see it slip);
+      t_k = k dt [A] (a stance foot stays where it was planned, or registered at its touchdown:
+      :mod:`ehas_kinematics.plans.footholds`; the strokes alone cannot see it slip);
       while the robot is suspended (spec 4.5) C is the plan's [A] (held in the air).
     * COM in {W} = C + the COM relative to C.
     """
@@ -257,6 +268,9 @@ class QuadrupedTaskKinematics:
         self._r = np.empty((4, 3))
         self._c = np.empty(3)
         _warm_task_point(self)
+        from .footholds import FootholdRegistration
+        #: the planner's foothold registration, repeated here on the same measurements (the feet F_j)
+        self.registration = FootholdRegistration(self.plan, self.dt, self._pack, task_point)
 
     def forward(self, positions, k: int = 0) -> list[float]:
         y = self._y
@@ -265,6 +279,9 @@ class QuadrupedTaskKinematics:
         t = k * self.dt
         ph = self.plan.phase_at(t)
         body, feet = self.plan.demand(t)
+        off = self.registration.offsets
+        if off.any():
+            feet = [[[v + float(o) for v, o in zip(f[0], off[j])]] for j, f in enumerate(feet)]
         r = self._r
         if any(ph.stance) and not ph.suspended:
             acc = [0.0, 0.0, 0.0]
@@ -279,8 +296,10 @@ class QuadrupedTaskKinematics:
         else:
             cx, cy, cz = body[0]
         c = self._c
-        return ([cx, cy, cz, cx + float(c[0]), cy + float(c[1]), cz + float(c[2])]
-                + [float(v) for v in r.ravel()])
+        out = [cx, cy, cz, cx + float(c[0]), cy + float(c[1]), cz + float(c[2])] + [float(v) for v in r.ravel()]
+        if self.registration.active:
+            self.registration.observe(k, positions)      # after tick k's estimate, as the planner's
+        return out
 
 
 def make_task_kinematics(rig) -> TaskKinematics | None:

@@ -25,7 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from .schema import param
+from .schema import choice, param
 
 __all__ = ['QuadrupedBodies', 'FootContact', 'HoseTension', 'QuadrupedMechanism', 'quadruped_mechanism_from_dict']
 
@@ -84,12 +84,24 @@ class FootContact:
 
     Normal (push-only): F_n = max(0, k d - c min(d / d_c, 1) Z_f'), d = ground_height - Z_f > 0; the damping
     fades in over the first ``damping_depth`` of penetration so the force is continuous at touchdown.
-    Tangential: Coulomb friction regularised by the pad's tangential compliance (a bristle model of the LuGre
-    kind without Stribeck, 2-D): the bristle deflection z (X, Y) obeys z' = v_t - s0 |v_t| z / g with
-    g = mu (F_n + f_on), and F_t = -w (s0 z + s1 z'), w = min(1, F_n / f_on). A standing foot sticks (z' = 0
-    at v_t = 0: no creep under a tangential load below mu F_n), a loaded one slides at |F_t| -> mu F_n; the
-    force fades in and out with the normal force, so it is continuous at touchdown and lift-off. A foot above
-    the ground (d <= 0) carries nothing; its bristle relaxes while it moves.
+    Tangential: Coulomb friction regularised by the pad's tangential compliance, a bristle model without
+    Stribeck (2-D): the bristle deflection z (X, Y) obeys z' = v_t - alpha s0 |v_t| z / g with
+    g = mu (F_n + f_on), and F_t = -w (s0 z + s1 z'), w = min(1, F_n / f_on); z_ss = g / s0 is the deflection
+    at which the pad slides. ``friction_model``:
+
+    * 'elastoplastic' (Dupont, Hayward, Armstrong and Altpeter's single-state elastoplastic model, in 2-D):
+      alpha = a(|z|) max(0, cos(v_t, z)), a = 0 up to the breakaway deflection z_ba = ``breakaway_ratio`` z_ss,
+      1/2 + 1/2 sin(pi (|z| - (z_ss + z_ba)/2) / (z_ss - z_ba)) up to z_ss, 1 beyond: the pad deforms without
+      sliding below z_ba and while the bristle unloads (the cosine keeps alpha continuous as v_t turns; in 1-D
+      it is the model's sgn(v) = sgn(z) test). A stance foot whose tangential load stays below
+      ``breakaway_ratio`` mu F_n does not slide, however the load varies.
+    * 'lugre' (alpha = 1 always, the LuGre kind): a foot sticks at v_t = 0, but every movement of a loaded
+      pad slides a fraction |F_t| / (mu F_n) of it: under a slowly varying load a stance foot drifts (a known
+      property of LuGre, the reason for the elastoplastic model; docs/quadruped.md measures it on the walk).
+
+    A loaded foot slides at |F_t| -> mu F_n; the force fades in and out with the normal force, so it is
+    continuous at touchdown and lift-off. A foot above the ground (d <= 0) carries nothing; its bristle relaxes
+    while it moves.
     """
 
     stiffness: float = param(1.0e6, unit='N/m', doc='normal stiffness k per foot [A]', ref='spec 8',
@@ -102,6 +114,15 @@ class FootContact:
     tangential_stiffness: float = param(1.0e5, unit='N/m', doc='s0, the pad\'s tangential (bristle) stiffness '
                                         '[A]', minimum=0, exclusive_minimum=True)
     tangential_damping: float = param(300.0, unit='N s/m', doc='s1, the bristles\' damping [A]', minimum=0)
+    friction_model: str = choice('elastoplastic', choices=('elastoplastic', 'lugre'),
+                                 doc="bristle law: 'elastoplastic' (no sliding below the breakaway "
+                                     "deflection) or 'lugre' (alpha = 1: drifts under a varying load) [A]")
+    breakaway_ratio: float = param(0.25, unit='1', doc='z_ba / z_ss of the elastoplastic law: the share of the '
+                                   'friction limit mu F_n up to which the pad deforms without sliding [A] (the '
+                                   'thesis does not characterise its pads; the static walk\'s slip is the same '
+                                   'at 0.25-0.75, and 0.25 keeps the RK4 step\'s error at touchdown at 0.28 um '
+                                   'against 1.27 um at 0.5: docs/quadruped_plant.md, "Contact")',
+                                   minimum=0, maximum=0.95)
     friction_onset_force: float = param(10.0, unit='N', doc='f_on: the friction fades in over the first f_on of '
                                         'normal force, and g = mu (F_n + f_on) keeps the bristle law finite in '
                                         'swing [A]', minimum=0, exclusive_minimum=True)

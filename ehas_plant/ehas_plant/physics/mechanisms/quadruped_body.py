@@ -65,9 +65,10 @@ holds v_b = w_b = 0 (the body's rows replaced by u_b' = 0).
 
 Contact (spec 8 [A], :class:`ehas_plant.rig.quadruped_mechanism.FootContact`): per foot tip f_j in {W},
 penetration d = Z_g - Z_f; for d > 0: F_n = max(0, k d - c min(d / d_c, 1) Z_f'). Friction through each
-foot's bristle deflection z_j (X, Y in {W}; state x[4n+12+2(j-1) : +2]): z' = v_t - s0 |v_t| z / g,
+foot's bristle deflection z_j (X, Y in {W}; state x[4n+12+2(j-1) : +2]): z' = v_t - alpha s0 |v_t| z / g,
 g = mu (F_n + f_on), F_t = -min(1, F_n / f_on) (s0 z + s1 z') (Coulomb regularised by the pad's tangential
-compliance, LuGre kind without Stribeck: sticks without creep, slides at mu F_n). The forces are continuous
+compliance, without Stribeck; alpha of the elastoplastic law, 0 below the breakaway deflection and while the
+bristle unloads, or 1 (LuGre): FootContact's doc). The forces are continuous
 at touchdown (the damping fades in over d_c, the friction over f_on) and at lift-off (F_n reaches zero
 there); what remains are kinks of the right-hand side, which the stepper's RK4 crosses at its fixed step
 (docs/quadruped_plant.md measures the error across them).
@@ -98,7 +99,8 @@ _NAMES = ('at_c', 'at_r', 'closed_t',
           'sig1', 'sig2', 'sig3', 'sig4', 'sy1', 'sy2', 'sy3', 'sy4',
           'body_mass', 'com_x', 'com_y', 'com_z', 'body_dx', 'body_dy', 'body_dz',
           'm_u', 'd_u', 'm_l', 'd_l', 'm_cl', 'd_cl', 'm_pl', 'd_pl', 'm_cu', 'd_cu', 'off_cu', 'm_pu', 'd_pu', 'off_pu',
-          'gravity', 'k_c', 'c_c', 'depth_c', 'mu', 's0', 's1', 'f_on', 'ground', 'suspended', 'hose_x', 'hose_y', 'hose_z')
+          'gravity', 'k_c', 'c_c', 'depth_c', 'mu', 's0', 's1', 'f_on', 'ground', 'suspended', 'hose_x', 'hose_y', 'hose_z', 'elastoplastic',
+          'breakaway')
 _IX = {name: G_SIZE + i for i, name in enumerate(_NAMES)}
 N_MP = G_SIZE + len(_NAMES)
 MP_ATC, MP_ATR, MP_CLT = _IX['at_c'], _IX['at_r'], _IX['closed_t']
@@ -113,6 +115,7 @@ MP_GRAV = _IX['gravity']
 MP_K, MP_C, MP_DC, MP_MU, MP_S0, MP_S1, MP_FON, MP_GROUND = (_IX[k] for k in ('k_c', 'c_c', 'depth_c', 'mu', 's0', 's1',
                                                                               'f_on', 'ground'))
 MP_SUSP = _IX['suspended']
+MP_EP, MP_BA = _IX['elastoplastic'], _IX['breakaway']
 MP_HOSE = _IX['hose_x']
 
 #: mechanism output channels (SI): body pose and velocity in {W}, per foot its position, contact force, state
@@ -149,7 +152,8 @@ def pack_quadruped_mechanism(mech) -> np.ndarray:
              off_pu=b.upper_rod_to_piston_com,
              gravity=mech.gravity, k_c=c.stiffness, c_c=c.damping, depth_c=c.damping_depth, mu=c.friction_coefficient,
              s0=c.tangential_stiffness, s1=c.tangential_damping, f_on=c.friction_onset_force, ground=c.ground_height, suspended=1.0 if mech.suspended else 0.0,
-             hose_x=0.0, hose_y=0.0, hose_z=0.0)
+             hose_x=0.0, hose_y=0.0, hose_z=0.0, elastoplastic=1.0 if c.friction_model == 'elastoplastic' else 0.0,
+             breakaway=c.breakaway_ratio)
     for j in (1, 2, 3, 4):
         ox, oy, _ = geo.anchor_offset(j)
         v[f'ox{j}'], v[f'oy{j}'] = ox, oy
@@ -162,6 +166,18 @@ def pack_quadruped_mechanism(mech) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------- kernels
+@njit(**JIT_OPTIONS)
+def _elastoplastic_alpha(ratio: float, breakaway: float, loading: float) -> float:
+    """alpha of the elastoplastic bristle law (FootContact doc) at |z| = ``ratio`` z_ss, z_ba = ``breakaway``
+    z_ss, times ``loading`` = max(0, cos) of the angle between v_t and z (0: the bristle unloads), so that
+    alpha is continuous in the direction of v_t."""
+    if loading <= 0.0 or ratio <= breakaway:
+        return 0.0
+    if ratio >= 1.0:
+        return loading
+    return (0.5 + 0.5 * math.sin(math.pi * (ratio - 0.5 * (1.0 + breakaway)) / (1.0 - breakaway))) * loading
+
+
 @njit(**JIT_OPTIONS)
 def _rotation(phi, th, psi, r):
     """R = Rz(psi) Ry(th) Rx(phi) into r (3, 3)."""
@@ -480,10 +496,18 @@ def quadruped_core(mp, x, n, force, dx, diag):
                     touching = 1.0
                 else:
                     fn = 0.0
-            # bristle friction (FootContact doc): z' = v_t - s0 |v_t| z / (mu (F_n + f_on)), F_t = -w (s0 z + s1 z')
+            # bristle friction (FootContact doc): z' = v_t - alpha s0 |v_t| z / g, g = mu (F_n + f_on),
+            # F_t = -w (s0 z + s1 z')
             zx, zy = x[o + 12 + 2 * j], x[o + 13 + 2 * j]
             speed = math.sqrt(wvx * wvx + wvy * wvy)
-            rate = mp[MP_S0] * speed / (mp[MP_MU] * (fn + mp[MP_FON])) if mp[MP_MU] > 0.0 else 0.0
+            rate = 0.0
+            if mp[MP_MU] > 0.0:
+                g_ss = mp[MP_MU] * (fn + mp[MP_FON])
+                rate = mp[MP_S0] * speed / g_ss
+                if mp[MP_EP] > 0.0:
+                    zn = math.sqrt(zx * zx + zy * zy)
+                    cos = (wvx * zx + wvy * zy) / (speed * zn) if speed * zn > 0.0 else 0.0
+                    rate *= _elastoplastic_alpha(mp[MP_S0] * zn / g_ss, mp[MP_BA], cos)
             dzx = wvx - rate * zx
             dzy = wvy - rate * zy
             dx[o + 12 + 2 * j] = dzx
