@@ -441,7 +441,7 @@ def quadruped_report(rig_name: str, out, *, overrides: dict[str, Any] | None = N
     lines = [f'quadruped report ({base.name}), {len(res)} runs -> {out}']
     for key, r in res.items():
         i = r['indices']
-        lines.append(f"  {key:22s} IAE_com_x {i['IAE_com_x']:.4g}  IAE_com_z {i['IAE_com_z']:.4g}  "
+        lines.append(f"  {key:26s} IAE_com_x {i['IAE_com_x']:.4g}  IAE_com_z {i['IAE_com_z']:.4g}  "
                      f"IAE_foot_x {i['IAE_foot_x']:.4g}  IAE_foot_z {i['IAE_foot_z']:.4g}  "
                      f"support_min {i.get('support_margin_min', float('nan')) * 1e3:.2f} mm  "
                      f"slip_max {i.get('foot_slip_max', float('nan')) * 1e3:.3f} mm")
