@@ -96,7 +96,8 @@ class _Intruder(threading.Thread):
             flooded = 0
             rounds = 0
             next_round = 0.0
-            while not self.stop.is_set() and now[0] < 2400:
+            last = int(round(self.rig.duration / self.rig.timing.tick)) - 300     # 300 ticks before the end
+            while not self.stop.is_set() and now[0] < last:
                 executor.spin_once(timeout_sec=0.0)
                 t = time.monotonic()
                 if rounds and flooded < self.FLOOD:  # after the first round: up to 10 kHz on the command topic
@@ -125,7 +126,9 @@ class _Intruder(threading.Thread):
 def attacked_run(tmp_path_factory):
     mp = pytest.MonkeyPatch()
     mp.setenv('ROS_DOMAIN_ID', str(DOMAIN))
-    rig = load_rig('single_cylinder').with_options(cycles=3)
+    # five cycles: the flood and the rounds have ticks 300-4700 (three cycles' 300-2400 were over before a fresh-clone
+    # CI's flood of 1000 was: 966 sent)
+    rig = load_rig('single_cylinder').with_options(cycles=5)
     root = tmp_path_factory.mktemp('bad_messages')
     intruder = _Intruder(rig, root)
     intruder.start()
