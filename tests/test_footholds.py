@@ -17,9 +17,7 @@ def _rig(**plan):
 
 def _strokes_of(plan, t, shift):
     """The twelve strokes of the plan's pose at t with the feet moved by ``shift`` (4, 3) [m]."""
-    body, feet = plan.demand(t)
-    feet = tuple((tuple(np.add(f[0], d)), f[1], f[2], f[3]) for f, d in zip(feet, shift))
-    return [r[0] for r in ik(plan.geometry, body, feet).strokes()]
+    return [r[0] for r in ik(plan.geometry, *plan.demand(t, shift)).strokes()]
 
 
 def test_a_touchdown_registers_the_landed_foot_where_it_is():

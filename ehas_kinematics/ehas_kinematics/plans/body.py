@@ -347,9 +347,10 @@ class QuadrupedPlan:
         st = np.array([p.stance for p in self.phases], dtype=bool)
         return st[self.phase_index_array(t)]
 
-    def demand(self, t: float):
+    def demand(self, t: float, foot_offsets=None):
         """Body and feet demand at t (plain ``math``): (body[n] = (X, Y, Z)^(n), feet[j-1][n] = (X, Y, Z)^(n)),
-        n = 0..3 [m, m/s^n]. Before 0 and after the end the start / end pose is held."""
+        n = 0..3 [m, m/s^n]. Before 0 and after the end the start / end pose is held. ``foot_offsets`` (4, 3)
+        [m]: added to each foot's position (the registered footholds, :mod:`ehas_kinematics.plans.footholds`)."""
         if t - t != 0.0:
             raise SimulationError(f'quadruped plan time t = {t!r} s is not finite')
         body = [list(self._body0), [0.0] * 3, [0.0] * 3, [0.0] * 3]
@@ -365,6 +366,9 @@ class QuadrupedPlan:
                 out = mv.evaluate(MATH, t)
                 for n in range(4):
                     dest[n][k] += out[n]
+        if foot_offsets is not None:
+            for f, off in zip(feet, foot_offsets):
+                f[0] = [v + float(o) for v, o in zip(f[0], off)]
         return (tuple(tuple(r) for r in body), tuple(tuple(tuple(r) for r in f) for f in feet))
 
     def demand_array(self, t) -> tuple[np.ndarray, np.ndarray]:
@@ -437,11 +441,8 @@ class QuadrupedPlan:
     def sample(self, t: float, foot_offsets=None) -> tuple[list[float], list[float]]:
         """The motion-plan protocol of :mod:`ehas_kinematics.plans.motion`: (flat (y, y', y'', y''') of the twelve
         actuators in ACTUATOR_NAMES order, task demand in TASK_CHANNELS order [SI]). ``foot_offsets`` (4, 3) [m]:
-        added to each foot's position (the registered footholds, :mod:`ehas_kinematics.plans.footholds`)."""
-        body, feet = self.demand(t)
-        if foot_offsets is not None:
-            feet = tuple((tuple(v + float(o) for v, o in zip(f[0], off)), f[1], f[2], f[3])
-                         for f, off in zip(feet, foot_offsets))
+        added to each foot's position (:meth:`demand`)."""
+        body, feet = self.demand(t, foot_offsets)
         if self._ramp is not None and t < self._stroke_space_end:
             strokes = self._ramp_strokes(t)
         else:

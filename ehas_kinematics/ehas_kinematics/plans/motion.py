@@ -278,10 +278,8 @@ class QuadrupedTaskKinematics:
         self._task_point(self._pack, y, self._r, self._c)
         t = k * self.dt
         ph = self.plan.phase_at(t)
-        body, feet = self.plan.demand(t)
         off = self.registration.offsets
-        if off.any():
-            feet = [[[v + float(o) for v, o in zip(f[0], off[j])]] for j, f in enumerate(feet)]
+        body, feet = self.plan.demand(t, off if off.any() else None)
         r = self._r
         if any(ph.stance) and not ph.suspended:
             acc = [0.0, 0.0, 0.0]
