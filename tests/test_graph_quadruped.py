@@ -11,10 +11,11 @@ import os
 
 import numpy as np
 import pytest
-from ehas_bringup.analysis.run import analyze
+from ehas_bringup.analysis.run import analyze, load_run
 from ehas_bringup.bringup import run_graph
 from ehas_bringup.reports.quadruped import evaluate_quadruped
 from ehas_bringup.offline.simulator import simulate
+from ehas_kinematics.plans.motion import controller_phases
 from ehas_plant.rig.description import load_rig
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
@@ -142,3 +143,30 @@ def test_the_foothold_registration_runs_in_lockstep_as_in_the_simulator(tmp_path
     sim = simulate(rig)
     jump = np.abs(np.diff(sim['foot4/x_d']))
     assert jump[1100] > 1e-2 > 1e-3 > np.max(np.delete(jump, 1100)), (jump[1100], np.max(np.delete(jump, 1100)))
+
+
+def test_a_realtime_walk_counts_the_plans_ticks_from_the_first_measurement(tmp_path):
+    """Realtime stamps are wall-clock times. The forward kinematics and the phased valve controllers count the
+    plan's tick from the rig's first measurement (``SampleTicks``), as the motion planner and the plant do, so
+    the OSFFPID valves run the initialisation ramp and the hold on PID and their feedforward enters at the
+    plan's switch time, and the recorded body estimate uses the footholds of its own tick. (Before, the tick of
+    a wall-clock stamp lay past the plan's end: the feedforward ran from the first tick and the body estimate
+    used the final footholds.) A quick representative walk: 1 s ramp, 0.5 s hold, 0.5 s phases."""
+    rig = load_rig('quadruped').with_overrides({
+        'plan.init_time': 1.0, 'plan.hold_time': 0.5, 'plan.phase_time': 0.5, 'plan.dwell': 0.2,
+        'plan.lift': 0.02}).with_options(controller='osffpid', plan='walk_representative')
+    res = run_graph(rig, mode='realtime', run_root=tmp_path, progress=False, arrangement='composed-all')
+    assert res.ok, res.problems
+    data, _ = load_run(res.mcap)
+    cols = data.columns
+    t = np.asarray(cols['t'])
+    switch = next(t0 for t0, label in controller_phases(rig) if label == 'selected')
+    before, after = t < switch - 0.005, t > switch + 0.005
+    assert before.sum() > 1000 and after.sum() > 500, (before.sum(), after.sum())
+    for name in (a.name for a in rig.actuators if not a.name.startswith('transverse')):
+        v_f0 = np.asarray(cols[f'{name}/v_f0'])
+        assert not np.any(v_f0[before]), f'{name}: feedforward before the switch at {switch} s'
+        assert np.count_nonzero(v_f0[after]) > 300, f'{name}: no feedforward after the switch (the body phase moves all)'
+    want = evaluate_quadruped(simulate(rig))['indices']['IAE_com_x']
+    got = analyze(res.mcap)['indices']['IAE_com_x']
+    assert got == pytest.approx(want, rel=0.2), (got, want)

@@ -24,7 +24,7 @@ from ehas_plant.errors import ConfigError, RigError
 from collections.abc import Sequence
 
 from ehas_plant.runtime.channel_codec import ChannelCodec, shared_codec
-from ehas_plant.runtime.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode,
+from ehas_plant.runtime.node_common import (COMMAND_FIELDS, TOPIC_DEMAND, TOPIC_MEASUREMENTS, RigNode, SampleTicks,
                                             command_channels, command_topic, demand_channels,
                                             diagnostic_array, measurement_channels, param_or)
 from ehas_plant.runtime.process import enter_loop, run_node
@@ -93,6 +93,7 @@ class ValveControllerNode(RigNode):
         self.answered_any = False
         self.last_stamp_ns = 0       # the newest sample's stamp
         self.guard = MessageGuard()
+        self.sample_ticks = SampleTicks(self.mode, self.tick_ns)   # realtime: the plan's tick of a measurement
         self.latest_demand_ns = 0     # realtime: the newest demand's stamp
         self.demand_age = 0           # realtime: measurements answered since the newest demand
         self.demand_lost = False
@@ -137,6 +138,7 @@ class ValveControllerNode(RigNode):
         stamp, values = checked
         y = values[self.index]
         if self.mode == 'realtime':
+            k = self.sample_ticks.of(stamp)
             if isinstance(self.monitor, GatedMonitor):
                 self.monitor.sample(values)
             if self.latest_demand is not None:
@@ -157,7 +159,7 @@ class ValveControllerNode(RigNode):
                 if self.demand_lost:
                     self.demand_lost = False
                     self._diag(0, f'{self.actuator}: demand again')
-                self._answer(stamp, self.latest_demand, y)
+                self._answer(k, stamp, self.latest_demand, y)
             return
         k = stamp // self.tick_ns
         self.meas[k] = y
@@ -181,15 +183,16 @@ class ValveControllerNode(RigNode):
 
     def _try(self, k: int) -> None:
         if k in self.meas and k in self.dem:
-            self._answer(k * self.tick_ns, self.dem.pop(k), self.meas.pop(k))
+            self._answer(k, k * self.tick_ns, self.dem.pop(k), self.meas.pop(k))
 
-    def _answer(self, stamp_ns: int, demand: tuple[float, float, float, float], y: float) -> None:
+    def _answer(self, k: int, stamp_ns: int, demand: tuple[float, float, float, float], y: float) -> None:
+        """Command for the measurement of tick ``k`` (the plan's, :class:`SampleTicks`), stamped ``stamp_ns``."""
         self.last_stamp_ns = stamp_ns
-        self.last_answered = stamp_ns // self.tick_ns
+        self.last_answered = k
         self.answered_any = True
         try:
             if self.phased:
-                self.controller.select(stamp_ns // self.tick_ns)
+                self.controller.select(k)
             cmd = self.controller.update(demand, y)
         except RigError as exc:
             # a NaN input: command 0 V (the io_module forwards it) and say why

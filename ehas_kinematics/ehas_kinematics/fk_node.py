@@ -12,8 +12,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from ehas_plant.errors import ConfigError, RigError
 from ehas_plant.runtime.channel_codec import shared_codec
 from ehas_plant.runtime.message_guard import MessageGuard, Rejected
-from ehas_plant.runtime.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, diagnostic_array,
-                                            measurement_channels)
+from ehas_plant.runtime.node_common import (TOPIC_MEASUREMENTS, TOPIC_TASK_MEASURED, RigNode, SampleTicks,
+                                            diagnostic_array, measurement_channels)
 from ehas_plant.runtime.process import enter_loop, run_node
 from ehas_plant.runtime.spin import spin_forever
 from ehas_plant.runtime.stop import safe_publish
@@ -36,6 +36,7 @@ class ForwardKinematicsNode(RigNode):
         self.channels = list(self.fk.channels)
         self.n = len(self.names)
         self.guard = MessageGuard()
+        self.sample_ticks = SampleTicks(self.mode, self.tick_ns)   # the plan's tick of a measurement
         self.pub = self.channel_publisher(TOPIC_TASK_MEASURED, self.channels)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.channel_subscription(TOPIC_MEASUREMENTS, self._on_measurement)
@@ -43,7 +44,7 @@ class ForwardKinematicsNode(RigNode):
     def _on_measurement(self, msg: bytes | JointState) -> None:
         try:
             stamp, vals = self.guard.sample(self.codec_meas, msg, TOPIC_MEASUREMENTS)
-            foot = self.fk.forward(list(vals[:self.n]), stamp // self.tick_ns)   # tick k, as the simulator's
+            foot = self.fk.forward(list(vals[:self.n]), self.sample_ticks.of(stamp))   # tick k, as the simulator's
         except (Rejected, RigError) as exc:
             safe_publish(self.pub_diag, diagnostic_array(self, 2, 'forward_kinematics', str(exc), self.rig.name))
             return

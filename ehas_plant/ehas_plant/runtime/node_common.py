@@ -32,7 +32,7 @@ from .topics import *
 from .topics import parameters_to_raw
 
 __all__ = ['LOCKSTEP_QOS', 'REALTIME_QOS', 'stamp_of', 'ns_of', 'channels_msg', 'channel_values',
-           'rig_from_node', 'tick_of', 'param_or', 'node_mode', 'diagnostic_array', 'RigNode',
+           'rig_from_node', 'tick_of', 'SampleTicks', 'param_or', 'node_mode', 'diagnostic_array', 'RigNode',
            'READY_QOS', 'announce_ready', 'ChannelPublisher', 'received_ns', 'DEFER_DUPLICATE_CHECK', 'check_twins']
 
 # Lockstep: nothing may be lost, so reliable, a writer history deep enough (about 1 s of ticks) that a
@@ -69,6 +69,27 @@ def stamp_of(ns: int) -> Time:
 def tick_of(stamp: Time, tick_ns: int) -> int:
     """Tick index k of a stamp t_k = k * tick."""
     return ns_of(stamp) // tick_ns
+
+
+class SampleTicks:
+    """Tick index k (t_k = k * tick, the simulator's k) of a sample's stamp [ns], in either mode.
+
+    Lockstep stamps are t_k themselves. Realtime stamps are wall-clock times, and there tick 0 is the rig's
+    first measurement, the sample the motion planner's demand starts with and the plant's own tick 0: k is
+    the nearest whole number of ticks since the first stamp this reader saw (its first call)."""
+
+    __slots__ = ('tick_ns', 'origin_ns')
+
+    def __init__(self, mode: str, tick_ns: int) -> None:
+        self.tick_ns = tick_ns
+        self.origin_ns: int | None = 0 if mode == 'lockstep' else None
+
+    def of(self, stamp_ns: int) -> int:
+        if self.origin_ns is None:
+            self.origin_ns = stamp_ns
+        elif self.origin_ns == 0:
+            return stamp_ns // self.tick_ns
+        return max(0, (stamp_ns - self.origin_ns + self.tick_ns // 2) // self.tick_ns)
 
 
 def channels_msg(names: list[str], values: Sequence[float], stamp_ns: int) -> JointState:
