@@ -540,11 +540,17 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
               stall_timeout: float = 30.0, arrangement: str | None = None, placement: Any = None,
               message_path: str | None = None, recorder: Mapping[str, Any] | None = None,
               transport: str | None = None, intra_process: bool = True,
-              on_started: Callable[[], None] | None = None,
+              meanwhile: Callable[[], None] | None = None,
               duplicate_check_window: float | None = None) -> RunResult:
     """Start the graph, run it, stop it; return what happened. The MCAP is always closed before return.
 
-    ``on_started``: called once every process is started (the CLI imports its analysis meanwhile).
+    ``meanwhile``: called once where work beside the run costs it least (the CLI imports its analysis): as
+    soon as the processes are started when they are fewer than this machine's cores (a core is left over while
+    they start), else once the run's ticks are over (the process that ends the run has exited, or the run
+    stopped), while the nodes exit and the recorder closes its file, which mostly waits on their teardown.
+    (A one-cycle run, warm, 2026-12-25: a process per node importing at the start had its first tick after
+    3.4-4.1 s and 5.5-6.3 s of overhead, importing at the ticks' end 2.6-3.0 s and 4.8-5.8 s; composed-all
+    importing at the end 3.7-4.3 s of overhead, at the start 2.3-3.7 s.)
     ``duplicate_check_window``: how long each rig node looks for a twin in the domain at start [s]; None: the
     environment's :data:`DUPLICATE_CHECK_ENV` if set, else :data:`LOCAL_DUPLICATE_CHECK_WINDOW` where the nodes
     get the run's loopback profile (:func:`local_profile_applies`), else the node's default (2 s).
@@ -635,12 +641,14 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             logs[s.name] = open(run_dir / 'logs' / f'{s.name}.log', 'wb')
             procs[s.name] = subprocess.Popen(prefix + cmd, stdout=logs[s.name], stderr=subprocess.STDOUT,
                                              env=node_env, preexec_fn=_child_setup, cwd=run_dir)
-        if on_started is not None and not stops.received:
-            on_started()
         if progress and not stops.received:
             sys.stderr.write(f'run: {len(nodes)} nodes in {len(specs)} processes started ({mode}, {arrangement}, '
                              f'ROS_DOMAIN_ID={domain}), '
                              f'{ticks} ticks; logs in {run_dir / "logs"}\n')
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else (os.cpu_count() or 1)
+        early = len(specs) < cores      # a core is left over while the processes start
+        if meanwhile is not None and early and not stops.received:
+            meanwhile()
         limit = ticks * rig.timing.tick * (1.0 if mode == 'realtime' else 60.0) + 120.0
         plant_log = run_dir / 'logs' / f'{clock}.log'
         cpu0: dict[str, float | None] = {}
@@ -675,6 +683,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             if lost:
                 problems += lost
                 break
+        if meanwhile is not None and not early:
+            meanwhile()
         if t_clock is not None:
             clocked = time.monotonic() - t_clock
             for n, (t1, c1) in cpu_last.items():

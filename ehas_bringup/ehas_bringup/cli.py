@@ -146,9 +146,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
 
 class _ImportMeanwhile:
-    """Import what the analysis of a run needs (numba's kernels, the simulator, pyplot: ~1.3 s here) in a thread
-    started once the graph's processes are (:func:`~ehas_bringup.bringup.run_graph`'s ``on_started``), instead of
-    before them (the first tick ~0.7 s later) or after the run; :meth:`join` before use."""
+    """Import what the analysis of a run needs (numba, the simulator, pyplot: ~0.85 s of CPU here) in a thread,
+    started where it costs the run least (:func:`~ehas_bringup.bringup.run_graph`'s ``meanwhile``: beside the
+    starting processes if they leave a core free, else once the ticks are over); :meth:`join` before use."""
 
     def __init__(self, plots: bool) -> None:
         self.plots = plots
@@ -197,7 +197,7 @@ def _run_and_analyze(args: argparse.Namespace, rig, run_graph, importing) -> int
         raise RigError('--hosts needs --arrangement process-per-node (a composed container cannot be split)')
     options = dict(mode=args.mode, record=record, run_root=Path(args.runs_dir).resolve(), duration=args.duration,
                    progress=not args.json, arrangement=args.arrangement, message_path=args.message_path,
-                   transport=args.transport, intra_process=not args.no_intra_process, on_started=importing.start)
+                   transport=args.transport, intra_process=not args.no_intra_process, meanwhile=importing.start)
     if placement is not None:
         with placement:
             if not args.json:
