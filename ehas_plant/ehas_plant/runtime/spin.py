@@ -10,6 +10,7 @@ from typing import Any
 import rclpy
 from rclpy.node import Node
 
+from .loop_gc import slack_collector
 from .stop import running
 
 __all__ = ['wait_until', 'FastSpin', 'spin_forever', 'Deadlines', 'Host', 'TICK', 'FLUSH', 'run_hosted']
@@ -610,12 +611,15 @@ class Host:
         self.wait_ns = 0                       # sleeping to deadlines and blocking for messages
         self.started_ns = 0
         self.slow: SlowPeriods | None = None    # the EHAS_SLOW_PERIOD_MS trace of the last run, if asked for
+        self.collector: Any = None              # the last run's SlackCollector (None: EHAS_LOOP_GC=auto)
 
     def run(self, period: float | None = None) -> None:
         tasks: list[tuple[int, Any]] = []
         try:
             self._run(tasks, period)
         finally:
+            if self.collector is not None:
+                self.collector.release()
             self._end(tasks)
             # what the last pass left in process, and everything from now on (safe states, finish), via DDS
             self.spinner.route_by_dds()
@@ -644,6 +648,7 @@ class Host:
             period = min((float(getattr(self.nodes[i], 'tick', 1e-3)) for i, _ in tasks), default=1e-3)
         threshold = float(os.environ.get(SLOW_PERIOD_ENV, '0') or 0)
         self.slow = trace = SlowPeriods(threshold) if threshold > 0 else None
+        self.collector = collector = slack_collector()   # garbage collection in the periods' slack (loop_gc)
         state: dict[int, Any] = {}         # task -> what it waits for (a float deadline of a poll, or TICK/FLUSH)
         seen: dict[int, int] = {}          # task -> its node's taken count when it yielded
         sp = self.spinner
@@ -690,6 +695,8 @@ class Host:
             if ticking:
                 if deadlines is None:
                     deadlines = Deadlines(period)
+                    if collector is not None:
+                        collector.start()
                 t0 = time.perf_counter_ns()
                 ok = deadlines.wait()
                 woke = time.perf_counter_ns()
@@ -708,10 +715,14 @@ class Host:
                     sp.serve()
                 if trace is not None:
                     trace.end(self, woke, before)
+                if collector is not None:
+                    collector.after_period(deadlines.slack())
                 if not running():
                     return
             else:
                 deadlines = None           # no loop ticking: the next TICK starts a fresh schedule
+                if collector is not None:
+                    collector.release()
                 now = time.monotonic()
                 if any(sp.taken[t] != seen[t] or now >= state[t] for t, _ in polls):
                     if sp.full_pass_due():  # a loop can go on at once (a flush brought its message)
@@ -745,7 +756,9 @@ class Host:
                 f'{sp.empty_take_ns / max(1, sp.empty_takes) / 1e3:.2f} us each); executors (services) '
                 f'{1e-6 * sp.service_ns:.1f}; waiting {1e-6 * self.wait_ns:.1f}; the rest '
                 f'{1e-6 * (wall - used - sp.empty_take_ns - sp.service_ns - self.wait_ns):.1f}; '
-                f'{self.periods} periods, {self.missed} missed')
+                f'{self.periods} periods, {self.missed} missed'
+                + (f'; {self.collector.collections} young collections in the slack ({self.collector.overdue} '
+                   f'without)' if self.collector is not None else '; automatic garbage collection'))
 
     def close(self) -> None:
         self.spinner.close()
