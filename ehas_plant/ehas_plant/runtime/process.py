@@ -318,8 +318,32 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     return code
 
 
+#: prctl option: no transparent huge pages for this process (Linux >= 3.15)
+PR_SET_THP_DISABLE = 41
+
+
+def disable_transparent_hugepages() -> bool:
+    """Keep the kernel's transparent huge pages out of this process (``prctl(PR_SET_THP_DISABLE)``); True if done.
+
+    numpy advises its large arrays for huge pages (``MADV_HUGEPAGE``), and the kernel's ``khugepaged`` then
+    collapses them in the background, holding the process's memory-map lock for writing meanwhile: a page fault
+    of the loop's thread waits for it. Traced in the quadruped's container (``perf record -e sched:sched_switch
+    -g -a``, 2026-12-25): ``khugepaged`` ran 11 ms about 9.5 s after the start, and the SCHED_FIFO loop sat
+    8.6 ms in ``exc_page_fault`` -> ``lock_mm_and_find_vma`` -> ``rwsem_down_read_slowpath`` (a 9-17 ms slow
+    period in most 12 s runs, in whichever node was running). A 1 kHz loop gains nothing from huge pages here."""
+    if not sys.platform.startswith('linux'):
+        return False
+    import ctypes
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(PR_SET_THP_DISABLE, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
 def enter_realtime(node: Node, priority: int, cpu: int | None = None, every_thread: bool | None = None) -> str:
-    """Prepare a 1 kHz loop: freeze the GC's survivors and, if allowed, take SCHED_FIFO ``priority``.
+    """Prepare a 1 kHz loop: no transparent huge pages (:func:`disable_transparent_hugepages`), freeze the GC's
+    survivors and, if allowed, take SCHED_FIFO ``priority``.
 
     A real cRIO loop runs at real-time priority; here, as root on Linux, the same
     is asked of the kernel for every thread of the process, the DDS receive threads
@@ -329,6 +353,7 @@ def enter_realtime(node: Node, priority: int, cpu: int | None = None, every_thre
     """
     import gc
     import os
+    thp = '' if disable_transparent_hugepages() else ' (transparent huge pages left on)'
     gc.collect()
     gc.freeze()
     if cpu is None and node.has_parameter('cpu'):
@@ -341,6 +366,7 @@ def enter_realtime(node: Node, priority: int, cpu: int | None = None, every_thre
                 pinned = f', on CPU {cpu}'
         except OSError as exc:
             node.get_logger().warning(f'CPU affinity {cpu} refused ({exc})')
+    pinned += thp
     if priority <= 0 or not hasattr(os, 'sched_setscheduler'):
         return 'normal scheduling' + pinned
     try:

@@ -536,10 +536,18 @@ FLUSH = object()
 SLOW_PERIOD_ENV = 'EHAS_SLOW_PERIOD_MS'
 
 
+def _faults_and_switches() -> tuple[int, ...]:
+    """The process's (minor, major) page faults and (voluntary, involuntary) context switches so far."""
+    import resource
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_minflt, r.ru_majflt, r.ru_nvcsw, r.ru_nivcsw
+
+
 class SlowPeriods:
     """A diagnostic trace of :class:`Host`'s periods (``EHAS_SLOW_PERIOD_MS`` = threshold in ms, unset: off):
     each period whose work (from the deadline's wake-up to the end of its steps and services) exceeded the
-    threshold, with the four nodes that took most of it, and each garbage collection over 0.2 ms. Read with
+    threshold, with the four nodes that took most of it and the process's page faults and context switches in
+    it, and each garbage collection over 0.2 ms. Read with
     :meth:`lines` after the run (the container logs them). It found the quadruped plant's 5 ms stall every
     1024 ticks (the twelve sensor banks' noise refills in one tick; docs/timing.md)."""
 
@@ -558,22 +566,25 @@ class SlowPeriods:
         elif now - self._gc_start > 200_000:
             self.collections.append((self._gc_start, now - self._gc_start, int(info['generation'])))
 
-    def begin(self, host: 'Host') -> tuple[list[int], int]:
-        return host.node_ns(), host.spinner.service_ns
+    def begin(self, host: 'Host') -> tuple[list[int], int, tuple[int, ...]]:
+        return host.node_ns(), host.spinner.service_ns, _faults_and_switches()
 
-    def end(self, host: 'Host', woke_ns: int, before: tuple[list[int], int]) -> None:
+    def end(self, host: 'Host', woke_ns: int, before: tuple[list[int], int, tuple[int, ...]]) -> None:
         took = time.perf_counter_ns() - woke_ns
         if took > self.threshold_ns:
             per = sorted(((now - then, n.get_name()) for n, now, then
                           in zip(host.nodes, host.node_ns(), before[0])), reverse=True)[:4]
-            self.periods.append((woke_ns, took, host.spinner.service_ns - before[1], per))
+            counts = tuple(a - b for a, b in zip(_faults_and_switches(), before[2]))
+            self.periods.append((woke_ns, took, host.spinner.service_ns - before[1], per, counts))
 
     def lines(self, started_ns: int) -> list[str]:
         """The trace as log lines (times from ``started_ns``); stops the collection watch."""
         import gc
         gc.callbacks[:] = [c for c in gc.callbacks if getattr(c, '__self__', None) is not self]
         out = [f'slow period at {(t - started_ns) / 1e9:.3f} s: {took / 1e6:.2f} ms (services {svc / 1e6:.2f}); '
-               + ', '.join(f'{name} {ns / 1e6:.2f}' for ns, name in per) for t, took, svc, per in self.periods]
+               + ', '.join(f'{name} {ns / 1e6:.2f}' for ns, name in per)
+               + '; page faults {} minor, {} major; context switches {} voluntary, {} involuntary'.format(*counts)
+               for t, took, svc, per, counts in self.periods]
         out += [f'garbage collection (generation {gen}) at {(t - started_ns) / 1e9:.3f} s: {took / 1e6:.2f} ms'
                 for t, took, gen in self.collections]
         return out
