@@ -331,7 +331,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from ehas_plant.rig.description import load_rig
         root = Path(tempfile.mkdtemp(prefix='ehas-inspection-'))
         res = inspection_bench(load_rig(args.rig), float(args.graph_seconds), root, repeats=args.inspection_repeats,
-                               progress=not args.json, transport=args.transport)
+                               progress=not args.json, transport=args.transport, arrangement=args.arrangement)
         _emit(res, args.json, res['text'] + f'\n(recordings under {root})')
         return 0
     if args.message_costs:

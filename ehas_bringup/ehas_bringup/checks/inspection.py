@@ -80,7 +80,7 @@ def _stop_tools(procs: list[subprocess.Popen]) -> list[int | None]:
 
 
 def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str | None,
-             transport: str | None = None) -> dict[str, Any]:
+             transport: str | None = None, arrangement: str | None = None) -> dict[str, Any]:
     from ..bringup import private_domain_id, run_graph
     from ..recording.mcap_reader import run_complete
     domain = private_domain_id()
@@ -90,7 +90,7 @@ def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str |
 
     def watch() -> None:        # the tools start with the clock, as a user's would on a running rig
         while not stop.is_set():
-            for log in root.glob('*/logs/plant.log'):
+            for log in root.glob('*/logs/*.log'):     # the plant's, or the container's that hosts it
                 if b'starting the clock' in log.read_bytes():
                     tools.extend(_start_tools(ros2, env, log.parent))
                     return
@@ -101,7 +101,8 @@ def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str |
     old = os.environ.get('ROS_DOMAIN_ID')
     os.environ['ROS_DOMAIN_ID'] = str(domain)       # run_graph's private_domain_id() takes it
     try:
-        res = run_graph(rig, mode='realtime', run_root=root, duration=seconds, progress=False, transport=transport)
+        res = run_graph(rig, mode='realtime', run_root=root, duration=seconds, progress=False, transport=transport,
+                        arrangement=arrangement)
     finally:
         stop.set()
         if old is None:
@@ -125,9 +126,10 @@ def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str |
 
 
 def inspection_bench(rig: Rig, seconds: float, root: Path, repeats: int = 2, progress: bool = True,
-                     transport: str | None = None) -> dict[str, Any]:
+                     transport: str | None = None, arrangement: str | None = None) -> dict[str, Any]:
     """``repeats`` realtime runs without and with the tools, alternating (see the module docstring); the rig's
-    nodes on ``transport`` (``bringup.TRANSPORTS``; the tools keep rmw_fastrtps' defaults)."""
+    nodes on ``transport`` (``bringup.TRANSPORTS``; the tools keep rmw_fastrtps' defaults), in ``arrangement``
+    (None: the rig's ``graph.arrangement``)."""
     ros2 = shutil.which('ros2')
     if ros2 is None:
         raise RigError('--inspection needs the genuine ros2 command line on PATH (README, "The ros2 command line")')
@@ -140,17 +142,19 @@ def inspection_bench(rig: Rig, seconds: float, root: Path, repeats: int = 2, pro
             # each run its own folder: the watcher starts the tools on this run's clock, not an earlier one's
             sub = root / f'{len(runs) + 1:02d}_{"tools" if with_tools else "alone"}'
             sub.mkdir(parents=True, exist_ok=True)
-            runs.append(_one_run(rig, seconds, sub, with_tools, ros2, transport))
+            runs.append(_one_run(rig, seconds, sub, with_tools, ros2, transport, arrangement))
     load = os.getloadavg()
     from ..bringup import DEFAULT_TRANSPORT
+    arrangement = arrangement or rig.graph.arrangement
     return {'rig': rig.name, 'seconds': seconds, 'repeats': repeats, 'transport': transport or DEFAULT_TRANSPORT,
-            'runs': runs, 'load_average': load[:2],
-            'targets': {'max_gap_ms': MAX_GAP_MS, 'missed_pct': MAX_MISSED_PCT}, 'text': format_inspection(runs)}
+            'arrangement': arrangement, 'runs': runs, 'load_average': load[:2],
+            'targets': {'max_gap_ms': MAX_GAP_MS, 'missed_pct': MAX_MISSED_PCT},
+            'text': format_inspection(runs, arrangement)}
 
 
-def format_inspection(runs: list[dict[str, Any]]) -> str:
+def format_inspection(runs: list[dict[str, Any]], arrangement: str | None = None) -> str:
     lines = ['inspection (issue 11): realtime runs without and with `ros2 topic hz /ehas/sensors` + '
-             '`ros2 topic echo /ehas/measurements`',
+             '`ros2 topic echo /ehas/measurements`' + (f' ({arrangement})' if arrangement else ''),
              '| run | tools | plant max gap [ms] | plant missed [%] | io max gap [ms] | io missed [%] | '
              'real-time factor | within targets |', '|---|---|---|---|---|---|---|---|']
     for i, r in enumerate(runs, 1):
