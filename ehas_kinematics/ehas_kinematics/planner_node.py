@@ -29,7 +29,7 @@ from ehas_plant.runtime.node_parameters import WAIT_REPORT_PERIOD, LiveDemand, T
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from .plans.motion import make_motion_plan
+from .plans.motion import foothold_registration, make_motion_plan
 
 __all__ = ['PlannerNode', 'main']
 
@@ -51,8 +51,7 @@ class PlannerNode(RigNode):
         self.live = False
         self.next_k: int | None = None   # lockstep: the next tick whose demand is still to publish
         self.clock_k = -1                # lockstep: the newest /clock tick
-        registration = getattr(self.motion, 'registration', None)
-        self.registration = registration if registration is not None and registration.active else None
+        self.registration = foothold_registration(self.motion)
         self.latest: list[float] | None = None    # realtime: the newest measured strokes
         if self.registration is not None:
             self.guard = MessageGuard()

@@ -24,7 +24,8 @@ from ehas_control.laws.controllers import make_controller
 from ehas_control.monitoring.monitor import ConditionMonitor, demand_phase
 from ehas_kinematics.plans.demand import SinusoidDemand
 from ehas_control.laws.phased import PhasedController, make_valve_controller
-from ehas_kinematics.plans.motion import controller_phases, make_motion_plan, make_task_kinematics
+from ehas_kinematics.plans.motion import (controller_phases, foothold_registration, make_motion_plan,
+                                          make_task_kinematics)
 from ehas_plant.physics.cylinder_plant import CylinderPlant
 from ehas_plant.errors import RigError
 from ehas_plant.io.crio import IOModule, RigIO
@@ -182,8 +183,7 @@ def _simulate_rig(rig: Rig, *, progress: bool = False) -> RunData:
     started = time.perf_counter()
     coil = np.zeros(na)
     phased = [c for c in ctls if isinstance(c, PhasedController)]   # told the tick first (lockstep: stamp // tick)
-    registration = getattr(motion, 'registration', None)
-    observe = motion.observe if registration is not None and registration.active else None
+    observe = motion.observe if foothold_registration(motion) is not None else None
     for k in range(n):
         t = k * dt
         truth = plant.outputs()

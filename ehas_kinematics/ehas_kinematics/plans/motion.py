@@ -29,7 +29,7 @@ from ehas_plant.errors import ConfigError
 from .demand import SinusoidDemand
 
 __all__ = ['MotionPlan', 'BenchMotion', 'LegMotion', 'QuadrupedMotion', 'make_motion_plan', 'controller_phases',
-           'TaskKinematics', 'LegTaskKinematics', 'QuadrupedTaskKinematics', 'make_task_kinematics',
+           'foothold_registration', 'TaskKinematics', 'LegTaskKinematics', 'QuadrupedTaskKinematics', 'make_task_kinematics',
            'TASK_DEMAND_FIELDS', 'QUADRUPED_TASK_EXTRA', 'QUADRUPED_TASK_MEASURED']
 
 #: channels of the task-space demand on the leg (``/ehas/task/demand``): foot position and velocity
@@ -186,6 +186,13 @@ def _warm_task_point(owner) -> None:
     edit) that first call took ~1 s, and a realtime run's first command came 0.85 s late with one 848 ms gap."""
     owner._y[:] = [r[0] for r in owner.plan.stroke_demand(0.0)]
     owner._task_point(owner._pack, owner._y, owner._r, owner._c)
+
+
+def foothold_registration(motion):
+    """The motion's foothold registration when it registers any foothold (the quadruped with
+    ``plan.foothold_registration: touchdown``, :mod:`ehas_kinematics.plans.footholds`), else None."""
+    registration = getattr(motion, 'registration', None)
+    return registration if registration is not None and registration.active else None
 
 
 def controller_phases(rig) -> list[tuple[float, str]]:
