@@ -42,6 +42,7 @@ from typing import Any, Callable, Mapping
 
 import yaml
 from ehas_plant.errors import RigError
+from ehas_plant.machine import usable_cores
 from ehas_plant.runtime.exit_codes import TEARDOWN_BACKSTOP, TEARDOWN_HUNG_CODES
 from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, TOPIC_SENSORS,
                                        TOPIC_TASK_DEMAND, TOPIC_TASK_MEASURED, command_topic)
@@ -645,8 +646,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             sys.stderr.write(f'run: {len(nodes)} nodes in {len(specs)} processes started ({mode}, {arrangement}, '
                              f'ROS_DOMAIN_ID={domain}), '
                              f'{ticks} ticks; logs in {run_dir / "logs"}\n')
-        cores = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else (os.cpu_count() or 1)
-        early = len(specs) < cores      # a core is left over while the processes start
+        early = len(specs) < usable_cores()      # a core is left over while the processes start
         if meanwhile is not None and early and not stops.received:
             meanwhile()
         limit = ticks * rig.timing.tick * (1.0 if mode == 'realtime' else 60.0) + 120.0

@@ -36,7 +36,6 @@ controller input or output, plant state) stop the compiled loop at the same tick
 """
 from __future__ import annotations
 
-import os
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -58,6 +57,7 @@ from ehas_plant.physics.mechanisms.leg_links import leg_outputs
 from ehas_plant.physics.plant import BenchPlant, CoupledPlant
 from ehas_plant.physics.stepper import advance_servo
 from ehas_plant.io.sensors import FULL_SCALE
+from ehas_plant.machine import usable_cores
 
 __all__ = ['CTL_FEEDBACK', 'CTL_CFF', 'CTL_OSFF', 'CTL_SERVO', 'pack_controller', 'compiled_support',
            'simulate_compiled', 'quantize_kernel', 'bench_demand_table', 'run_columns']
@@ -464,17 +464,9 @@ def _raise(status: np.ndarray, rig, lp, k_fail: int) -> None:
     raise SimulationError(f'plant state became non-finite at t = {(k + 1) * lp.dt:.6f} s (actuator {i})')
 
 
-def usable_cores() -> int:
-    """The cores this process may run on."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:   # pragma: no cover - not Linux
-        return os.cpu_count() or 1
-
-
 def loop_threads(lp, threads: int | None) -> int:
     """Threads the compiled loop of ``lp`` (a :class:`~ehas_bringup.offline.simulator.RigLoop`) runs in: a bench
-    rig's ``threads`` (None: :func:`usable_cores`) up to one per actuator; a coupled plant one."""
+    rig's ``threads`` (None: :func:`~ehas_plant.machine.usable_cores`) up to one per actuator; a coupled plant one."""
     if not isinstance(lp.plant, BenchPlant):
         return 1
     return max(1, min(len(lp.controllers), usable_cores() if threads is None else threads))
@@ -492,7 +484,7 @@ def run_columns(rig, *, progress: bool = False, threads: int | None = None):
 
     ``threads``: a bench rig's independent actuators split into that many ranges, each run through every tick
     by its own thread (the kernels release the GIL); the numbers are those of one thread. None: one per
-    actuator up to the usable cores (:func:`usable_cores`). The coupled leg and quadruped run in one."""
+    actuator up to the usable cores (:func:`~ehas_plant.machine.usable_cores`). The coupled leg and quadruped run in one."""
     from .simulator import COLUMNS, build_loop, column_names, tick_count
     lp = build_loop(rig)
     plant, dt = lp.plant, lp.dt

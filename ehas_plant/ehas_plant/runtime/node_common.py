@@ -78,17 +78,18 @@ class SampleTicks:
     first measurement, the sample the motion planner's demand starts with and the plant's own tick 0: k is
     the nearest whole number of ticks since the first stamp this reader saw (its first call)."""
 
-    __slots__ = ('tick_ns', 'origin_ns')
+    __slots__ = ('tick_ns', 'wall_clock', 'origin_ns')
 
     def __init__(self, mode: str, tick_ns: int) -> None:
         self.tick_ns = tick_ns
-        self.origin_ns: int | None = 0 if mode == 'lockstep' else None
+        self.wall_clock = mode != 'lockstep'
+        self.origin_ns: int | None = None       # realtime: the first stamp seen
 
     def of(self, stamp_ns: int) -> int:
+        if not self.wall_clock:
+            return stamp_ns // self.tick_ns
         if self.origin_ns is None:
             self.origin_ns = stamp_ns
-        elif self.origin_ns == 0:
-            return stamp_ns // self.tick_ns
         return max(0, (stamp_ns - self.origin_ns + self.tick_ns // 2) // self.tick_ns)
 
 

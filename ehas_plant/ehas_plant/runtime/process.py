@@ -353,22 +353,20 @@ def enter_realtime(node: Node, priority: int, cpu: int | None = None, every_thre
     """
     import gc
     import os
-    thp = '' if disable_transparent_hugepages() else ' (transparent huge pages left on)'
+    notes = '' if disable_transparent_hugepages() else ' (transparent huge pages left on)'
     gc.collect()
     gc.freeze()
     if cpu is None and node.has_parameter('cpu'):
         cpu = int(node.get_parameter('cpu').value)
-    pinned = ''
     if cpu is not None and cpu >= 0 and hasattr(os, 'sched_setaffinity'):
         try:
             if cpu < (os.cpu_count() or 1):
                 os.sched_setaffinity(0, {cpu})
-                pinned = f', on CPU {cpu}'
+                notes = f', on CPU {cpu}' + notes
         except OSError as exc:
             node.get_logger().warning(f'CPU affinity {cpu} refused ({exc})')
-    pinned += thp
     if priority <= 0 or not hasattr(os, 'sched_setscheduler'):
-        return 'normal scheduling' + pinned
+        return 'normal scheduling' + notes
     try:
         # rt_threads 'all': every thread, the DDS receive threads too (they deliver what the loop waits for:
         # the sample-to-command path); 'main': the loop's thread only
@@ -378,10 +376,10 @@ def enter_realtime(node: Node, priority: int, cpu: int | None = None, every_thre
             else [0]
         for tid in threads:
             os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-        return f'SCHED_FIFO priority {priority} ({len(threads)} threads){pinned}'
+        return f'SCHED_FIFO priority {priority} ({len(threads)} threads){notes}'
     except (PermissionError, OSError) as exc:
         node.get_logger().warning(f'real-time priority {priority} refused ({exc}); normal scheduling')
-        return 'normal scheduling (refused)' + pinned
+        return 'normal scheduling (refused)' + notes
 
 
 def enter_loop(node: Node, label: str) -> None:
