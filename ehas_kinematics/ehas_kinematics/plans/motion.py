@@ -29,7 +29,8 @@ from ehas_plant.errors import ConfigError
 from .demand import SinusoidDemand
 
 __all__ = ['MotionPlan', 'BenchMotion', 'LegMotion', 'QuadrupedMotion', 'make_motion_plan', 'controller_phases',
-           'foothold_registration', 'TaskKinematics', 'LegTaskKinematics', 'QuadrupedTaskKinematics', 'make_task_kinematics',
+           'foothold_registration', 'TaskKinematics', 'LegTaskKinematics', 'QuadrupedTaskKinematics',
+           'make_task_kinematics',
            'TASK_DEMAND_FIELDS', 'QUADRUPED_TASK_EXTRA', 'QUADRUPED_TASK_MEASURED']
 
 #: channels of the task-space demand on the leg (``/ehas/task/demand``): foot position and velocity
