@@ -19,6 +19,7 @@ from ehas_control.laws.feedback import pid_kernel
 from ehas_kinematics.plans.demand import SinusoidDemand
 from ehas_plant.errors import SimulationError
 from ehas_plant.io.crio import quantize
+from ehas_plant.physics.jit import compiled_law
 from ehas_plant.rig.description import load_rig
 
 BENCH = load_rig('single_cylinder')
@@ -152,7 +153,7 @@ def test_pid_kernel_equals_the_python_law():
         args = (r.normal(0, 0.02), r.normal(0, 0.02), r.normal(0, 0.01), r.normal(0, 0.01), r.normal(0, 5.0),
                 bool(r.integers(2)), r.uniform(0, 500), r.uniform(0, 200), r.uniform(0, 2), 1e-3,
                 bool(r.integers(2)), r.uniform(0, 0.01), r.uniform(0.01, 2.0))
-        assert pid_kernel(*args) == _pid_python(*args) == pid_kernel.py_func(*args), args
+        assert compiled_law(pid_kernel)(*args) == _pid_python(*args) == pid_kernel(*args), args
 
 
 def test_finish_kernel_compiled_equals_interpreted():
@@ -162,10 +163,10 @@ def test_finish_kernel_compiled_equals_interpreted():
     for _ in range(3000):
         parts = tuple(float(v) for v in r.normal(0, 8.0, 5))
         for negate in (False, True):
-            a = finish_kernel(*parts, negate, 10.0)
-            b = finish_kernel.py_func(*parts, negate, 10.0)
+            a = compiled_law(finish_kernel)(*parts, negate, 10.0)
+            b = finish_kernel(*parts, negate, 10.0)
             assert np.array(a).tobytes() == np.array(b).tobytes()
-    assert np.signbit(finish_kernel(0.0, 0.0, 0.0, 0.0, 0.0, True, 10.0)[2])
+    assert np.signbit(compiled_law(finish_kernel)(0.0, 0.0, 0.0, 0.0, 0.0, True, 10.0)[2])
 
 
 def test_non_finite_demand_stops_the_compiled_loop(monkeypatch):

@@ -11,7 +11,8 @@ import pytest
 from ehas_bringup.reports.leg_holding import (SPLIT_VARIANTS, holding_profile, holding_split, leg_rest_forces,
                                               voltage_std_from_indices, voltage_variation)
 from ehas_bringup.reports.serial_leg import leg_rig
-from ehas_bringup.offline.simulator import RunData, scored, simulate
+from ehas_bringup.analysis.run_data import RunData, scored
+from ehas_bringup.offline.simulator import simulate
 from ehas_control.laws.servo_steady import steady_opening
 from ehas_plant.rig.description import load_rig
 

@@ -10,7 +10,8 @@ import pytest
 from ehas_bringup import cli
 from ehas_bringup.reports.serial_leg import (INDEX_NAMES, ORDERING_INDICES, OscillationThresholds, gain_sensitivity, leg_rig,
                                              oscillation_figure, sim_command, table_4_1)
-from ehas_bringup.offline.simulator import RunData, evaluate, scored, simulate
+from ehas_bringup.analysis.run_data import RunData, evaluate, scored
+from ehas_bringup.offline.simulator import simulate
 from ehas_bringup.reports.thesis_data import TABLE_4_1, TABLE_4_1_CONDITIONS, TABLE_4_1_DOUBTS
 from ehas_plant.errors import ConfigError
 from ehas_plant.rig.description import load_rig

@@ -128,7 +128,8 @@ def format_condition(cond: dict[str, Any], too_few: bool = False) -> str:
 def cmd_sim(args: argparse.Namespace) -> int:
     """Offline simulation of one run; prints the thesis indices (3.17a-e)."""
     from .analysis.run import condition_summary, condition_trend, monitored
-    from .offline.simulator import evaluate, simulate
+    from .analysis.run_data import evaluate
+    from .offline.simulator import simulate
     rig = _rig_from_args(args)
     if args.threads is not None and args.threads < 1:
         raise RigError(f'--threads {args.threads}: must be at least 1')

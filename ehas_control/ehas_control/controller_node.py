@@ -75,8 +75,9 @@ class ValveControllerNode(RigNode):
         from ehas_kinematics.plans.motion import controller_phases
         self.controller = make_valve_controller(self.rig, act, controller_phases(self.rig), self.rig.timing.tick)
         self.phased = isinstance(self.controller, PhasedController)
-        # load the compiled kernels now (numba loads a cached function on its first call, ~0.1 s),
-        # not on the first tick; reset() then restores the initial state exactly
+        # one update now, not on the first tick: the laws run interpreted (ehas_plant.physics.jit), but a law run
+        # compiled (the consistent servo feedforward) loads from numba's cache here, ~0.4 s with numba's set-up;
+        # reset() then restores the initial state exactly
         self.controller.update((0.0, 0.0, 0.0, 0.0), 0.0)
         self.controller.reset()
         self.ch_cmd = command_channels(self.actuator)

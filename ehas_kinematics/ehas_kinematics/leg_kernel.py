@@ -1,8 +1,9 @@
-"""Scalar numba kernels of the serial leg's kinematics (spec 0.1, 2.1, 2.2; thesis 4.1, 4.8).
+"""Scalar kernels of the serial leg's kinematics (spec 0.1, 2.1, 2.2; thesis 4.1, 4.8): scalar laws
+(:mod:`ehas_plant.physics.jit`), interpreted from Python, inlined in compiled callers.
 
 Every function takes the packed float64 geometry array ``g`` built by
 :meth:`ehas_kinematics.leg.LegGeometry.pack` (layout: the ``G_*`` constants below,
-SI units: m, rad) and plain floats, so another engineer's ``@njit`` plant kernel can
+SI units: m, rad) and plain floats, so another engineer's compiled plant kernel can
 call them. No allocation except in the caller's ``out`` array.
 
 Frame (spec 0.1): origin at the anchor a, z up, +x towards the knee. The hip h is at
@@ -31,7 +32,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ehas_plant.physics.jit import scalar_law
 
 __all__ = ['G_HK', 'G_KF', 'G_KLC', 'G_KLR', 'G_HUC', 'G_HUR', 'G_XH', 'G_ZH',
            'G_LL_CLOSED', 'G_LU_CLOSED', 'G_DELTA', 'G_PHI', 'G_TILT', 'G_KCL', 'G_HCU',
@@ -76,10 +77,9 @@ P_CC = 9   # COM of the lower cylinder body c_c (l_c c_c from l_c along l_c->l_r
 P_CP = 10  # COM of the lower piston + rod c_p (l_r c_p from l_r along l_r->l_c)
 N_POINTS = 11
 
-_JIT = {'cache': True, 'nogil': True}
 
 
-@njit(**_JIT)
+@scalar_law
 def _clip_unit(c):
     """Clip an acos argument to [-1, 1] (see the module doc)."""
     if c > 1.0:
@@ -89,7 +89,7 @@ def _clip_unit(c):
     return c
 
 
-@njit(**_JIT)
+@scalar_law
 def angles_from_strokes(g, y_l, y_u):
     """Forward kinematics strokes -> (alpha, beta) [rad] (spec 2.2, thesis 4.8a-d).
 
@@ -111,7 +111,7 @@ def angles_from_strokes(g, y_l, y_u):
     return alpha, beta
 
 
-@njit(**_JIT)
+@scalar_law
 def strokes_from_angles(g, alpha, beta):
     """Joint angles -> strokes (y_l, y_u) [m] (spec 2.1 steps 7-11, thesis 4.1f-j)."""
     a_l = g[G_KLC]
@@ -125,7 +125,7 @@ def strokes_from_angles(g, alpha, beta):
     return big_l - g[G_LL_CLOSED], big_u - g[G_LU_CLOSED]
 
 
-@njit(**_JIT)
+@scalar_law
 def stroke_jacobian(g, alpha, beta):
     """Exact d(y_l, y_u)/d(alpha, beta): (dyl_dalpha, dyl_dbeta, dyu_dalpha, dyu_dbeta) [m/rad].
 
@@ -146,7 +146,7 @@ def stroke_jacobian(g, alpha, beta):
     return dl, dl, 0.0, du
 
 
-@njit(**_JIT)
+@scalar_law
 def foot(g, alpha, beta):
     """Foot tip (x_f, z_f) [m] (spec 2.2, thesis 4.8e,f)."""
     x_f = g[G_XH] + g[G_HK] * math.sin(beta) - g[G_KF] * math.sin(alpha)
@@ -154,7 +154,7 @@ def foot(g, alpha, beta):
     return x_f, z_f
 
 
-@njit(**_JIT)
+@scalar_law
 def leg_points(g, alpha, beta, out):
     """Fill ``out`` (N_POINTS, 2) with the leg's points (rows P_*) at (alpha, beta) [m].
 

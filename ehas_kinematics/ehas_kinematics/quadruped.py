@@ -45,7 +45,7 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
+from ehas_plant.physics.jit import compiled
 
 from ehas_plant.errors import ConfigError, SimulationError
 from ehas_plant.rig.schema import choice, param
@@ -483,7 +483,7 @@ def foot_jacobian(geometry: QuadrupedGeometry, strokes) -> np.ndarray:
     return out
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _leg_com_points(g, alpha, beta, out):
     """out[i] (4, 2): in-plane COMs of the upper member, lower member, lower cylinder body, lower piston."""
     pts = np.empty((K.N_POINTS, 2))

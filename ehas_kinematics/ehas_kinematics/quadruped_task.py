@@ -21,14 +21,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from ehas_plant.physics.jit import compiled
 
 from . import leg_kernel as K
 from .quadruped import QuadrupedGeometry
 
 __all__ = ['pack_task', 'task_point']
 
-_JIT = {'cache': True, 'nogil': True}
 
 # packed row after the leg geometry g[:G_SIZE]
 T_ATC, T_ATR, T_CLT, T_EXACT, T_MBODY, T_COM, T_MLEG, T_SIG, T_SY, T_OFF, T_TOTAL = (
@@ -54,7 +53,7 @@ def pack_task(geo: QuadrupedGeometry) -> np.ndarray:
     return p
 
 
-@njit(**_JIT)
+@compiled
 def task_point(p, strokes, feet_rel, com_rel):
     """Twelve strokes [m] (ACTUATOR_NAMES order) -> ``feet_rel`` (4, 3): each foot relative to its anchor in
     {W} axes [m]; ``com_rel`` (3,): the COM relative to C [m] (module doc)."""

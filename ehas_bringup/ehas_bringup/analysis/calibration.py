@@ -14,8 +14,9 @@ from typing import Any
 
 from ehas_plant.rig.description import Rig, load_rig
 
-from ..offline.simulator import evaluate, simulate
+from ..offline.simulator import simulate
 from ..reports.thesis_data import TABLE_3_4, TABLE_3_4_FREQS
+from .run_data import evaluate
 
 __all__ = ['score', 'sweep']
 

@@ -1,8 +1,8 @@
 """Analysis of a recorded run: MCAP -> per-tick arrays -> the thesis indices, timing figures, plots.
 
-The arrays have the simulator's columns (``simulator.COLUMNS``), so a lockstep
+The arrays have the simulator's columns (``run_data.COLUMNS``), so a lockstep
 recording and ``ehas sim`` are compared column by column and scored by the same
-:func:`ehas_bringup.offline.simulator.evaluate`.
+:func:`ehas_bringup.analysis.run_data.evaluate`.
 """
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from ehas_plant.runtime.topics import (TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREME
 from ehas_control.monitoring.monitor import ConditionMonitor, ConditionStatus, demand_phase
 
 from ..recording.mcap_reader import read_raw_messages
-from ..offline.simulator import RunData, column_names, evaluate
+from .run_data import RunData, column_names, evaluate
 
 __all__ = ['AnalysisError', 'load_run', 'timing_figures', 'analyze', 'plot_run', 'condition_trend']
 
@@ -59,7 +59,7 @@ def _rig_of_run(mcap: Path):
 def load_run(mcap: str | Path) -> tuple[RunData, dict[str, Any]]:
     """Read a recording into per-tick columns (keyed by header stamp) plus raw timing data.
 
-    The columns are the simulator's (:func:`~ehas_bringup.offline.simulator.column_names`) for any rig: one
+    The columns are the simulator's (:func:`~ehas_bringup.analysis.run_data.column_names`) for any rig: one
     actuator's plain names, or ``<actuator>/<column>`` with the task space and the true mechanism."""
     mcap = Path(mcap)
     rig = _rig_of_run(mcap)

@@ -3,7 +3,7 @@
 Offline simulation: simulated seconds per wall second of the single-cylinder rig
 with every rig effect on, (a) the plant alone (numba RK4 at the rig's substep),
 (b) the whole closed loop (``simulator.simulate``), against the baseline (c): the
-very same plant code run interpreted (numba's ``njit`` replaced by the identity)
+very same plant code run interpreted (its ``compiled`` decorator replaced by the identity)
 and integrated by a plain explicit-Euler Python loop at 10 us steps.
 
 Offline loops (issue 9), measured interleaved in the same run (compiled, Python, plant alone, per
@@ -35,8 +35,8 @@ import numpy as np
 from ehas_plant.physics.cylinder_plant import advance
 from ehas_plant.physics.stepper import advance_servo
 from ehas_plant.errors import ConfigError
+from ehas_plant.physics.jit import compiled
 from ehas_plant.rig.description import load_rig
-from numba import njit
 
 from ..offline.compiled_loop import _controller
 
@@ -44,33 +44,29 @@ __all__ = ['interpreted_plant_module', 'run_bench']
 
 
 def interpreted_plant_module() -> types.ModuleType:
-    """Load ``ehas_plant.physics.cylinder_plant`` afresh with numba's ``njit`` as the identity (pure Python)."""
+    """Load ``ehas_plant.physics.cylinder_plant`` afresh with its compiled functions left as plain Python."""
     import ehas_plant
-    import numba as real_numba
     pkg_name = '_ehas_plant_interpreted'
     module_name = pkg_name + '.physics.cylinder_plant'
     if module_name in sys.modules:
         return sys.modules[module_name]
     root = Path(ehas_plant.__file__).parent
     # bare packages (their __init__ not run, so physics' compiled stepper is not loaded): the kernel's
-    # relative imports (.hydraulics, ..rig.params) resolve to interpreted copies beside it
+    # relative imports (.hydraulics, ..rig.params) resolve to interpreted copies beside it, and its .jit to a
+    # twin whose ``compiled`` is the identity
     for name, path in ((pkg_name, root), (pkg_name + '.physics', root / 'physics')):
         pkg = types.ModuleType(name)
         pkg.__path__ = [str(path)]
         sys.modules[name] = pkg
-    fake = types.ModuleType('numba')
+    twin = types.ModuleType(pkg_name + '.physics.jit')
 
-    def njit(*args: Any, **kwargs: Any) -> Any:
-        if len(args) == 1 and callable(args[0]) and not kwargs:
-            return args[0]
-        return lambda f: f
+    def compiled(fn: Any = None, **_options: Any) -> Any:
+        return (lambda f: f) if fn is None else fn
 
-    fake.njit = njit  # type: ignore[attr-defined]
-    sys.modules['numba'] = fake
-    try:
-        return importlib.import_module(module_name)
-    finally:
-        sys.modules['numba'] = real_numba
+    twin.compiled = compiled  # type: ignore[attr-defined]
+    twin.scalar_law = lambda fn: fn  # type: ignore[attr-defined]
+    sys.modules[twin.__name__] = twin
+    return importlib.import_module(module_name)
 
 
 def _voltage(t: float) -> float:
@@ -120,7 +116,7 @@ def _closed_loop_speed(rig, seconds: float) -> float:
     return run.meta['realtime_factor']
 
 
-@njit(cache=True)
+@compiled
 def _replay_bench(x, p, aux, h, nsub, coil):
     """The bench kernel over a run's coil voltages in one compiled call (the plant alone, no Python per tick)."""
     for k in range(coil.shape[0]):
@@ -128,7 +124,7 @@ def _replay_bench(x, p, aux, h, nsub, coil):
     return x[0]
 
 
-@njit(cache=True)
+@compiled
 def _replay_leg(x, pcoil, ap, sp, mp, kind, h, nsteps, limit, aux, draws, coil):
     """The coupled leg stepper over a run's coil voltages (n, actuators) in one compiled call."""
     for k in range(coil.shape[0]):
@@ -137,7 +133,7 @@ def _replay_leg(x, pcoil, ap, sp, mp, kind, h, nsteps, limit, aux, draws, coil):
     return x[0]
 
 
-@njit(cache=True)
+@compiled
 def _replay_controllers(kinds, fbp, ffp, cs, negate, vmax, dem, y):
     """The compiled loop's controller stage alone over a run's demands (n, na, 4) and measured y (n, na)."""
     out = np.empty(10)

@@ -42,7 +42,7 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
 
 import numpy as np
-from numba import njit
+from ehas_plant.physics.jit import compiled
 
 from ehas_control.laws.cff import ConventionalFeedforward, cff_kernel
 from ehas_control.laws.controllers import PI, finish_kernel
@@ -52,7 +52,6 @@ from ehas_control.laws.osff_servo import ServoFeedforward, servo_osff_kernel
 from ehas_plant.physics.ageing import apply_ageing, apply_ageing_servo
 from ehas_plant.physics.cylinder_plant import CylinderPlant, advance
 from ehas_plant.errors import SimulationError
-from ehas_plant.physics.hydraulics import JIT_OPTIONS
 from ehas_plant.physics.mechanisms.leg_links import leg_outputs
 from ehas_plant.physics.plant import BenchPlant, CoupledPlant
 from ehas_plant.physics.stepper import advance_servo
@@ -121,7 +120,7 @@ def unpack_controller_state(ctl, cs: np.ndarray) -> None:
 
 
 # --------------------------------------------------------------------------------------------- stages
-@njit(**JIT_OPTIONS)
+@compiled
 def quantize_kernel(voltage: float, lsb: float, top: float) -> float:
     """:func:`ehas_plant.io.crio.quantize` with ``lsb = 2 range / 2^bits`` and ``top = 2^(bits-1) - 1``.
 
@@ -136,7 +135,7 @@ def quantize_kernel(voltage: float, lsb: float, top: float) -> float:
     return code * lsb
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _controller(kind, fbp, ffp, cs, negate, vmax, yd, yd1, yd2, yd3, y, out):
     """One controller tick as ``ValveController.update`` (controllers.py); ``out`` = the 10 command fields.
 
@@ -200,7 +199,7 @@ def _controller(kind, fbp, ffp, cs, negate, vmax, yd, yd1, yd2, yd3, y, out):
     return OK
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _io_output(command, vmax, dac_lsb, dac_top):
     """``IOModule.output``: NaN -> 0 V, clamp to +-V_max as ``min(vmax, max(-vmax, c))``, then D/A."""
     if command - command != 0.0:
@@ -210,7 +209,7 @@ def _io_output(command, vmax, dac_lsb, dac_top):
     return quantize_kernel(c, dac_lsb, dac_top)
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _sense_and_control(k, dt, i0, i1, pos, pp_true, qp_true, noise, sens, io, dem, kinds, fbp, ffp, cs, negate,
                        vmax, coil, S, A, cmd, status):
     """Stages 2-6 of tick k for the actuators i0 <= i < i1 (module docstring); fills A[k] except the truth, and
@@ -266,7 +265,7 @@ def _sense_and_control(k, dt, i0, i1, pos, pp_true, qp_true, noise, sens, io, de
     return OK
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def bench_loop(k0, k1, i0, i1, dt, X, P, AUX, h, nsub, wiring, aged, AGE, noise, sens, io, dem, kinds, fbp, ffp, cs,
                negate, vmax, S, A, status):
     """Ticks k0 <= k < k1 of the independent proportional valve-cylinder-pump actuators i0 <= i < i1
@@ -311,7 +310,7 @@ def bench_loop(k0, k1, i0, i1, dt, X, P, AUX, h, nsub, wiring, aged, AGE, noise,
     return k1 - k0
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def leg_loop(k0, k1, dt, x, pcoil, ap, sp, mp, mkind, h, nsteps, step_limit, paux, draws, aged, AGE, noise, sens,
              io, dem, kinds, fbp, ffp, cs, negate, vmax, S, A, M, status):
     """Ticks k0 <= k < k1 of the coupled plant (``CoupledPlant``: servo actuators on one mechanism and supply).
@@ -416,7 +415,7 @@ def _controller_rows(controllers):
     return kinds, fbp, ffp, cs, negate, vmax
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def accumulated_time(t: float, step: float, n: int) -> float:
     """``t`` after ``n`` additions of ``step``: the plant's clock as ``n`` calls of its ``advance`` leave it."""
     for _ in range(n):
@@ -485,7 +484,8 @@ def run_columns(rig, *, progress: bool = False, threads: int | None = None):
     ``threads``: a bench rig's independent actuators split into that many ranges, each run through every tick
     by its own thread (the kernels release the GIL); the numbers are those of one thread. None: one per
     actuator up to the usable cores (:func:`~ehas_plant.machine.usable_cores`). The coupled leg and quadruped run in one."""
-    from .simulator import COLUMNS, build_loop, column_names, tick_count
+    from ..analysis.run_data import COLUMNS, column_names
+    from .simulator import build_loop, tick_count
     lp = build_loop(rig)
     plant, dt = lp.plant, lp.dt
     n = tick_count(rig)
@@ -573,7 +573,7 @@ def run_columns(rig, *, progress: bool = False, threads: int | None = None):
     if na == 1 and not task_channels:
         names = list(COLUMNS)
         shared = dict(zip(('t', 'p_pump', 'q_pump', 'true_pp', 'true_qp'), S.T))
-        from .simulator import ACTUATOR_COLUMNS
+        from ..analysis.run_data import ACTUATOR_COLUMNS
         per = dict(zip(ACTUATOR_COLUMNS, A[:, 0, :].T))
         cols = {c: np.ascontiguousarray(shared[c] if c in shared else per[c]) for c in names}
     else:
@@ -594,7 +594,8 @@ def run_columns(rig, *, progress: bool = False, threads: int | None = None):
 def simulate_compiled(rig, *, progress: bool = False, threads: int | None = None):
     """:func:`ehas_bringup.offline.simulator.simulate` through the compiled loop (a :class:`RunData`, the same columns;
     ``threads`` as :func:`run_columns`)."""
-    from .simulator import RunData, tick_count
+    from ..analysis.run_data import RunData
+    from .simulator import tick_count
     cols, wall, lp = run_columns(rig, progress=progress, threads=threads)
     n = tick_count(rig)
     meta = {'wall_time_s': wall, 'realtime_factor': n * rig.timing.tick / wall if wall > 0 else float('inf'),

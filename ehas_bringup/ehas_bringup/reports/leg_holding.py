@@ -69,10 +69,10 @@ def _stats(x: np.ndarray, n_smooth: int) -> dict[str, float]:
 
 
 def voltage_variation(run, smoothing_window: float = SMOOTHING_WINDOW) -> dict[str, Any]:
-    """Per actuator over the scored cycles of a leg ``run`` (:class:`ehas_bringup.offline.simulator.RunData`): the
+    """Per actuator over the scored cycles of a leg ``run`` (:class:`ehas_bringup.analysis.run_data.RunData`): the
     feedback v_b, the feedforward v_f0 + v_fl + v_fbeta and the total (``coil``) voltage, each as
     ``mean_v``, ``std_v`` and ``ptp_smoothed_v`` (module docstring); the thesis sign (positive retracts)."""
-    from ..offline.simulator import scored
+    from ..analysis.run_data import scored
     m = scored(run)
     n = max(1, int(round(smoothing_window / run.rig.timing.tick)))
     out: dict[str, Any] = {'smoothing_window_s': smoothing_window}
@@ -111,8 +111,10 @@ def holding_profile(rig, *, variant: str = 'rig', points_per_cycle: int = 400) -
     """:class:`HoldingProfile` of ``rig``'s plan under one :data:`SPLIT_VARIANTS` entry."""
     from ehas_control.identification.leg_problem import leg_loads
     from ehas_control.laws.osff_servo import ServoFeedforward
-    from ehas_control.laws.servo_steady import steady_opening
+    from ehas_control.laws.servo_steady import steady_opening as law
     from ehas_kinematics.plans.foot import foot_plan
+    from ehas_plant.physics.jit import compiled_law
+    steady_opening = compiled_law(law)           # a bisection per point: compiled
     if variant not in SPLIT_VARIANTS:
         raise ValueError(f'variant {variant!r}; valid are {list(SPLIT_VARIANTS)}')
     plan = rig.plan

@@ -110,7 +110,7 @@ def foot_slip(run, mask: np.ndarray, plan=None) -> dict[int, np.ndarray] | None:
 
 def evaluate_quadruped(run) -> dict[str, Any]:
     """The quadruped's indices (module doc) in the ``--json`` shape of ``ehas sim``."""
-    from ..offline.simulator import scored
+    from ..analysis.run_data import scored
     rig = run.rig
     pl = rig.plan
     plan = _plan(run)

@@ -20,7 +20,8 @@ from ehas_plant.rig.description import Rig, load_rig
 
 from ..analysis.run import save_png
 from .leg_holding import SMOOTHING_WINDOW, SPLIT_VARIANTS, holding_split, voltage_variation
-from ..offline.simulator import RunData, evaluate, scored, simulate
+from ..analysis.run_data import RunData, evaluate, scored
+from ..offline.simulator import simulate
 from .thesis_data import (RMSE_F_OFFSET_NOTE, RMSE_L_RATIO_0_5HZ, TABLE_4_1, TABLE_4_1_CONDITIONS, TABLE_4_1_DOUBTS,
                           TABLE_4_1_UNITS)
 

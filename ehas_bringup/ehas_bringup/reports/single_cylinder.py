@@ -10,7 +10,8 @@ import numpy as np
 from ehas_plant.rig.description import load_rig
 
 from ..analysis.run import save_png
-from ..offline.simulator import RunData, evaluate, simulate
+from ..analysis.run_data import RunData, evaluate
+from ..offline.simulator import simulate
 from .thesis_data import TABLE_3_4, TABLE_3_4_FREQS
 
 __all__ = ['frequency_response', 'table_3_4']

@@ -11,7 +11,9 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from ehas_plant.physics.jit import compiled
 
 from ehas_plant.physics.hydraulics import bell_leakage, orifice, orifice_and_slope, stribeck_friction
 from ehas_plant.rig.params import HydraulicModel
@@ -37,7 +39,6 @@ _PATH_COLUMN = {
 _POSITIVE = np.array([_AC, _AR, _M, _STROKE, _V0C, _V0R, _BETA, _VS, _CVA, _CVB, _VMAX, _QP0, _PCI, _QC, _DPT])
 _NONNEGATIVE = np.array([_K, _FC, _FS, _SIG, _CLA, _CLB, _QL0, _QL1, _AL, _CLC])
 
-_JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
 
 
 def _pack_model(model: HydraulicModel, transition_pressure: float) -> np.ndarray:
@@ -66,7 +67,7 @@ def _finish(P: np.ndarray) -> np.ndarray:
     return P
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def _draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray, qla: float,
           qlb: float) -> tuple[float, float, float, float, float, float]:
     """Valve draw from the pump Q_p (2.5b,c), dQ_p/dP_p, r(P_p - P_c), r(P_p - P_r) and the roots' slopes.
@@ -87,7 +88,7 @@ def _draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray, qla: float,
     return -p[_CVB] * w * rb + p[_CLA] * ra, -p[_CVB] * w * drb + p[_CLA] * dra, ra, rb, dra, drb
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def _pump(w: float, pc: float, pr: float, p: np.ndarray, q_guess: float, qla: float,
           qlb: float) -> tuple[float, float, float, float]:
     """Pump pressure and flow on the VD curve (2.5a) meeting the valve draw (2.5b,c).
@@ -149,7 +150,7 @@ def _pump(w: float, pc: float, pr: float, p: np.ndarray, q_guess: float, qla: fl
     return pp, q, ra, rb
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def _rhs(y: float, v: float, pc: float, pr: float, w: float, p: np.ndarray, q_guess: float,
          out: np.ndarray) -> tuple[float, float]:
     """Write (y', v', P_c', P_r') into ``out``; return (P_p, Q_p)."""
@@ -205,7 +206,7 @@ def _rhs(y: float, v: float, pc: float, pr: float, w: float, p: np.ndarray, q_gu
     return pp, q
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def _simulate(p: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, nsub: int, euler: bool,
               traj: np.ndarray) -> float:
     """Run one candidate over the recording; return Is (3.12d) or inf. ``nsub`` steps per tick, classical
@@ -285,7 +286,7 @@ def _simulate(p: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, ns
     return cost * dt
 
 
-@njit(cache=True, parallel=True, error_model='numpy')
+@compiled(parallel=True, error_model='numpy')
 def _batch_cost(P: np.ndarray, volts: np.ndarray, ymeas: np.ndarray, dt: float, nsub: int,
                 euler: bool) -> np.ndarray:
     """Is of every row of ``P`` (numba-parallel over the candidates)."""

@@ -37,13 +37,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
+
+from ehas_plant.physics.jit import compiled
 
 from ehas_plant.physics.hydraulics import orifice_and_slope
 from ehas_plant.physics.actuator import (A_AC, A_AR, A_CLA, A_CLB, A_CLC, A_CVA, A_CVB, A_DPT, A_SIGN, A_STROKE,
                                          A_VF, A_VMAX)
 
-_JIT = {'cache': True, 'nogil': True, 'error_model': 'numpy'}
 
 #: Newton's step tolerances: velocity [m/s] and pressures [Pa]
 V_TOL = 1e-10
@@ -53,7 +54,7 @@ NEWTON_ITERATIONS = 40
 V_BRACKET = 2.0
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def _flows(u: float, pp: float, pc: float, pr: float, a: np.ndarray) -> tuple[float, float, float, float]:
     """(q_A, dq_A/dP_c, q_B, dq_B/dP_r) of the zero-lap valve (4.6a,b; spec 3.2 edge laws)."""
     dpt = a[A_DPT]
@@ -70,7 +71,7 @@ def _flows(u: float, pp: float, pc: float, pr: float, a: np.ndarray) -> tuple[fl
     return g_pa * r1 - g_at * r2, -g_pa * s1 - g_at * s2, g_bt * r3 - g_pb * r4, g_bt * s3 + g_pb * s4
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def _residuals(u: float, load: float, fc: float, av: float, pp: float, pc: float, pr: float, v: float,
                a: np.ndarray) -> tuple[float, float, float, float, float, float]:
     """(r1, r2, r3) of the module docstring and the diagonal slopes dr1/dP_c, dr2/dP_r, dr3/dv."""
@@ -85,14 +86,14 @@ def _residuals(u: float, load: float, fc: float, av: float, pp: float, pc: float
     return r1, r2, r3, dqa - clc, dqb + clc, -(fc * (1.0 - th * th) / vf + av)
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def _merit(r1: float, r2: float, r3: float, a: np.ndarray) -> float:
     """Scaled residual norm: flows in units of A_c x 1 mm/s, force in N."""
     qs = a[A_AC] * 1e-3
     return (r1 / qs) ** 2 + (r2 / qs) ** 2 + r3 * r3
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def _pressures_at(u: float, pp: float, v: float, pc: float, pr: float,
                   a: np.ndarray) -> tuple[float, float, bool]:
     """P_c, P_r solving r1 = r2 = 0 at a given v (Newton, 2 x 2; the fallback's inner solve)."""
@@ -115,7 +116,7 @@ def _pressures_at(u: float, pp: float, v: float, pc: float, pr: float,
     return pc, pr, False
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def solve_tick(u: float, load: float, fc: float, av: float, pp: float, pc: float, pr: float, v: float,
                a: np.ndarray) -> tuple[float, float, float, bool]:
     """(P_c, P_r, v, converged) of the quasi-static actuator at opening u and load F (module docstring),
@@ -170,7 +171,7 @@ def solve_tick(u: float, load: float, fc: float, av: float, pp: float, pc: float
     return qpc, qpr, 0.5 * (lo + hi), True
 
 
-@njit(**_JIT)
+@compiled(error_model='numpy')
 def simulate_actuator(a: np.ndarray, fc: float, av: float, pp: float, coil: np.ndarray, load: np.ndarray,
                       ymeas: np.ndarray, y0: float, dt: float, traj: np.ndarray) -> float:
     """Open-loop replay of one actuator: Is = dt sum_k |y_model(t_k) - y[k]| [m s] (3.12d), or inf.
@@ -211,7 +212,7 @@ def simulate_actuator(a: np.ndarray, fc: float, av: float, pp: float, coil: np.n
     return cost * dt
 
 
-@njit(cache=True, parallel=True, error_model='numpy')
+@compiled(parallel=True, error_model='numpy')
 def batch_cost(rows: np.ndarray, friction: np.ndarray, pp: np.ndarray, coil: np.ndarray, load: np.ndarray,
                ymeas: np.ndarray, y0: np.ndarray, dt: float) -> np.ndarray:
     """Per candidate j and actuator i: Is of ``simulate_actuator`` with friction[j, i] = (F_c, alpha_v).

@@ -38,16 +38,15 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from numba import njit
+from ehas_plant.physics.jit import scalar_law
 
 from ehas_plant.errors import ConfigError
-from ehas_plant.physics.hydraulics import JIT_OPTIONS, bell_leakage, pump_pressure, stribeck_friction
+from ehas_plant.physics.hydraulics import bell_leakage, pump_pressure, stribeck_friction
 
 from .feedback import validate_period
 
 __all__ = ['CffOutput', 'ConventionalFeedforward', 'cff_kernel', 'retraction_sign', 'clamp_chamber_pressures']
 
-_JIT = JIT_OPTIONS
 
 #: Fraction of the dead volume below which the chamber-volume denominators are floored [A].
 VOLUME_FLOOR_FRACTION = 0.01
@@ -71,7 +70,7 @@ def retraction_sign(convention: str, thesis: float, physical: float) -> float:
     raise ConfigError(f"controller.retraction_signs = {convention!r}; valid choices are ['physical', 'thesis']")
 
 
-@njit(**_JIT)
+@scalar_law
 def clamp_chamber_pressures(pc: float, pr: float, pp: float, margin: float) -> tuple[float, float]:
     """Guard [A] (spec 2.1): feedforward chamber pressures kept in [margin, P_pf - margin]."""
     hi = pp - margin
@@ -80,7 +79,7 @@ def clamp_chamber_pressures(pc: float, pr: float, pp: float, margin: float) -> t
     return pc, pr
 
 
-@njit(**_JIT)
+@scalar_law
 def cff_kernel(yd, yd1, yd2, yd3, pc_prev, pr_prev, dpc_prev, dpr_prev,
                dt, ac, ar, v0c, v0r, vmin_c, vmin_r, mass, k, preload, fc, fs, vs, sigma, beta, cva,
                ql0, ql1, al, pci, qp0, qc, s_l_ret, p_floor, margin):

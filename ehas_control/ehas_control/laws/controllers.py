@@ -38,10 +38,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from numba import njit
+from ehas_plant.physics.jit import scalar_law
 
 from ehas_plant.errors import ConfigError, SimulationError
-from ehas_plant.physics.hydraulics import JIT_OPTIONS
 
 from .cff import ConventionalFeedforward
 from .feedback import make_feedback, validate_gains, validate_period
@@ -98,7 +97,7 @@ class VoltageCommand(NamedTuple):
 _new = tuple.__new__
 
 
-@njit(**JIT_OPTIONS)
+@scalar_law
 def finish_kernel(u, vf0, vfl, vfb, vb, negate, vmax):
     """Opening-sense parts -> voltage parts: V = s_V u, then sat(V) = min(max(V, -V_max), V_max) (3.1b,d).
 
@@ -116,8 +115,8 @@ def finish_kernel(u, vf0, vfl, vfb, vb, negate, vmax):
     return v, u, vf0, vfl, vfb, vb
 
 
-#: the classes run it interpreted (a numba dispatch costs more than these few operations); same floats
-_finish_parts = finish_kernel.py_func
+#: the classes run it interpreted (a scalar law, ehas_plant.physics.jit); the compiled loop inlines it
+_finish_parts = finish_kernel
 
 
 def _raise_nonfinite(demand, y_measured) -> None:

@@ -28,10 +28,9 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ehas_plant.physics.jit import scalar_law
 
 from ehas_plant.errors import ConfigError
-from ehas_plant.physics.hydraulics import JIT_OPTIONS
 
 __all__ = ['PIDFeedback', 'FilteredPIDFeedback', 'make_feedback', 'validate_gains', 'validate_period',
            'pid_kernel']
@@ -68,7 +67,7 @@ def validate_period(dt: float) -> float:
     return x
 
 
-@njit(**JIT_OPTIONS)
+@scalar_law
 def pid_kernel(y_demand, y_measured, error, integral, derivative, first, kp, ki, kd, dt, filtered, tau, clamp):
     """One tick of v_b (3.1a, 3.1c) in either discrete form of the module docstring.
 
@@ -109,9 +108,8 @@ def pid_kernel(y_demand, y_measured, error, integral, derivative, first, kp, ki,
     return kp * e + ki * integral + kd * d, e, integral, d
 
 
-#: the classes run the same function interpreted: a numba dispatch with 13 arguments costs more than the law
-#: (measured in docs/timing.md); compiled and interpreted give the same floats (tests/test_compiled_loop.py)
-_pid_step = pid_kernel.py_func
+#: the classes run the law interpreted (a scalar law, ehas_plant.physics.jit); the compiled loop inlines it
+_pid_step = pid_kernel
 
 
 class PIDFeedback:

@@ -34,15 +34,14 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from numba import njit
+from ehas_plant.physics.jit import scalar_law
 
-from ehas_plant.physics.hydraulics import JIT_OPTIONS, coulomb_friction, pump_pressure
+from ehas_plant.physics.hydraulics import coulomb_friction, pump_pressure
 
 from .cff import VOLUME_FLOOR_FRACTION, clamp_chamber_pressures, retraction_sign
 
 __all__ = ['OsffOutput', 'OrderSeparatedFeedforward', 'motive_gain', 'osff_kernel', 'MIN_MOTIVE_FORCE']
 
-_JIT = JIT_OPTIONS
 
 #: Floor of the motive-voltage denominator D_m [N] (spec 2.1 guard, "1 N") [A].
 MIN_MOTIVE_FORCE = 1.0
@@ -68,7 +67,7 @@ def motive_gain(model) -> float:
     return ac ** 3 * (1.0 / cva ** 2 + lam ** 3 / cvb ** 2)
 
 
-@njit(**_JIT)
+@scalar_law
 def osff_kernel(yd, yd1, yd2, yd3,
                 ac, ar, v0c, v0r, vmin_c, vmin_r, mass, k, preload, fc, sigma, beta,
                 cva, cvb, cla, clb, pci, qp0, qc, kmot, d3, omega2, s_r, s_b, p_floor, margin, dm_floor):

@@ -32,10 +32,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from numba import njit
+from ehas_plant.physics.jit import compiled_law, scalar_law
 
 from ehas_plant.errors import ConfigError
-from ehas_plant.physics.hydraulics import JIT_OPTIONS
 
 from .servo_steady import steady_opening
 
@@ -43,7 +42,6 @@ __all__ = ['ServoValveModel', 'ServoFeedforwardOutput', 'ServoFeedforward', 'LEA
            'motive_sum', 'motive_gains', 'feedforward_pressures', 'thesis_leakage_voltages',
            'piston_leakage_byproduct', 'servo_osff_kernel']
 
-_JIT = JIT_OPTIONS
 
 #: values of ``ControllerSettings.leak_ff_mode`` (spec 3.4(b))
 LEAK_FF_MODES = ('thesis', 'consistent', 'off')
@@ -147,7 +145,7 @@ def piston_leakage_byproduct(m: ServoValveModel, cla: float, clb: float,
     return ext, ret
 
 
-@njit(**_JIT)
+@scalar_law
 def servo_osff_kernel(yd1, pp, k_ext, k_ret, vl_ext, vl_ret, pc_ext, pr_ext, pc_ret, pr_ret,
                       friction, fc, av, fden_ext, fden_ret,
                       consistent, load, ac, ar, cva, cvb, cla, clb, clc, margin):
@@ -186,7 +184,7 @@ class ServoFeedforward:
         ``servo_load_force`` (F_eff) and ``pressure_margin`` (guard of the consistent solve).
     """
 
-    __slots__ = ('model', 'leak_mode', 'gains', 'pressures', 'leak_voltages', '_params')
+    __slots__ = ('model', 'leak_mode', 'gains', 'pressures', 'leak_voltages', '_params', '_kernel')
 
     def __init__(self, model, settings) -> None:
         m = model if isinstance(model, ServoValveModel) else ServoValveModel.from_hydraulic_model(model)
@@ -215,14 +213,17 @@ class ServoFeedforward:
                         mode == 'consistent', load, m.cap_area, m.rod_area, m.valve_coefficient_a,
                         m.valve_coefficient_b, m.leakage_coefficient_a, m.leakage_coefficient_b,
                         m.piston_leakage, float(settings.pressure_margin))
+        # interpreted, as cheap as a numba dispatch; compiled where the consistent mode solves the steady law
+        # per tick (a bisection of ~60 steps: ~0.2 ms a tick interpreted)
+        self._kernel = compiled_law(servo_osff_kernel) if mode == 'consistent' else servo_osff_kernel
 
     def reset(self) -> None:
         """No state; present for symmetry with the other feedforwards."""
 
     def step_raw(self, yd1: float) -> tuple[float, float, float, float, float, float]:
         """As :meth:`step`, a plain tuple (fast path)."""
-        return servo_osff_kernel(yd1, *self._params)
+        return self._kernel(yd1, *self._params)
 
     def step(self, yd1: float) -> ServoFeedforwardOutput:
         """Feedforward for the demanded velocity y_d' [m/s] (opening sense, module docstring)."""
-        return ServoFeedforwardOutput(*servo_osff_kernel(yd1, *self._params))
+        return ServoFeedforwardOutput(*self._kernel(yd1, *self._params))

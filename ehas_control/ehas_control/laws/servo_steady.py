@@ -26,16 +26,15 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
+from ehas_plant.physics.jit import scalar_law
 
-from ehas_plant.physics.hydraulics import JIT_OPTIONS, signed_sqrt
+from ehas_plant.physics.hydraulics import signed_sqrt
 
 __all__ = ['port_flows', 'steady_opening', 'steady_gain']
 
-_JIT = JIT_OPTIONS
 
 
-@njit(**_JIT)
+@scalar_law
 def port_flows(u, pc, pr, pp, cva, cvb, cla, clb):
     """(q_A, q_B) [m^3/s] of the four-edge law (spec 3.2, thesis 2.7a-d, 4.6a,b) at opening u [V]."""
     up = u if u > 0.0 else 0.0
@@ -45,7 +44,7 @@ def port_flows(u, pc, pr, pp, cva, cvb, cla, clb):
     return qa, qb
 
 
-@njit(**_JIT)
+@scalar_law
 def _cap_opening(yd1, pc, pr, pp, ac, cva, cla, clc):
     """u [V] that meets the cap balance q_A = A_c y' + c_lc (P_c - P_r) (spec 3.2), 0 < P_c < P_p."""
     need = ac * yd1 + clc * (pc - pr)
@@ -55,7 +54,7 @@ def _cap_opening(yd1, pc, pr, pp, ac, cva, cla, clc):
     return (need - q0) / (cva * math.sqrt(pc))            # A->T metering, dq_A/du = c_vA sqrt(P_c)
 
 
-@njit(**_JIT)
+@scalar_law
 def _rod_residual(pc, yd1, force, pp, ac, ar, cva, cvb, cla, clb, clc):
     """Rod balance q_B - A_r y' - c_lc (P_c - P_r) at P_c, with P_r and u from the force and cap balances."""
     pr = (pc * ac - force) / ar
@@ -64,7 +63,7 @@ def _rod_residual(pc, yd1, force, pp, ac, ar, cva, cvb, cla, clb, clc):
     return qb - ar * yd1 - clc * (pc - pr), u, pr
 
 
-@njit(**_JIT)
+@scalar_law
 def steady_opening(yd1, force, pp, ac, ar, cva, cvb, cla, clb, clc, margin):
     """Opening u [V] holding velocity y' [m/s] against the rod force F [N] (spec 3.2 inverted).
 
@@ -103,7 +102,7 @@ def steady_opening(yd1, force, pp, ac, ar, cva, cvb, cla, clb, clc, margin):
     return u, pc, pr, True
 
 
-@njit(**_JIT)
+@scalar_law
 def steady_gain(u, pc, pr, pp, ac, ar, cva, cvb, cla, clb, clc, force_slope):
     """g = dy'/du [m/(s V)] of the steady law (spec 3.2) at a solved point (u, P_c, P_r).
 

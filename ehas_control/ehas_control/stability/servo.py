@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from ehas_plant.errors import ConfigError
+from ehas_plant.physics.jit import compiled_law
 
 from ..laws.feedback import validate_gains
 from ..laws.osff_servo import ServoValveModel, feedforward_pressures, motive_gains
@@ -155,7 +156,7 @@ def _plant_gain(m: ServoValveModel, v: float, load_force: float, margin: float) 
     force = load_force + m.coulomb * s + m.viscous * v
     args = (m.supply_pressure, m.cap_area, m.rod_area, m.valve_coefficient_a, m.valve_coefficient_b,
             m.leakage_coefficient_a, m.leakage_coefficient_b, m.piston_leakage)
-    u, pc, pr, ok = steady_opening(v, force, *args, margin)
+    u, pc, pr, ok = compiled_law(steady_opening)(v, force, *args, margin)   # a bisection: compiled
     if not ok:
         return math.nan
     return steady_gain(u, pc, pr, *args, m.viscous)

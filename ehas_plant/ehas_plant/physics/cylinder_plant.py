@@ -29,7 +29,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from .jit import compiled
 
 from .ageing import AgeingProfile, apply_ageing
 from ..errors import SimulationError
@@ -92,7 +92,7 @@ def pack_params(model: HydraulicModel, effects: RigEffects, pump_mode: str = 'vd
     return np.array([values[n] for n in PARAM_NAMES], dtype=np.float64)
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _opening(xs: float, p: np.ndarray) -> float:
     """Metering opening w [V] of a spool at x_s: overlap removed, full signal kept [A].
 
@@ -110,7 +110,7 @@ def _opening(xs: float, p: np.ndarray) -> float:
     return w if xs > 0.0 else -w
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _leakage(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float]:
     """Leakage magnitudes (Q_lA, Q_lB) across the closed land of each port (spec 1.5).
 
@@ -126,7 +126,7 @@ def _leakage(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[
     return p[_CLA] * orifice(pp - pc, dpt), p[_CLB] * orifice(pr, dpt)
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _valve_flows(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float, float]:
     """(Q_A into the cap chamber, Q_B out of the rod chamber, Q_p drawn from the pump), (2.4c-f), (2.5b,c)."""
     dpt = p[_DPT]
@@ -144,7 +144,7 @@ def _valve_flows(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tu
     return qa, qb, qp
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _pump_draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float]:
     """Valve draw from the pump Q_p (2.5b,c) and its slope dQ_p/dP_p."""
     dpt = p[_DPT]
@@ -164,7 +164,7 @@ def _pump_draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tupl
     return -p[_CVB] * w * r + p[_CLA] * rl, -p[_CVB] * w * dr + p[_CLA] * drl
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, hi: float, x: float,
                      supply_fd: float, relief: float) -> float:
     """Root of g(P) = draw(P) - supply_fd + G_rv max(P - P_rv, 0) on [lo, hi] (g increasing).
@@ -187,7 +187,7 @@ def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, h
     return 0.5 * (lo + hi)
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: float,
                         guess_q: float) -> tuple[float, float]:
     """Pump pressure and the pump's delivery (P_p, Q) (spec 1.7 option A).
@@ -253,7 +253,7 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
     return pp, q
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _friction(v: float, f_net: float, p: np.ndarray) -> float:
     """Friction force: (2.2a) or (2.2b) outside the stick band; Karnopp inside it [A].
 
@@ -273,7 +273,7 @@ def _friction(v: float, f_net: float, p: np.ndarray) -> float:
     return p[_FC] * s + p[_SIGMA] * v
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _end_stop(y: float, v: float, p: np.ndarray) -> float:
     """Contact force of the end stops at y = 0 and y = stroke (push only) [A]."""
     if y < 0.0:
@@ -286,7 +286,7 @@ def _end_stop(y: float, v: float, p: np.ndarray) -> float:
     return 0.0
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _supply_and_flows(xs: float, pc: float, pr: float, p: np.ndarray, guess_p: float,
                       guess_q: float) -> tuple[float, float, float, float, float]:
     """(P_p, Q pump delivery, Q_A, Q_B, Q_p valve draw) at spool x_s and chamber pressures P_c, P_r."""
@@ -296,7 +296,7 @@ def _supply_and_flows(xs: float, pc: float, pr: float, p: np.ndarray, guess_p: f
     return pp, q_supply, qa, qb, qp
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def derivatives(x: np.ndarray, u: float, p: np.ndarray, guess_p: float, guess_q: float,
                 dx: np.ndarray) -> tuple[float, float, float]:
     """Write dx/dt into ``dx``; return (P_p, Q_p valve draw, Q pump delivery) at this state."""
@@ -334,7 +334,7 @@ def derivatives(x: np.ndarray, u: float, p: np.ndarray, guess_p: float, guess_q:
     return pp, qp, q_supply
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _rk4_step(x: np.ndarray, u: float, p: np.ndarray, h: float, g: np.ndarray, k: np.ndarray,
               xt: np.ndarray, vst: np.ndarray) -> None:
     """One classical RK4 step in place; ``g`` = [P_p, Q] warm start, updated; ``k`` (4, 6) scratch;
@@ -368,14 +368,14 @@ _LOCATE_STEPS = 12
 _MAX_SPLITS = 4
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _net_force(x: np.ndarray, p: np.ndarray) -> float:
     """Force on the piston before friction at rest (2.1b): pressures, spring and end-stop contact."""
     return (x[2] * p[_CAP_AREA] - x[3] * p[_ROD_AREA] - (p[_SPRING_RATE] * x[0] + p[_SPRING_PRELOAD])
             + _end_stop(x[0], 0.0, p))
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _watched(x: np.ndarray, p: np.ndarray, which: int) -> float:
     """The watched quantity ``which`` at state x: its sign change is a switching surface."""
     if which == _W_VELOCITY:
@@ -393,7 +393,7 @@ def _watched(x: np.ndarray, p: np.ndarray, which: int) -> float:
     return abs(_net_force(x, p)) - p[_FS]
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _after_step(x: np.ndarray, p: np.ndarray) -> None:
     """Pressure floor, and the Karnopp stick [A]: in the band with net force below breakaway, at rest."""
     if x[2] < p[_PMIN]:
@@ -405,7 +405,7 @@ def _after_step(x: np.ndarray, p: np.ndarray) -> None:
             x[1] = 0.0
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _switch_fraction(x0: np.ndarray, x1: np.ndarray, p: np.ndarray) -> tuple[float, int]:
     """(fraction of the step at which the first switching surface was crossed, which one), or (1, -1).
 
@@ -430,7 +430,7 @@ def _switch_fraction(x0: np.ndarray, x1: np.ndarray, p: np.ndarray) -> tuple[flo
     return theta, which
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _locate(x: np.ndarray, x0: np.ndarray, g: np.ndarray, g0: np.ndarray, u: float, p: np.ndarray, h: float,
             which: int, theta: float, x1: np.ndarray, k: np.ndarray, xt: np.ndarray, vst: np.ndarray) -> float:
     """Step fraction just past the crossing of ``which`` in the step h from x0 (end state x1), found by the
@@ -465,7 +465,7 @@ def _locate(x: np.ndarray, x0: np.ndarray, g: np.ndarray, g0: np.ndarray, u: flo
     return hi
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def advance(x: np.ndarray, u: float, p: np.ndarray, h: float, n: int, aux: np.ndarray) -> bool:
     """Integrate ``n`` RK4 steps of size ``h`` with the coil voltage ``u`` held; in place.
 
@@ -536,7 +536,7 @@ class PlantOutputs(NamedTuple):
     spool: float
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def advance_bank(x: np.ndarray, u: np.ndarray, p: np.ndarray, h: float, n: int, aux: np.ndarray) -> int:
     """:func:`advance` of each row of ``x``, ``p``, ``aux`` (one independent actuator each) with its coil
     voltage ``u[i]``, in place and in row order, in one call; the first row whose state or outputs became

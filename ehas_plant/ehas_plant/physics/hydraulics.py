@@ -1,24 +1,20 @@
 """Hydraulic component laws shared by the plant and the controllers' models.
 
-Scalar functions compiled with numba (``njit``): callable from Python and from
-the compiled plant and feedforward kernels alike, so the emulator and the
-controllers evaluate a law with the very same machine code.
+Scalar laws (:func:`ehas_plant.physics.jit.scalar_law`): plain Python where Python calls them (the
+controllers' nodes), inlined where compiled code calls them (the plant's kernels, the compiled offline loop),
+with the same floats either way.
 """
 from __future__ import annotations
 
 import math
 
-from numba import njit
+from .jit import scalar_law
 
-__all__ = ['pump_pressure', 'pump_flow', 'pump_cutoff_pressure', 'stribeck_friction', 'coulomb_friction',
-           'bell_leakage', 'sqrt_pos', 'signed_sqrt', 'orifice', 'orifice_and_slope', 'JIT_OPTIONS']
-
-#: numba options of every compiled law and kernel of ehas (on-disk cache, GIL released)
-JIT_OPTIONS = {'cache': True, 'nogil': True}
-_JIT = JIT_OPTIONS
+__all__ = ['pump_pressure', 'pump_cutoff_pressure', 'stribeck_friction', 'coulomb_friction',
+           'bell_leakage', 'sqrt_pos', 'signed_sqrt', 'orifice', 'orifice_and_slope']
 
 
-@njit(**_JIT)
+@scalar_law
 def pump_pressure(flow: float, cutin_pressure: float, nominal_flow: float, characteristic_flow: float) -> float:
     """Static pump curve P_p = P_ci [2 + coth((Q_p - Q_p0)/Q_c)] (2.5a, 3.2r, 3.7f).
 
@@ -30,29 +26,13 @@ def pump_pressure(flow: float, cutin_pressure: float, nominal_flow: float, chara
     return cutin_pressure * (2.0 + 1.0 / math.tanh(x))
 
 
-@njit(**_JIT)
+@scalar_law
 def pump_cutoff_pressure(cutin_pressure: float, nominal_flow: float, characteristic_flow: float) -> float:
     """Zero-flow pressure P_p0 = P_ci (2 - coth(Q_p0/Q_c)) of (2.5a)."""
     return cutin_pressure * (2.0 - 1.0 / math.tanh(nominal_flow / characteristic_flow))
 
 
-@njit(**_JIT)
-def pump_flow(pressure: float, cutin_pressure: float, nominal_flow: float, characteristic_flow: float) -> float:
-    """Inverse of (2.5a): the compensated pump's delivery at pressure P_p [I, spec 1.7].
-
-    Q = Q_p0 - Q_c artanh(1 / (2 - P_p/P_ci)) for P_p below the cut-off, 0 above it,
-    and Q_p0 at or below the curve's zero-pressure point.
-    """
-    if pressure <= 0.0:
-        return nominal_flow - characteristic_flow * math.atanh(0.5)
-    u = 1.0 / (2.0 - pressure / cutin_pressure)
-    if u >= 1.0:
-        return 0.0
-    q = nominal_flow - characteristic_flow * math.atanh(u)
-    return q if q > 0.0 else 0.0
-
-
-@njit(**_JIT)
+@scalar_law
 def stribeck_friction(v: float, coulomb: float, static: float, stribeck_velocity: float, viscous: float) -> float:
     """F_f = {F_c + (F_s - F_c) exp(-(v/v_s)^2)} sgn(v) + sigma_v v (2.2a); sgn(0) = 0."""
     s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
@@ -60,14 +40,14 @@ def stribeck_friction(v: float, coulomb: float, static: float, stribeck_velocity
     return (coulomb + (static - coulomb) * math.exp(-r * r)) * s + viscous * v
 
 
-@njit(**_JIT)
+@scalar_law
 def coulomb_friction(v: float, coulomb: float, viscous: float) -> float:
     """F_f = F_c sgn(v) + sigma_v v (2.2b); sgn(0) = 0."""
     s = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
     return coulomb * s + viscous * v
 
 
-@njit(**_JIT)
+@scalar_law
 def bell_leakage(p_cap: float, p_rod: float, amplitude: float, floor: float, width: float) -> tuple[float, float]:
     """Bell-shaped valve leakage (2.3a) split between the ports by (2.3b).
 
@@ -83,19 +63,19 @@ def bell_leakage(p_cap: float, p_rod: float, amplitude: float, floor: float, wid
     return sc * total / (sc + sr), sr * total / (sc + sr)
 
 
-@njit(**_JIT)
+@scalar_law
 def sqrt_pos(x: float) -> float:
     """sqrt(max(x, 0))."""
     return math.sqrt(x) if x > 0.0 else 0.0
 
 
-@njit(**_JIT)
+@scalar_law
 def signed_sqrt(x: float) -> float:
     """sgn(x) sqrt(|x|)."""
     return math.sqrt(x) if x >= 0.0 else -math.sqrt(-x)
 
 
-@njit(**_JIT)
+@scalar_law
 def orifice(dp: float, transition: float) -> float:
     """Turbulent orifice root sgn(dp) sqrt(|dp|), laminar (linear) below ``transition`` [A].
 
@@ -111,7 +91,7 @@ def orifice(dp: float, transition: float) -> float:
     return dp / math.sqrt(transition)
 
 
-@njit(**_JIT)
+@scalar_law
 def orifice_and_slope(dp: float, transition: float) -> tuple[float, float]:
     """:func:`orifice` and its slope d r / d(dp), with one square root (for Newton iterations)."""
     if dp >= transition:

@@ -5,14 +5,13 @@ the leg and the quadruped (:func:`ehas_plant.physics.supply.fixed_supply_pressur
 """
 from __future__ import annotations
 
-from numba import njit
+from .jit import compiled
 
-from .hydraulics import JIT_OPTIONS
 
 __all__ = ['safeguarded_step']
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def safeguarded_step(x: float, g: float, dg: float, lo: float, hi: float, dx_old: float,
                      tol: float) -> tuple[float, float, float, float, bool]:
     """From x with g = g(x) and dg = g'(x): (next x, lo, hi, its correction, done).

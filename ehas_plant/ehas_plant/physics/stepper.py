@@ -37,9 +37,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from .jit import compiled
 
-from .hydraulics import JIT_OPTIONS
 from .actuator import (A_AR, A_BETA, A_CLA, A_CLB, A_CLC, A_CVA, A_CVB, A_DPT, A_PMIN, A_STROKE, A_V0C, A_V0R,
                        chamber_rates, cylinder_force, servo_opening, servo_port_flows)
 from .mechanisms.leg_links import leg_accelerations
@@ -53,7 +52,7 @@ MECH_LEG = 1
 MECH_QUADRUPED = 2
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def servo_derivatives(x: np.ndarray, coil: np.ndarray, ap: np.ndarray, sp: np.ndarray, mp: np.ndarray,
                       kind: int, guess: float, dx: np.ndarray, u: np.ndarray, force: np.ndarray,
                       acc: np.ndarray, draws: np.ndarray, pts: np.ndarray) -> float:
@@ -80,7 +79,7 @@ def servo_derivatives(x: np.ndarray, coil: np.ndarray, ap: np.ndarray, sp: np.nd
     return pp
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def mechanism_rates(kind: int, mp: np.ndarray, x: np.ndarray, n: int, force: np.ndarray, dx: np.ndarray,
                     acc: np.ndarray, pts: np.ndarray) -> None:
     """The mechanism's rows of dx/dt: the stroke accelerations dx[n:2n] under the actuator forces ``force``.
@@ -100,7 +99,7 @@ def mechanism_rates(kind: int, mp: np.ndarray, x: np.ndarray, n: int, force: np.
         raise ValueError('unknown mechanism kind')
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def stiffness_bound(coil: np.ndarray, ap: np.ndarray) -> float:
     """Upper bound [1/s] of a chamber pressure's own relaxation rate under the held coil voltages.
 
@@ -120,7 +119,7 @@ def stiffness_bound(coil: np.ndarray, ap: np.ndarray) -> float:
     return lam
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def advance_servo(x: np.ndarray, coil: np.ndarray, ap: np.ndarray, sp: np.ndarray, mp: np.ndarray, kind: int,
                   h: float, nsteps: int, step_limit: float, aux: np.ndarray, draws: np.ndarray) -> bool:
     """Integrate ``nsteps * h`` with the coil voltages held, in at least ``nsteps`` equal RK4 steps; in place.

@@ -22,9 +22,8 @@ Supply row (``pack_fixed_supply``, indices ``S_*``).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from .jit import compiled
 
-from .hydraulics import JIT_OPTIONS
 from .actuator import servo_draw_and_slope
 from .roots import safeguarded_step
 
@@ -39,7 +38,7 @@ def pack_fixed_supply(supply) -> np.ndarray:
     return np.array([supply.flow, supply.relief_pressure, supply.relief_gradient], dtype=np.float64)
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _balance(pp: float, u: np.ndarray, pc: np.ndarray, pr: np.ndarray, ap: np.ndarray,
              sp: np.ndarray) -> tuple[float, float, float]:
     """g(P_p) = sum draws + G_rv max(P_p - P_rv, 0) - Q_p, its slope, and the total draw."""
@@ -56,7 +55,7 @@ def _balance(pp: float, u: np.ndarray, pc: np.ndarray, pr: np.ndarray, ap: np.nd
     return g, slope, draw
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def fixed_supply_pressure(u: np.ndarray, pc: np.ndarray, pr: np.ndarray, ap: np.ndarray, sp: np.ndarray,
                           guess: float) -> float:
     """Supply pressure P_p >= 0 of the fixed-displacement pump with its relief (the balance in the module doc).

@@ -40,9 +40,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from ..jit import compiled
 
-from ..hydraulics import JIT_OPTIONS
 
 from ehas_kinematics.leg_kernel import (G_LCCC, G_LRCP, G_SIZE, N_POINTS, P_CL, P_CU, P_F, P_H, P_K, P_LC, P_LR,
                                         P_UC, P_UR, angles_from_strokes, leg_points)
@@ -87,7 +86,7 @@ def pack_leg_mechanism(g: np.ndarray, m, floor_height: float) -> np.ndarray:
     return out
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _point_body(m, inertia, jax, jaz, jbx, jbz, ja, jb, ax, az, w, grav):
     """Contributions of one body to (M00, M01, M11, h0, h1, Qg0, Qg1)."""
     return (m * (jax * jax + jaz * jaz) + inertia * ja * ja,
@@ -98,7 +97,7 @@ def _point_body(m, inertia, jax, jaz, jbx, jbz, ja, jb, ax, az, w, grav):
             -m * grav * jaz, -m * grav * jbz)
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _cylinder(px, pz, pax, paz, pbx, pbz, pvx, pvz, qx, qz, qax, qaz, qbx, qbz, qvx, qvz, ad, bd,
               m_body, i_body, d_body, m_pist, i_pist, d_pist, grav):
     """One cylinder between cap pin P and rod pin Q (positions, q-partials, velocity products).
@@ -139,7 +138,7 @@ def _cylinder(px, pz, pax, paz, pbx, pbz, pvx, pvz, qx, qz, qax, qaz, qbx, qbz, 
             jya, jyb, yvp)
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def leg_accelerations(mp: np.ndarray, y: np.ndarray, v: np.ndarray, force: np.ndarray, acc: np.ndarray,
                       pts: np.ndarray) -> None:
     """Stroke accelerations ``acc`` = (y_l'', y_u'') of the leg under the actuator forces ``force`` (module doc).
@@ -220,7 +219,7 @@ def leg_accelerations(mp: np.ndarray, y: np.ndarray, v: np.ndarray, force: np.nd
     acc[1] = jub * bdd + yvp_u
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def leg_outputs(mp: np.ndarray, y: np.ndarray, pts: np.ndarray, out: np.ndarray) -> None:
     """``out`` = (x_f, z_f, alpha, beta) at the strokes ``y`` (channels :data:`LEG_CHANNELS`)."""
     g = mp[:G_SIZE]

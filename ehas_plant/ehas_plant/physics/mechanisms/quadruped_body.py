@@ -78,12 +78,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from ..jit import compiled
 
 from ehas_kinematics.leg_kernel import (G_HCU, G_KCL, G_KF, G_LCCC, G_LRCP, G_SIZE, N_POINTS, P_H, P_K, P_LC,
                                         P_LR, P_UC, P_UR, angles_from_strokes, leg_points)
 
-from ..hydraulics import JIT_OPTIONS
 
 __all__ = ['N_BODY_STATE', 'N_QUAD_ACTUATORS', 'QUADRUPED_CHANNELS', 'pack_quadruped_mechanism',
            'quadruped_rates', 'quadruped_outputs', 'hose_force', 'MP_HOSE']
@@ -166,7 +165,7 @@ def pack_quadruped_mechanism(mech) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------- kernels
-@njit(**JIT_OPTIONS)
+@compiled
 def _elastoplastic_alpha(ratio: float, breakaway: float, loading: float) -> float:
     """alpha of the elastoplastic bristle law (FootContact doc) at |z| = ``ratio`` z_ss, z_ba = ``breakaway``
     z_ss, times ``loading`` = max(0, cos) of the angle between v_t and z (0: the bristle unloads), so that
@@ -178,7 +177,7 @@ def _elastoplastic_alpha(ratio: float, breakaway: float, loading: float) -> floa
     return (0.5 + 0.5 * math.sin(math.pi * (ratio - 0.5 * (1.0 + breakaway)) / (1.0 - breakaway))) * loading
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _rotation(phi, th, psi, r):
     """R = Rz(psi) Ry(th) Rx(phi) into r (3, 3)."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -195,7 +194,7 @@ def _rotation(phi, th, psi, r):
     r[2, 2] = ct * cf
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _accumulate(mm, f, mass, vv, nv, idx, ax, ay, az, gx, gy, gz):
     """M[idx, idx] += m V^T V and f[idx] += m V^T (g_b - a_vp) for one point mass (V = vv[:, :nv])."""
     bx, by, bz = mass * (gx - ax), mass * (gy - ay), mass * (gz - az)
@@ -208,7 +207,7 @@ def _accumulate(mm, f, mass, vv, nv, idx, ax, ay, az, gx, gy, gz):
             mm[ia, idx[b]] += s
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _body_columns(vv, cx, cy, cz):
     """Partial velocities of a point c of the body frame: e_k (v_b), e_k x c (w_b)."""
     for r in range(3):
@@ -222,7 +221,7 @@ def _body_columns(vv, cx, cy, cz):
     vv[0, 5], vv[1, 5] = -cy, cx           # e_Z x c = (-c_y, c_x, 0)
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _axis(px, pz, pax, paz, pbx, pbz, pvx, pvz, qx, qz, qax, qaz, qbx, qbz, qvx, qvz, ad, bd, out):
     """Cylinder axis between cap pin P and rod pin Q (leg plane): out = (e, de/dalpha, de/dbeta, e_vp) (8),
     returns (stroke Jacobian dL/dalpha, dL/dbeta, L_vp) (spec 2.1 velocities; leg_links)."""
@@ -245,7 +244,7 @@ def _axis(px, pz, pax, paz, pbx, pbz, pvx, pvz, qx, qz, qax, qaz, qbx, qbz, qvx,
     return jya, jyb, yvp
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _leg_point(pl, base, axis, s, ad, bd, td, sig, sy, cphi, sphi, ox, oy, wb, vb, vv, c3):
     """A leg point P = base + s axis (leg plane, each 8 values: value, d/dalpha, d/dbeta, velocity product).
 
@@ -289,7 +288,7 @@ def _leg_point(pl, base, axis, s, ad, bd, td, sig, sy, cphi, sphi, ox, oy, wb, v
     c3[8] = (w0 * vb[1] - w1 * vb[0]) + (w0 * u1 - w1 * u0) + 2.0 * (w0 * dcy - w1 * dcx) + cvz
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def _cholesky_solve(a, b, n):
     """Solve a x = b in place (b <- x) for symmetric positive definite a (upper triangle given; a overwritten)."""
     for j in range(n):
@@ -315,7 +314,7 @@ def _cholesky_solve(a, b, n):
         b[i] = s / a[i, i]
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def quadruped_core(mp, x, n, force, dx, diag):
     """The mechanism's rows of dx/dt (module doc); ``diag`` (4, 7) per foot: world (X, Y, Z), force (3), contact."""
     g = mp[:G_SIZE]
@@ -555,14 +554,14 @@ def quadruped_core(mp, x, n, force, dx, diag):
         dx[o + 6 + a] = f[a]
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def quadruped_rates(mp, x, n, force, dx):
     """Stepper entry (kind MECH_QUADRUPED): dx[n:2n] and dx[4n:4n+12] (module doc)."""
     diag = np.empty((4, 7))
     quadruped_core(mp, x, n, force, dx, diag)
 
 
-@njit(**JIT_OPTIONS)
+@compiled
 def quadruped_outputs(mp, x, n, out):
     """``out`` = the values of :data:`QUADRUPED_CHANNELS` at state x."""
     o = 4 * n
