@@ -8,9 +8,12 @@ found through the ament index (``<prefix>/lib/PKG/EXE``).
 Order: recorder, io_module, valve controllers, motion_planner, plant. The plant
 waits until every topic has its readers (``wait_topics``) before it starts the
 clock. A lockstep run ends when the plant has run its ticks; a realtime run after
-its duration. Then every node gets SIGINT (to its process group; ``ros2 run``
-does not forward SIGTERM), then SIGTERM and SIGKILL after bounded waits; the
-recorder is stopped last so that it writes out everything.
+its duration. Once the plant says its last samples are acknowledged
+(:data:`RUN_ENDED_MARK` in its log; its process then ends itself), every other
+node gets SIGINT (to its process group; ``ros2 run`` does not forward SIGTERM),
+then SIGTERM and SIGKILL after bounded waits. A node's process ends only after
+its readers acknowledged its last samples (``process.acknowledge_last_samples``),
+and the recorder is stopped last, so that it writes out everything.
 
 However the bringup itself ends, no node outlives it:
 
@@ -38,7 +41,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable, Mapping, Sequence
 
 import yaml
 from ehas_plant.errors import RigError
@@ -317,12 +320,6 @@ LOCAL_ANNOUNCEMENT_PERIOD = 0.5
 #: one message a second) waited 1.9 s for the recorder's acknowledgement in every lockstep run of a process
 #: per node (docs/timing.md, "A one-cycle run's wall time")
 LOCAL_HEARTBEAT_PERIOD = 0.1
-#: [s] after the plant's end, how long the bringup lets the recorder take in the last messages before it
-#: stops the nodes (the recorder last, draining what is queued as it closes): a sample lost on the way is
-#: repaired after the writer's next heartbeat, so two heartbeat periods under the loopback profile, else
-#: :data:`STOP_GRACE`
-LOCAL_STOP_GRACE = 2 * LOCAL_HEARTBEAT_PERIOD
-STOP_GRACE = 0.5
 #: the loopback profile's file name in the run folder
 LOCAL_PROFILE = 'fastdds_local.xml'
 
@@ -363,12 +360,20 @@ def transport_env(env: dict[str, str], transport: str, run_dir: Path) -> dict[st
     return env
 
 
+#: the environment variable that caps OpenBLAS's thread pool in each node process (see ``_env``)
+NODE_BLAS_THREADS_VARIABLE = 'OPENBLAS_NUM_THREADS'
+
+
 def _env(domain_id: int) -> dict[str, str]:
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env['PYTHONUNBUFFERED'] = '1'
     env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    # one OpenBLAS thread in a node (respecting a value you set): its arrays are a few channels, never BLAS
+    # work, and numpy's import starting a thread per core cost each process ~0.13 s of CPU here
+    # (docs/timing.md, "Session 18")
+    env.setdefault(NODE_BLAS_THREADS_VARIABLE, '1')
     # who started the nodes (pid and start time, against pid reuse): a node under ros2 run checks it is still
     # there once its own parent-death signal is set (stop._bringup_gone)
     try:
@@ -480,6 +485,42 @@ class _StopSignals:
         return signal.Signals(self.received[0]).name if self.received else None
 
 
+#: the clock process's log line when its ticks are over and the recorder has acknowledged its last samples
+#: (``PlantNode.finish``); from then on its process only ends itself (its middleware teardown, ~0.3 s here)
+RUN_ENDED_MARK = b'last samples acknowledged'
+
+
+class _LogWatch:
+    """Which of some marks a growing log file holds, reading only what was appended since the last look."""
+
+    def __init__(self, path: Path, marks: Sequence[bytes]) -> None:
+        self.path, self.marks, self.seen = path, tuple(marks), set()
+        self._offset, self._tail = 0, b''
+
+    def update(self) -> set[bytes]:
+        if len(self.seen) < len(self.marks):
+            try:
+                with open(self.path, 'rb') as f:
+                    f.seek(self._offset)
+                    new = f.read()
+            except OSError:
+                return self.seen
+            self._offset += len(new)
+            text = self._tail + new
+            self.seen.update(m for m in self.marks if m in text)
+            self._tail = text[-max(len(m) for m in self.marks):]
+        return self.seen
+
+
+def _await_exit(procs: dict[str, subprocess.Popen], names: list[str], timeout: float, hurry: Any = None) -> None:
+    """Wait (bounded) for processes that end by themselves, without signalling them."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and any(procs[n].poll() is None for n in names):
+        if hurry is not None and hurry():
+            return
+        time.sleep(0.02)
+
+
 def _pid_alive(pid: int) -> bool:
     """Whether ``pid`` runs (not gone, not a zombie waiting to be reaped)."""
     try:
@@ -519,6 +560,29 @@ def _stop(procs: dict[str, subprocess.Popen], order: list[str], timeout: float =
             if hurry is not None and hurry() and sig != signal.SIGKILL:
                 break
             time.sleep(0.02)
+
+
+def fault_grace(rig: Rig, local: bool) -> float:
+    """[s] After a node died mid-run, how long the bringup lets the rig's watchdogs act before it stops the
+    rest: twice the slowest watchdog (the plant's output watchdog, ``io.output_watchdog_ticks``), then a
+    reliable repair of their reports to the recorder (a heartbeat period under the loopback profile, else
+    0.5 s). A normal end needs none: every node's process ends after its last samples are acknowledged."""
+    return 2.0 * rig.io.output_watchdog_ticks * rig.timing.tick + (LOCAL_HEARTBEAT_PERIOD if local else 0.5)
+
+
+def stop_graph(procs: dict[str, subprocess.Popen], order: list[str], ending: Sequence[str] = (),
+               hurry: Any = None, node_pids: dict[str, int] | None = None) -> None:
+    """The graph's stop, each step bounded (:func:`_stop`): SIGINT to every node but the recorder and the
+    ``ending`` processes (the clock process once it said its run ended: it ends itself, and is signalled only
+    if it has not after 10 s), then the recorder, last, so that it writes out what the others sent."""
+    _stop(procs, [n for n in order if n != 'recorder' and n in procs and n not in ending], timeout=10.0,
+          hurry=hurry, node_pids=node_pids)
+    ending = [n for n in ending if n in procs]
+    if ending:
+        _await_exit(procs, ending, 10.0, hurry=hurry)
+        _stop(procs, ending, timeout=10.0, hurry=hurry, node_pids=node_pids)
+    _stop(procs, [n for n in order if n == 'recorder' and n in procs], timeout=30.0, hurry=hurry,
+          node_pids=node_pids)
 
 
 def twin_window(asked: float | None, local: bool) -> float | None:
@@ -650,14 +714,16 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         if meanwhile is not None and early and not stops.received:
             meanwhile()
         limit = ticks * rig.timing.tick * (1.0 if mode == 'realtime' else 60.0) + 120.0
-        plant_log = run_dir / 'logs' / f'{clock}.log'
+        plant_log = _LogWatch(run_dir / 'logs' / f'{clock}.log', (b'starting the clock', RUN_ENDED_MARK))
+        ending: list[str] = []     # the clock process once it said its run ended: it ends itself, not signalled
         cpu0: dict[str, float | None] = {}
         t_clock: float | None = None
         cpu_last: dict[str, tuple[float, float]] = {}   # node -> (time, cpu s) of its newest reading
         while not stops.received:
             time.sleep(0.05)
             pids = node_pids.update()
-            if t_clock is None and b'starting the clock' in plant_log.read_bytes():
+            marks = plant_log.update()
+            if t_clock is None and b'starting the clock' in marks:
                 t_clock = time.monotonic()
                 cpu0 = {n: _cpu_seconds(pids[n]) if n in pids else None for n in procs}
             if t_clock is not None:
@@ -676,6 +742,9 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
                 if plant != 0:
                     problems.append(f"node {clock!r} exited with code {plant} (see {run_dir / 'logs' / (clock + '.log')})")
                 break
+            if RUN_ENDED_MARK in marks:
+                ending.append(clock)
+                break
             if time.monotonic() - started > limit:
                 problems.append(f'run did not finish within {limit:.0f} s')
                 break
@@ -683,6 +752,8 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             if lost:
                 problems += lost
                 break
+        if problems and not stops.received:    # a node died: let the watchdogs act and report before the stop
+            time.sleep(fault_grace(rig, local))
         if meanwhile is not None and not early:
             meanwhile()
         if t_clock is not None:
@@ -690,10 +761,6 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             for n, (t1, c1) in cpu_last.items():
                 if cpu0.get(n) is not None and t1 > t_clock:
                     cpu[n] = (c1 - cpu0[n]) / (t1 - t_clock)
-        # let the recorder take in the last tick's messages, then stop everyone (recorder last); when every
-        # process has ended already (composed-all: the recorder wrote its file as its container ended), at once
-        if not stops.received and any(p.poll() is None for p in procs.values()):
-            time.sleep(LOCAL_STOP_GRACE if local else STOP_GRACE)
     finally:
         try:
             if stops.received:
@@ -708,11 +775,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             # interpreter teardown took seconds, and a SIGTERM arriving then finds Python's default handler
             # back: the stress check saw a recorder end -15 after writing everything); the recorder
             # flushes and indexes its file, so it gets longer
-            pids = node_pids.update()
-            _stop(procs, [n for n in order if n != 'recorder' and n in procs], timeout=10.0, hurry=hurry,
-                  node_pids=pids)
-            _stop(procs, [n for n in order if n == 'recorder' and n in procs], timeout=30.0, hurry=hurry,
-                  node_pids=pids)
+            stop_graph(procs, order, ending, hurry=hurry, node_pids=node_pids.update())
         finally:
             stops.__exit__()
             for f in logs.values():

@@ -257,10 +257,17 @@ class PlantNode(RigNode):
                          ticks_per_s=f'{self.k / wall:.1f}', overruns=self.overruns, mode=self.mode)
 
     def finish(self) -> None:
-        """After the loop: let the readers (the recorder above all) acknowledge the last samples."""
-        for pub in (self.pub_sensors.publisher, self.pub_state.publisher, self.pub_clock, self.pub_diag):
-            if pub is not None:
-                pub.wait_for_all_acked(Duration(seconds=2.0))
+        """After the loop: let the readers (the recorder above all) acknowledge the last samples, each
+        publisher for up to 2 s, and say so in the log: ``last samples acknowledged`` tells the bringup the
+        run is over (:data:`ehas_bringup.bringup.RUN_ENDED_MARK`), before this process's own teardown."""
+        t0 = time.monotonic()
+        acked = [pub.wait_for_all_acked(Duration(seconds=2.0))       # every one waited for, in turn
+                 for pub in (self.pub_sensors.publisher, self.pub_state.publisher, self.pub_clock, self.pub_diag)
+                 if pub is not None]
+        if all(acked):
+            self.get_logger().info(f'last samples acknowledged after {time.monotonic() - t0:.3f} s')
+        else:
+            self.get_logger().warning('last samples not all acknowledged (2 s a publisher at most)')
 
 
 def _spin(node: PlantNode) -> None:

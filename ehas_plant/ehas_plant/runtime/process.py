@@ -192,7 +192,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
         _safe_state(node, f'unhandled {type(exc).__name__}: {exc}')
         code = 1
     finally:
-        code = _close([node] if node is not None else [], code)
+        code = _close([node] if node is not None else [], code)    # the recorder's file first
+        if node is not None:
+            acknowledge_last_samples([node])      # its last samples and safe state reach the recorder
         _teardown([node] if node is not None else [], code, node.get_name() if node is not None else 'node')
     return code
 
@@ -206,6 +208,30 @@ def early_participant() -> tuple[Node, float]:
     probe = rclpy.create_node(f'_ehas_start_{os.getpid()}', use_global_arguments=False, enable_rosout=False,
                               start_parameter_services=False)
     return probe, time.monotonic()
+
+
+#: [s] how long a process's end waits in all for its readers to acknowledge its publishers' last samples
+LAST_SAMPLES_WAIT = 2.0
+
+
+def acknowledge_last_samples(nodes: Sequence[Node], timeout: float = LAST_SAMPLES_WAIT) -> bool:
+    """Wait, ``timeout`` in all, until every matched reliable reader (the recorder above all) has acknowledged
+    the last samples of every publisher of ``nodes``; True when all were. A process ends only after this, so
+    the bringup, which stops the recorder after every other process has ended, loses none of them (a sample
+    lost on the way is repaired after the writer's next heartbeat, 0.1 s under the loopback profile)."""
+    from rclpy.duration import Duration
+    end = time.monotonic() + timeout
+    acked = True
+    for n in nodes:
+        for pub in list(n.publishers):
+            left = end - time.monotonic()
+            if left <= 0:
+                return False
+            try:
+                acked = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and acked
+            except Exception:  # noqa: BLE001 - a best-effort wait at the end (a publisher already destroyed)
+                acked = False
+    return acked
 
 
 def _close(nodes: Sequence[Node], code: int) -> int:
@@ -236,8 +262,6 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     first), each says so on /diagnostics, and the process exits 2 (rig/configuration error) or 1.
     ``in_process``: messages between the hosted nodes are handed over without DDS (:class:`InProcessRoute`)."""
     import traceback
-
-    from rclpy.duration import Duration
 
     from .node_common import check_twins
 
@@ -284,16 +308,6 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
             finish = getattr(n, 'finish', None)
             if finish is not None:
                 finish()
-        end = time.monotonic() + 2.0
-        for n in nodes:
-            for pub in list(n.publishers):
-                left = end - time.monotonic()
-                if left <= 0:
-                    break
-                try:
-                    pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
-                except Exception:  # noqa: BLE001 - a best-effort wait at the end
-                    pass
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception as exc:  # noqa: BLE001 - the container's last line of defence
@@ -312,7 +326,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
     finally:
         if host is not None:
             host.close()
-        code = _close(nodes, code)
+        code = _close(nodes, code)              # a hosted recorder's file first
+        acknowledge_last_samples(nodes)         # after a normal end, a stop or a fault's safe state alike
         _teardown(nodes + ([probe] if probe is not None else []), code, 'container')
         _HOSTED_INPUTS.clear()
     return code
