@@ -84,6 +84,15 @@ def test_every_node_exited_cleanly(lockstep_run):
     assert all(c == 0 for c in res.exit_codes.values()), res.exit_codes
 
 
+def test_the_run_ended_on_the_plants_word_and_kept_each_process_start_cpu(lockstep_run):
+    """The plant said its last samples were acknowledged (the bringup's end-of-run mark, before its own exit),
+    and the run kept the CPU each process had used by the first tick (``./ehas bench`` prints it)."""
+    from ehas_bringup.bringup import RUN_ENDED_MARK
+    _rig, res = lockstep_run
+    assert RUN_ENDED_MARK in (res.run_dir / 'logs' / 'plant.log').read_bytes()
+    assert set(res.start_cpu_s) == set(res.exit_codes) and all(c > 0 for c in res.start_cpu_s.values())
+
+
 # --- arrangements (issue 9): the rig's nodes composed in one rig_container process ----------------------
 
 def _sim_columns(rig):

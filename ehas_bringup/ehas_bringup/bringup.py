@@ -152,6 +152,7 @@ class RunResult:
     clocked_wall_s: float | None = None                               # wall time from the clock start to the end
     node_pids: dict[str, int] = field(default_factory=dict)          # each node's own process (not ros2 run's)
     stop_signal: str | None = None                                    # the signal that stopped the bringup, if any
+    start_cpu_s: dict[str, float] = field(default_factory=dict)      # CPU s each process had used at the first tick
 
     @property
     def ok(self) -> bool:
@@ -795,4 +796,4 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
     if placement is not None:
         problems += placement.after_run(mcap)
     return RunResult(run_dir, mcap, codes, problems, time.monotonic() - started, ticks, domain, cpu, clocked,
-                     dict(node_pids.pids), stops.first)
+                     dict(node_pids.pids), stops.first, {n: c for n, c in cpu0.items() if c is not None})

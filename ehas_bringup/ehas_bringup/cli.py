@@ -215,7 +215,7 @@ def _run_and_analyze(args: argparse.Namespace, rig, run_graph, importing) -> int
                            'transport': args.transport, 'hosts': args.hosts,
                            'ros_domain_id': res.domain_id, 'exit_codes': res.exit_codes, 'problems': res.problems,
                            'wall_time_s': res.wall_time_s, 'ticks_planned': res.ticks,
-                           'cpu_cores_per_node': res.cpu_per_node,
+                           'cpu_cores_per_node': res.cpu_per_node, 'start_cpu_s': res.start_cpu_s,
                            'cpu_cores_total': sum(res.cpu_per_node.values()) if res.cpu_per_node else None,
                            'clocked_wall_s': res.clocked_wall_s}
     text = [f'run {res.run_dir.name}: {res.ticks} ticks in {res.wall_time_s:.1f} s wall; recording {res.mcap}']

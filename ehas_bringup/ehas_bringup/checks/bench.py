@@ -534,6 +534,10 @@ def _graph_bench(rig, args: Any, lines: list[str]) -> dict[str, Any]:
                          f"{r['recording_closed_after_last_tick_s']:.2f} s after the last tick, analysis, plot and "
                          f"exit {r['analysis_and_exit_s']:.2f} s; overhead {r['overhead_s']:.2f} s (target <= 4 s, "
                          f"first tick <= 2 s, closed <= 1 s)")
+            if r.get('start_cpu_s'):
+                c = r['start_cpu_s']
+                lines.append(f"    CPU used by the first tick: {sum(c.values()):.2f} s in all ("
+                             + ', '.join(f'{n} {v:.2f}' for n, v in c.items()) + ')')
         else:
             lines.append(f"  a one-cycle ./ehas run ({r['arrangement']}): not split (exit {r['exit_code']}; "
                          f"{r.get('problem', 'log marks missing')})")
@@ -557,10 +561,12 @@ def _one_cycle_run(arrangement: str, run_root: Path) -> dict[str, Any]:
     t_end = time.time()
     out: dict[str, Any] = {'arrangement': arrangement, 'total_s': t_end - t0, 'exit_code': proc.returncode}
     try:
-        run_dir = Path(json.loads(proc.stdout)['run_dir'])
+        summary = json.loads(proc.stdout)
+        run_dir = Path(summary['run_dir'])
     except (ValueError, KeyError):
         out['problem'] = proc.stderr.decode(errors='replace')[-300:]
         return out
+    out['start_cpu_s'] = summary.get('start_cpu_s') or {}     # each process's CPU at the first tick
     marks: dict[str, float] = {}
     for log in (run_dir / 'logs').glob('*.log'):
         for line in log.read_bytes().splitlines():
