@@ -24,7 +24,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'recorder = ehas_bringup.recording.recorder_node:main',
+            'recorder = ehas_bringup:recorder',
             'rig_container = ehas_bringup.rig_container:main',
         ],
     },

@@ -21,8 +21,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'motion_planner = ehas_kinematics.planner_node:main',
-            'forward_kinematics = ehas_kinematics.fk_node:main',
+            'motion_planner = ehas_kinematics:motion_planner',
+            'forward_kinematics = ehas_kinematics:forward_kinematics',
         ],
     },
 )

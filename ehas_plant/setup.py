@@ -21,8 +21,8 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'plant = ehas_plant.plant_node:main',
-            'io_module = ehas_plant.io_node:main',
+            'plant = ehas_plant:plant',
+            'io_module = ehas_plant:io_module',
         ],
     },
 )

@@ -1,1 +1,10 @@
 """Rig configurations, bringup, MCAP recorder, replay, analysis and the ehas command line."""
+
+
+# console entry points (setup.py): the process starts and makes its DDS participant before the node's
+# module is imported (ehas_plant.runtime.launch)
+
+
+def recorder() -> int:
+    from ehas_plant.runtime.launch import launch
+    return launch('ehas_bringup.recording.recorder_node')

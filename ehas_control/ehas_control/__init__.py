@@ -1,1 +1,10 @@
 """Valve controllers of the thesis (PI, PID, CFFPI, OSFFPI, OSFFPID; proportional and servo-valve OSFF), parameter identification and stability analysis."""
+
+
+# console entry points (setup.py): the process starts and makes its DDS participant before the node's
+# module is imported (ehas_plant.runtime.launch)
+
+
+def valve_controller() -> int:
+    from ehas_plant.runtime.launch import launch
+    return launch('ehas_control.controller_node')

@@ -58,8 +58,9 @@ def _spin(node: ForwardKinematicsNode) -> None:
     spin_forever(node)
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(ForwardKinematicsNode, args, spin=_spin)
+def main(args: list[str] | None = None, started=None) -> int:
+    """Entry point (``started``: the process's participant made first, :mod:`ehas_plant.runtime.launch`)."""
+    return run_node(ForwardKinematicsNode, args, spin=_spin, started=started)
 
 
 if __name__ == '__main__':

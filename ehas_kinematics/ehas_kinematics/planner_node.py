@@ -142,8 +142,9 @@ class PlannerNode(RigNode):
             yield TICK
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(PlannerNode, args, spin=spin_by_mode)
+def main(args: list[str] | None = None, started=None) -> int:
+    """Entry point (``started``: the process's participant made first, :mod:`ehas_plant.runtime.launch`)."""
+    return run_node(PlannerNode, args, spin=spin_by_mode, started=started)
 
 
 if __name__ == '__main__':

@@ -294,8 +294,9 @@ class IONode(RigNode):
         self.diagnostics(2 if tripped else 0, 'watchdog tripped' if tripped else 'ok', **vals)
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(IONode, args, spin=spin_by_mode)
+def main(args: list[str] | None = None, started=None) -> int:
+    """Entry point (``started``: the process's participant made first, :mod:`ehas_plant.runtime.launch`)."""
+    return run_node(IONode, args, spin=spin_by_mode, started=started)
 
 
 if __name__ == '__main__':

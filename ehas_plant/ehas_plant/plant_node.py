@@ -275,8 +275,9 @@ def _spin(node: PlantNode) -> None:
     node.finish()
 
 
-def main(args: list[str] | None = None) -> int:
-    return run_node(PlantNode, args, spin=_spin)
+def main(args: list[str] | None = None, started=None) -> int:
+    """Entry point (``started``: the process's participant made first, :mod:`ehas_plant.runtime.launch`)."""
+    return run_node(PlantNode, args, spin=_spin, started=started)
 
 
 if __name__ == '__main__':

@@ -438,13 +438,14 @@ def clock_message_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
-def main(args=None) -> int:
-    """Entry point ``recorder``: SIGINT/SIGTERM close the file (``node.close``) before exit.
+def main(args=None, started=None) -> int:
+    """Entry point ``recorder``: SIGINT/SIGTERM close the file (``node.close``) before exit (``started``: the
+    process's participant made first, :mod:`ehas_plant.runtime.launch`).
 
     A take-all loop over the subscriptions (rclpy's executor costs ~0.3 ms per
     wake-up here); the discovery, flush and diagnostics timers are served every 20 ms.
     """
-    return run_node(RecorderNode, args, spin=_spin)
+    return run_node(RecorderNode, args, spin=_spin, started=started)
 
 
 def _spin(node: RecorderNode) -> None:

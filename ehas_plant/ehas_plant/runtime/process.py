@@ -15,7 +15,8 @@ from rclpy.node import Node
 from .exit_codes import TEARDOWN_BACKSTOP, TEARDOWN_TIMEOUT
 from .node_common import announce_ready, diagnostic_array, param_or
 from .spin import _HOSTED_INPUTS, Host, run_hosted, spin_forever
-from .stop import _install_stop_handlers, running, safe_publish, stop_reason
+from .start import early_participant, start_process as _start_process
+from .stop import running, safe_publish
 from ..errors import RigError
 
 __all__ = ['run_node', 'early_participant', 'enter_realtime', 'enter_loop', 'spin_by_mode', 'run_nodes']
@@ -131,31 +132,12 @@ def _teardown(nodes: Sequence[Node], code: int, what: str) -> None:
     guard.cancel()
 
 
-def _start_process(argv: list[str]) -> int | None:
-    """A node process's start: rclpy without its signal handlers (ours set a stop flag), or the exit code
-    when it must not start: 2 for a params file rcl refuses (said in a sentence), 0 when the parent or the
-    bringup is already gone."""
-    from rclpy.signals import SignalHandlerOptions
-    try:
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: bad --ros-args, an unreadable params file
-        from .node_parameters import rig_file_sentence
-        sentence = rig_file_sentence(argv, exc)
-        if sentence is None:
-            raise
-        sys.stderr.write(f'[fatal] {sentence}\n')
-        return 2
-    _install_stop_handlers()
-    if stop_reason():        # the parent or the bringup was already gone
-        sys.stderr.write(f'[info] not starting: {stop_reason()}\n')
-        rclpy.try_shutdown()
-        return 0
-    return None
-
-
 def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
-             spin: Callable[[Node], None] | None = None) -> int:
+             spin: Callable[[Node], None] | None = None, started: tuple[Node, float] | None = None) -> int:
     """Jazzy-safe main: init, build, spin (or a custom loop), destroy, shut down. Returns the exit code.
+
+    ``started``: the process was started and its participant made already (:func:`ehas_plant.runtime.launch
+    .launch`: the hidden node and its time), so the twin check's window counts from there.
 
     0 after a normal end or a stop signal; 2 for a rig/configuration error; 1 for any other exception,
     after the node's outputs were put in their safe state and the error was logged and put on /diagnostics.
@@ -163,9 +145,11 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
     import traceback
 
     argv = args if args is not None else sys.argv
-    early = _start_process(argv)
-    if early is not None:
-        return early
+    if started is None:
+        early = _start_process(argv)
+        if early is not None:
+            return early
+    probe, since = started if started is not None else (None, None)
     from .node_common import DEFER_DUPLICATE_CHECK, check_twins
     node = None
     code = 0
@@ -175,7 +159,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
             node = factory()
         finally:
             DEFER_DUPLICATE_CHECK[0] = False
-        check_twins([node])
+        check_twins([node], since)
+        if probe is not None:                # the node's participant is the process's now
+            probe.destroy_node()
+            probe = None
         if spin is None:
             spin_forever(node)
         else:
@@ -195,19 +182,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None, *,
         code = _close([node] if node is not None else [], code)    # the recorder's file first
         if node is not None:
             acknowledge_last_samples([node])      # its last samples and safe state reach the recorder
-        _teardown([node] if node is not None else [], code, node.get_name() if node is not None else 'node')
+        _teardown(([node] if node is not None else []) + ([probe] if probe is not None else []), code,
+                  node.get_name() if node is not None else 'node')
     return code
-
-
-def early_participant() -> tuple[Node, float]:
-    """The process's DDS participant made now, before its nodes are imported and built (a hidden node,
-    ``_ehas_start_<pid>``; destroy it once a node of the process exists), and the time it started to discover
-    (``time.monotonic()``): the twin check's window counts from there (:func:`ehas_plant.runtime.node_common.check_twins`)."""
-    import os
-    # without the process's arguments: a global ``-r __node:=NAME`` (a renamed controller) would rename it too
-    probe = rclpy.create_node(f'_ehas_start_{os.getpid()}', use_global_arguments=False, enable_rosout=False,
-                              start_parameter_services=False)
-    return probe, time.monotonic()
 
 
 #: [s] how long a process's end waits in all for its readers to acknowledge its publishers' last samples
