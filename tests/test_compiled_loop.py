@@ -14,7 +14,8 @@ import math
 import numpy as np
 import pytest
 from ehas_bringup.offline import compiled_loop as cl
-from ehas_bringup.offline.simulator import COLUMNS, simulate
+from ehas_bringup.analysis.run_data import COLUMNS
+from ehas_bringup.offline.simulator import simulate
 from ehas_control.laws.feedback import pid_kernel
 from ehas_kinematics.plans.demand import SinusoidDemand
 from ehas_plant.errors import SimulationError

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from ehas_bringup.analysis.run import analyze
 from ehas_bringup.bringup import run_graph
-from ehas_bringup.offline.simulator import evaluate, simulate
+from ehas_bringup.analysis.run_data import evaluate
+from ehas_bringup.offline.simulator import simulate
 from ehas_plant.rig.description import load_rig
 from ehas_plant.runtime.topics import TOPIC_COIL, TOPIC_DEMAND, TOPIC_MEASUREMENTS, TOPIC_PLANT_STATE, command_topic
 from rosbags.highlevel import AnyReader

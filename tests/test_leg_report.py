@@ -328,7 +328,7 @@ def test_pid_oscillates_at_x2_5_only(sensitivity):
 def test_a_recording_that_ends_inside_the_hold_is_a_clear_error():
     """A leg run cut before its scored plan starts (e.g. ``./ehas run --duration`` shorter than the settling hold):
     RigError naming the end and the hold, not numpy's 'zero-size array' from the indices."""
-    from ehas_bringup.offline.simulator import RunData, evaluate
+    from ehas_bringup.analysis.run_data import RunData, evaluate
     from ehas_plant.errors import RigError
     rig = load_rig('serial_leg').with_overrides({'plan.settle_time': 0.2}).with_options(cycles=0.5, frequency=2.0)
     run = simulate(rig)

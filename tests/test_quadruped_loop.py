@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 from ehas_bringup.reports.quadruped import evaluate_quadruped, foot_slip, index_amplitude
-from ehas_bringup.offline.simulator import RunData, column_names
+from ehas_bringup.analysis.run_data import RunData, column_names
 from ehas_control.laws.controllers import PID
 from ehas_control.laws.phased import PhasedController, make_valve_controller, valve_segments
 from ehas_kinematics.plans.body import PlanRefused, quadruped_plan

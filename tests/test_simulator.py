@@ -1,7 +1,8 @@
 """Offline simulator: determinism, tick sequence, and the must-show claims of issue 2."""
 import numpy as np
 import pytest
-from ehas_bringup.offline.simulator import COLUMNS, evaluate, simulate
+from ehas_bringup.analysis.run_data import COLUMNS, evaluate
+from ehas_bringup.offline.simulator import simulate
 from ehas_plant.rig.description import load_rig
 
 RIG = load_rig('single_cylinder')

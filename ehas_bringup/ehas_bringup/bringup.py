@@ -486,6 +486,8 @@ class _StopSignals:
         return signal.Signals(self.received[0]).name if self.received else None
 
 
+#: the clock process's log line when it starts the clock: the run's first tick (``PlantNode``)
+CLOCK_STARTED_MARK = b'starting the clock'
 #: the clock process's log line when its ticks are over and the recorder has acknowledged its last samples
 #: (``PlantNode.finish``); from then on its process only ends itself (its middleware teardown, ~0.3 s here)
 RUN_ENDED_MARK = b'last samples acknowledged'
@@ -715,7 +717,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         if meanwhile is not None and early and not stops.received:
             meanwhile()
         limit = ticks * rig.timing.tick * (1.0 if mode == 'realtime' else 60.0) + 120.0
-        plant_log = _LogWatch(run_dir / 'logs' / f'{clock}.log', (b'starting the clock', RUN_ENDED_MARK))
+        plant_log = _LogWatch(run_dir / 'logs' / f'{clock}.log', (CLOCK_STARTED_MARK, RUN_ENDED_MARK))
         ending: list[str] = []     # the clock process once it said its run ended: it ends itself, not signalled
         cpu0: dict[str, float | None] = {}
         t_clock: float | None = None
@@ -724,7 +726,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             time.sleep(0.05)
             pids = node_pids.update()
             marks = plant_log.update()
-            if t_clock is None and b'starting the clock' in marks:
+            if t_clock is None and CLOCK_STARTED_MARK in marks:
                 t_clock = time.monotonic()
                 cpu0 = {n: _cpu_seconds(pids[n]) if n in pids else None for n in procs}
             if t_clock is not None:

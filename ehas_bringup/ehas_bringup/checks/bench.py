@@ -553,6 +553,8 @@ def _one_cycle_run(arrangement: str, run_root: Path) -> dict[str, Any]:
     import json
     import re
     import subprocess
+
+    from ..bringup import CLOCK_STARTED_MARK
     stamp = re.compile(rb'^\[\w+\] \[(\d+\.\d+)\] \[[\w/]+\]: (.*)$')
     cmd = [sys.executable, '-m', 'ehas_bringup.cli', 'run', '--cycles', '1', '--arrangement', arrangement,
            '--runs-dir', str(run_root), '--json']
@@ -573,7 +575,7 @@ def _one_cycle_run(arrangement: str, run_root: Path) -> dict[str, Any]:
             m = stamp.match(line)
             if m is None:
                 continue
-            for key, text in (('first_tick', b'starting the clock'), ('last_tick', b'run complete'),
+            for key, text in (('first_tick', CLOCK_STARTED_MARK), ('last_tick', b'run complete'),
                               ('closed', b' messages on ')):
                 if text in m.group(2) and key not in marks:
                     marks[key] = float(m.group(1))

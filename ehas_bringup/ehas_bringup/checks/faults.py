@@ -103,11 +103,13 @@ def _signal(pid: int, sig: int) -> None:
 
 def _send_after_start(run_root: Path, node: str, sig: str, delay: float, pause: float, out: dict) -> threading.Thread:
     """A thread that signals ``node``'s process of the run under ``run_root`` once the plant started its clock."""
+    from ..bringup import CLOCK_STARTED_MARK
+
     def act() -> None:
         end = time.monotonic() + 300
         while time.monotonic() < end:
             for log in run_root.glob('*/logs/*.log'):
-                if log.name in ('plant.log', 'rig_container.log') and b'starting the clock' in log.read_bytes():
+                if log.name in ('plant.log', 'rig_container.log') and CLOCK_STARTED_MARK in log.read_bytes():
                     time.sleep(delay)
                     pids = node_processes(node, log.parent.parent)
                     out['t_ns'] = time.time_ns()

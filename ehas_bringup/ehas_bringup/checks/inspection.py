@@ -81,7 +81,7 @@ def _stop_tools(procs: list[subprocess.Popen]) -> list[int | None]:
 
 def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str | None,
              transport: str | None = None, arrangement: str | None = None) -> dict[str, Any]:
-    from ..bringup import private_domain_id, run_graph
+    from ..bringup import CLOCK_STARTED_MARK, private_domain_id, run_graph
     from ..recording.mcap_reader import run_complete
     domain = private_domain_id()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
@@ -91,7 +91,7 @@ def _one_run(rig: Rig, seconds: float, root: Path, with_tools: bool, ros2: str |
     def watch() -> None:        # the tools start with the clock, as a user's would on a running rig
         while not stop.is_set():
             for log in root.glob('*/logs/*.log'):     # the plant's, or the container's that hosts it
-                if b'starting the clock' in log.read_bytes():
+                if CLOCK_STARTED_MARK in log.read_bytes():
                     tools.extend(_start_tools(ros2, env, log.parent))
                     return
             time.sleep(0.05)

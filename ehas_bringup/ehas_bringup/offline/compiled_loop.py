@@ -69,9 +69,9 @@ FF_WIDTH = 32
 CS_WIDTH = 8
 #: sensor row: V_min, V_max, range of the LVDT, sigma_y, P range, sigma_P, Q range, sigma_Q
 SENS_WIDTH = 8
-#: per-actuator output row, in the order of ``simulator.ACTUATOR_COLUMNS``
+#: per-actuator output row, in the order of ``run_data.ACTUATOR_COLUMNS``
 N_ACT_COLS = 20
-#: shared output row: t, measured P_p, Q_p, true P_p, Q_p (``simulator.SHARED_COLUMNS``)
+#: shared output row: t, measured P_p, Q_p, true P_p, Q_p (``run_data.SHARED_COLUMNS``)
 N_SHARED_COLS = 5
 #: failure codes of the compiled loop
 OK, BAD_SENSOR, BAD_INPUT, BAD_OUTPUT, BAD_PLANT = 0, 1, 2, 3, 4

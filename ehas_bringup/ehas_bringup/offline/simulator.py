@@ -32,11 +32,9 @@ from ehas_plant.physics.plant import make_plant
 from ehas_plant.rig.description import Actuator, Rig
 from ehas_plant.io.sensors import RigSensors, SensorBank
 
-# a run's columns and indices live in the analysis (they need no plant); here for the simulator's callers too
-from ..analysis.run_data import ACTUATOR_COLUMNS, COLUMNS, SHARED_COLUMNS, RunData, column_names, evaluate
+from ..analysis.run_data import COLUMNS, RunData, column_names
 
-__all__ = ['RigStages', 'build_stages', 'simulate', 'RunData', 'evaluate', 'COLUMNS', 'ACTUATOR_COLUMNS',
-           'SHARED_COLUMNS', 'column_names', 'RigLoop', 'build_loop', 'tick_count']
+__all__ = ['RigStages', 'build_stages', 'simulate', 'RigLoop', 'build_loop', 'tick_count']
 
 
 @dataclass

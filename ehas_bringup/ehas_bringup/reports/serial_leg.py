@@ -30,7 +30,7 @@ __all__ = ['LEG_CONTROLLERS', 'ORDERING_INDICES', 'INDEX_NAMES', 'leg_rig', 'sim
            'gain_sensitivity', 'GAIN_RATIOS', 'is_leg_rig']
 
 LEG_CONTROLLERS = ('osffpid', 'pid')
-#: Table 4.1's indices, in its row order and with its names (``simulator.evaluate(run)['indices']``)
+#: Table 4.1's indices, in its row order and with its names (``run_data.evaluate(run)["indices"]``)
 INDEX_NAMES = tuple(TABLE_4_1)
 #: the must-show of issue 8: OSFFPID below PID in these at all eight conditions
 ORDERING_INDICES = ('IAE_f', 'RMSE_l', 'RMSE_u')

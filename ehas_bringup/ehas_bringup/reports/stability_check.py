@@ -365,7 +365,7 @@ def oscillation_metrics(error: np.ndarray, dt: float, frequency: float, amplitud
 
 def classify_run(run, thresholds: Thresholds = DEFAULT_THRESHOLDS, *, wall_time: float = float('nan')
                  ) -> ClosedLoopResult:
-    """Classify a :class:`~.simulator.RunData` (module docstring)."""
+    """Classify a :class:`~ehas_bringup.analysis.run_data.RunData` (module docstring)."""
     th = thresholds
     rig = run.rig
     act = rig.actuators[0]

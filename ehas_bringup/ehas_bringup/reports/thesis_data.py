@@ -45,7 +45,7 @@ POWER_SAVED_9HZ_W = 6.0e3   # "about 6 kW at 9 Hz"
 #: the eight conditions of Table 4.1, in its column order: (plan, frequency [Hz])
 TABLE_4_1_CONDITIONS = tuple((plan, f) for plan in ('vertical', 'circle') for f in (0.1, 0.2, 0.5, 1.0))
 
-#: index -> (factor from the SI value of ``simulator.evaluate`` to the printed number, printed unit)
+#: index -> (factor from the SI value of ``run_data.evaluate`` to the printed number, printed unit)
 TABLE_4_1_UNITS = {
     'IAE_f': (1.0, ''), 'RMSE_f': (1e3, 'mm'),
     'IAE_l': (1e3, 'x10^3'), 'RMSE_l': (1e3, 'mm'),

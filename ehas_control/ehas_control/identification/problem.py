@@ -241,7 +241,7 @@ def make_problem(base_model: HydraulicModel, t: np.ndarray, voltage: np.ndarray,
 def problem_from_run(rig, run, model: str = 'osff', cycles: float = 3, *, actuator: int = 0,
                      substeps: int = 1, transition_pressure: float = 1.0e5, method: str = 'rk4',
                      parameters: Sequence[DecisionParameter] | None = None) -> IdentificationProblem:
-    """Identification problem from a simulator :class:`~ehas_bringup.offline.simulator.RunData` (columns t, coil, y).
+    """Identification problem from a simulator :class:`~ehas_bringup.analysis.run_data.RunData` (columns t, coil, y).
 
     ``model`` selects the identified set of the rig (``actuator.models[model]``) that
     gives the known parameters and the structure, and the decision vector
