@@ -25,7 +25,7 @@ setup(
     entry_points={
         'console_scripts': [
             'recorder = ehas_bringup:recorder',
-            'rig_container = ehas_bringup.rig_container:main',
+            'rig_container = ehas_bringup:rig_container',
         ],
     },
 )

@@ -27,13 +27,34 @@ def main(args, started=None):
 '''
 
 
-def _launch(tmp_path, args: list[str]) -> subprocess.CompletedProcess:
-    (tmp_path / 'ehas_fake_node.py').write_text(FAKE_NODE)
+# a node whose main leaves what a normal interpreter exit would wait for or still do: a non-daemon thread
+# asleep for a minute, an atexit callback, and buffered output (stdout is a pipe, PYTHONUNBUFFERED unset)
+LINGERING_NODE = '''
+import atexit
+import threading
+import time
+import rclpy
+
+
+def main(args, started=None):
+    probe, since = started
+    probe.destroy_node()
+    rclpy.try_shutdown()
+    threading.Thread(target=time.sleep, args=(60.0,), daemon=False).start()
+    atexit.register(lambda: print('atexit ran'))
+    print('buffered line')
+    return 5
+'''
+
+
+def _launch(tmp_path, args: list[str], node: str = FAKE_NODE, timeout: float = 60) -> subprocess.CompletedProcess:
+    (tmp_path / 'ehas_fake_node.py').write_text(node)
     code = (f'import sys\nsys.path.insert(0, {str(tmp_path)!r})\n'
             'from ehas_plant.runtime.launch import launch\n'
             f'raise SystemExit(launch("ehas_fake_node", {args!r}))\n')
     env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '91'))
-    return subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60, env=env)
+    env.pop('PYTHONUNBUFFERED', None)
+    return subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=timeout, env=env)
 
 
 def test_the_participant_is_made_before_the_node_module_is_imported(tmp_path):
@@ -50,3 +71,11 @@ def test_a_refused_params_file_ends_the_process_before_the_module_is_imported(tm
     out = _launch(tmp_path, ['fake', '--ros-args', '--params-file', str(bad)])
     assert out.returncode == 2, (out.stdout, out.stderr[-2000:])
     assert 'init-before-import' not in out.stdout
+
+
+def test_the_process_ends_with_the_code_of_main_without_the_interpreter_exit(tmp_path):
+    """end_process: the atexit callbacks run and the output is flushed, then the process ends at once (a normal
+    interpreter exit would wait a minute for the non-daemon thread)."""
+    out = _launch(tmp_path, ['fake'], node=LINGERING_NODE, timeout=30)
+    assert out.returncode == 5, out.stderr[-2000:]
+    assert out.stdout.split('\n')[:2] == ['buffered line', 'atexit ran'], out.stdout

@@ -8,3 +8,11 @@
 def recorder() -> int:
     from ehas_plant.runtime.launch import launch
     return launch('ehas_bringup.recording.recorder_node')
+
+
+def rig_container() -> None:
+    """The composed arrangements' process (:mod:`ehas_bringup.rig_container`), ended as a node's own process
+    is (:func:`ehas_plant.runtime.launch.end_process`)."""
+    from ehas_plant.runtime.launch import end_process
+    from .rig_container import main
+    end_process(main())

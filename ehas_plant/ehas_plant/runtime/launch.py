@@ -3,22 +3,47 @@ participant first (:mod:`ehas_plant.runtime.start`), then the node's module, who
 
 Measured (docs/timing.md, "Session 18"): a process per node's first tick came after each node's 1 s twin
 window, counted from a participant made only once the node's module was imported and the node built.
+
+The process ends by :func:`end_process` once the node's ``main`` returned (docs/timing.md, "Session 19").
 """
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+from typing import NoReturn
 
-__all__ = ['launch']
+__all__ = ['launch', 'end_process']
 
 
-def launch(module: str, args: list[str] | None = None) -> int:
-    """Start the process (exit code if it must not start), make its participant, import ``module`` and
-    return its ``main(args, started=(probe, since))``."""
+def launch(module: str, args: list[str] | None = None, *, end: bool = True) -> int:
+    """Start the process (exit code if it must not start), make its participant, import ``module`` and run
+    its ``main(args, started=(probe, since))``; then end the process with its code (:func:`end_process`), or
+    with ``end=False`` return the code."""
     from .start import early_participant, start_process
     argv = list(args if args is not None else sys.argv)
     code = start_process(argv)
-    if code is not None:
-        return code
-    started = early_participant()
-    return importlib.import_module(module).main(argv, started=started)
+    if code is None:
+        code = importlib.import_module(module).main(argv, started=early_participant())
+    if end:
+        end_process(code)
+    return code
+
+
+def end_process(code: int) -> NoReturn:
+    """End a node's process with ``code`` once its ``main`` has returned: the node's outputs are safe, its
+    files closed and its middleware torn down (``process._teardown``: nodes destroyed, context shut down, the
+    DDS participant destroyed, rcl's logging finished), so the atexit callbacks run, stdio is flushed, and the
+    process exits without the interpreter's finalization and the middleware libraries' static destructors,
+    which have nothing left to do but took 0.12-0.25 s per process at the end of every run (measured: a
+    process that made and destroyed one node and publisher ended 0.18-0.20 s after its last line, 0.12 s
+    with ``gc.freeze()``, 0.013 s this way; docs/timing.md, "Session 19"). A process that ends by an
+    exception does not come here: Python prints it and exits as usual."""
+    import atexit
+    atexit._run_exitfuncs()    # noqa: SLF001 - what the interpreter's exit would run first (logging's flush)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a closed or broken pipe: nothing more can be said there
+            pass
+    os._exit(code)

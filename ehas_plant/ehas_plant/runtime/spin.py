@@ -524,6 +524,13 @@ SERVICE_SLACK_S = 0.4e-3
 #: ... or when they are this late (a loop with no slack still answers ``ros2 param`` within about a second)
 SERVICE_OVERDUE_S = 0.25
 
+#: [s] the longest a node with nothing to do blocks in its wait set before it looks at the stop flag again: a
+#: stop signal's Python handler runs only once the wait returns, so this bounds how late a node begins its end
+#: (at 0.1 s the end of a lockstep run's nodes came 65-90 ms after their SIGINT; docs/timing.md, "Session 19").
+#: A node with no messages at all then wakes 50 times a second instead of 10: 2.0 % of a core against 1.0 %
+#: here, its services included (a node of a running rig is woken by its messages anyway)
+STOP_POLL_S = 0.02
+
 #: yielded by a node's loop (:meth:`RigNode.loop`): wait for the next period deadline; the loop is resumed
 #: after it (and a pass over every subscription) with True, or False when the deadline was already missed
 TICK = object()
@@ -698,7 +705,7 @@ class Host:
                 return
         if not tasks:
             while running():
-                sp.spin_once(0.1)
+                sp.spin_once(STOP_POLL_S)
             return
         while running():
             ticking = [(t, g) for t, g in tasks if state[t] is TICK]
@@ -792,7 +799,7 @@ def spin_forever(node: Node, stop: Callable[[], bool] | None = None, service_per
     spinner = FastSpin(node, service_period=service_period)
     try:
         while running() and not (stop is not None and stop()):
-            if spinner.spin_once(0.1) and pause > 0.0:
+            if spinner.spin_once(STOP_POLL_S) and pause > 0.0:
                 time.sleep(pause)
     finally:
         spinner.close()
