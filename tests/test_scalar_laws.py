@@ -11,6 +11,7 @@ import sys
 
 import numpy as np
 import pytest
+from ehas_control.laws import controllers as _controllers  # noqa: F401 - marks pid_kernel, finish_kernel
 from ehas_control.laws.cff import cff_kernel, clamp_chamber_pressures
 from ehas_control.laws.osff import osff_kernel
 from ehas_control.laws.osff_servo import ServoFeedforward, servo_osff_kernel
@@ -128,3 +129,42 @@ def test_a_controller_process_does_not_load_numba(rig, controller):
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split('\n')[-2] == '[]', out.stdout
+
+
+@pytest.mark.parametrize('rig', ['single_cylinder', 'bench_bank'])
+def test_a_plant_process_does_not_import_scipy_linalg(rig):
+    """numba's first cache load probes for scipy's Cython BLAS; jit.preload_cython_linalg gives it the two
+    extension modules, so the bench plant's start does not execute the scipy.linalg package (0.28 s of CPU).
+    (The leg's plant imports scipy.optimize for its rest state, and with it scipy.linalg.)"""
+    code = ('import sys\n'
+            'import numpy as np\n'
+            'from ehas_plant.physics.plant import make_plant\n'
+            'from ehas_plant.rig.description import load_rig\n'
+            f'rig = load_rig({rig!r})\n'
+            'p = make_plant(rig)\n'
+            'p.advance(np.zeros(len(rig.actuators)), rig.timing.tick)\n'
+            "print(sorted(m for m in ('scipy.linalg', 'scipy.linalg.cython_blas', 'scipy.linalg.cython_lapack')\n"
+            '             if m in sys.modules))\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split('\n')[-2] == "['scipy.linalg.cython_blas', 'scipy.linalg.cython_lapack']", out.stdout
+
+
+def test_compiled_linear_algebra_after_the_preload():
+    """np.linalg.solve and a matrix product in compiled code (as the quadruped's body uses them) after the
+    preload, and the scipy.linalg package imported afterwards still works."""
+    code = ('import sys\n'
+            'import numpy as np\n'
+            'from ehas_plant.physics.jit import compiled, _PRELOADED\n'
+            'def solve(a, b):\n'
+            '    return np.linalg.solve(a, b) + a @ b\n'
+            'f = compiled(cache=False)(solve)\n'
+            'a = np.array([[4.0, 1.0], [2.0, 3.0]]); b = np.array([1.0, 2.0])\n'
+            'print(np.allclose(f(a, b), np.linalg.solve(a, b) + a @ b), _PRELOADED, "scipy.linalg" in sys.modules)\n'
+            'import scipy.linalg\n'
+            'print(np.allclose(scipy.linalg.solve(a, b), np.linalg.solve(a, b)))\n')
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = out.stdout.split('\n')
+    assert lines[-3] == "True [['scipy.linalg.cython_blas', 'scipy.linalg.cython_lapack']] False", out.stdout
+    assert lines[-2] == 'True', out.stdout

@@ -614,11 +614,14 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
 
     ``meanwhile``: called once where work beside the run costs it least (the CLI imports its analysis): as
     soon as the processes are started when they are fewer than this machine's cores (a core is left over while
-    they start), else once the run's ticks are over (the process that ends the run has exited, or the run
-    stopped), while the nodes exit and the recorder closes its file, which mostly waits on their teardown.
-    (A one-cycle run, warm, 2026-12-25: a process per node importing at the start had its first tick after
-    3.4-4.1 s and 5.5-6.3 s of overhead, importing at the ticks' end 2.6-3.0 s and 4.8-5.8 s; composed-all
-    importing at the end 3.7-4.3 s of overhead, at the start 2.3-3.7 s.)
+    they start); else in lockstep at the first tick (the ticks run one hop at a time, so a core is left over);
+    else once the run's ticks are over (the process that ends the run has exited, or the run stopped), while
+    the nodes exit and the recorder closes its file. (A one-cycle run, warm, 2026-12-25: a process per node
+    importing at the start had its first tick after 3.4-4.1 s and 5.5-6.3 s of overhead, importing at the
+    ticks' end 2.6-3.0 s and 4.8-5.8 s; composed-all importing at the end 3.7-4.3 s of overhead, at the start
+    2.3-3.7 s. Session 19, a process per node, six interleaved pairs: importing at the first tick 4.59-6.49 s
+    of wall in all (median 5.14) against 5.13-6.56 s (5.35) at the ticks' end, once the nodes' end had become
+    quick enough that the CLI waited 0.3 s for its import; the ticks took up to 1 s longer in two pairs.)
     ``duplicate_check_window``: how long each rig node looks for a twin in the domain at start [s]; None: the
     environment's :data:`DUPLICATE_CHECK_ENV` if set, else :data:`LOCAL_DUPLICATE_CHECK_WINDOW` where the nodes
     get the run's loopback profile (:func:`local_profile_applies`), else the node's default (2 s).
@@ -716,6 +719,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
         early = len(specs) < usable_cores()      # a core is left over while the processes start
         if meanwhile is not None and early and not stops.received:
             meanwhile()
+            meanwhile = None
         limit = ticks * rig.timing.tick * (1.0 if mode == 'realtime' else 60.0) + 120.0
         plant_log = _LogWatch(run_dir / 'logs' / f'{clock}.log', (CLOCK_STARTED_MARK, RUN_ENDED_MARK))
         ending: list[str] = []     # the clock process once it said its run ended: it ends itself, not signalled
@@ -729,6 +733,9 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
             if t_clock is None and CLOCK_STARTED_MARK in marks:
                 t_clock = time.monotonic()
                 cpu0 = {n: _cpu_seconds(pids[n]) if n in pids else None for n in procs}
+                if meanwhile is not None and mode == 'lockstep':   # one hop at a time: a core is left over
+                    meanwhile()
+                    meanwhile = None
             if t_clock is not None:
                 now = time.monotonic()
                 for n, p in procs.items():
@@ -757,7 +764,7 @@ def run_graph(rig: Rig, *, mode: str = 'lockstep', record: Path | None = None, r
                 break
         if problems and not stops.received:    # a node died: let the watchdogs act and report before the stop
             time.sleep(fault_grace(rig, local))
-        if meanwhile is not None and not early:
+        if meanwhile is not None:
             meanwhile()
         if t_clock is not None:
             clocked = time.monotonic() - t_clock

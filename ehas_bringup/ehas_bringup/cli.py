@@ -147,7 +147,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
 
 class _ImportMeanwhile:
-    """Import what the analysis of a run needs (numba, the simulator, pyplot: ~0.85 s of CPU here) in a thread,
+    """Import what the analysis of a run needs (the run data, pyplot and its first drawing) in a thread,
     started where it costs the run least (:func:`~ehas_bringup.bringup.run_graph`'s ``meanwhile``: beside the
     starting processes if they leave a core free, else once the ticks are over); :meth:`join` before use."""
 
@@ -162,7 +162,13 @@ class _ImportMeanwhile:
             if self.plots:
                 import matplotlib
                 matplotlib.use('Agg')
-                importlib.import_module('matplotlib.pyplot')
+                plt = importlib.import_module('matplotlib.pyplot')
+                # the first drawing in a process finds the fonts and builds the mathtext parser (0.05-0.1 s):
+                # done here, a run's own plot after it starts drawing at once
+                fig = plt.figure(figsize=(1, 1))
+                fig.text(0.1, 0.5, r'$V_{f0}$ [mm]')
+                fig.canvas.draw()
+                plt.close(fig)
         except Exception:  # noqa: BLE001 - the analysis' own import, after the run, says what is wrong
             pass
 
@@ -849,4 +855,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    code = main()
+    # the interpreter's last cyclic collection walks every object the verb left (pyplot's above all): 0.2-0.3 s
+    # at the end of every `./ehas run`, 0.02 s with the objects frozen (docs/timing.md, "Session 19")
+    import gc
+    gc.freeze()
+    sys.exit(code)

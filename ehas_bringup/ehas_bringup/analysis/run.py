@@ -263,10 +263,20 @@ def analyze(mcap: str | Path, loaded: tuple[RunData, dict[str, Any]] | None = No
     return res
 
 
-def save_png(fig, path: Path, dpi: int = 110) -> str:
-    """Lay out, write and close a pyplot figure; returns the path as text."""
+#: the run plot's fixed layout (figure fractions): ``tight_layout`` measured every label once more before the
+#: drawing, 0.21-0.26 s of the 0.6-0.7 s that plot took at the end of every ``./ehas run`` (docs/timing.md,
+#: "Session 19")
+RUN_PLOT_MARGINS = dict(left=0.08, right=0.92, top=0.96, bottom=0.05, hspace=0.12)
+
+
+def save_png(fig, path: Path, dpi: int = 110, margins: dict[str, float] | None = None) -> str:
+    """Lay out (``tight_layout``, or the fixed ``margins`` of ``Figure.subplots_adjust``), write and close a
+    pyplot figure; returns the path as text."""
     import matplotlib.pyplot as plt
-    fig.tight_layout()
+    if margins is None:
+        fig.tight_layout()
+    else:
+        fig.subplots_adjust(**margins)
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return str(path)
@@ -307,7 +317,7 @@ def plot_run(run: RunData, out: Path) -> list[str]:
         a.grid(True, alpha=0.3)
     r = run.rig
     fig.suptitle(f'{r.name} {r.controller.type.upper()} {r.demand.frequency:g} Hz ({r.pump_mode.upper()} pump)')
-    paths = [save_png(fig, out / 'run.png')]
+    paths = [save_png(fig, out / 'run.png', margins=RUN_PLOT_MARGINS)]
     trend = [s for s in condition_trend(run) if s.state == 'monitor'] if monitored(run.rig) else []
     if trend:
         mon = ConditionMonitor()

@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-__all__ = ['JIT_OPTIONS', 'scalar_law', 'compiled', 'compiled_law', 'scalar_laws']
+__all__ = ['JIT_OPTIONS', 'scalar_law', 'compiled', 'compiled_law', 'scalar_laws', 'preload_cython_linalg']
 
 #: numba options of every compiled law and kernel of ehas (on-disk cache, GIL released)
 JIT_OPTIONS = {'cache': True, 'nogil': True}
@@ -29,6 +29,7 @@ F = TypeVar('F', bound=Callable[..., Any])
 _LAWS: list[Callable[..., Any]] = []
 _REGISTERED: set[Callable[..., Any]] = set()
 _COMPILED: dict[Callable[..., Any], Any] = {}
+_PRELOADED: list[list[str]] = []     # what preload_cython_linalg loaded, once the first compiled() ran
 
 
 def scalar_law(fn: F) -> F:
@@ -54,11 +55,57 @@ def _register() -> None:
             _REGISTERED.add(fn)
 
 
+def preload_cython_linalg() -> list[str]:
+    """Load scipy's two Cython BLAS and LAPACK modules (``scipy.linalg.cython_blas``, ``cython_lapack``) from
+    their extension files, unless loaded already; returns the names loaded here.
+
+    numba's first compile or cache load in a process (``numba.np.arraymath``'s BLAS check, and
+    ``ensure_lapack`` for ``np.linalg``) runs ``import scipy.linalg.cython_blas``, which executes the whole
+    ``scipy.linalg`` package first: 0.28 s of CPU at the start of every plant process, on the critical path
+    of a run's first tick, against 3-11 ms for the two self-contained extension modules (docs/timing.md,
+    "Session 19"). Registered under their own names, they are what numba's import and its C helpers
+    (``__pyx_capi__``) find; ``scipy.linalg`` itself is imported as usual by whoever asks for it (and then
+    ``scipy.linalg.cython_blas`` is reached by import, not as an attribute). Where scipy is missing or laid out
+    otherwise, nothing is loaded here and numba imports the modules its own way."""
+    import importlib.machinery
+    import importlib.util
+    import os
+    import sys
+    spec = importlib.util.find_spec('scipy')
+    if spec is None or not spec.submodule_search_locations:
+        return []
+    folder = os.path.join(list(spec.submodule_search_locations)[0], 'linalg')
+    loaded = []
+    for short in ('cython_blas', 'cython_lapack'):
+        name = f'scipy.linalg.{short}'
+        if name in sys.modules:
+            continue
+        path = next((p for p in (os.path.join(folder, short + suffix)
+                                 for suffix in importlib.machinery.EXTENSION_SUFFIXES) if os.path.exists(p)), None)
+        if path is None:
+            continue
+        found = importlib.util.spec_from_file_location(name, path)
+        if found is None or found.loader is None:
+            continue
+        module = importlib.util.module_from_spec(found)
+        sys.modules[name] = module
+        try:
+            found.loader.exec_module(module)
+        except Exception:  # noqa: BLE001 - numba's own import then finds the module (or says what is wrong)
+            del sys.modules[name]
+            continue
+        loaded.append(name)
+    return loaded
+
+
 def compiled(fn: F | None = None, **options: Any) -> Any:
-    """``numba.njit(**JIT_OPTIONS, **options)``, after registering the scalar laws imported so far.
+    """``numba.njit(**JIT_OPTIONS, **options)``, after registering the scalar laws imported so far (and, once,
+    :func:`preload_cython_linalg`).
 
     Use as ``@compiled`` or ``@compiled(parallel=True)``. A compiled function's callees are resolved when it is
     first called; its module imports the laws it calls before it is decorated, so they are registered."""
+    if not _PRELOADED:
+        _PRELOADED.append(preload_cython_linalg())
     import numba
     _register()
     jit = numba.njit(**{**JIT_OPTIONS, **options})
