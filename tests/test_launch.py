@@ -20,6 +20,9 @@ ok_at_import = rclpy.ok()          # rclpy was initialised before this module wa
 
 def main(args, started=None):
     probe, since = started
+    from sensor_msgs.msg import JointState   # a message type: its support loaded without the code generator
+    print('generator', sorted(m for m in sys.modules if m.startswith(('rosidl_generator_py', 'lark'))
+                               and sys.modules[m] is not None))
     print('init-before-import', ok_at_import, 'probe', probe.get_name(), 'args', args[1:])
     probe.destroy_node()
     rclpy.try_shutdown()
@@ -60,7 +63,9 @@ def _launch(tmp_path, args: list[str], node: str = FAKE_NODE, timeout: float = 6
 def test_the_participant_is_made_before_the_node_module_is_imported(tmp_path):
     out = _launch(tmp_path, ['fake', '--ros-args', '-p', 'x:=1'])
     assert out.returncode == 7, out.stderr[-2000:]
-    words = out.stdout.split()
+    lines = out.stdout.split('\n')
+    assert lines[0] == "generator ['rosidl_generator_py', 'rosidl_generator_py.import_type_support_impl']", lines[0]
+    words = lines[1].split()
     assert words[:2] == ['init-before-import', 'True'], out.stdout
     assert words[2] == 'probe' and words[3].startswith('_ehas_start_'), out.stdout   # the hidden start node
 

@@ -14,5 +14,7 @@ def rig_container() -> None:
     """The composed arrangements' process (:mod:`ehas_bringup.rig_container`), ended as a node's own process
     is (:func:`ehas_plant.runtime.launch.end_process`)."""
     from ehas_plant.runtime.launch import end_process
+    from ehas_plant.runtime.start import without_code_generator
+    without_code_generator()
     from .rig_container import main
     end_process(main())

@@ -20,7 +20,8 @@ def launch(module: str, args: list[str] | None = None, *, end: bool = True) -> i
     """Start the process (exit code if it must not start), make its participant, import ``module`` and run
     its ``main(args, started=(probe, since))``; then end the process with its code (:func:`end_process`), or
     with ``end=False`` return the code."""
-    from .start import early_participant, start_process
+    from .start import early_participant, start_process, without_code_generator
+    without_code_generator()
     argv = list(args if args is not None else sys.argv)
     code = start_process(argv)
     if code is None:

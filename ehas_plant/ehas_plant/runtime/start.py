@@ -16,7 +16,21 @@ from rclpy.node import Node
 
 from .stop import _install_stop_handlers, stop_reason
 
-__all__ = ['start_process', 'early_participant']
+__all__ = ['start_process', 'early_participant', 'without_code_generator']
+
+#: the part of rosidl_generator_py that generates code (:func:`without_code_generator`)
+CODE_GENERATOR_MODULE = 'rosidl_generator_py.generate_py_impl'
+
+
+def without_code_generator() -> None:
+    """In a node's own process, before its first message type: mark rosidl_generator_py's code generator
+    missing. Every message type's support imports ``rosidl_generator_py``, whose ``__init__`` imports its code
+    generator too, inside a ``try/except ImportError`` that makes it optional: lark, the IDL parser and their
+    imports, 0.04-0.08 s of CPU in each node process (measured: import rclpy, one node, one publisher),
+    which generates no code (docs/timing.md, "Session 19"). Only the entry points of the rig's processes call
+    this; any other process keeps the generator."""
+    if CODE_GENERATOR_MODULE not in sys.modules:
+        sys.modules[CODE_GENERATOR_MODULE] = None    # type: ignore[assignment] - None: its import raises
 
 
 def start_process(argv: list[str]) -> int | None:
