@@ -167,6 +167,10 @@ def test_a_realtime_walk_counts_the_plans_ticks_from_the_first_measurement(tmp_p
         v_f0 = np.asarray(cols[f'{name}/v_f0'])
         assert not np.any(v_f0[before]), f'{name}: feedforward before the switch at {switch} s'
         assert np.count_nonzero(v_f0[after]) > 300, f'{name}: no feedforward after the switch (the body phase moves all)'
+    # the body estimate on its own tick's footholds: the bug (the final footholds) gave 4.9 times the
+    # simulator's IAE_com_x. A realtime run is not the simulator's tick for tick: runs that kept real time were
+    # within 20 % of it (0.998 times at 995.6 Hz), runs in a slow phase of the machine (879 Hz, 371 missed
+    # ticks) 0.58-0.68 times (3 of 8 runs here, 2026-12-25, ab1a892 and after), hence a band of a factor of two
     want = evaluate_quadruped(simulate(rig))['indices']['IAE_com_x']
     got = analyze(res.mcap)['indices']['IAE_com_x']
-    assert got == pytest.approx(want, rel=0.2), (got, want)
+    assert want / 2.0 < got < 2.0 * want, (got, want)

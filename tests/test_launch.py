@@ -54,7 +54,7 @@ def _launch(tmp_path, args: list[str], node: str = FAKE_NODE, timeout: float = 6
     (tmp_path / 'ehas_fake_node.py').write_text(node)
     code = (f'import sys\nsys.path.insert(0, {str(tmp_path)!r})\n'
             'from ehas_plant.runtime.launch import launch\n'
-            f'raise SystemExit(launch("ehas_fake_node", {args!r}))\n')
+            f'launch("ehas_fake_node", {args!r})\n')
     env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '91'))
     env.pop('PYTHONUNBUFFERED', None)
     return subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=timeout, env=env)

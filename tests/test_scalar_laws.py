@@ -27,6 +27,13 @@ def _same(a, b) -> bool:
     return np.array(a, dtype=float).tobytes() == np.array(b, dtype=float).tobytes()
 
 
+def _fresh_process(code: str, timeout: float = 600) -> list[str]:
+    """Run ``code`` in a fresh interpreter (what a node's process loads); its stdout's lines."""
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=timeout)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout.split('\n')
+
+
 def _check(law, argsets) -> None:
     fast = compiled_law(law)
     for args in argsets:
@@ -126,9 +133,8 @@ def test_a_controller_process_does_not_load_numba(rig, controller):
             '    c = make_valve_controller(rig, a, controller_phases(rig), rig.timing.tick)\n'
             '    c.update((0.0, 0.01, 0.0, 0.0), 0.0)\n'
             "print(sorted(m for m in ('numba', 'scipy', 'llvmlite') if m in sys.modules))\n")
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split('\n')[-2] == '[]', out.stdout
+    lines = _fresh_process(code, timeout=300)
+    assert lines[-2] == '[]', lines
 
 
 @pytest.mark.parametrize('rig', ['single_cylinder', 'bench_bank'])
@@ -145,9 +151,8 @@ def test_a_plant_process_does_not_import_scipy_linalg(rig):
             'p.advance(np.zeros(len(rig.actuators)), rig.timing.tick)\n'
             "print(sorted(m for m in ('scipy.linalg', 'scipy.linalg.cython_blas', 'scipy.linalg.cython_lapack')\n"
             '             if m in sys.modules))\n')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split('\n')[-2] == "['scipy.linalg.cython_blas', 'scipy.linalg.cython_lapack']", out.stdout
+    lines = _fresh_process(code)
+    assert lines[-2] == "['scipy.linalg.cython_blas', 'scipy.linalg.cython_lapack']", lines
 
 
 def test_compiled_linear_algebra_after_the_preload():
@@ -163,8 +168,6 @@ def test_compiled_linear_algebra_after_the_preload():
             'print(np.allclose(f(a, b), np.linalg.solve(a, b) + a @ b), _PRELOADED, "scipy.linalg" in sys.modules)\n'
             'import scipy.linalg\n'
             'print(np.allclose(scipy.linalg.solve(a, b), np.linalg.solve(a, b)))\n')
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stderr[-2000:]
-    lines = out.stdout.split('\n')
-    assert lines[-3] == "True [['scipy.linalg.cython_blas', 'scipy.linalg.cython_lapack']] False", out.stdout
-    assert lines[-2] == 'True', out.stdout
+    lines = _fresh_process(code)
+    assert lines[-3] == "True [['scipy.linalg.cython_blas', 'scipy.linalg.cython_lapack']] False", lines
+    assert lines[-2] == 'True', lines

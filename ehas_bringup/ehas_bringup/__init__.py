@@ -5,9 +5,9 @@
 # module is imported (ehas_plant.runtime.launch)
 
 
-def recorder() -> int:
+def recorder() -> None:
     from ehas_plant.runtime.launch import launch
-    return launch('ehas_bringup.recording.recorder_node')
+    launch('ehas_bringup.recording.recorder_node')
 
 
 def rig_container() -> None:

@@ -5,6 +5,6 @@
 # module is imported (ehas_plant.runtime.launch)
 
 
-def valve_controller() -> int:
+def valve_controller() -> None:
     from ehas_plant.runtime.launch import launch
-    return launch('ehas_control.controller_node')
+    launch('ehas_control.controller_node')

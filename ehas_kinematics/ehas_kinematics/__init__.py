@@ -5,11 +5,11 @@
 # module is imported (ehas_plant.runtime.launch)
 
 
-def motion_planner() -> int:
+def motion_planner() -> None:
     from ehas_plant.runtime.launch import launch
-    return launch('ehas_kinematics.planner_node')
+    launch('ehas_kinematics.planner_node')
 
 
-def forward_kinematics() -> int:
+def forward_kinematics() -> None:
     from ehas_plant.runtime.launch import launch
-    return launch('ehas_kinematics.fk_node')
+    launch('ehas_kinematics.fk_node')

@@ -5,11 +5,11 @@
 # module is imported (ehas_plant.runtime.launch)
 
 
-def plant() -> int:
+def plant() -> None:
     from ehas_plant.runtime.launch import launch
-    return launch('ehas_plant.plant_node')
+    launch('ehas_plant.plant_node')
 
 
-def io_module() -> int:
+def io_module() -> None:
     from ehas_plant.runtime.launch import launch
-    return launch('ehas_plant.io_node')
+    launch('ehas_plant.io_node')

@@ -16,19 +16,16 @@ from typing import NoReturn
 __all__ = ['launch', 'end_process']
 
 
-def launch(module: str, args: list[str] | None = None, *, end: bool = True) -> int:
-    """Start the process (exit code if it must not start), make its participant, import ``module`` and run
-    its ``main(args, started=(probe, since))``; then end the process with its code (:func:`end_process`), or
-    with ``end=False`` return the code."""
+def launch(module: str, args: list[str] | None = None) -> NoReturn:
+    """Start the process (exit code if it must not start), make its participant, import ``module``, run its
+    ``main(args, started=(probe, since))`` and end the process with its code (:func:`end_process`)."""
     from .start import early_participant, start_process, without_code_generator
     without_code_generator()
     argv = list(args if args is not None else sys.argv)
     code = start_process(argv)
     if code is None:
         code = importlib.import_module(module).main(argv, started=early_participant())
-    if end:
-        end_process(code)
-    return code
+    end_process(code)
 
 
 def end_process(code: int) -> NoReturn:
