@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import time
 
-from rclpy.duration import Duration
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -36,7 +35,7 @@ from .runtime.node_common import (LOCKSTEP_QOS, TOPIC_COIL, TOPIC_PLANT_STATE, T
                                   coil_channels, diagnostic_array, param_or,
                                   plant_state_channels, sensor_channels,
                                   stamp_of)
-from .runtime.process import enter_loop, run_node
+from .runtime.process import LAST_SAMPLES_WAIT, acknowledge_last_samples, enter_loop, run_node
 from .runtime.spin import TICK, run_hosted
 from .runtime.stop import running, safe_publish
 from .physics.plant import make_plant
@@ -257,17 +256,15 @@ class PlantNode(RigNode):
                          ticks_per_s=f'{self.k / wall:.1f}', overruns=self.overruns, mode=self.mode)
 
     def finish(self) -> None:
-        """After the loop: let the readers (the recorder above all) acknowledge the last samples, each
-        publisher for up to 2 s, and say so in the log: ``last samples acknowledged`` tells the bringup the
-        run is over (:data:`ehas_bringup.bringup.RUN_ENDED_MARK`), before this process's own teardown."""
+        """After the loop: let the readers (the recorder above all) acknowledge the last samples of every
+        publisher (:func:`~ehas_plant.runtime.process.acknowledge_last_samples`, the wait every node's process
+        ends with) and say so in the log: ``last samples acknowledged`` tells the bringup the run is over
+        (:data:`ehas_bringup.bringup.RUN_ENDED_MARK`), before this process's own teardown."""
         t0 = time.monotonic()
-        acked = [pub.wait_for_all_acked(Duration(seconds=2.0))       # every one waited for, in turn
-                 for pub in (self.pub_sensors.publisher, self.pub_state.publisher, self.pub_clock, self.pub_diag)
-                 if pub is not None]
-        if all(acked):
+        if acknowledge_last_samples([self]):
             self.get_logger().info(f'last samples acknowledged after {time.monotonic() - t0:.3f} s')
         else:
-            self.get_logger().warning('last samples not all acknowledged (2 s a publisher at most)')
+            self.get_logger().warning(f'last samples not all acknowledged within {LAST_SAMPLES_WAIT:g} s')
 
 
 def _spin(node: PlantNode) -> None:

@@ -19,7 +19,8 @@ from .start import early_participant, start_process as _start_process
 from .stop import running, safe_publish
 from ..errors import RigError
 
-__all__ = ['run_node', 'early_participant', 'enter_realtime', 'enter_loop', 'spin_by_mode', 'run_nodes']
+__all__ = ['run_node', 'early_participant', 'enter_realtime', 'enter_loop', 'spin_by_mode', 'run_nodes',
+           'acknowledge_last_samples', 'LAST_SAMPLES_WAIT']
 
 
 def _safe_state(node: Node | None, reason: str) -> None:
