@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 from ehas_bringup.analysis.indices import power_saved, tracking_indices
 from ehas_plant.io.crio import IOModule, quantize
+from ehas_plant.io.latency import LatencyWindow
 from ehas_plant.rig.description import load_rig
 from ehas_plant.io.sensors import SensorBank, lvdt_position, lvdt_voltage
 
@@ -95,3 +96,22 @@ def test_power_saved_reference():
     r = power_saved(np.full(10, 10e6), np.full(10, 1e-4), 8.3e-4, 12.8e6)
     assert r['fd_power_w'] == pytest.approx(10624.0)
     assert r['power_saved_w'] == pytest.approx(10624.0 - 1000.0)
+
+
+def test_the_latency_window_keeps_the_newest_and_summarises_at_the_nearest_ranks():
+    """The I/O module's latency ring: empty gives None; p50, p99 and max are the sorted window's values at
+    round((n - 1) q); once full only the newest ``size`` latencies count, and the ring itself is not reordered."""
+    w = LatencyWindow(200)
+    assert w.summary() is None
+    rng = np.random.default_rng(3)
+    values = rng.exponential(1e-4, 537)
+    for i, v in enumerate(values):
+        w.add(float(v))
+        if i in (0, 1, 99, 199, 536):
+            window = np.sort(values[max(0, i + 1 - 200):i + 1])
+            n = window.size
+            want = (window[int(0.5 * (n - 1) + 0.5)], window[int(0.99 * (n - 1) + 0.5)], window[-1])
+            assert w.summary() == tuple(float(x) for x in want), i
+    assert sorted(w.ring) == sorted(values[-200:])
+    assert w.summary() == w.summary()
+

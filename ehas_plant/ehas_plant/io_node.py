@@ -16,7 +16,6 @@ from __future__ import annotations
 import time
 from collections import deque
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -24,6 +23,7 @@ from sensor_msgs.msg import JointState
 from .errors import RigError
 from .runtime.node_parameters import GUARD_PARAMETERS
 from .io.crio import RigIO
+from .io.latency import LatencyWindow
 from .runtime.message_guard import MessageGuard, Rejected
 from .runtime.channel_codec import ChannelCodec
 from .runtime.node_common import (COMMAND_FIELDS, TOPIC_COIL, TOPIC_MEASUREMENTS, TOPIC_SENSORS, RigNode,
@@ -78,9 +78,9 @@ class IONode(RigNode):
         self.latest_sensors: list[float] | None = None      # realtime: newest checked sample (volts)
         self.latest_cmd: list[tuple[float, int] | None] = [None] * len(self.names)
         self.last_sample_ns = 0
-        # the newest sample-to-command latencies [ns] the 1 Hz timing diagnostics summarise (bounded: a list of every
+        # the newest sample-to-command latencies the 1 Hz timing diagnostics summarise (bounded: a list of every
         # command's latency grew by ~36 bytes a tick, ~65 MB in a 30-minute realtime run)
-        self.latencies: deque[int] = deque(maxlen=LATENCY_WINDOW)
+        self.latencies = LatencyWindow(LATENCY_WINDOW)
         self.latency = [0.0] * len(self.names)
         self.missed_deadlines = 0
         self.loops = 0
@@ -185,8 +185,8 @@ class IONode(RigNode):
             received = received_ns(info) or time.time_ns()
             self.latest_cmd[i] = (v, stamp)
             self.last_cmd_stamp[i] = stamp
-            self.latency[i] = (received - stamp) * 1e-9
-            self.latencies.append(received - stamp)
+            self.latency[i] = lat = (received - stamp) * 1e-9
+            self.latencies.add(lat)
             return
         k = stamp // self.tick_ns
         slot = self.commands.setdefault(k, {})
@@ -216,9 +216,6 @@ class IONode(RigNode):
         return self.run_realtime() if self.mode == 'realtime' else None
 
     def run_realtime(self):
-        # numpy's first percentile call costs ~14 ms here (its lazy set-up; measured in the loop's 1 s timing
-        # diagnostics, a 17-24 ms stall of every realtime run): pay it before the loop starts
-        np.percentile(np.zeros(2), (50.0, 99.0))
         enter_loop(self, 'cRIO loop')
         while running():
             now_ns = time.time_ns()
@@ -284,12 +281,11 @@ class IONode(RigNode):
 
     def _timing_diagnostics(self) -> None:
         self.last_diag = time.monotonic()
-        # one pass over the window (fromiter, one percentile call): half the former 0.6 ms in the cRIO loop's period
-        lat = np.fromiter(self.latencies, dtype=np.float64, count=len(self.latencies)) / 1e6
         vals = {'loops': self.loops, 'missed_deadlines': self.missed_deadlines, 'saturations': self.saturations}
-        if lat.size:
-            p50, p99 = np.percentile(lat, (50.0, 99.0))
-            vals.update(latency_p50_ms=f'{p50:.3f}', latency_p99_ms=f'{p99:.3f}', latency_max_ms=f'{lat.max():.3f}')
+        summary = self.latencies.summary()
+        if summary is not None:
+            p50, p99, top = (1e3 * v for v in summary)
+            vals.update(latency_p50_ms=f'{p50:.3f}', latency_p99_ms=f'{p99:.3f}', latency_max_ms=f'{top:.3f}')
         tripped = any(io.watchdog_tripped for io in self.io)
         self.diagnostics(2 if tripped else 0, 'watchdog tripped' if tripped else 'ok', **vals)
 

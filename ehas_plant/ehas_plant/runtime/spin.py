@@ -787,6 +787,9 @@ def run_hosted(node: Node) -> None:
     host = Host([node])
     try:
         host.run()
+        if host.slow is not None:           # the EHAS_SLOW_PERIOD_MS trace, as a container logs it
+            for line in host.slow.lines(host.started_ns):
+                node.get_logger().info(line)
     finally:
         host.close()
 
