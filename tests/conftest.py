@@ -30,11 +30,12 @@ VENDOR = ROOT.parent / 'shared' / 'vendor'
 # docs/timing.md, "A one-cycle run's wall time"); the duplicate check's own tests set their windows
 os.environ.setdefault('EHAS_DUPLICATE_CHECK_WINDOW', '0.5')
 
-#: the test modules that start ROS 2 nodes (a graph, a node alone, the recorder, the CLI tools)
+#: the test modules that start ROS 2 nodes (a graph, a node alone, the recorder, the CLI tools), and the machine
+#: check, whose real-time loop and busy processes hold both CPUs
 GRAPH_MODULES = frozenset({
     'test_bringup_signals', 'test_container', 'test_faults', 'test_graph_bad_messages', 'test_graph_condition',
     'test_graph_faults', 'test_graph_leg', 'test_graph_lockstep', 'test_graph_quadruped', 'test_graph_realtime', 'test_mcap_writer',
-    'test_message_costs',
+    'test_machine_check', 'test_message_costs',
     'test_node_lifecycle', 'test_node_parameters', 'test_recordings', 'test_replay', 'test_ros2cli',
     'test_topics_cli', 'test_two_hosts'})
 

@@ -341,6 +341,11 @@ def cmd_bench(args: argparse.Namespace) -> int:
                                progress=not args.json, transport=args.transport, arrangement=args.arrangement)
         _emit(res, args.json, res['text'] + f'\n(recordings under {root})')
         return 0
+    if args.machine:
+        from .checks.machine import machine_bench
+        res = machine_bench(float(args.graph_seconds), progress=not args.json)
+        _emit(res, args.json, res['text'])
+        return 0
     if args.message_costs:
         from .checks.message_costs import message_costs
         lines: list[str] = []
@@ -692,6 +697,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--inspection', action='store_true',
                    help='instead: realtime runs (--graph-seconds) without and with the genuine `ros2 topic hz` and '
                         '`ros2 topic echo` on the 1 kHz topics; max gap and missed ticks of each loop (issue 11)')
+    p.add_argument('--machine', action='store_true',
+                   help='instead: what this machine\'s scheduler does to a 1 kHz SCHED_FIFO loop apart from the rig: '
+                        'the kernel\'s reserve for starved normal tasks, and the loop alone and beside a busy process '
+                        'on every CPU (lateness, steal time; --graph-seconds each; issue 11)')
     p.add_argument('--message-costs', action='store_true',
                    help='instead: what one message costs in this process and to another (publish to 1 / 12 readers, '
                         'to a remote one), an MCAP write, twelve controllers per tick (issue 9)')
