@@ -15,8 +15,9 @@ from ehas_bringup.analysis.run import analyze, load_run
 from ehas_bringup.bringup import run_graph
 from ehas_bringup.reports.quadruped import evaluate_quadruped
 from ehas_bringup.offline.simulator import simulate
-from ehas_kinematics.plans.motion import controller_phases
+from ehas_kinematics.plans.motion import QuadrupedTaskKinematics, controller_phases
 from ehas_plant.rig.description import load_rig
+from ehas_plant.runtime.node_common import SampleTicks
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
@@ -167,10 +168,22 @@ def test_a_realtime_walk_counts_the_plans_ticks_from_the_first_measurement(tmp_p
         v_f0 = np.asarray(cols[f'{name}/v_f0'])
         assert not np.any(v_f0[before]), f'{name}: feedforward before the switch at {switch} s'
         assert np.count_nonzero(v_f0[after]) > 300, f'{name}: no feedforward after the switch (the body phase moves all)'
-    # the body estimate on its own tick's footholds: the bug (the final footholds) gave 4.9 times the
-    # simulator's IAE_com_x. A realtime run is not the simulator's tick for tick: runs that kept real time were
-    # within 20 % of it (0.998 times at 995.6 Hz), runs in a slow phase of the machine (879 Hz, 371 missed
-    # ticks) 0.58-0.68 times (3 of 8 runs here, 2026-12-25, ab1a892 and after), hence a band of a factor of two
-    want = evaluate_quadruped(simulate(rig))['indices']['IAE_com_x']
-    got = analyze(res.mcap)['indices']['IAE_com_x']
-    assert want / 2.0 < got < 2.0 * want, (got, want)
+    # the body estimate on its own tick's footholds, checked message by message and independent of how well the
+    # run kept time: each recorded /ehas/task/measured equals the forward kinematics of the recorded strokes of
+    # the same stamp at the tick counted from the first measurement (the bug, the tick of a wall-clock stamp,
+    # used the plan's final footholds: 4.9 times the simulator's IAE_com_x)
+    rec = _read(res.mcap)
+    m_stamps, _, m_vals = rec['/ehas/measurements']
+    t_stamps, t_names, t_vals = rec['/ehas/task/measured']
+    fk = QuadrupedTaskKinematics(rig)
+    assert t_names == list(fk.channels)
+    n = len(rig.actuators)
+    ticks = SampleTicks('realtime', int(round(rig.timing.tick * 1e9)))
+    task_of = {int(st): v for st, v in zip(t_stamps, t_vals)}
+    compared = 0
+    for st, v in zip(m_stamps, m_vals):
+        k = ticks.of(int(st))
+        if int(st) in task_of:
+            np.testing.assert_array_equal(task_of[int(st)], fk.forward(list(v[:n]), k), err_msg=f'tick {k}')
+            compared += 1
+    assert compared >= 0.95 * len(m_stamps) and compared == len(t_stamps), (compared, len(m_stamps), len(t_stamps))

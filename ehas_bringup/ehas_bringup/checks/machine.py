@@ -8,10 +8,10 @@ Two measurements, each with its baseline in the same run:
   RT throttling off (``sched_rt_runtime_us = -1``) as well. Where normal tasks starve beside the rig (a tool
   that wants more than the real-time threads leave), this is what takes 1 kHz periods from the rig.
 * **A saturated guest.** A SCHED_FIFO loop at 1 kHz with 0.3 ms of work a period (the rig's duty) on one CPU,
-  alone and then beside one normal-priority busy process per CPU: its lateness past each deadline, and the
-  guest's steal time (``/proc/stat``). Within one kernel, a real-time loop that leaves 70 % of its CPU free
-  is never delayed by normal tasks; a virtual machine whose vCPUs are both kept busy can still be descheduled
-  by its host for milliseconds, which no priority inside it prevents.
+  alone, beside a normal-priority busy process on its own CPU, and beside one on every CPU: its lateness past
+  each deadline, and the guest's steal time (``/proc/stat``). Within one kernel, a real-time loop that leaves
+  70 % of its CPU free is not delayed by normal tasks; a virtual machine whose vCPUs are both kept busy can
+  still be descheduled by its host for milliseconds, which no priority inside it prevents.
 
 Both need the right to take SCHED_FIFO (root); without it they say so and measure nothing.
 """
@@ -146,16 +146,18 @@ def machine_bench(seconds: float = 10.0, progress: bool = True) -> dict[str, Any
     fair = fair_server_share(cpu, 3.0)
     say(f'machine: a 1 kHz SCHED_FIFO loop on CPU 0 alone, {seconds:g} s ...')
     alone = loop_lateness(0, seconds)
+    say(f'machine: the same loop beside a normal busy process on its own CPU, {seconds:g} s ...')
+    own = loop_lateness(0, seconds, (0,))
     say(f'machine: the same loop beside a normal busy process on each of the {ncpu} CPUs, {seconds:g} s ...')
     busy = loop_lateness(0, seconds, tuple(range(ncpu)))
     res: dict[str, Any] = {'fifo_allowed': True, 'cpus': ncpu, 'fair_server': fair, 'loop_alone': alone,
-                           'loop_beside_busy_cpus': busy}
+                           'loop_beside_busy_own_cpu': own, 'loop_beside_busy_cpus': busy}
     res['text'] = format_machine(res)
     return res
 
 
 def format_machine(res: dict[str, Any]) -> str:
-    f, a, b = res['fair_server'], res['loop_alone'], res['loop_beside_busy_cpus']
+    f, a, o, b = res['fair_server'], res['loop_alone'], res['loop_beside_busy_own_cpu'], res['loop_beside_busy_cpus']
     steal = (lambda r: 'not kept' if r['steal_ms'] is None else f"{r['steal_ms']:.0f} ms")
     lines = [
         f"machine (issue 11): what the scheduler does to a real-time loop here ({res['cpus']} CPUs)",
@@ -167,6 +169,8 @@ def format_machine(res: dict[str, Any]) -> str:
         '| 1 kHz SCHED_FIFO loop, 0.3 ms a period | periods | max lateness [ms] | periods > 1 ms late | steal |',
         '|---|---|---|---|---|',
         f"| alone | {a['periods']} | {a['max_late_ms']:.2f} | {a['late_periods']} | {steal(a)} |",
+        f"| beside a normal busy process on its own CPU | {o['periods']} | {o['max_late_ms']:.2f} | "
+        f"{o['late_periods']} | {steal(o)} |",
         f"| beside a normal busy process on each CPU | {b['periods']} | {b['max_late_ms']:.2f} | "
         f"{b['late_periods']} | {steal(b)} |",
     ]
