@@ -699,8 +699,8 @@ def build_parser() -> argparse.ArgumentParser:
                         '`ros2 topic echo` on the 1 kHz topics; max gap and missed ticks of each loop (issue 11)')
     p.add_argument('--machine', action='store_true',
                    help='instead: what this machine\'s scheduler does to a 1 kHz SCHED_FIFO loop apart from the rig: '
-                        'the kernel\'s reserve for starved normal tasks, and the loop alone and beside a busy process '
-                        'on every CPU (lateness, steal time; --graph-seconds each; issue 11)')
+                        'the kernel\'s reserve for starved normal tasks, and the loop alone, beside a busy process on '
+                        'its own CPU and beside one on every CPU (lateness, steal time; --graph-seconds each; issue 11)')
     p.add_argument('--message-costs', action='store_true',
                    help='instead: what one message costs in this process and to another (publish to 1 / 12 readers, '
                         'to a remote one), an MCAP write, twelve controllers per tick (issue 9)')

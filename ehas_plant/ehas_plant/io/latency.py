@@ -3,8 +3,8 @@ diagnostics. No rclpy.
 
 A ring of floats written once a command: the summary copies the filled part once and partitions it in place
 at the nearest ranks, one numpy call and no Python objects, because it runs inside the cRIO loop's 1 ms period.
-The deque of ints it replaces cost 0.5-2.0 ms of that period once a second to convert and summarise
-(docs/timing.md, "Session 20")."""
+The deque of ints and ``np.percentile`` it replaces cost 0.5-1.5 ms of that period once a second (now 0.11-0.26
+ms; docs/timing.md, "Session 20")."""
 from __future__ import annotations
 
 import numpy as np
@@ -20,7 +20,9 @@ class LatencyWindow:
         self.ring = np.zeros(self.size)
         self.count = 0                       # latencies added since the start
         self._scratch = np.empty(self.size)
-        np.zeros(3).partition((0, 1, 2))    # numpy's first partition call sets itself up (~14 ms): not in the loop
+        # numpy sets a function up at its first call (np.percentile's took ~14 ms inside the loop): the first
+        # partition is made here, before the loop
+        np.zeros(3).partition((0, 1, 2))
 
     def add(self, latency: float) -> None:
         self.ring[self.count % self.size] = latency
