@@ -336,3 +336,25 @@ def test_dt_not_whole_substeps_raises(factor):
     plant = _plant('vd')
     with pytest.raises(ValueError):
         plant.advance(1.0, factor * plant.substep)
+
+
+def test_the_benchs_interpreted_kernel_is_plain_python_and_steps_as_the_compiled_one():
+    """`./ehas bench`'s baseline loads the kernel's source with its compiled and inlined functions left as
+    Python: every decorator of the kernel has its identity twin there, and a tick of it gives the compiled
+    tick's state."""
+    from ehas_bringup.checks.bench import interpreted_plant_module
+    icp = interpreted_plant_module()
+    for name in ('derivatives', 'solve_pump_pressure', '_rk4_step', 'advance'):
+        assert not hasattr(getattr(icp, name), 'py_func'), name
+    rig, act = _rig()
+    p = cp.pack_params(act.plant, act.effects, rig.pump_mode)
+    x = cp.initial_state(act.plant, rig.pump_mode)
+    aux = np.array([x[2] + x[3], 0.0, 0.0])
+    xi, auxi = x.copy(), aux.copy()
+    h, n = rig.timing.plant_substep, rig.timing.substeps
+    for k in range(20):
+        u = 3.0 * math.sin(2 * math.pi * 4.0 * k * 1e-3)
+        assert cp.advance(x, u, p, h, n, aux)
+        assert icp.advance(xi, u, p, h, n, auxi)
+    np.testing.assert_allclose(xi, x, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(auxi, aux, rtol=1e-12, atol=1e-18)

@@ -64,6 +64,7 @@ def interpreted_plant_module() -> types.ModuleType:
         return (lambda f: f) if fn is None else fn
 
     twin.compiled = compiled  # type: ignore[attr-defined]
+    twin.inlined = lambda fn: fn  # type: ignore[attr-defined]
     twin.scalar_law = lambda fn: fn  # type: ignore[attr-defined]
     sys.modules[twin.__name__] = twin
     return importlib.import_module(module_name)

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from .jit import compiled
+from .jit import compiled, inlined
 
 from . import cylinder_plant as proportional  
 from .hydraulics import orifice, orifice_and_slope
@@ -68,7 +68,7 @@ def pack_servo_actuator(model, effects) -> np.ndarray:
     return np.array([values[n] for n in SERVO_PARAM_NAMES], dtype=np.float64)
 
 
-@compiled
+@inlined
 def servo_opening(coil: float, a: np.ndarray) -> float:
     """Opening u = s_w V in the extension-positive sense (spec 0.2), limited to +-V_max (spool travel)."""
     u = a[A_SIGN] * coil
@@ -80,7 +80,7 @@ def servo_opening(coil: float, a: np.ndarray) -> float:
     return u
 
 
-@compiled
+@inlined
 def servo_port_flows(u: float, pp: float, pc: float, pr: float, a: np.ndarray) -> tuple[float, float, float]:
     """(q_A into the cap, q_B out of the rod chamber, q_P drawn from the supply) of the zero-lap valve (spec 3.2).
 
@@ -100,7 +100,7 @@ def servo_port_flows(u: float, pp: float, pc: float, pr: float, a: np.ndarray) -
     return qa, qb, q_pa + q_pb
 
 
-@compiled
+@inlined
 def servo_draw_and_slope(u: float, pp: float, pc: float, pr: float, a: np.ndarray) -> tuple[float, float]:
     """The valve's draw q_P(P_p) = g_PA r(P_p - P_c) + g_PB r(P_p - P_r) and dq_P/dP_p (for the supply's Newton)."""
     dpt = a[A_DPT]
@@ -113,7 +113,7 @@ def servo_draw_and_slope(u: float, pp: float, pc: float, pr: float, a: np.ndarra
     return g_pa * ra + g_pb * rb, g_pa * dra + g_pb * drb
 
 
-@compiled
+@inlined
 def end_stop_force(y: float, v: float, a: np.ndarray) -> float:
     """Push-only contact force of the end stops at y = 0 and y = stroke [A]."""
     if y < 0.0:
@@ -126,14 +126,14 @@ def end_stop_force(y: float, v: float, a: np.ndarray) -> float:
     return 0.0
 
 
-@compiled
+@inlined
 def cylinder_force(y: float, v: float, pc: float, pr: float, a: np.ndarray) -> float:
     """Net force along the stroke on the mechanism: P_c A_c - P_r A_r - F_f(v) + F_stop (4.5d, spec 3.2)."""
     ff = a[A_FC] * math.tanh(v / a[A_VF]) + a[A_VISC] * v
     return pc * a[A_AC] - pr * a[A_AR] - ff + end_stop_force(y, v, a)
 
 
-@compiled
+@inlined
 def chamber_rates(y: float, v: float, pc: float, pr: float, qa: float, qb: float,
                   a: np.ndarray) -> tuple[float, float]:
     """(P_c', P_r'): compressible chambers with the piston leakage (spec 3.2 compressible variant, 4.7j,k)."""

@@ -29,7 +29,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from .jit import compiled
+from .jit import compiled, inlined
 
 from .ageing import AgeingProfile, apply_ageing
 from ..errors import SimulationError
@@ -92,7 +92,7 @@ def pack_params(model: HydraulicModel, effects: RigEffects, pump_mode: str = 'vd
     return np.array([values[n] for n in PARAM_NAMES], dtype=np.float64)
 
 
-@compiled
+@inlined
 def _opening(xs: float, p: np.ndarray) -> float:
     """Metering opening w [V] of a spool at x_s: overlap removed, full signal kept [A].
 
@@ -110,7 +110,7 @@ def _opening(xs: float, p: np.ndarray) -> float:
     return w if xs > 0.0 else -w
 
 
-@compiled
+@inlined
 def _leakage(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float]:
     """Leakage magnitudes (Q_lA, Q_lB) across the closed land of each port (spec 1.5).
 
@@ -126,7 +126,7 @@ def _leakage(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[
     return p[_CLA] * orifice(pp - pc, dpt), p[_CLB] * orifice(pr, dpt)
 
 
-@compiled
+@inlined
 def _valve_flows(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float, float]:
     """(Q_A into the cap chamber, Q_B out of the rod chamber, Q_p drawn from the pump), (2.4c-f), (2.5b,c)."""
     dpt = p[_DPT]
@@ -144,7 +144,7 @@ def _valve_flows(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tu
     return qa, qb, qp
 
 
-@compiled
+@inlined
 def _pump_draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tuple[float, float]:
     """Valve draw from the pump Q_p (2.5b,c) and its slope dQ_p/dP_p."""
     dpt = p[_DPT]
@@ -164,7 +164,7 @@ def _pump_draw(w: float, pp: float, pc: float, pr: float, p: np.ndarray) -> tupl
     return -p[_CVB] * w * r + p[_CLA] * rl, -p[_CVB] * w * dr + p[_CLA] * drl
 
 
-@compiled
+@inlined
 def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, hi: float, x: float,
                      supply_fd: float, relief: float) -> float:
     """Root of g(P) = draw(P) - supply_fd + G_rv max(P - P_rv, 0) on [lo, hi] (g increasing).
@@ -187,7 +187,7 @@ def _newton_pressure(w: float, pc: float, pr: float, p: np.ndarray, lo: float, h
     return 0.5 * (lo + hi)
 
 
-@compiled
+@inlined
 def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: float,
                         guess_q: float) -> tuple[float, float]:
     """Pump pressure and the pump's delivery (P_p, Q) (spec 1.7 option A).
@@ -253,7 +253,7 @@ def solve_pump_pressure(w: float, pc: float, pr: float, p: np.ndarray, guess_p: 
     return pp, q
 
 
-@compiled
+@inlined
 def _friction(v: float, f_net: float, p: np.ndarray) -> float:
     """Friction force: (2.2a) or (2.2b) outside the stick band; Karnopp inside it [A].
 
@@ -273,7 +273,7 @@ def _friction(v: float, f_net: float, p: np.ndarray) -> float:
     return p[_FC] * s + p[_SIGMA] * v
 
 
-@compiled
+@inlined
 def _end_stop(y: float, v: float, p: np.ndarray) -> float:
     """Contact force of the end stops at y = 0 and y = stroke (push only) [A]."""
     if y < 0.0:
@@ -286,7 +286,7 @@ def _end_stop(y: float, v: float, p: np.ndarray) -> float:
     return 0.0
 
 
-@compiled
+@inlined
 def _supply_and_flows(xs: float, pc: float, pr: float, p: np.ndarray, guess_p: float,
                       guess_q: float) -> tuple[float, float, float, float, float]:
     """(P_p, Q pump delivery, Q_A, Q_B, Q_p valve draw) at spool x_s and chamber pressures P_c, P_r."""
@@ -296,7 +296,7 @@ def _supply_and_flows(xs: float, pc: float, pr: float, p: np.ndarray, guess_p: f
     return pp, q_supply, qa, qb, qp
 
 
-@compiled
+@inlined
 def derivatives(x: np.ndarray, u: float, p: np.ndarray, guess_p: float, guess_q: float,
                 dx: np.ndarray) -> tuple[float, float, float]:
     """Write dx/dt into ``dx``; return (P_p, Q_p valve draw, Q pump delivery) at this state."""
@@ -338,21 +338,21 @@ def derivatives(x: np.ndarray, u: float, p: np.ndarray, guess_p: float, guess_q:
 def _rk4_step(x: np.ndarray, u: float, p: np.ndarray, h: float, g: np.ndarray, k: np.ndarray,
               xt: np.ndarray, vst: np.ndarray) -> None:
     """One classical RK4 step in place; ``g`` = [P_p, Q] warm start, updated; ``k`` (4, 6) scratch;
-    ``vst`` receives the velocities of the three inner stages."""
+    ``vst`` receives the velocities of the three inner stages.
+
+    The four stages are one loop around one call of :func:`derivatives`, so the inlined right-hand side is one
+    copy in the compiled step (four copies took 58 s of CPU to compile against 20 s, for 6 % more speed).
+    Stage s > 0 starts from x + c_s h k_(s-1), c = 1/2, 1/2, 1: the same floats as the four calls written out."""
     gp, gq = g[0], g[1]
-    gp, _qp, gq = derivatives(x, u, p, gp, gq, k[0])
     for i in range(6):
-        xt[i] = x[i] + 0.5 * h * k[0, i]
-    vst[0] = xt[1]
-    gp, _qp, gq = derivatives(xt, u, p, gp, gq, k[1])
-    for i in range(6):
-        xt[i] = x[i] + 0.5 * h * k[1, i]
-    vst[1] = xt[1]
-    gp, _qp, gq = derivatives(xt, u, p, gp, gq, k[2])
-    for i in range(6):
-        xt[i] = x[i] + h * k[2, i]
-    vst[2] = xt[1]
-    gp, _qp, gq = derivatives(xt, u, p, gp, gq, k[3])
+        xt[i] = x[i]
+    for s in range(4):
+        if s > 0:
+            c = 1.0 if s == 3 else 0.5
+            for i in range(6):
+                xt[i] = x[i] + c * h * k[s - 1, i]
+            vst[s - 1] = xt[1]
+        gp, _qp, gq = derivatives(xt, u, p, gp, gq, k[s])
     for i in range(6):
         x[i] += h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
     g[0] = gp
@@ -368,14 +368,14 @@ _LOCATE_STEPS = 12
 _MAX_SPLITS = 4
 
 
-@compiled
+@inlined
 def _net_force(x: np.ndarray, p: np.ndarray) -> float:
     """Force on the piston before friction at rest (2.1b): pressures, spring and end-stop contact."""
     return (x[2] * p[_CAP_AREA] - x[3] * p[_ROD_AREA] - (p[_SPRING_RATE] * x[0] + p[_SPRING_PRELOAD])
             + _end_stop(x[0], 0.0, p))
 
 
-@compiled
+@inlined
 def _watched(x: np.ndarray, p: np.ndarray, which: int) -> float:
     """The watched quantity ``which`` at state x: its sign change is a switching surface."""
     if which == _W_VELOCITY:
@@ -393,7 +393,7 @@ def _watched(x: np.ndarray, p: np.ndarray, which: int) -> float:
     return abs(_net_force(x, p)) - p[_FS]
 
 
-@compiled
+@inlined
 def _after_step(x: np.ndarray, p: np.ndarray) -> None:
     """Pressure floor, and the Karnopp stick [A]: in the band with net force below breakaway, at rest."""
     if x[2] < p[_PMIN]:
@@ -405,7 +405,7 @@ def _after_step(x: np.ndarray, p: np.ndarray) -> None:
             x[1] = 0.0
 
 
-@compiled
+@inlined
 def _switch_fraction(x0: np.ndarray, x1: np.ndarray, p: np.ndarray) -> tuple[float, int]:
     """(fraction of the step at which the first switching surface was crossed, which one), or (1, -1).
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-__all__ = ['JIT_OPTIONS', 'scalar_law', 'compiled', 'compiled_law', 'scalar_laws', 'preload_cython_linalg']
+__all__ = ['JIT_OPTIONS', 'scalar_law', 'compiled', 'inlined', 'compiled_law', 'scalar_laws', 'preload_cython_linalg']
 
 #: numba options of every compiled law and kernel of ehas (on-disk cache, GIL released)
 JIT_OPTIONS = {'cache': True, 'nogil': True}
@@ -110,6 +110,16 @@ def compiled(fn: F | None = None, **options: Any) -> Any:
     _register()
     jit = numba.njit(**{**JIT_OPTIONS, **options})
     return jit if fn is None else jit(fn)
+
+
+def inlined(fn: F) -> F:
+    """:func:`compiled` with numba's ``inline='always'``: every compiled caller gets the function's body in its
+    own code (numba IR inlining), not a call into another library, which LLVM cannot optimise across.
+
+    For the small helpers of a hot kernel. Each call site is a copy to type and optimise, so a function inlined
+    at many sites lengthens the compile (once per source change: the cache is kept). Python callers get a
+    dispatcher as from :func:`compiled`."""
+    return compiled(inline='always')(fn)
 
 
 def compiled_law(fn: Callable[..., Any]) -> Any:

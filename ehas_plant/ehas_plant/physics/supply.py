@@ -22,7 +22,7 @@ Supply row (``pack_fixed_supply``, indices ``S_*``).
 from __future__ import annotations
 
 import numpy as np
-from .jit import compiled
+from .jit import compiled, inlined
 
 from .actuator import servo_draw_and_slope
 from .roots import safeguarded_step
@@ -38,7 +38,7 @@ def pack_fixed_supply(supply) -> np.ndarray:
     return np.array([supply.flow, supply.relief_pressure, supply.relief_gradient], dtype=np.float64)
 
 
-@compiled
+@inlined
 def _balance(pp: float, u: np.ndarray, pc: np.ndarray, pr: np.ndarray, ap: np.ndarray,
              sp: np.ndarray) -> tuple[float, float, float]:
     """g(P_p) = sum draws + G_rv max(P_p - P_rv, 0) - Q_p, its slope, and the total draw."""

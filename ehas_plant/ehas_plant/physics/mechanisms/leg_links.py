@@ -40,7 +40,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ..jit import compiled
+from ..jit import compiled, inlined
 
 
 from ehas_kinematics.leg_kernel import (G_LCCC, G_LRCP, G_SIZE, N_POINTS, P_CL, P_CU, P_F, P_H, P_K, P_LC, P_LR,
@@ -86,7 +86,7 @@ def pack_leg_mechanism(g: np.ndarray, m, floor_height: float) -> np.ndarray:
     return out
 
 
-@compiled
+@inlined
 def _point_body(m, inertia, jax, jaz, jbx, jbz, ja, jb, ax, az, w, grav):
     """Contributions of one body to (M00, M01, M11, h0, h1, Qg0, Qg1)."""
     return (m * (jax * jax + jaz * jaz) + inertia * ja * ja,
@@ -97,7 +97,7 @@ def _point_body(m, inertia, jax, jaz, jbx, jbz, ja, jb, ax, az, w, grav):
             -m * grav * jaz, -m * grav * jbz)
 
 
-@compiled
+@inlined
 def _cylinder(px, pz, pax, paz, pbx, pbz, pvx, pvz, qx, qz, qax, qaz, qbx, qbz, qvx, qvz, ad, bd,
               m_body, i_body, d_body, m_pist, i_pist, d_pist, grav):
     """One cylinder between cap pin P and rod pin Q (positions, q-partials, velocity products).

@@ -78,7 +78,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from ..jit import compiled
+from ..jit import compiled, inlined
 
 from ehas_kinematics.leg_kernel import (G_HCU, G_KCL, G_KF, G_LCCC, G_LRCP, G_SIZE, N_POINTS, P_H, P_K, P_LC,
                                         P_LR, P_UC, P_UR, angles_from_strokes, leg_points)
@@ -165,7 +165,7 @@ def pack_quadruped_mechanism(mech) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------- kernels
-@compiled
+@inlined
 def _elastoplastic_alpha(ratio: float, breakaway: float, loading: float) -> float:
     """alpha of the elastoplastic bristle law (FootContact doc) at |z| = ``ratio`` z_ss, z_ba = ``breakaway``
     z_ss, times ``loading`` = max(0, cos) of the angle between v_t and z (0: the bristle unloads), so that
@@ -177,7 +177,7 @@ def _elastoplastic_alpha(ratio: float, breakaway: float, loading: float) -> floa
     return (0.5 + 0.5 * math.sin(math.pi * (ratio - 0.5 * (1.0 + breakaway)) / (1.0 - breakaway))) * loading
 
 
-@compiled
+@inlined
 def _rotation(phi, th, psi, r):
     """R = Rz(psi) Ry(th) Rx(phi) into r (3, 3)."""
     cf, sf = math.cos(phi), math.sin(phi)
@@ -194,7 +194,7 @@ def _rotation(phi, th, psi, r):
     r[2, 2] = ct * cf
 
 
-@compiled
+@inlined
 def _accumulate(mm, f, mass, vv, nv, idx, ax, ay, az, gx, gy, gz):
     """M[idx, idx] += m V^T V and f[idx] += m V^T (g_b - a_vp) for one point mass (V = vv[:, :nv])."""
     bx, by, bz = mass * (gx - ax), mass * (gy - ay), mass * (gz - az)
@@ -207,7 +207,7 @@ def _accumulate(mm, f, mass, vv, nv, idx, ax, ay, az, gx, gy, gz):
             mm[ia, idx[b]] += s
 
 
-@compiled
+@inlined
 def _body_columns(vv, cx, cy, cz):
     """Partial velocities of a point c of the body frame: e_k (v_b), e_k x c (w_b)."""
     for r in range(3):
@@ -221,7 +221,7 @@ def _body_columns(vv, cx, cy, cz):
     vv[0, 5], vv[1, 5] = -cy, cx           # e_Z x c = (-c_y, c_x, 0)
 
 
-@compiled
+@inlined
 def _axis(px, pz, pax, paz, pbx, pbz, pvx, pvz, qx, qz, qax, qaz, qbx, qbz, qvx, qvz, ad, bd, out):
     """Cylinder axis between cap pin P and rod pin Q (leg plane): out = (e, de/dalpha, de/dbeta, e_vp) (8),
     returns (stroke Jacobian dL/dalpha, dL/dbeta, L_vp) (spec 2.1 velocities; leg_links)."""
@@ -244,7 +244,7 @@ def _axis(px, pz, pax, paz, pbx, pbz, pvx, pvz, qx, qz, qax, qaz, qbx, qbz, qvx,
     return jya, jyb, yvp
 
 
-@compiled
+@inlined
 def _leg_point(pl, base, axis, s, ad, bd, td, sig, sy, cphi, sphi, ox, oy, wb, vb, vv, c3):
     """A leg point P = base + s axis (leg plane, each 8 values: value, d/dalpha, d/dbeta, velocity product).
 
@@ -288,7 +288,7 @@ def _leg_point(pl, base, axis, s, ad, bd, td, sig, sy, cphi, sphi, ox, oy, wb, v
     c3[8] = (w0 * vb[1] - w1 * vb[0]) + (w0 * u1 - w1 * u0) + 2.0 * (w0 * dcy - w1 * dcx) + cvz
 
 
-@compiled
+@inlined
 def _cholesky_solve(a, b, n):
     """Solve a x = b in place (b <- x) for symmetric positive definite a (upper triangle given; a overwritten)."""
     for j in range(n):
