@@ -32,6 +32,8 @@ pytestmark = pytest.mark.skipif(WHY_NOT is not None, reason=str(WHY_NOT))
 #: ticks of slack beyond the watchdog's own (as tests/test_faults.py): the loop that counts and the stamps
 #: run apart when a starved loop loses ticks (spin.Deadlines restarts its schedule)
 SLACK = 5
+#: packets one end of the veth may count that the other does not yet (its two ends are read one after the other)
+IN_FLIGHT = 2
 MADE: list[LocalSplit] = []      # every split the fixtures made, for the cleanup check
 
 
@@ -122,7 +124,10 @@ def test_the_messages_went_over_the_veth_both_ways(split_lockstep):
          for h in after}
     print('veth counters over the run:', d)
     assert d['rig']['rx_packets'] >= res.ticks and d['control']['rx_packets'] >= res.ticks, d
-    assert d['rig']['rx_packets'] == d['control']['tx_packets'] and d['rig']['tx_packets'] == d['control']['rx_packets']
+    # the same link seen from its two ends. The ends are read by two `ip` calls one after the other, so a packet
+    # sent between them, or still in the receiving end's queue, shows on one end only (once 10448 against 10447)
+    assert abs(d['rig']['rx_packets'] - d['control']['tx_packets']) <= IN_FLIGHT, d
+    assert abs(d['rig']['tx_packets'] - d['control']['rx_packets']) <= IN_FLIGHT, d
 
 
 @pytest.fixture(scope='module')
