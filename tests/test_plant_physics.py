@@ -358,3 +358,23 @@ def test_the_benchs_interpreted_kernel_is_plain_python_and_steps_as_the_compiled
         assert icp.advance(xi, u, p, h, n, auxi)
     np.testing.assert_allclose(xi, x, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(auxi, aux, rtol=1e-12, atol=1e-18)
+
+
+def test_kernel_parts_times_the_closed_loop_plants_own_tick_states():
+    """checks.kernel_parts times the parts of a tick at the states a closed-loop run passes through: advancing the
+    kernel from its state k with coil voltage k gives its state k + 1 and warm start bit for bit, and the states
+    are the run's true ones (the recorded true position and pressures)."""
+    from ehas_bringup.checks.kernel_parts import tick_states
+    from ehas_bringup.offline.simulator import simulate
+    st = tick_states('osffpi', cycles=0.05)
+    x, warm, coil = st['x'], st['warm'], st['coil']
+    rig = load_rig('single_cylinder').with_options(controller='osffpi', cycles=0.05)
+    run = simulate(rig)
+    assert coil.size == len(run['t']) == 50 and st['steps'] == rig.timing.substeps
+    np.testing.assert_array_equal(x[:, 0], run['true_y'])
+    np.testing.assert_array_equal(x[:, 2], run['true_pc'])
+    for k in range(coil.size - 1):
+        xs, aux = x[k].copy(), np.array([warm[k, 0], 0.0, warm[k, 1]])
+        assert cp.advance(xs, float(coil[k]), st['params'], st['substep'], st['steps'], aux)
+        np.testing.assert_array_equal(xs, x[k + 1])
+        assert (aux[0], aux[2]) == tuple(warm[k + 1])
