@@ -34,14 +34,13 @@ __all__ = ['tick_states', 'measure', 'main']
 
 def tick_states(controller: str = 'osffpi', cycles: float = 3.0) -> dict[str, Any]:
     """The coil voltage of each tick of a closed-loop bench run, and the plant's state and warm start at its start."""
-    from ehas_plant.physics.cylinder_plant import CylinderPlant
+    from ehas_plant.physics.plant import make_plant
     from ehas_plant.rig.description import load_rig
 
     from ..offline.simulator import simulate
     rig = load_rig('single_cylinder').with_options(controller=controller, cycles=cycles)
     coil = np.ascontiguousarray(simulate(rig)['coil'])
-    act = rig.actuators[0]
-    plant = CylinderPlant(act.plant, act.effects, pump_mode=rig.pump_mode, substep=rig.timing.plant_substep)
+    plant = make_plant(rig).actuators[0]          # the simulator's plant, as it builds it
     n = coil.size
     x = np.empty((n, 6))
     warm = np.empty((n, 2))
@@ -183,9 +182,10 @@ def _best_ns(f, args, n: int, repeats: int, inner: int) -> float:
     return best / (inner * n) * 1e9
 
 
-def measure(states: dict[str, Any], repeats: int = 7, inner: int = 3) -> dict[str, float]:
+def measure(states: dict[str, Any], per_tick: np.ndarray, repeats: int = 7, inner: int = 3) -> dict[str, float]:
     """ns per call of each part over ``states`` (:func:`tick_states`), best of ``repeats`` timings of ``inner``
-    passes; plus the derived ``step_within_tick`` and ``per_tick_fixed`` (the module's docstring)."""
+    passes; plus the derived ``step_within_tick``, ``per_tick_fixed`` and, from ``per_tick`` (the crossings of
+    each tick, :func:`crossings`), ``events_per_tick`` (the module's docstring)."""
     def args(st):
         return st['x'], st['warm'], st['coil'], st['params'], st['substep'], st['steps']
     n = states['coil'].size
@@ -194,7 +194,6 @@ def measure(states: dict[str, Any], repeats: int = 7, inner: int = 3) -> dict[st
     steps = states['steps']
     out['step_within_tick'] = (out['tick'] - out['tick_of_one_step']) / (steps - 1)
     out['per_tick_fixed'] = out['tick_of_one_step'] - out['step_within_tick']
-    per_tick, _ = crossings(states)
     hit = np.flatnonzero(per_tick > 0)
     calm = np.flatnonzero(per_tick == 0)
     if hit.size and calm.size:
@@ -212,8 +211,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--repeats', type=int, default=7)
     args = ap.parse_args(argv)
     states = tick_states(args.controller, args.cycles)
-    fig = measure(states, args.repeats)
     per_tick, by_surface = crossings(states)
+    fig = measure(states, per_tick, args.repeats)
     steps = states['steps']
     print(f'single_cylinder {args.controller}, {states["coil"].size} tick start states, RK4 substep '
           f'{states["substep"] * 1e6:g} us ({steps} a tick); ns per call, best of {args.repeats}:')
